@@ -1,0 +1,180 @@
+//! The Domain contract: what differs between case studies.
+//!
+//! A domain samples environments, provides the element library, computes the
+//! cost matrix c(x, xi) and the features phi. Everything a domain produces is a
+//! [`Table`]; the pipeline stores it. A domain never touches files, YAML or
+//! Parquet: its params arrive as typed, defaulted structs (one per stage) and its
+//! randomness from [`crate::rng::Rng::derive`].
+//!
+//! Table schemas (column order as listed; domain columns follow the fixed ones):
+//! - sample:   `env_id u32`, `split str` (train | validation | test), domain columns.
+//! - library:  `element_id u32`, `name str`, domain columns.
+//! - costs:    `env_id u32`, `element_id u32`, `cost f64`, diagnostics; env-major,
+//!   every (env, element) pair exactly once.
+//! - features: `env_id u32`, [`element_id u32`], `phi f64[d]`; with `element_id`
+//!   the features are phi(x, xi) (paper 3.1.1), without it phi(x) (3.1.2).
+
+use serde::{de::DeserializeOwned, Serialize};
+
+use crate::table::{Table, TableError};
+
+/// Params of one domain stage: defaulted (`#[serde(default, deny_unknown_fields)]`)
+/// and validated once, before anything runs.
+pub trait Params: Serialize + DeserializeOwned + Default + Clone + Send + Sync {
+    /// Checks values serde cannot (ranges, consistency). The message names the key.
+    fn validate(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// Progress of a long stage, counted in work items (e.g. cost evaluations).
+pub trait Progress: Sync {
+    /// Announces the number of items (may be called again to re-announce).
+    fn set_total(&self, total: u64);
+    fn inc(&self, n: u64);
+}
+
+/// A progress sink that ignores everything (tests, library use).
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn set_total(&self, _: u64) {}
+    fn inc(&self, _: u64) {}
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DomainError {
+    /// A param value that passed parsing but cannot be used.
+    #[error("invalid parameter: {0}")]
+    Param(String),
+    /// Input data (an imported file, an upstream table) that is malformed.
+    #[error("{0}")]
+    Data(String),
+    #[error(transparent)]
+    Table(#[from] TableError),
+}
+
+/// The split sizes of a generated domain; environments get contiguous blocks
+/// (draws are i.i.d., so a contiguous split is a random split).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct Sizes {
+    pub n_train: usize,
+    pub n_validation: usize,
+    pub n_test: usize,
+}
+
+impl Sizes {
+    pub fn total(&self) -> usize {
+        self.n_train + self.n_validation + self.n_test
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.n_train == 0 {
+            return Err("sample.n_train must be at least 1".into());
+        }
+        if self.total() > u32::MAX as usize {
+            return Err("sample sizes exceed u32 env ids".into());
+        }
+        Ok(())
+    }
+
+    /// The split label of each env_id 0..total.
+    pub fn labels(&self) -> Vec<String> {
+        let mut v = Vec::with_capacity(self.total());
+        v.extend(std::iter::repeat_n("train".to_string(), self.n_train));
+        v.extend(std::iter::repeat_n(
+            "validation".to_string(),
+            self.n_validation,
+        ));
+        v.extend(std::iter::repeat_n("test".to_string(), self.n_test));
+        v
+    }
+}
+
+/// One input file of an imported dataset: its name as the config wrote it, its
+/// bytes, and, for Parquet files, the decoded table (decoding is IO's job).
+#[derive(Debug, Clone)]
+pub struct DataFile {
+    pub name: String,
+    pub bytes: Vec<u8>,
+    pub table: Option<Table>,
+}
+
+/// A case study's environment sampler, library, cost and features.
+pub trait Domain: Send + Sync {
+    type SampleParams: Params;
+    type LibraryParams: Params;
+    type CostParams: Params;
+    type FeatureParams: Params;
+
+    /// The name configs use (`domain: heuristics`).
+    fn name(&self) -> &'static str;
+
+    /// Implementation version of a stage's output; bump it when the bytes a stage
+    /// writes for the same params would change (it is part of the cache key).
+    fn version(&self, stage: &str) -> u32 {
+        let _ = stage;
+        1
+    }
+
+    fn sample(&self, p: &Self::SampleParams, seed: u64) -> Result<Table, DomainError>;
+
+    /// Files the sample stage reads (imported datasets), as written in the config.
+    /// The pipeline hashes their contents into the cache key and hands them to
+    /// [`Domain::sample_files`]; a domain that reads no files keeps the default.
+    fn data_files(&self, p: &Self::SampleParams) -> Vec<String> {
+        let _ = p;
+        Vec::new()
+    }
+
+    /// `sample` for a domain with [`Domain::data_files`]; `files` are in that order.
+    fn sample_files(
+        &self,
+        p: &Self::SampleParams,
+        seed: u64,
+        files: &[DataFile],
+    ) -> Result<Table, DomainError> {
+        let _ = files;
+        self.sample(p, seed)
+    }
+
+    fn library(
+        &self,
+        p: &Self::LibraryParams,
+        seed: u64,
+        envs: &Table,
+        progress: &dyn Progress,
+    ) -> Result<Table, DomainError>;
+
+    fn costs(
+        &self,
+        p: &Self::CostParams,
+        seed: u64,
+        envs: &Table,
+        library: &Table,
+        progress: &dyn Progress,
+    ) -> Result<Table, DomainError>;
+
+    fn features(
+        &self,
+        p: &Self::FeatureParams,
+        envs: &Table,
+        library: &Table,
+        progress: &dyn Progress,
+    ) -> Result<Table, DomainError>;
+
+    /// A picture of environment row `env_row` with what the listed elements do in
+    /// it (level 1 first), for the report's figures (paper Figs. 3-5). `None`:
+    /// this domain draws nothing.
+    fn figure(
+        &self,
+        p: &Self::CostParams,
+        envs: &Table,
+        library: &Table,
+        env_row: usize,
+        elements: &[u32],
+    ) -> Option<Result<crate::plot::Canvas, DomainError>> {
+        let _ = (p, envs, library, env_row, elements);
+        None
+    }
+}

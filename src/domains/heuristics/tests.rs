@@ -1,0 +1,465 @@
+use std::collections::VecDeque;
+use std::f64::consts::PI;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use super::cost::wrap_angle;
+use super::*;
+use crate::domains::NoProgress;
+use crate::planning::arm2d::{Lattice, N_MOVES};
+use crate::planning::mha_star::Graph;
+
+fn small_sample(n: usize) -> SampleParams {
+    SampleParams {
+        n_train: n,
+        n_validation: 0,
+        n_test: 0,
+        ..Default::default()
+    }
+}
+
+fn small_library(n: usize) -> LibraryParams {
+    LibraryParams {
+        n_attractors: n,
+        include_no_heuristic: true,
+    }
+}
+
+#[derive(Default)]
+struct Counter {
+    total: AtomicU64,
+    done: AtomicU64,
+}
+
+impl Progress for Counter {
+    fn set_total(&self, total: u64) {
+        self.total.store(total, Ordering::SeqCst);
+    }
+    fn inc(&self, n: u64) {
+        self.done.fetch_add(n, Ordering::SeqCst);
+    }
+}
+
+#[test]
+fn defaults_are_the_papers_and_bad_params_name_their_key() {
+    let s = SampleParams::default();
+    assert_eq!(s.sizes().total(), 675 + 193 + 96);
+    assert_eq!(LibraryParams::default().n_attractors, 99);
+    assert_eq!(CostParams::default().max_expansions, 10_000);
+    assert_eq!(FeatureParams::default().dim().unwrap(), 1620);
+    for p in [s.validate(), CostParams::default().validate()] {
+        assert!(p.is_ok());
+    }
+    let bad = |r: Result<(), String>, key: &str| {
+        let e = r.unwrap_err();
+        assert!(e.contains(key), "{e:?} should name {key}");
+    };
+    bad(
+        SampleParams {
+            n_train: 0,
+            ..s.clone()
+        }
+        .validate(),
+        "sample.n_train",
+    );
+    bad(
+        SampleParams {
+            block_width: -1.0,
+            ..s.clone()
+        }
+        .validate(),
+        "sample.block_width",
+    );
+    bad(
+        SampleParams {
+            x_range: [0.2, 0.1],
+            ..s.clone()
+        }
+        .validate(),
+        "sample.x_range",
+    );
+    bad(
+        SampleParams {
+            y_upper: f64::NAN,
+            ..s
+        }
+        .validate(),
+        "sample.y_upper",
+    );
+    bad(
+        LibraryParams {
+            n_attractors: 0,
+            include_no_heuristic: false,
+        }
+        .validate(),
+        "library.n_attractors",
+    );
+    let c = CostParams::default();
+    bad(
+        CostParams {
+            w1: 0.5,
+            ..c.clone()
+        }
+        .validate(),
+        "costs.w1",
+    );
+    bad(
+        CostParams {
+            w2: f64::INFINITY,
+            ..c.clone()
+        }
+        .validate(),
+        "costs.w2",
+    );
+    bad(
+        CostParams {
+            max_expansions: 0,
+            ..c.clone()
+        }
+        .validate(),
+        "costs.max_expansions",
+    );
+    bad(
+        CostParams {
+            scale_max: 0.0,
+            ..c.clone()
+        }
+        .validate(),
+        "costs.scale_max",
+    );
+    bad(
+        CostParams {
+            lattice_resolution: 11,
+            ..c
+        }
+        .validate(),
+        "costs.lattice_resolution",
+    );
+    let f = FeatureParams::default();
+    bad(
+        FeatureParams {
+            bins: 0,
+            ..f.clone()
+        }
+        .validate(),
+        "features.bins",
+    );
+    bad(
+        FeatureParams {
+            px_per_unit: -3.0,
+            ..f.clone()
+        }
+        .validate(),
+        "features.px_per_unit",
+    );
+    bad(
+        FeatureParams {
+            cell_rows: 400,
+            ..f
+        }
+        .validate(),
+        "features",
+    );
+    // Unknown keys are refused, missing keys defaulted.
+    assert!(serde_json::from_str::<CostParams>(r#"{"w3": 1}"#).is_err());
+    let p: CostParams = serde_json::from_str(r#"{"w1": 3}"#).unwrap();
+    assert_eq!((p.w1, p.w2), (3.0, 2.0));
+}
+
+#[test]
+fn sample_and_library_tables() {
+    let d = Heuristics;
+    let p = SampleParams {
+        n_train: 5,
+        n_validation: 2,
+        n_test: 1,
+        ..Default::default()
+    };
+    let t = d.sample(&p, 7).unwrap();
+    let names: Vec<&str> = t.columns().iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "env_id",
+            "split",
+            "x_upper",
+            "x_lower",
+            "y_upper",
+            "y_lower",
+            "block_width",
+            "block_height"
+        ]
+    );
+    assert_eq!(t.u32("env_id").unwrap(), &[0, 1, 2, 3, 4, 5, 6, 7]);
+    assert_eq!(t.str("split").unwrap()[5], "validation");
+    for x in t
+        .f64("x_upper")
+        .unwrap()
+        .iter()
+        .chain(t.f64("x_lower").unwrap())
+    {
+        assert!((-0.225..0.225).contains(x));
+    }
+    assert_eq!(t, d.sample(&p, 7).unwrap());
+    assert_ne!(t, d.sample(&p, 8).unwrap());
+    let envs = envs_from_table(&t).unwrap();
+    assert_eq!(envs[3].blocks()[0].y_min, 0.15 - 0.1);
+
+    let lib = d
+        .library(&LibraryParams::default(), 7, &t, &NoProgress)
+        .unwrap();
+    assert_eq!(lib.n_rows(), 100);
+    let els = elements_from_table(&lib).unwrap();
+    assert_eq!(els[0].name, "no_heuristic");
+    assert!(els[0].attractor.is_none() && !lib.bool("has_heuristic").unwrap()[0]);
+    assert!(lib
+        .f64_row("attractor", 0)
+        .unwrap()
+        .iter()
+        .all(|v| v.is_nan()));
+    for e in &els[1..] {
+        assert!(e.attractor.unwrap().iter().all(|a| (-PI..PI).contains(a)));
+    }
+    // Attractor a is the same with or without the extra element.
+    let lib2 = d
+        .library(
+            &LibraryParams {
+                n_attractors: 99,
+                include_no_heuristic: false,
+            },
+            7,
+            &t,
+            &NoProgress,
+        )
+        .unwrap();
+    let els2 = elements_from_table(&lib2).unwrap();
+    assert_eq!(els2.len(), 99);
+    assert_eq!(els2[0].attractor, els[1].attractor);
+    assert_eq!(els2[0].element_id, 0);
+}
+
+#[test]
+fn attractor_heuristic_is_equation_26() {
+    let a = [0.3, -1.0, 2.5];
+    // At the attractor (any base angle): 0.5.
+    assert!((attractor_heuristic([1.7, 0.3, -1.0, 2.5], a) - 0.5).abs() < 1e-15);
+    // One joint off by 1 rad: 0.5 e.
+    let h = attractor_heuristic([0.0, 1.3, -1.0, 2.5], a);
+    assert!((h - 0.5 * 1f64.exp()).abs() < 1e-12);
+    // Differences wrap: 2.5 vs -3.0 is 2 pi - 5.5 = 0.783 apart, not 5.5.
+    let h = attractor_heuristic([0.0, 0.3, -1.0, -3.0], a);
+    let d = 2.0 * PI - 5.5;
+    assert!((h - 0.5 * (d * d).exp()).abs() < 1e-12);
+    assert!((wrap_angle(3.0 * PI + 0.1) - (-PI + 0.1)).abs() < 1e-12);
+    // The lattice table agrees with the closed form.
+    let model = CostModel::new(&CostParams::default()).unwrap();
+    let t = model.attractor_table(a);
+    let lat = model.lattice();
+    for s in (0..lat.n_states()).step_by(97) {
+        let want = attractor_heuristic(lat.theta(s), a);
+        assert_eq!(t[s % 1728], want);
+    }
+}
+
+/// Breadth-first distances from `start` over the graph's edges (unit costs).
+fn bfs(g: &impl Graph, start: usize) -> Vec<u32> {
+    let mut dist = vec![u32::MAX; g.n_states()];
+    dist[start] = 0;
+    let mut q = VecDeque::from([start]);
+    while let Some(s) = q.pop_front() {
+        g.for_each_successor(s, |t, _| {
+            if dist[t] == u32::MAX {
+                dist[t] = dist[s] + 1;
+                q.push_back(t);
+            }
+        });
+    }
+    dist
+}
+
+#[test]
+fn searches_agree_with_a_bfs_oracle_on_random_environments() {
+    let d = Heuristics;
+    let envs_t = d.sample(&small_sample(14), 3).unwrap();
+    let envs = envs_from_table(&envs_t).unwrap();
+    let lib = d
+        .library(&small_library(8), 3, &envs_t, &NoProgress)
+        .unwrap();
+    let els = elements_from_table(&lib).unwrap();
+    let p = CostParams {
+        w1: 3.0,
+        w2: 2.0,
+        ..Default::default()
+    };
+    let model = CostModel::new(&p).unwrap();
+    let tables = model.tables(&els);
+    let lat: &Lattice = model.lattice();
+    let mut ws = crate::planning::mha_star::MhaStar::new();
+    let (mut reachable, mut unreachable, mut suboptimal) = (0, 0, 0);
+    for env in &envs {
+        let g = model.graph(env).unwrap();
+        let dist = bfs(&g, model.start());
+        let opt = dist[model.goal()];
+        for (el, t) in els.iter().zip(&tables) {
+            let r = model.evaluate(&mut ws, &g, t.as_deref()).unwrap();
+            assert_eq!(
+                r.search.found,
+                opt != u32::MAX,
+                "env {} {}",
+                env.env_id,
+                el.name
+            );
+            if !r.search.found {
+                assert_eq!(r.cost, p.scale_max);
+                continue;
+            }
+            let path = &r.search.path;
+            assert_eq!(
+                (path[0], *path.last().unwrap()),
+                (model.start(), model.goal())
+            );
+            for w in path.windows(2) {
+                let m = (0..N_MOVES)
+                    .find(|&m| lat.neighbour(w[0], m) == w[1])
+                    .unwrap();
+                assert!(g.edge_mask(w[0]) >> m & 1 == 1, "path uses an invalid edge");
+            }
+            let steps = (path.len() - 1) as f64;
+            let bound = if el.attractor.is_none() {
+                p.w1
+            } else {
+                p.w1 * p.w2
+            };
+            assert!(
+                steps >= opt as f64 && steps <= bound * opt as f64,
+                "{steps} vs {opt}"
+            );
+            suboptimal += usize::from(steps > opt as f64);
+            assert_eq!(r.cost, p.scale_max * r.search.expansions as f64 / 10_000.0);
+        }
+        if opt == u32::MAX {
+            unreachable += 1;
+        } else {
+            reachable += 1;
+        }
+    }
+    assert!(
+        reachable >= 5 && unreachable >= 1,
+        "{reachable} / {unreachable}"
+    );
+    assert!(suboptimal > 0);
+}
+
+#[test]
+fn costs_are_deterministic_across_thread_counts_and_elements_differ() {
+    let d = Heuristics;
+    let envs = d.sample(&small_sample(24), 1).unwrap();
+    let lib = d
+        .library(&small_library(24), 1, &envs, &NoProgress)
+        .unwrap();
+    let p = CostParams::default();
+    let run = |threads: usize| {
+        let progress = Counter::default();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let t = pool
+            .install(|| d.costs(&p, 1, &envs, &lib, &progress))
+            .unwrap();
+        assert_eq!(progress.total.load(Ordering::SeqCst), 24 * 25);
+        assert_eq!(progress.done.load(Ordering::SeqCst), 24 * 25);
+        t
+    };
+    let one = run(1);
+    let two = run(2);
+    assert_eq!(one.content_hash(), two.content_hash());
+    let names: Vec<&str> = one.columns().iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(&names[..3], ["env_id", "element_id", "cost"]);
+    let l = 25;
+    let c = one.f64("cost").unwrap();
+    let solved = one.bool("solved").unwrap();
+    let env_id = one.u32("env_id").unwrap();
+    let element_id = one.u32("element_id").unwrap();
+    assert_eq!((env_id[l], element_id[l + 3]), (1, 3), "env-major order");
+    // Not degenerate: the best element varies across the solvable
+    // environments, attractors beat weighted A* somewhere and lose elsewhere.
+    let mut best = std::collections::BTreeSet::new();
+    let (mut wins, mut losses) = (0, 0);
+    for i in (0..24).filter(|&i| solved[i * l]) {
+        let row = &c[i * l..(i + 1) * l];
+        let b = (0..l).min_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+        best.insert(b);
+        wins += row[1..].iter().filter(|&&x| x < row[0]).count();
+        losses += row[1..].iter().filter(|&&x| x > row[0]).count();
+    }
+    assert!(best.len() >= 4, "best elements {best:?}");
+    assert!(wins > 20 && losses > 20, "{wins} wins, {losses} losses");
+}
+
+#[test]
+fn plan_matches_the_costs_table_and_moves_one_step_per_joint() {
+    let d = Heuristics;
+    let envs_t = d.sample(&small_sample(4), 5).unwrap();
+    let lib = d
+        .library(&small_library(3), 5, &envs_t, &NoProgress)
+        .unwrap();
+    let p = CostParams::default();
+    let costs = d.costs(&p, 5, &envs_t, &lib, &NoProgress).unwrap();
+    let envs = envs_from_table(&envs_t).unwrap();
+    let els = elements_from_table(&lib).unwrap();
+    let step = 2.0 * PI / 12.0;
+    for (i, env) in envs.iter().enumerate() {
+        for (j, el) in els.iter().enumerate() {
+            let plan = plan(env, el, &p).unwrap();
+            let row = i * els.len() + j;
+            assert_eq!(plan.cost, costs.f64("cost").unwrap()[row]);
+            assert_eq!(
+                plan.search.expansions,
+                costs.u32("expansions").unwrap()[row] as u64
+            );
+            if !plan.search.found {
+                continue;
+            }
+            assert_eq!(plan.path[0], [0.0; 4]);
+            assert_eq!(*plan.path.last().unwrap(), [-PI, 0.0, 0.0, 0.0]);
+            let scene = env.scene().unwrap();
+            for w in plan.path.windows(2) {
+                for (a, b) in w[0].iter().zip(&w[1]) {
+                    assert!((wrap_angle(b - a).abs() - step).abs() < 1e-9);
+                }
+                assert!(scene.pose_valid(w[1]));
+            }
+            // The figure's geometry: the arm's tip at the start is (0.3, 0).
+            let tip = link_points(plan.path[0])[4];
+            assert!((tip[0] - 0.3).abs() < 1e-12 && tip[1].abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn features_are_the_hog_of_the_rendered_box() {
+    let d = Heuristics;
+    let envs_t = d.sample(&small_sample(3), 2).unwrap();
+    let lib = d
+        .library(&small_library(1), 2, &envs_t, &NoProgress)
+        .unwrap();
+    let p = FeatureParams::default();
+    let progress = Counter::default();
+    let f = d.features(&p, &envs_t, &lib, &progress).unwrap();
+    assert_eq!(progress.done.load(Ordering::SeqCst), 3);
+    let (width, values) = f.f64_fixed("phi").unwrap();
+    assert_eq!((width, values.len()), (1620, 3 * 1620));
+    assert!(values.iter().all(|v| v.is_finite() && *v >= 0.0));
+    assert_ne!(&values[..1620], &values[1620..3240]);
+    let envs = envs_from_table(&envs_t).unwrap();
+    // The image: blocks 1.0 inside, 0.0 outside, row 0 at y = +0.3.
+    let img = features::render(&envs[0], 1000.0).unwrap();
+    assert_eq!((img.rows(), img.cols()), (600, 800));
+    let at = |x: f64, y: f64| img.get(((0.3 - y) * 1000.0) as usize, ((x + 0.4) * 1000.0) as usize);
+    assert_eq!(at(envs[0].x_upper, 0.15), 1.0);
+    assert_eq!(at(envs[0].x_lower, -0.15), 1.0);
+    assert_eq!(at(envs[0].x_upper, -0.0), 0.0);
+    assert_eq!(at(envs[0].x_upper, 0.27), 0.0);
+    let phi0 = features::phi(&envs[0], &p).unwrap();
+    assert_eq!(&values[..1620], phi0.as_slice());
+}

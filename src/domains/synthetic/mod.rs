@@ -1,0 +1,419 @@
+//! A small domain with planted structure, for tests and `configs/synthetic.yaml`.
+//!
+//! Environments fall into `n_groups` latent groups with skewed frequencies
+//! (`group_weights`, default geometric), so a single prediction tends to serve
+//! the frequent group and a list can serve the rare ones. Element `j < n_groups`
+//! is the specialist of group `j` (cost about 0), element `(g + 1) % n_groups`
+//! is a runner-up for group `g`, the last element is a generalist (moderate cost
+//! everywhere), and every other pairing is costly. Each environment carries a
+//! noisy observation of its group (`obs`), from which the features reveal the
+//! group with noise: either phi(x) = obs plus `extra_dims` noise dimensions, or
+//! phi(x, xi_j) = (obs[spec(j)], [j is generalist], noise...).
+
+use serde::{Deserialize, Serialize};
+
+use crate::domains::{Domain, DomainError, Params, Progress, Sizes};
+use crate::rng::Rng;
+use crate::table::{Column, Table};
+
+pub struct Synthetic;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SampleParams {
+    pub n_train: usize,
+    pub n_validation: usize,
+    pub n_test: usize,
+    pub n_groups: usize,
+    /// Relative frequency of each group; empty means geometric (ratio 0.5).
+    pub group_weights: Vec<f64>,
+    /// Standard deviation of the observation noise.
+    pub obs_noise: f64,
+}
+
+impl Default for SampleParams {
+    fn default() -> Self {
+        Self {
+            n_train: 300,
+            n_validation: 100,
+            n_test: 100,
+            n_groups: 4,
+            group_weights: Vec::new(),
+            obs_noise: 0.3,
+        }
+    }
+}
+
+impl SampleParams {
+    fn sizes(&self) -> Sizes {
+        Sizes {
+            n_train: self.n_train,
+            n_validation: self.n_validation,
+            n_test: self.n_test,
+        }
+    }
+
+    fn weights(&self) -> Vec<f64> {
+        if self.group_weights.is_empty() {
+            (0..self.n_groups).map(|g| 0.5f64.powi(g as i32)).collect()
+        } else {
+            self.group_weights.clone()
+        }
+    }
+}
+
+impl Params for SampleParams {
+    fn validate(&self) -> Result<(), String> {
+        self.sizes().validate()?;
+        if self.n_groups < 1 {
+            return Err("sample.n_groups must be at least 1".into());
+        }
+        if !self.group_weights.is_empty() && self.group_weights.len() != self.n_groups {
+            return Err(format!(
+                "sample.group_weights has {} values, sample.n_groups is {}",
+                self.group_weights.len(),
+                self.n_groups
+            ));
+        }
+        if self
+            .group_weights
+            .iter()
+            .any(|w| !(*w >= 0.0) || !w.is_finite())
+            || (!self.group_weights.is_empty() && self.group_weights.iter().sum::<f64>() <= 0.0)
+        {
+            return Err("sample.group_weights must be non-negative with a positive sum".into());
+        }
+        if !(self.obs_noise >= 0.0) {
+            return Err(format!(
+                "sample.obs_noise must be >= 0, got {}",
+                self.obs_noise
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LibraryParams {
+    /// Number of elements; at least n_groups + 1 (specialists plus the generalist).
+    pub n_elements: usize,
+}
+
+impl Default for LibraryParams {
+    fn default() -> Self {
+        Self { n_elements: 8 }
+    }
+}
+
+impl Params for LibraryParams {
+    fn validate(&self) -> Result<(), String> {
+        if self.n_elements < 2 {
+            return Err(format!(
+                "library.n_elements must be at least 2, got {}",
+                self.n_elements
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CostParams {
+    /// Uniform noise amplitude added to every cost.
+    pub noise: f64,
+    pub specialist: f64,
+    pub runner_up: f64,
+    pub generalist: f64,
+    pub mismatch: f64,
+    /// Simulated evaluation time per environment, in milliseconds (0 = none):
+    /// makes the costs stage slow enough to exercise progress, locking and
+    /// interruption like a real planner would.
+    pub simulated_ms: u64,
+}
+
+impl Default for CostParams {
+    fn default() -> Self {
+        Self {
+            noise: 0.05,
+            specialist: 0.0,
+            runner_up: 0.4,
+            generalist: 0.6,
+            mismatch: 1.0,
+            simulated_ms: 0,
+        }
+    }
+}
+
+impl Params for CostParams {
+    fn validate(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("noise", self.noise),
+            ("specialist", self.specialist),
+            ("runner_up", self.runner_up),
+            ("generalist", self.generalist),
+            ("mismatch", self.mismatch),
+        ] {
+            if !(v >= 0.0) || !v.is_finite() {
+                return Err(format!("costs.{k} must be a finite value >= 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureKind {
+    /// phi(x): one vector per environment.
+    Env,
+    /// phi(x, xi): one vector per environment-element pair.
+    Pair,
+    /// A constant feature only: the learner must fall back to the static list.
+    None,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureParams {
+    pub kind: FeatureKind,
+    /// Pure-noise dimensions appended to the informative ones.
+    pub extra_dims: usize,
+}
+
+impl Default for FeatureParams {
+    fn default() -> Self {
+        Self {
+            kind: FeatureKind::Env,
+            extra_dims: 2,
+        }
+    }
+}
+
+impl Params for FeatureParams {}
+
+/// Which group element `j` specialises in, if any.
+fn specialty(j: usize, n_groups: usize, n_elements: usize) -> Option<usize> {
+    (j < n_groups && j + 1 < n_elements).then_some(j)
+}
+
+impl Domain for Synthetic {
+    type SampleParams = SampleParams;
+    type LibraryParams = LibraryParams;
+    type CostParams = CostParams;
+    type FeatureParams = FeatureParams;
+
+    fn name(&self) -> &'static str {
+        "synthetic"
+    }
+
+    fn sample(&self, p: &SampleParams, seed: u64) -> Result<Table, DomainError> {
+        let n = p.sizes().total();
+        let w = p.weights();
+        let total: f64 = w.iter().sum();
+        let mut groups = Vec::with_capacity(n);
+        let mut obs = Vec::with_capacity(n * p.n_groups);
+        for env_id in 0..n {
+            let mut rng = Rng::derive(seed, "sample", &[env_id as u64]);
+            let mut u = rng.uniform() * total;
+            let mut g = p.n_groups - 1;
+            for (k, wk) in w.iter().enumerate() {
+                if u < *wk {
+                    g = k;
+                    break;
+                }
+                u -= wk;
+            }
+            groups.push(g as u32);
+            for k in 0..p.n_groups {
+                let signal = if k == g { 1.0 } else { 0.0 };
+                obs.push(signal + p.obs_noise * rng.normal());
+            }
+        }
+        Ok(Table::new()
+            .with("env_id", Column::U32((0..n as u32).collect()))?
+            .with("split", Column::Str(p.sizes().labels()))?
+            .with("group", Column::U32(groups))?
+            .with(
+                "obs",
+                Column::F64Fixed {
+                    width: p.n_groups,
+                    values: obs,
+                },
+            )?)
+    }
+
+    fn library(
+        &self,
+        p: &LibraryParams,
+        _seed: u64,
+        envs: &Table,
+        _progress: &dyn Progress,
+    ) -> Result<Table, DomainError> {
+        let (n_groups, _) = envs.f64_fixed("obs")?;
+        let l = p.n_elements;
+        let names = (0..l)
+            .map(|j| match specialty(j, n_groups, l) {
+                Some(g) => format!("specialist_{g}"),
+                None if j + 1 == l => "generalist".to_string(),
+                None => format!("decoy_{j}"),
+            })
+            .collect();
+        Ok(Table::new()
+            .with("element_id", Column::U32((0..l as u32).collect()))?
+            .with("name", Column::Str(names))?)
+    }
+
+    fn costs(
+        &self,
+        p: &CostParams,
+        seed: u64,
+        envs: &Table,
+        library: &Table,
+        progress: &dyn Progress,
+    ) -> Result<Table, DomainError> {
+        let env_ids = envs.u32("env_id")?;
+        let groups = envs.u32("group")?;
+        let (n_groups, _) = envs.f64_fixed("obs")?;
+        let l = library.n_rows();
+        progress.set_total((env_ids.len() * l) as u64);
+        let mut e = Vec::new();
+        let mut el = Vec::new();
+        let mut cost = Vec::new();
+        for (&env_id, &g) in env_ids.iter().zip(groups) {
+            let g = g as usize;
+            for j in 0..l {
+                let mut rng = Rng::derive(seed, "costs", &[env_id as u64, j as u64]);
+                let base = if j + 1 == l {
+                    p.generalist
+                } else if specialty(j, n_groups, l) == Some(g) {
+                    p.specialist
+                } else if specialty(j, n_groups, l) == Some((g + 1) % n_groups) {
+                    p.runner_up
+                } else {
+                    p.mismatch
+                };
+                e.push(env_id);
+                el.push(j as u32);
+                cost.push(base + p.noise * rng.uniform());
+            }
+            if p.simulated_ms > 0 {
+                std::thread::sleep(std::time::Duration::from_millis(p.simulated_ms));
+            }
+            progress.inc(l as u64);
+        }
+        Ok(Table::new()
+            .with("env_id", Column::U32(e))?
+            .with("element_id", Column::U32(el))?
+            .with("cost", Column::F64(cost))?)
+    }
+
+    fn features(
+        &self,
+        p: &FeatureParams,
+        envs: &Table,
+        library: &Table,
+        _progress: &dyn Progress,
+    ) -> Result<Table, DomainError> {
+        let env_ids = envs.u32("env_id")?;
+        let (n_groups, obs) = envs.f64_fixed("obs")?;
+        let l = library.n_rows();
+        // Noise dimensions are a fixed function of the ids, so features need no seed.
+        let noise = |env: u32, j: u64, k: usize| {
+            Rng::derive(0, "synthetic-features", &[env as u64, j, k as u64]).normal()
+        };
+        let mut t = Table::new();
+        match p.kind {
+            FeatureKind::Env | FeatureKind::None => {
+                let d = if p.kind == FeatureKind::None {
+                    1
+                } else {
+                    n_groups + p.extra_dims
+                };
+                let mut phi = Vec::with_capacity(env_ids.len() * d);
+                for (i, &env) in env_ids.iter().enumerate() {
+                    if p.kind == FeatureKind::None {
+                        phi.push(1.0);
+                        continue;
+                    }
+                    phi.extend_from_slice(&obs[i * n_groups..(i + 1) * n_groups]);
+                    phi.extend((0..p.extra_dims).map(|k| noise(env, u64::MAX, k)));
+                }
+                t.push("env_id", Column::U32(env_ids.to_vec()))?;
+                t.push(
+                    "phi",
+                    Column::F64Fixed {
+                        width: d,
+                        values: phi,
+                    },
+                )?;
+            }
+            FeatureKind::Pair => {
+                let d = 2 + p.extra_dims;
+                let mut e = Vec::new();
+                let mut el = Vec::new();
+                let mut phi = Vec::new();
+                for (i, &env) in env_ids.iter().enumerate() {
+                    for j in 0..l {
+                        e.push(env);
+                        el.push(j as u32);
+                        let spec = specialty(j, n_groups, l);
+                        phi.push(spec.map_or(0.0, |g| obs[i * n_groups + g]));
+                        phi.push(if j + 1 == l { 1.0 } else { 0.0 });
+                        phi.extend((0..p.extra_dims).map(|k| noise(env, j as u64, k)));
+                    }
+                }
+                t.push("env_id", Column::U32(e))?;
+                t.push("element_id", Column::U32(el))?;
+                t.push(
+                    "phi",
+                    Column::F64Fixed {
+                        width: d,
+                        values: phi,
+                    },
+                )?;
+            }
+        }
+        Ok(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::domains::NoProgress;
+
+    #[test]
+    fn planted_structure_is_there() {
+        let d = Synthetic;
+        let envs = d.sample(&SampleParams::default(), 1).unwrap();
+        let lib = d
+            .library(&LibraryParams::default(), 1, &envs, &NoProgress)
+            .unwrap();
+        let costs = d
+            .costs(&CostParams::default(), 1, &envs, &lib, &NoProgress)
+            .unwrap();
+        let l = lib.n_rows();
+        let groups = envs.u32("group").unwrap();
+        let c = costs.f64("cost").unwrap();
+        // The specialist of an environment's group is its best element.
+        for (i, &g) in groups.iter().enumerate() {
+            let row = &c[i * l..(i + 1) * l];
+            let best = (0..l).min_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+            assert_eq!(best, g as usize);
+        }
+        // Group frequencies are skewed: group 0 is the most common.
+        let count = |g| groups.iter().filter(|&&x| x == g).count();
+        assert!(count(0) > count(1) && count(1) > count(3));
+    }
+
+    #[test]
+    fn bad_params_name_the_key() {
+        let p = SampleParams {
+            group_weights: vec![1.0],
+            ..Default::default()
+        };
+        assert!(p.validate().unwrap_err().contains("sample.group_weights"));
+    }
+}

@@ -1,0 +1,731 @@
+//! Dense linear algebra the learner needs and nothing more: dot products, one matrix product
+//! kernel (`A B^T`, both operands row-major, so every inner loop is a contiguous dot product),
+//! a symmetric eigendecomposition, and the orthonormal basis of a set of feature vectors.
+//!
+//! The project keeps its dependencies minimal, so this is written here: Householder
+//! tridiagonalisation plus implicit QL (the EISPACK `tred2`/`tql2` pair, as in JAMA), stored
+//! column-major so the Givens updates run along contiguous memory. Sizes are at most a few
+//! thousand, where O(n^3) with a small constant is fine.
+
+use rayon::prelude::*;
+
+/// `sum_k a_k b_k` with four independent accumulators (lets the compiler vectorise).
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// `y += alpha x`.
+#[inline]
+pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+/// The 4 x 2 register block of `A B^T`: dot products of rows `a[0..4]` with rows `b[0..2]`,
+/// each with four lanes. `FMA` selects fused multiply-add (only in the AVX2 + FMA build).
+#[inline(always)]
+fn block4x2<const FMA: bool>(a: [&[f64]; 4], b: [&[f64]; 2]) -> [[f64; 2]; 4] {
+    let k = b[0].len();
+    let mut acc = [[[0.0f64; 4]; 2]; 4];
+    let k4 = k - k % 4;
+    let mut t = 0;
+    while t < k4 {
+        let bb = [&b[0][t..t + 4], &b[1][t..t + 4]];
+        for r in 0..4 {
+            let ar = &a[r][t..t + 4];
+            for c in 0..2 {
+                for lane in 0..4 {
+                    acc[r][c][lane] = if FMA {
+                        ar[lane].mul_add(bb[c][lane], acc[r][c][lane])
+                    } else {
+                        acc[r][c][lane] + ar[lane] * bb[c][lane]
+                    };
+                }
+            }
+        }
+        t += 4;
+    }
+    let mut out = [[0.0; 2]; 4];
+    for r in 0..4 {
+        for c in 0..2 {
+            let x = &acc[r][c];
+            let mut v = (x[0] + x[2]) + (x[1] + x[3]);
+            for u in k4..k {
+                v += a[r][u] * b[c][u];
+            }
+            out[r][c] = v;
+        }
+    }
+    out
+}
+
+/// `A B^T` for output rows `i0..i0 + rows` into `chunk` (`rows x n`).
+#[inline(always)]
+fn gemm_rows<const FMA: bool>(
+    a: &[f64],
+    b: &[f64],
+    n: usize,
+    k: usize,
+    i0: usize,
+    chunk: &mut [f64],
+) {
+    let rows = chunk.len() / n;
+    let arow = |i: usize| &a[i * k..(i + 1) * k];
+    let brow = |j: usize| &b[j * k..(j + 1) * k];
+    let mut r = 0;
+    while r + 4 <= rows {
+        let i = i0 + r;
+        let ar = [arow(i), arow(i + 1), arow(i + 2), arow(i + 3)];
+        let mut j = 0;
+        while j + 2 <= n {
+            let v = block4x2::<FMA>(ar, [brow(j), brow(j + 1)]);
+            for (q, vq) in v.iter().enumerate() {
+                chunk[(r + q) * n + j] = vq[0];
+                chunk[(r + q) * n + j + 1] = vq[1];
+            }
+            j += 2;
+        }
+        if j < n {
+            for (q, aq) in ar.iter().enumerate() {
+                chunk[(r + q) * n + j] = dot(aq, brow(j));
+            }
+        }
+        r += 4;
+    }
+    while r < rows {
+        let ai = arow(i0 + r);
+        for j in 0..n {
+            chunk[r * n + j] = dot(ai, brow(j));
+        }
+        r += 1;
+    }
+}
+
+/// AVX2 + FMA version of [`gemm_rows`]: the same 4 x 2 blocking with explicit 256-bit lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gemm_rows_avx2(a: &[f64], b: &[f64], n: usize, k: usize, i0: usize, chunk: &mut [f64]) {
+    use std::arch::x86_64::*;
+    #[inline(always)]
+    unsafe fn hsum(v: __m256d) -> f64 {
+        let lo = _mm256_castpd256_pd128(v);
+        let hi = _mm256_extractf128_pd(v, 1);
+        let s = _mm_add_pd(lo, hi);
+        let sh = _mm_unpackhi_pd(s, s);
+        _mm_cvtsd_f64(_mm_add_sd(s, sh))
+    }
+    let rows = chunk.len() / n;
+    let k4 = k - k % 4;
+    let mut r = 0;
+    while r + 4 <= rows {
+        let i = i0 + r;
+        let ar = [
+            &a[i * k..(i + 1) * k],
+            &a[(i + 1) * k..(i + 2) * k],
+            &a[(i + 2) * k..(i + 3) * k],
+            &a[(i + 3) * k..(i + 4) * k],
+        ];
+        let ap = [
+            ar[0].as_ptr(),
+            ar[1].as_ptr(),
+            ar[2].as_ptr(),
+            ar[3].as_ptr(),
+        ];
+        let mut j = 0;
+        while j + 2 <= n {
+            let b0 = &b[j * k..(j + 1) * k];
+            let b1 = &b[(j + 1) * k..(j + 2) * k];
+            let (p0, p1) = (b0.as_ptr(), b1.as_ptr());
+            let mut acc = [_mm256_setzero_pd(); 8];
+            let mut t = 0;
+            while t < k4 {
+                // SAFETY: t + 4 <= k4 <= k, within every row slice.
+                let x0 = _mm256_loadu_pd(p0.add(t));
+                let x1 = _mm256_loadu_pd(p1.add(t));
+                for q in 0..4 {
+                    let y = _mm256_loadu_pd(ap[q].add(t));
+                    acc[2 * q] = _mm256_fmadd_pd(y, x0, acc[2 * q]);
+                    acc[2 * q + 1] = _mm256_fmadd_pd(y, x1, acc[2 * q + 1]);
+                }
+                t += 4;
+            }
+            for q in 0..4 {
+                let mut v0 = hsum(acc[2 * q]);
+                let mut v1 = hsum(acc[2 * q + 1]);
+                for u in k4..k {
+                    v0 += ar[q][u] * b0[u];
+                    v1 += ar[q][u] * b1[u];
+                }
+                chunk[(r + q) * n + j] = v0;
+                chunk[(r + q) * n + j + 1] = v1;
+            }
+            j += 2;
+        }
+        if j < n {
+            for (q, aq) in ar.iter().enumerate() {
+                chunk[(r + q) * n + j] = dot(aq, &b[j * k..(j + 1) * k]);
+            }
+        }
+        r += 4;
+    }
+    while r < rows {
+        let ai = &a[(i0 + r) * k..(i0 + r + 1) * k];
+        for j in 0..n {
+            chunk[r * n + j] = dot(ai, &b[j * k..(j + 1) * k]);
+        }
+        r += 1;
+    }
+}
+
+fn gemm_rows_dispatch(a: &[f64], b: &[f64], n: usize, k: usize, i0: usize, chunk: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports the features the function was compiled for.
+            unsafe { gemm_rows_avx2(a, b, n, k, i0, chunk) };
+            return;
+        }
+    }
+    gemm_rows::<false>(a, b, n, k, i0, chunk)
+}
+
+/// `out = A B^T`: `out[i * n + j] = sum_t a[i * k + t] * b[j * k + t]`, A `m x k`, B `n x k`.
+///
+/// A 4 x 2 register-blocked kernel, compiled twice (baseline x86-64 and AVX2 + FMA, chosen
+/// at run time, so the binary needs no `target-cpu` flag); output row blocks are computed in
+/// parallel when the product is large enough to pay for the threads.
+pub(crate) fn gemm_nt(a: &[f64], m: usize, b: &[f64], n: usize, k: usize, out: &mut [f64]) {
+    debug_assert_eq!(a.len(), m * k);
+    debug_assert_eq!(b.len(), n * k);
+    debug_assert_eq!(out.len(), m * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        out.fill(0.0);
+        return;
+    }
+    const BLOCK: usize = 16;
+    if (m as f64) * (n as f64) * (k as f64) < 2e6 {
+        gemm_rows_dispatch(a, b, n, k, 0, out);
+    } else {
+        out.par_chunks_mut(BLOCK * n)
+            .enumerate()
+            .for_each(|(blk, chunk)| gemm_rows_dispatch(a, b, n, k, blk * BLOCK, chunk));
+    }
+}
+
+/// Transpose of a row-major `m x n` matrix.
+pub(crate) fn transpose(a: &[f64], m: usize, n: usize) -> Vec<f64> {
+    let mut t = vec![0.0; m * n];
+    const B: usize = 32;
+    for i0 in (0..m).step_by(B) {
+        for j0 in (0..n).step_by(B) {
+            for i in i0..(i0 + B).min(m) {
+                for j in j0..(j0 + B).min(n) {
+                    t[j * m + i] = a[i * n + j];
+                }
+            }
+        }
+    }
+    t
+}
+
+/// Eigendecomposition of a symmetric `n x n` matrix (row-major; only symmetry is assumed).
+///
+/// Returns `(values, vectors)` with values in descending order and `vectors[k * n ..]` the
+/// unit eigenvector of `values[k]` (eigenvectors are rows). `A = sum_k values_k v_k v_k^T`.
+pub(crate) fn sym_eigen(a: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+    debug_assert_eq!(a.len(), n * n);
+    if n == 0 {
+        return (Vec::new(), Vec::new());
+    }
+    // Column-major V: v(r, c) = w[c * n + r]. For a symmetric input this is the same array.
+    let mut w = a.to_vec();
+    let mut d = vec![0.0; n];
+    let mut e = vec![0.0; n];
+    tred2(n, &mut w, &mut d, &mut e);
+    tql2(n, &mut w, &mut d, &mut e);
+    // Eigenvectors are the columns of V, i.e. the rows of w. Sort descending.
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&x, &y| d[y].total_cmp(&d[x]));
+    let values = order.iter().map(|&k| d[k]).collect();
+    let mut vectors = vec![0.0; n * n];
+    for (dst, &k) in order.iter().enumerate() {
+        vectors[dst * n..(dst + 1) * n].copy_from_slice(&w[k * n..(k + 1) * n]);
+    }
+    (values, vectors)
+}
+
+/// Householder reduction to tridiagonal form (JAMA `tred2`), V column-major in `w`.
+fn tred2(n: usize, w: &mut [f64], d: &mut [f64], e: &mut [f64]) {
+    macro_rules! v {
+        ($r:expr, $c:expr) => {
+            w[($c) * n + ($r)]
+        };
+    }
+    for j in 0..n {
+        d[j] = v!(n - 1, j);
+    }
+    for i in (1..n).rev() {
+        let mut scale = 0.0;
+        let mut h = 0.0;
+        for dk in d.iter().take(i) {
+            scale += dk.abs();
+        }
+        if scale == 0.0 {
+            e[i] = d[i - 1];
+            for j in 0..i {
+                d[j] = v!(i - 1, j);
+                v!(i, j) = 0.0;
+                v!(j, i) = 0.0;
+            }
+        } else {
+            for dk in d.iter_mut().take(i) {
+                *dk /= scale;
+                h += *dk * *dk;
+            }
+            let mut f = d[i - 1];
+            let mut g = h.sqrt();
+            if f > 0.0 {
+                g = -g;
+            }
+            e[i] = scale * g;
+            h -= f * g;
+            d[i - 1] = f - g;
+            for ej in e.iter_mut().take(i) {
+                *ej = 0.0;
+            }
+            for j in 0..i {
+                f = d[j];
+                v!(j, i) = f;
+                g = e[j] + v!(j, j) * f;
+                // Column j of V, rows j+1..i: contiguous in column-major storage.
+                let col = &w[j * n + j + 1..j * n + i];
+                for (off, &vkj) in col.iter().enumerate() {
+                    let k = j + 1 + off;
+                    g += vkj * d[k];
+                    e[k] += vkj * f;
+                }
+                e[j] = g;
+            }
+            f = 0.0;
+            for j in 0..i {
+                e[j] /= h;
+                f += e[j] * d[j];
+            }
+            let hh = f / (h + h);
+            for j in 0..i {
+                e[j] -= hh * d[j];
+            }
+            for j in 0..i {
+                f = d[j];
+                g = e[j];
+                let col = &mut w[j * n + j..j * n + i];
+                for (off, vkj) in col.iter_mut().enumerate() {
+                    let k = j + off;
+                    *vkj -= f * e[k] + g * d[k];
+                }
+                d[j] = v!(i - 1, j);
+                v!(i, j) = 0.0;
+            }
+        }
+        d[i] = h;
+    }
+    // Accumulate transformations.
+    for i in 0..n - 1 {
+        v!(n - 1, i) = v!(i, i);
+        v!(i, i) = 1.0;
+        let h = d[i + 1];
+        if h != 0.0 {
+            for k in 0..=i {
+                d[k] = v!(k, i + 1) / h;
+            }
+            for j in 0..=i {
+                let g = dot(
+                    &w[(i + 1) * n..(i + 1) * n + i + 1],
+                    &w[j * n..j * n + i + 1],
+                );
+                let (dk, col) = (&d[..=i], &mut w[j * n..j * n + i + 1]);
+                axpy(-g, dk, col);
+            }
+        }
+        for k in 0..=i {
+            v!(k, i + 1) = 0.0;
+        }
+    }
+    for j in 0..n {
+        d[j] = v!(n - 1, j);
+        v!(n - 1, j) = 0.0;
+    }
+    v!(n - 1, n - 1) = 1.0;
+    e[0] = 0.0;
+}
+
+/// Symmetric tridiagonal QL with implicit shifts (JAMA `tql2`), V column-major in `w`.
+fn tql2(n: usize, w: &mut [f64], d: &mut [f64], e: &mut [f64]) {
+    for i in 1..n {
+        e[i - 1] = e[i];
+    }
+    e[n - 1] = 0.0;
+    let mut f = 0.0;
+    let mut tst1: f64 = 0.0;
+    let eps = f64::EPSILON;
+    for l in 0..n {
+        tst1 = tst1.max(d[l].abs() + e[l].abs());
+        let mut m = l;
+        while m < n {
+            if e[m].abs() <= eps * tst1 {
+                break;
+            }
+            m += 1;
+        }
+        if m == n {
+            m = n - 1;
+        }
+        if m > l {
+            let mut iter = 0;
+            loop {
+                iter += 1;
+                let mut g = d[l];
+                let mut p = (d[l + 1] - g) / (2.0 * e[l]);
+                let mut r = p.hypot(1.0);
+                if p < 0.0 {
+                    r = -r;
+                }
+                d[l] = e[l] / (p + r);
+                d[l + 1] = e[l] * (p + r);
+                let dl1 = d[l + 1];
+                let mut h = g - d[l];
+                for di in d.iter_mut().skip(l + 2) {
+                    *di -= h;
+                }
+                f += h;
+                p = d[m];
+                let mut c = 1.0;
+                let mut c2 = c;
+                let mut c3 = c;
+                let el1 = e[l + 1];
+                let mut s = 0.0;
+                let mut s2 = 0.0;
+                for i in (l..m).rev() {
+                    c3 = c2;
+                    c2 = c;
+                    s2 = s;
+                    g = c * e[i];
+                    h = c * p;
+                    r = p.hypot(e[i]);
+                    e[i + 1] = s * r;
+                    s = e[i] / r;
+                    c = p / r;
+                    p = c * d[i] - s * g;
+                    d[i + 1] = h + s * (c * g + s * d[i]);
+                    // Rotate columns i and i+1 of V (rows i and i+1 of w).
+                    let (lo, hi) = w.split_at_mut((i + 1) * n);
+                    let vi = &mut lo[i * n..];
+                    let vi1 = &mut hi[..n];
+                    for (a, b) in vi.iter_mut().zip(vi1.iter_mut()) {
+                        let hb = *b;
+                        *b = s * *a + c * hb;
+                        *a = c * *a - s * hb;
+                    }
+                }
+                p = -s * s2 * c3 * el1 * e[l] / dl1;
+                e[l] = s * p;
+                d[l] = c * p;
+                if e[l].abs() <= eps * tst1 || iter > 60 {
+                    break;
+                }
+            }
+        }
+        d[l] += f;
+        e[l] = 0.0;
+    }
+}
+
+/// An orthonormal basis of the span of m vectors of dimension `dim`, and their coordinates.
+pub(crate) struct Basis {
+    /// Rank kept.
+    pub r: usize,
+    /// `r x dim`, orthonormal rows spanning the vectors (up to the dropped directions).
+    pub q: Vec<f64>,
+    /// `m x r`, the coordinates `z_i = Q x_i` of the input vectors.
+    pub z: Vec<f64>,
+}
+
+/// Relative eigenvalue threshold below which a direction of the Gram matrix is dropped.
+const RANK_TOL: f64 = 1e-11;
+
+/// Builds a [`Basis`] for the rows of `x` (`m x dim`, row-major).
+///
+/// Uses the eigendecomposition of the smaller Gram matrix: `X X^T` (m x m) when m <= dim,
+/// giving `Q = Lambda^-1/2 V^T X`, else `X^T X` (dim x dim), giving `Q = W^T`. Directions with
+/// eigenvalue below `1e-11` of the largest carry no usable signal and are dropped. The
+/// coordinates are recomputed as `Z = X Q^T`, so training scores in the reduced space equal
+/// those of the mapped-back weights exactly. When `m <= dim` one Gram-Schmidt pass
+/// re-orthonormalises Q (the Gram route squares the condition number).
+pub(crate) fn basis(x: &[f64], m: usize, dim: usize) -> Basis {
+    debug_assert_eq!(x.len(), m * dim);
+    if m == 0 || dim == 0 {
+        return Basis {
+            r: 0,
+            q: Vec::new(),
+            z: Vec::new(),
+        };
+    }
+    let mut q;
+    let r;
+    if m <= dim {
+        let mut k = vec![0.0; m * m];
+        gemm_nt(x, m, x, m, dim, &mut k);
+        let (vals, vecs) = sym_eigen(&k, m);
+        let top = vals[0].max(0.0);
+        r = vals
+            .iter()
+            .take_while(|&&v| v > RANK_TOL * top && v > 0.0)
+            .count();
+        let xt = transpose(x, m, dim);
+        q = vec![0.0; r * dim];
+        gemm_nt(&vecs[..r * m], r, &xt, dim, m, &mut q);
+        for (row, &v) in q.chunks_exact_mut(dim).zip(&vals) {
+            let s = 1.0 / v.sqrt();
+            row.iter_mut().for_each(|t| *t *= s);
+        }
+        gram_schmidt(&mut q, r, dim);
+    } else {
+        let xt = transpose(x, m, dim);
+        let mut c = vec![0.0; dim * dim];
+        gemm_nt(&xt, dim, &xt, dim, m, &mut c);
+        let (vals, vecs) = sym_eigen(&c, dim);
+        let top = vals[0].max(0.0);
+        r = vals
+            .iter()
+            .take_while(|&&v| v > RANK_TOL * top && v > 0.0)
+            .count();
+        q = vecs[..r * dim].to_vec();
+    }
+    let mut z = vec![0.0; m * r];
+    gemm_nt(x, m, &q, r, dim, &mut z);
+    Basis { r, q, z }
+}
+
+/// Modified Gram-Schmidt on the rows of `q` (`r x dim`), in place. Rows are already nearly
+/// orthonormal, so one pass brings them to rounding level.
+fn gram_schmidt(q: &mut [f64], r: usize, dim: usize) {
+    for i in 0..r {
+        let (done, rest) = q.split_at_mut(i * dim);
+        let row = &mut rest[..dim];
+        for j in 0..i {
+            let qj = &done[j * dim..(j + 1) * dim];
+            let c = dot(qj, row);
+            axpy(-c, qj, row);
+        }
+        let nrm = dot(row, row).sqrt();
+        if nrm > 0.0 {
+            row.iter_mut().for_each(|t| *t /= nrm);
+        }
+    }
+}
+
+/// In-place Cholesky factorisation `A = L L^T` of a symmetric positive definite `n x n`
+/// row-major matrix; the lower triangle of `a` becomes L. Returns false if a pivot is not
+/// positive (the matrix is not numerically SPD).
+pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let (done, rest) = a.split_at_mut(j * n);
+        let rowj = &mut rest[..n];
+        for k in 0..j {
+            let rowk = &done[k * n..k * n + k + 1];
+            let s = rowj[k] - dot(&rowj[..k], &rowk[..k]);
+            rowj[k] = s / rowk[k];
+        }
+        let s = rowj[j] - dot(&rowj[..j], &rowj[..j]);
+        if !(s > 0.0) {
+            return false;
+        }
+        rowj[j] = s.sqrt();
+    }
+    true
+}
+
+/// Solves `L L^T x = b` in place for a factor from [`cholesky`].
+pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let s = b[i] - dot(&lower[i * n..i * n + i], &b[..i]);
+        b[i] = s / lower[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= lower[k * n + i] * b[k];
+        }
+        b[i] = s / lower[i * n + i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+    }
+
+    #[test]
+    fn gemm_matches_naive() {
+        let mut s = 7;
+        for &(m, n, k) in &[(1, 1, 1), (5, 3, 7), (17, 9, 33), (40, 41, 3), (3, 0, 2)] {
+            let a: Vec<f64> = (0..m * k).map(|_| lcg(&mut s)).collect();
+            let b: Vec<f64> = (0..n * k).map(|_| lcg(&mut s)).collect();
+            let mut out = vec![0.0; m * n];
+            gemm_nt(&a, m, &b, n, k, &mut out);
+            for i in 0..m {
+                for j in 0..n {
+                    let e: f64 = (0..k).map(|t| a[i * k + t] * b[j * k + t]).sum();
+                    assert!((out[i * n + j] - e).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn eigen_reconstructs() {
+        let mut s = 3;
+        for &n in &[1usize, 2, 5, 30] {
+            let b: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    a[i * n + j] = b[i * n + j] + b[j * n + i];
+                }
+            }
+            let (vals, vecs) = sym_eigen(&a, n);
+            for k in 1..n {
+                assert!(vals[k - 1] >= vals[k]);
+            }
+            for i in 0..n {
+                for j in 0..n {
+                    let rec: f64 = (0..n)
+                        .map(|k| vals[k] * vecs[k * n + i] * vecs[k * n + j])
+                        .sum();
+                    assert!((rec - a[i * n + j]).abs() < 1e-10, "n={n}");
+                    let g = dot(&vecs[i * n..(i + 1) * n], &vecs[j * n..(j + 1) * n]);
+                    assert!((g - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cholesky_solves() {
+        let mut s = 5;
+        let n = 9;
+        let b: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
+        let mut a = vec![0.0; n * n];
+        gemm_nt(&b, n, &b, n, n, &mut a);
+        for i in 0..n {
+            a[i * n + i] += 0.1;
+        }
+        let x: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+        let mut rhs: Vec<f64> = (0..n).map(|i| dot(&a[i * n..(i + 1) * n], &x)).collect();
+        let mut f = a.clone();
+        assert!(cholesky(&mut f, n));
+        cholesky_solve(&f, n, &mut rhs);
+        for i in 0..n {
+            assert!((rhs[i] - x[i]).abs() < 1e-9);
+        }
+        let mut neg = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky(&mut neg, 2));
+    }
+
+    #[test]
+    fn basis_spans_and_is_orthonormal() {
+        let mut s = 11;
+        // Rank-3 vectors in dimension 8 (both branches: m < dim and m > dim).
+        for &(m, dim) in &[(5usize, 8usize), (20, 8)] {
+            let c: Vec<f64> = (0..m * 3).map(|_| lcg(&mut s)).collect();
+            let g: Vec<f64> = (0..3 * dim).map(|_| lcg(&mut s)).collect();
+            let mut x = vec![0.0; m * dim];
+            for i in 0..m {
+                for t in 0..dim {
+                    x[i * dim + t] = (0..3).map(|a| c[i * 3 + a] * g[a * dim + t]).sum();
+                }
+            }
+            let b = basis(&x, m, dim);
+            assert_eq!(b.r, 3);
+            for a in 0..b.r {
+                for bb in 0..b.r {
+                    let v = dot(&b.q[a * dim..(a + 1) * dim], &b.q[bb * dim..(bb + 1) * dim]);
+                    assert!((v - if a == bb { 1.0 } else { 0.0 }).abs() < 1e-12);
+                }
+            }
+            // x_i = Q^T z_i.
+            for i in 0..m {
+                for t in 0..dim {
+                    let rec: f64 = (0..b.r).map(|a| b.z[i * b.r + a] * b.q[a * dim + t]).sum();
+                    assert!((rec - x[i * dim + t]).abs() < 1e-12);
+                }
+            }
+        }
+    }
+}
+#[cfg(test)]
+mod timing_probe {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn timing() {
+        let mut s = 1u64;
+        let mut r = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64) / ((1u64 << 53) as f64)
+        };
+        let (m, d) = (675, 1621);
+        let x: Vec<f64> = (0..m * d).map(|_| r()).collect();
+        let t = std::time::Instant::now();
+        let mut k = vec![0.0; m * m];
+        gemm_nt(&x, m, &x, m, d, &mut k);
+        let e = t.elapsed().as_secs_f64();
+        println!("gram {e:.3}s {:.2} GMAC/s", (m * m * d) as f64 / e / 1e9);
+        let t = std::time::Instant::now();
+        let _ = sym_eigen(&k, m);
+        println!("eigen {:.3}s", t.elapsed().as_secs_f64());
+        let t = std::time::Instant::now();
+        let b = basis(&x, m, d);
+        println!("basis {:.3}s r {}", t.elapsed().as_secs_f64(), b.r);
+        let u: Vec<f64> = (0..100 * m).map(|_| r()).collect();
+        let mut o = vec![0.0; m * 100];
+        let t = std::time::Instant::now();
+        for _ in 0..10 {
+            gemm_nt(&b.z, m, &u, 100, m, &mut o);
+        }
+        let e = t.elapsed().as_secs_f64() / 10.0;
+        println!(
+            "scores gemm {e:.4}s {:.2} GMAC/s",
+            (m * m * 100) as f64 / e / 1e9
+        );
+    }
+}

@@ -1,0 +1,490 @@
+//! Solvers for the level objective `J(w) = sum_ij l_ij psi(s_ij) + lambda/2 ||w||^2`
+//! (eq. 15 / 16; a sum over pairs, not a mean) on a reduced [`Design`].
+//!
+//! Two families, because the paper's method and a method that provably finishes are both
+//! wanted:
+//! - [`SolverKind::Subgradient`]: the paper's primal subgradient method. From `w = 0`, step
+//!   `w <- w - eta_t g_t / ||g_t||` with `eta_t = eta_0 / sqrt(t + 1)` and
+//!   `eta_0 = sqrt(2 J(0) / lambda)` (a bound on `||w*||`, since `lambda/2 ||w*||^2 <= J(w*)
+//!   <= J(0)`) unless [`SolverOpts::step0`] overrides it; the best iterate is kept. Its
+//!   iterates are combinations of training features, so running it in the reduced space is
+//!   the same method as in the full space. It has no stopping test: `converged` is false
+//!   unless the subgradient vanishes.
+//! - [`SolverKind::Fast`]: a certified stop at relative accuracy [`SolverOpts::tol`].
+//!   Square surrogate -> preconditioned conjugate gradients on the quadratic, with a Jacobi
+//!   preconditioner in the basis of `linalg::basis` (projected onto the centred subspace for
+//!   Env); since the Hessian is `>= lambda I`, `J(w) - J* <= ||grad J(w)||^2 / (2 lambda)`,
+//!   and CG stops when that bound is below `tol * J(w)`. Hinge surrogate -> Newton-CG on the
+//!   Huber-smoothed hinge `h_mu` (quadratic on `0 < 1 + t < mu`), with continuation
+//!   `mu = 1, 0.1, 0.01, ...` and warm starts; the dual point
+//!   `a_ij = l_ij h_mu'(1 + s_ij) in [0, l_ij]` gives a lower bound
+//!   `D(a) = sum a_ij - ||A^T a||^2 / (2 lambda)` on the hinge optimum, and the solver stops
+//!   when the duality gap `J(w) - D(a) <= tol * J(w)`. Pairs with `l_ij = 0` contribute
+//!   nothing and are skipped throughout; inactive environments never enter the design.
+//!
+//! The optimum of either objective is unique (strictly convex), so all solvers aim at the
+//! same point and their objectives can be compared directly (see the tests).
+
+use super::design::Design;
+use super::linalg::dot;
+
+/// The convex surrogate `psi` of eq. (7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Surrogate {
+    /// `psi(t) = (1 + t)_+` (eq. 15a / 16a).
+    Hinge,
+    /// `psi(t) = (1 + t)^2` (eq. 15b / 16b).
+    Square,
+}
+
+impl Surrogate {
+    /// `psi(t)`.
+    pub fn psi(self, t: f64) -> f64 {
+        match self {
+            Surrogate::Hinge => (1.0 + t).max(0.0),
+            Surrogate::Square => (1.0 + t) * (1.0 + t),
+        }
+    }
+
+    /// A (sub)derivative of `psi` at t (hinge: 1 for `t > -1`, else 0).
+    pub fn dpsi(self, t: f64) -> f64 {
+        match self {
+            Surrogate::Hinge => {
+                if 1.0 + t > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Surrogate::Square => 2.0 * (1.0 + t),
+        }
+    }
+
+    /// Lower-case name, as stored in artifacts (`"hinge"`, `"square"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Surrogate::Hinge => "hinge",
+            Surrogate::Square => "square",
+        }
+    }
+}
+
+/// Which solver to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SolverKind {
+    /// The paper's primal subgradient method (fidelity).
+    Subgradient,
+    /// Conjugate gradients (square) / dual coordinate ascent with a duality-gap stop (hinge).
+    Fast,
+}
+
+/// Solver options. `SolverOpts::default()` is the fast solver at relative accuracy 1e-6.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverOpts {
+    pub kind: SolverKind,
+    /// Iteration cap: Hessian-vector products (CG steps) for Fast, steps for Subgradient.
+    pub max_iter: usize,
+    /// Fast: certified relative accuracy of the objective (see the module doc).
+    pub tol: f64,
+    /// Subgradient: the initial step `eta_0` (default `sqrt(2 J(0) / lambda)`).
+    pub step0: Option<f64>,
+}
+
+impl Default for SolverOpts {
+    fn default() -> Self {
+        SolverOpts {
+            kind: SolverKind::Fast,
+            max_iter: 5000,
+            tol: 1e-6,
+            step0: None,
+        }
+    }
+}
+
+impl SolverOpts {
+    /// The paper's subgradient method for `iters` steps.
+    pub fn subgradient(iters: usize) -> Self {
+        SolverOpts {
+            kind: SolverKind::Subgradient,
+            max_iter: iters,
+            ..Default::default()
+        }
+    }
+}
+
+/// What a solver returns, in reduced coordinates.
+pub(crate) struct Solution {
+    pub w: Vec<f64>,
+    pub objective: f64,
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+/// `J(w)` and, when asked, the scores it used.
+pub(crate) fn objective<D: Design>(
+    d: &D,
+    sur: Surrogate,
+    lambda: f64,
+    w: &[f64],
+    s: &mut [f64],
+) -> f64 {
+    d.scores(w, s);
+    let loss: f64 = d
+        .losses()
+        .iter()
+        .zip(s.iter())
+        .filter(|(&l, _)| l != 0.0)
+        .map(|(&l, &t)| l * sur.psi(t))
+        .sum();
+    loss + 0.5 * lambda * dot(w, w)
+}
+
+/// `J(w)` and a (sub)gradient `g`.
+fn objective_grad<D: Design>(
+    d: &D,
+    sur: Surrogate,
+    lambda: f64,
+    w: &[f64],
+    s: &mut [f64],
+    gs: &mut [f64],
+    g: &mut [f64],
+) -> f64 {
+    let j = objective(d, sur, lambda, w, s);
+    for ((gi, &l), &t) in gs.iter_mut().zip(d.losses()).zip(s.iter()) {
+        *gi = if l != 0.0 { l * sur.dpsi(t) } else { 0.0 };
+    }
+    d.adjoint(gs, g);
+    for (gk, wk) in g.iter_mut().zip(w) {
+        *gk += lambda * wk;
+    }
+    j
+}
+
+/// Dispatches to the solver `opts` names.
+pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &SolverOpts) -> Solution {
+    if d.dim() == 0 || d.rows() == 0 {
+        let w = vec![0.0; d.dim()];
+        let mut s = vec![0.0; d.rows() * d.l()];
+        let objective = objective(d, sur, lambda, &w, &mut s);
+        return Solution {
+            w,
+            objective,
+            iterations: 0,
+            converged: true,
+        };
+    }
+    match (opts.kind, sur) {
+        (SolverKind::Subgradient, _) => subgradient(d, sur, lambda, opts),
+        (SolverKind::Fast, Surrogate::Square) => pcg_square(d, lambda, opts),
+        (SolverKind::Fast, Surrogate::Hinge) => newton_hinge(d, lambda, opts),
+    }
+}
+
+/// The paper's primal subgradient method (see the module doc for the schedule).
+fn subgradient<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &SolverOpts) -> Solution {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    let mut w = vec![0.0; p];
+    let mut s = vec![0.0; m];
+    let mut gs = vec![0.0; m];
+    let mut g = vec![0.0; p];
+    let j0 = objective_grad(d, sur, lambda, &w, &mut s, &mut gs, &mut g);
+    let eta0 = opts.step0.unwrap_or_else(|| (2.0 * j0 / lambda).sqrt());
+    let mut best_w = w.clone();
+    let mut best = j0;
+    let mut converged = false;
+    let mut it = 0;
+    while it < opts.max_iter {
+        let gn = dot(&g, &g).sqrt();
+        if gn == 0.0 {
+            converged = true;
+            break;
+        }
+        let eta = eta0 / ((it + 1) as f64).sqrt();
+        for (wk, gk) in w.iter_mut().zip(&g) {
+            *wk -= eta * gk / gn;
+        }
+        it += 1;
+        let j = objective_grad(d, sur, lambda, &w, &mut s, &mut gs, &mut g);
+        if j < best {
+            best = j;
+            best_w.copy_from_slice(&w);
+        }
+    }
+    Solution {
+        w: best_w,
+        objective: best,
+        iterations: it,
+        converged,
+    }
+}
+
+/// Preconditioned conjugate gradients on `(A^T C A + lambda I) x = b` from `x = 0`, with the
+/// projected Jacobi preconditioner of the design. `stop(iterations, ||r||^2, decrease)` is
+/// asked after every step, where `decrease = q(0) - q(x)` for the quadratic
+/// `q(x) = x^T H x / 2 - b^T x` (for PCG each step lowers q by `alpha r.z / 2`).
+/// Returns `(x, iterations, stopped)`.
+fn pcg<D: Design>(
+    d: &D,
+    c: &[f64],
+    lambda: f64,
+    b: &[f64],
+    max_iter: usize,
+    mut stop: impl FnMut(usize, f64, f64) -> bool,
+) -> (Vec<f64>, usize, bool) {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    let mut h = vec![0.0; p];
+    d.curvature_diag(c, &mut h);
+    h.iter_mut().for_each(|v| *v += lambda);
+    let mut x = vec![0.0; p];
+    let mut r = b.to_vec();
+    if dot(&r, &r) == 0.0 {
+        return (x, 0, true);
+    }
+    let mut z = vec![0.0; p];
+    d.precondition(&h, &r, &mut z);
+    let mut dir = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut s = vec![0.0; m];
+    let mut hd = vec![0.0; p];
+    let mut decrease = 0.0;
+    let mut it = 0;
+    while it < max_iter {
+        d.scores(&dir, &mut s);
+        for (si, &ci) in s.iter_mut().zip(c) {
+            *si *= ci;
+        }
+        d.adjoint(&s, &mut hd);
+        for (hk, dk) in hd.iter_mut().zip(&dir) {
+            *hk += lambda * dk;
+        }
+        let curv = dot(&dir, &hd);
+        if !(curv > 0.0) || !(rz > 0.0) {
+            return (x, it, true);
+        }
+        let alpha = rz / curv;
+        for k in 0..p {
+            x[k] += alpha * dir[k];
+            r[k] -= alpha * hd[k];
+        }
+        decrease += 0.5 * alpha * rz;
+        it += 1;
+        if stop(it, dot(&r, &r), decrease) {
+            return (x, it, true);
+        }
+        d.precondition(&h, &r, &mut z);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        for k in 0..p {
+            dir[k] = z[k] + beta * dir[k];
+        }
+    }
+    (x, it, false)
+}
+
+/// The square objective `J(w) = sum l (1 + s)^2 + lambda/2 ||w||^2` is the quadratic
+/// `J(0) + b.w + w^T H w / 2` with `H = A^T 2L A + lambda I`, `b = A^T 2l`: one PCG solve.
+fn pcg_square<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+    let m = d.rows() * d.l();
+    let two_l: Vec<f64> = d.losses().iter().map(|&l| 2.0 * l).collect();
+    let j0: f64 = d.losses().iter().sum();
+    let mut b = vec![0.0; d.dim()];
+    d.adjoint(&two_l, &mut b);
+    b.iter_mut().for_each(|v| *v = -*v);
+    let tol = opts.tol;
+    let (w, iterations, converged) = pcg(d, &two_l, lambda, &b, opts.max_iter, |_, rr, dec| {
+        rr / (2.0 * lambda) <= tol * (j0 - dec).max(0.0)
+    });
+    let mut s = vec![0.0; m];
+    let objective = objective(d, Surrogate::Square, lambda, &w, &mut s);
+    Solution {
+        w,
+        objective,
+        iterations,
+        converged,
+    }
+}
+
+/// Huber-smoothed hinge: `h_mu(u) = 0 (u <= 0), u^2 / (2 mu) (0 < u < mu), u - mu/2 (u >= mu)`
+/// at `u = 1 + t`; its derivative is `clip(u / mu, 0, 1)`.
+#[inline]
+fn huber_d(u: f64, mu: f64) -> f64 {
+    (u / mu).clamp(0.0, 1.0)
+}
+
+/// Newton-CG with continuation on the smoothed hinge, stopped by the hinge duality gap.
+///
+/// At the current `w` with `a = l h_mu'(1 + s)` and `g = lambda w + A^T a` (the smoothed
+/// gradient), the hinge gap splits exactly as
+/// `J(w) - D(a) = sum_ij [l_ij (1 + s_ij)_+ - a_ij (1 + s_ij)] + ||g||^2 / (2 lambda)`:
+/// the first part is the smoothing bias, the second the distance to the smoothed optimum.
+/// When the bias dominates, `mu` is divided by 10; otherwise a Newton step is taken (inner
+/// PCG to relative residual 0.1, then an exact line search on the piecewise-quadratic
+/// objective along the step).
+fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    let losses = d.losses();
+    let mut w = vec![0.0; p];
+    let mut s = vec![0.0; m];
+    let mut a = vec![0.0; m];
+    let mut ga = vec![0.0; p];
+    let mut g = vec![0.0; p];
+    let mut c = vec![0.0; m];
+    let mut q = vec![0.0; m];
+    let mut mu = 1.0;
+    let mut best_w = w.clone();
+    let mut best = f64::INFINITY;
+    let mut hv = 0;
+    let mut converged = false;
+    let mut stall = 0;
+    loop {
+        // Dual point, gradient, objective and gap at w.
+        let mut hinge = 0.0;
+        let mut bias = 0.0;
+        let mut sum_a = 0.0;
+        for k in 0..m {
+            let l = losses[k];
+            if l == 0.0 {
+                a[k] = 0.0;
+                continue;
+            }
+            let u = 1.0 + s[k];
+            a[k] = l * huber_d(u, mu);
+            hinge += l * u.max(0.0);
+            bias += l * u.max(0.0) - a[k] * u;
+            sum_a += a[k];
+        }
+        d.adjoint(&a, &mut ga);
+        for k in 0..p {
+            g[k] = ga[k] + lambda * w[k];
+        }
+        let primal = hinge + 0.5 * lambda * dot(&w, &w);
+        let dual = sum_a - dot(&ga, &ga) / (2.0 * lambda);
+        if primal < best {
+            best = primal;
+            best_w.copy_from_slice(&w);
+        }
+        let gap = primal - dual;
+        if gap <= opts.tol * primal.abs().max(f64::MIN_POSITIVE) {
+            converged = true;
+            break;
+        }
+        if hv >= opts.max_iter || stall > 50 {
+            break;
+        }
+        let opt_part = dot(&g, &g) / (2.0 * lambda);
+        if std::env::var("LP_LEARN_TRACE").is_ok() {
+            eprintln!("mu {mu:.1e} primal {primal:.6e} gap {gap:.3e} bias {bias:.3e} opt {opt_part:.3e} hv {hv}");
+        }
+        if bias >= opt_part && mu > 1e-12 {
+            mu /= 10.0;
+            continue;
+        }
+        // Newton step: (A^T C A + lambda I) step = -g, C = l / mu on the quadratic band.
+        for k in 0..m {
+            let u = 1.0 + s[k];
+            c[k] = if losses[k] != 0.0 && u > 0.0 && u < mu {
+                losses[k] / mu
+            } else {
+                0.0
+            };
+        }
+        let minus_g: Vec<f64> = g.iter().map(|v| -v).collect();
+        let target = 0.01 * dot(&g, &g);
+        let budget = (opts.max_iter - hv).min(100);
+        let (step, used, _) = pcg(d, &c, lambda, &minus_g, budget, |_, rr, _| rr <= target);
+        hv += used.max(1);
+        d.scores(&step, &mut q);
+        let t = line_search(
+            losses,
+            &s,
+            &q,
+            mu,
+            lambda,
+            dot(&w, &step),
+            dot(&step, &step),
+        );
+        if t <= 0.0 {
+            stall += 1;
+            mu = (mu / 10.0).max(1e-15);
+            continue;
+        }
+        for k in 0..p {
+            w[k] += t * step[k];
+        }
+        // Recompute scores exactly rather than accumulating s += t q.
+        d.scores(&w, &mut s);
+    }
+    let objective = objective(d, Surrogate::Hinge, lambda, &best_w, &mut s);
+    Solution {
+        w: best_w,
+        objective,
+        iterations: hv,
+        converged,
+    }
+}
+
+/// Minimiser over `t >= 0` of `phi(t) = sum l h_mu(1 + s + t q) + lambda/2 ||w + t p||^2`,
+/// given `wp = w.p`, `pp = p.p`. `phi'` is increasing and piecewise linear; bracket, then
+/// bisect with a secant step (to ~1e-12 relative in t).
+fn line_search(
+    losses: &[f64],
+    s: &[f64],
+    q: &[f64],
+    mu: f64,
+    lambda: f64,
+    wp: f64,
+    pp: f64,
+) -> f64 {
+    let dphi = |t: f64| -> f64 {
+        let mut v = lambda * (wp + t * pp);
+        for k in 0..losses.len() {
+            let l = losses[k];
+            if l != 0.0 && q[k] != 0.0 {
+                v += l * huber_d(1.0 + s[k] + t * q[k], mu) * q[k];
+            }
+        }
+        v
+    };
+    let d0 = dphi(0.0);
+    if !(d0 < 0.0) {
+        return 0.0;
+    }
+    let (mut lo, mut dlo) = (0.0, d0);
+    let mut hi = 1.0;
+    let mut dhi = dphi(hi);
+    let mut grow = 0;
+    while dhi < 0.0 && grow < 60 {
+        lo = hi;
+        dlo = dhi;
+        hi *= 2.0;
+        dhi = dphi(hi);
+        grow += 1;
+    }
+    if dhi < 0.0 {
+        return hi;
+    }
+    for _ in 0..60 {
+        if hi - lo <= 1e-12 * hi {
+            break;
+        }
+        // Secant point, kept inside the middle of the bracket.
+        let mut t = lo - dlo * (hi - lo) / (dhi - dlo);
+        let (a, b) = (lo + 0.01 * (hi - lo), hi - 0.01 * (hi - lo));
+        if !(t > a && t < b) {
+            t = 0.5 * (lo + hi);
+        }
+        let dt = dphi(t);
+        if dt == 0.0 {
+            return t;
+        }
+        if dt < 0.0 {
+            lo = t;
+            dlo = dt;
+        } else {
+            hi = t;
+            dhi = dt;
+        }
+    }
+    0.5 * (lo + hi)
+}

@@ -1,0 +1,18 @@
+//! lp: list prediction for motion planning (CONSEQOPT), as cached YAML pipelines.
+//!
+//! Layers, imports pointing down only (see the README):
+//! - [`pipeline`]: YAML spec -> resolved DAG, cache keys, artifact store, scheduling.
+//! - [`stages`]: the shared stages, generic over a domain.
+//! - [`domains`]: one folder per case study.
+//! - plain libraries with no IO: `learn`, `planning`, `features`, `plot`.
+
+pub mod domains;
+pub mod features;
+pub mod io;
+pub mod learn;
+pub mod pipeline;
+pub mod planning;
+pub mod plot;
+pub mod rng;
+pub mod stages;
+pub mod table;

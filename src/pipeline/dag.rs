@@ -1,0 +1,418 @@
+//! Config + pipeline -> a checked DAG of stage instances with cache keys.
+//!
+//! Resolution happens before anything runs: every section is defaulted and
+//! validated by the stage registry, repeated stages (`levels: train.budget`) are
+//! expanded into one instance per level, `needs` are checked against what each
+//! stage implementation consumes, cycles are reported as `a -> b -> a`, and each
+//! instance gets its key: blake3 over the canonical JSON of (stage, version,
+//! params, input keys). Keys depend only on params and upstream keys, never on
+//! data, so a fully cached pipeline is recognised without reading any artifact.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use serde_json::{json, Map, Value};
+
+use super::spec::{canonical_json, Config, PipelineSpec, SpecError, StageSpec, SECTIONS};
+use super::stage::{Registry, Resolved};
+
+/// One runnable instance of a stage.
+#[derive(Debug, Clone)]
+pub struct Node {
+    /// `costs`, `train_level@2`.
+    pub instance: String,
+    /// The pipeline entry it came from.
+    pub entry: String,
+    /// The stage implementation.
+    pub kind: String,
+    pub level: Option<usize>,
+    pub version: u32,
+    pub params: Value,
+    /// Indices of input nodes, in the order the stage receives them.
+    pub inputs: Vec<usize>,
+    /// Data files it reads: (path as written, resolved path, blake3 of the contents).
+    pub files: Vec<(String, std::path::PathBuf, String)>,
+    pub key: String,
+}
+
+/// A resolved pipeline: nodes in topological order.
+#[derive(Debug, Clone)]
+pub struct Dag {
+    pub nodes: Vec<Node>,
+    pub resolved: Resolved,
+}
+
+impl Dag {
+    pub fn find(&self, instance: &str) -> Option<&Node> {
+        self.nodes.iter().find(|n| n.instance == instance)
+    }
+
+    /// Human-readable graph, one line per instance: `name [key] <- inputs`.
+    pub fn render(&self) -> String {
+        let mut s = String::new();
+        for n in &self.nodes {
+            let ins: Vec<&str> = n
+                .inputs
+                .iter()
+                .map(|&i| self.nodes[i].instance.as_str())
+                .collect();
+            s.push_str(&format!("{:<16} {}", n.instance, &n.key[..12]));
+            if !ins.is_empty() {
+                s.push_str(&format!("  <- {}", ins.join(", ")));
+            }
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// Looks up a dotted key (`train.budget`) in resolved sections.
+fn lookup<'a>(sections: &'a Map<String, Value>, dotted: &str) -> Option<&'a Value> {
+    let mut parts = dotted.split('.');
+    let mut cur = sections.get(parts.next()?)?;
+    for p in parts {
+        cur = cur.get(p)?;
+    }
+    Some(cur)
+}
+
+fn cycle_check(pipe: &PipelineSpec) -> Result<(), SpecError> {
+    let idx: HashMap<&str, usize> = pipe
+        .stages
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name.as_str(), i))
+        .collect();
+    // 0 = unvisited, 1 = on the stack, 2 = done.
+    fn visit(
+        i: usize,
+        pipe: &PipelineSpec,
+        idx: &HashMap<&str, usize>,
+        color: &mut [u8],
+        stack: &mut Vec<usize>,
+    ) -> Result<(), Vec<usize>> {
+        color[i] = 1;
+        stack.push(i);
+        for need in &pipe.stages[i].needs {
+            let Some(&j) = idx.get(need.as_str()) else {
+                continue;
+            };
+            if color[j] == 1 {
+                let pos = stack.iter().position(|&x| x == j).unwrap();
+                let mut cyc = stack[pos..].to_vec();
+                cyc.push(j);
+                return Err(cyc);
+            }
+            if color[j] == 0 {
+                visit(j, pipe, idx, color, stack)?;
+            }
+        }
+        stack.pop();
+        color[i] = 2;
+        Ok(())
+    }
+    let mut color = vec![0u8; pipe.stages.len()];
+    for i in 0..pipe.stages.len() {
+        if color[i] == 0 {
+            let mut stack = Vec::new();
+            if let Err(cyc) = visit(i, pipe, &idx, &mut color, &mut stack) {
+                // Report in dependency direction: a needs b needs ... a.
+                let names: Vec<&str> = cyc.iter().map(|&k| pipe.stages[k].name.as_str()).collect();
+                let first = &pipe.stages[cyc[0]];
+                return Err(SpecError {
+                    file: pipe.path.clone(),
+                    line: first.line,
+                    message: format!("cycle in pipeline: {}", names.join(" -> ")),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Defaults and validates every section of the config.
+pub fn resolve_config(cfg: &Config, registry: &dyn Registry) -> Result<Resolved, SpecError> {
+    let mut sections = Map::new();
+    for s in SECTIONS {
+        let v = registry
+            .resolve_section(&cfg.domain, s, cfg.section(s))
+            .map_err(|e| section_error(cfg, s, &e))?;
+        sections.insert((*s).to_string(), v);
+    }
+    Ok(Resolved {
+        name: cfg.name.clone(),
+        seed: cfg.seed,
+        domain: cfg.domain.clone(),
+        sections,
+    })
+}
+
+/// Words a param error with the best location: the offending key's line when the
+/// message names a field (`unknown field `x``), else the section's line.
+fn section_error(cfg: &Config, section: &str, msg: &str) -> SpecError {
+    if msg.starts_with("unknown domain") {
+        return cfg.error_at(&["domain"], msg.to_string());
+    }
+    let field = msg
+        .split('`')
+        .nth(1)
+        .filter(|_| msg.contains("unknown field") || msg.contains("missing field"))
+        .map(str::to_string)
+        .or_else(|| {
+            // Messages from validate() name `section.key`.
+            msg.split(|c: char| c.is_whitespace() || c == ':')
+                .find_map(|w| w.strip_prefix(&format!("{section}.")))
+                .map(|k| {
+                    k.trim_matches(|c: char| !c.is_alphanumeric() && c != '_')
+                        .to_string()
+                })
+        });
+    match field {
+        Some(f) if msg.contains("unknown field") => cfg.error_at(
+            &[section, &f],
+            format!("unknown key `{section}.{f}`: {msg}"),
+        ),
+        Some(f) => cfg.error_at(&[section, &f], format!("{section}: {msg}")),
+        None => cfg.error_at(&[section], format!("{section}: {msg}")),
+    }
+}
+
+pub fn resolve(
+    cfg: &Config,
+    pipe: &PipelineSpec,
+    registry: &dyn Registry,
+    root: &Path,
+) -> Result<Dag, SpecError> {
+    let resolved = resolve_config(cfg, registry)?;
+    build(
+        &resolved,
+        pipe,
+        registry,
+        &|s: &str, msg: String| {
+            let section = s.split('.').next().unwrap_or(s);
+            cfg.error_at(&[section], msg)
+        },
+        root,
+    )
+}
+
+/// Reads and hashes a stage's data files; errors name the file.
+fn hash_files(
+    files: Vec<String>,
+    root: &Path,
+) -> Result<Vec<(String, std::path::PathBuf, String)>, String> {
+    files
+        .into_iter()
+        .map(|f| {
+            let p = root.join(&f);
+            let bytes = std::fs::read(&p).map_err(|e| format!("cannot read data file {f}: {e}"))?;
+            Ok((f, p, blake3::hash(&bytes).to_hex().to_string()))
+        })
+        .collect()
+}
+
+pub fn build(
+    resolved: &Resolved,
+    pipe: &PipelineSpec,
+    registry: &dyn Registry,
+    config_error: &dyn Fn(&str, String) -> SpecError,
+    root: &Path,
+) -> Result<Dag, SpecError> {
+    let err = |s: &StageSpec, msg: String| SpecError {
+        file: pipe.path.clone(),
+        line: s.line,
+        message: msg,
+    };
+    let entries: HashMap<&str, &StageSpec> =
+        pipe.stages.iter().map(|s| (s.name.as_str(), s)).collect();
+    for s in &pipe.stages {
+        let Some(imp) = registry.stage(&s.uses) else {
+            return Err(err(
+                s,
+                format!(
+                    "stage `{}` uses unknown stage `{}` (known: {})",
+                    s.name,
+                    s.uses,
+                    registry.kinds().join(", ")
+                ),
+            ));
+        };
+        for n in &s.needs {
+            if !entries.contains_key(n.as_str()) {
+                return Err(err(
+                    s,
+                    format!(
+                        "stage `{}` needs `{n}`, which the pipeline does not define",
+                        s.name
+                    ),
+                ));
+            }
+        }
+        let mut have: Vec<&str> = s
+            .needs
+            .iter()
+            .map(|n| entries[n.as_str()].uses.as_str())
+            .collect();
+        have.sort();
+        have.dedup();
+        let mut want: Vec<&str> = imp.inputs().to_vec();
+        want.sort();
+        if have != want {
+            return Err(err(
+                s,
+                format!(
+                    "stage `{}` ({}) needs exactly the stages of kinds [{}], the pipeline gives [{}]",
+                    s.name,
+                    s.uses,
+                    want.join(", "),
+                    have.join(", ")
+                ),
+            ));
+        }
+    }
+    cycle_check(pipe)?;
+
+    // Expand repeated entries into instances.
+    let mut counts: HashMap<&str, usize> = HashMap::new();
+    for s in &pipe.stages {
+        let n = match &s.levels {
+            None => 1,
+            Some(key) => {
+                let v = lookup(&resolved.sections, key).ok_or_else(|| {
+                    err(
+                        s,
+                        format!(
+                            "stage `{}`: levels key `{key}` is not a config param",
+                            s.name
+                        ),
+                    )
+                })?;
+                let k = v.as_u64().filter(|&k| k >= 1).ok_or_else(|| {
+                    err(
+                        s,
+                        format!(
+                            "stage `{}`: `{key}` must be an integer >= 1, found {v}",
+                            s.name
+                        ),
+                    )
+                })?;
+                k as usize
+            }
+        };
+        counts.insert(&s.name, n);
+    }
+
+    // Topological order over entries (already acyclic), then instances.
+    let mut order: Vec<&StageSpec> = Vec::new();
+    let mut placed: HashMap<&str, bool> = HashMap::new();
+    while order.len() < pipe.stages.len() {
+        for s in &pipe.stages {
+            if placed.contains_key(s.name.as_str()) {
+                continue;
+            }
+            if s.needs.iter().all(|n| placed.contains_key(n.as_str())) {
+                placed.insert(&s.name, true);
+                order.push(s);
+            }
+        }
+    }
+
+    let mut nodes: Vec<Node> = Vec::new();
+    let mut index: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for s in order {
+        let imp = registry.stage(&s.uses).expect("checked above");
+        let n = counts[s.name.as_str()];
+        for k in 1..=n {
+            let level = s.levels.as_ref().map(|_| k);
+            let instance = match level {
+                Some(k) => format!("{}@{k}", s.name),
+                None => s.name.clone(),
+            };
+            let mut inputs = Vec::new();
+            for need in &s.needs {
+                inputs.extend(index[need.as_str()].iter().copied());
+            }
+            if level.is_some() {
+                inputs.extend(index.get(&s.name).into_iter().flatten().copied());
+            }
+            let mut params = imp.params(resolved, level);
+            let files = imp
+                .files(resolved)
+                .and_then(|f| hash_files(f, root))
+                .map_err(|e| config_error(&s.uses, e))?;
+            if !files.is_empty() {
+                // Content, not path: moving a dataset does not invalidate its artifacts.
+                params["data_files"] = Value::Array(files.iter().map(|f| json!(f.2)).collect());
+            }
+            let version = imp.version(resolved);
+            let input_keys: Vec<Value> = inputs
+                .iter()
+                .map(|&i| json!([nodes[i].instance, nodes[i].key]))
+                .collect();
+            let key_src = json!({
+                "stage": s.uses,
+                "version": version,
+                "params": params,
+                "inputs": input_keys,
+            });
+            let key = blake3::hash(canonical_json(&key_src).as_bytes())
+                .to_hex()
+                .to_string();
+            index.entry(s.name.clone()).or_default().push(nodes.len());
+            nodes.push(Node {
+                instance,
+                entry: s.name.clone(),
+                kind: s.uses.clone(),
+                level,
+                version,
+                params,
+                inputs,
+                files,
+                key,
+            });
+        }
+    }
+    Ok(Dag {
+        nodes,
+        resolved: resolved.clone(),
+    })
+}
+
+/// Finds the pipeline file a config names: `<root>/pipelines/<name>.yaml`, else the
+/// nearest `pipelines/<name>.yaml` above the config file; a value ending in
+/// `.yaml` is a path relative to the config file.
+pub fn find_pipeline(cfg: &Config, root: &Path) -> Result<std::path::PathBuf, SpecError> {
+    let name = &cfg.pipeline;
+    if name.ends_with(".yaml") || name.ends_with(".yml") {
+        let p = cfg.path.parent().unwrap_or(Path::new(".")).join(name);
+        return if p.is_file() {
+            Ok(p)
+        } else {
+            Err(cfg.error_at(
+                &["pipeline"],
+                format!("pipeline file {} does not exist", p.display()),
+            ))
+        };
+    }
+    let file = format!("{name}.yaml");
+    let mut candidates = vec![root.join("pipelines").join(&file)];
+    let abs = std::fs::canonicalize(&cfg.path).unwrap_or_else(|_| cfg.path.clone());
+    let mut dir = abs.parent();
+    while let Some(d) = dir {
+        candidates.push(d.join("pipelines").join(&file));
+        dir = d.parent();
+    }
+    candidates
+        .iter()
+        .find(|p| p.is_file())
+        .cloned()
+        .ok_or_else(|| {
+            cfg.error_at(
+                &["pipeline"],
+                format!(
+                    "pipeline `{name}` not found (looked for {})",
+                    candidates[0].display()
+                ),
+            )
+        })
+}

@@ -1,0 +1,11 @@
+//! The pipeline engine: YAML spec -> resolved DAG -> cached, parallel execution.
+//!
+//! This layer knows how stages connect, how artifacts are keyed, stored, locked
+//! and verified, but not what any stage computes: stage implementations arrive
+//! through the [`stage::Registry`] trait.
+
+pub mod dag;
+pub mod run;
+pub mod spec;
+pub mod stage;
+pub mod store;

@@ -1,0 +1,341 @@
+//! The scheduler: runs the stages whose artifacts are missing, in dependency
+//! order, independent stages in parallel.
+//!
+//! A fully cached pipeline is recognised from keys alone (no artifact is read),
+//! which is what makes a no-op `lp run` fast. Before computing anything, every
+//! cached input the computation will read is loaded and verified; a corrupt one
+//! is moved to `artifacts/corrupt/`, reported, and recomputed. Each computed
+//! stage takes its key's lock, re-checks the store (another process may have
+//! finished it meanwhile), runs, and writes atomically.
+
+use std::collections::{HashMap, HashSet};
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::Instant;
+
+use super::dag::{Dag, Node};
+use super::stage::{Artifact, Input, Job, Registry, StageError};
+use super::store::{check_relative, write_synced, Provenance, RunRecord, Store, StoreError};
+use crate::domains::Progress;
+
+/// What the CLI is told while a run proceeds (progress bars, log lines).
+pub trait Observer: Sync {
+    fn started(&self, node: &Node);
+    fn finished(&self, node: &Node, seconds: f64, rows: usize);
+    /// Another process computed it while this one waited for the lock.
+    fn computed_elsewhere(&self, node: &Node);
+    fn waiting(&self, node: &Node);
+    fn warn(&self, message: &str);
+    fn progress<'a>(&'a self, node: &Node) -> Box<dyn Progress + 'a>;
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("stage {instance} failed: {message}")]
+    Stage { instance: String, message: String },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+#[derive(Debug, Default, Clone)]
+pub struct Summary {
+    pub computed: Vec<String>,
+    pub cached: Vec<String>,
+    pub published: Option<PathBuf>,
+}
+
+/// The state of a node for `lp status`.
+pub fn state(store: &Store, dag: &Dag, node: &Node) -> &'static str {
+    if store.exists(&node.key) {
+        return "cached";
+    }
+    match store.read_run(&dag.resolved.name) {
+        Some(rec)
+            if rec
+                .stages
+                .iter()
+                .any(|(i, k)| *i == node.instance && store.exists(k)) =>
+        {
+            "stale"
+        }
+        _ => "missing",
+    }
+}
+
+/// Runs the DAG (all nodes, or only those `targets` need, when given).
+pub fn run(
+    dag: &Dag,
+    store: &Store,
+    registry: &dyn Registry,
+    observer: &dyn Observer,
+    config_path: &Path,
+    reports_root: &Path,
+    threads: usize,
+) -> Result<Summary, RunError> {
+    let n = dag.nodes.len();
+    let mut todo: HashSet<usize> = (0..n)
+        .filter(|&i| !store.exists(&dag.nodes[i].key))
+        .collect();
+    let mut loaded: HashMap<usize, Arc<Artifact>> = HashMap::new();
+
+    // Load and verify every cached input a computation will read; recompute corrupt ones.
+    loop {
+        let mut changed = false;
+        let mut need: Vec<usize> = todo
+            .iter()
+            .flat_map(|&i| dag.nodes[i].inputs.iter().copied())
+            .filter(|i| !todo.contains(i) && !loaded.contains_key(i))
+            .collect();
+        need.sort();
+        need.dedup();
+        for i in need {
+            let node = &dag.nodes[i];
+            match store.load(&node.key) {
+                Ok(a) => {
+                    loaded.insert(i, Arc::new(a));
+                }
+                Err(StoreError::Corrupt { key, why }) => {
+                    let moved = store.quarantine(&key)?;
+                    observer.warn(&format!(
+                        "artifact {} of stage {} is corrupt ({why}); moved it to {} and recomputing",
+                        &key[..12],
+                        node.instance,
+                        moved.display()
+                    ));
+                    todo.insert(i);
+                    changed = true;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+
+    let mut summary = Summary {
+        cached: (0..n)
+            .filter(|i| !todo.contains(i))
+            .map(|i| dag.nodes[i].instance.clone())
+            .collect(),
+        ..Default::default()
+    };
+
+    let loaded = Mutex::new(loaded);
+    let failure: Mutex<Option<RunError>> = Mutex::new(None);
+    let mut done: HashSet<usize> = (0..n).filter(|i| !todo.contains(i)).collect();
+    let mut started: HashSet<usize> = HashSet::new();
+    let (tx, rx) = mpsc::channel::<(usize, Result<bool, RunError>)>();
+
+    std::thread::scope(|scope| {
+        let mut running = 0usize;
+        loop {
+            let stop = failure.lock().unwrap().is_some();
+            if !stop {
+                for i in 0..n {
+                    if todo.contains(&i)
+                        && !started.contains(&i)
+                        && dag.nodes[i].inputs.iter().all(|j| done.contains(j))
+                    {
+                        started.insert(i);
+                        running += 1;
+                        let tx = tx.clone();
+                        let loaded = &loaded;
+                        scope.spawn(move || {
+                            let r = compute(dag, i, store, registry, observer, loaded, threads);
+                            let _ = tx.send((i, r));
+                        });
+                    }
+                }
+            }
+            if running == 0 {
+                break;
+            }
+            let (i, r) = rx.recv().expect("workers hold a sender");
+            running -= 1;
+            match r {
+                Ok(computed_here) => {
+                    done.insert(i);
+                    if computed_here {
+                        summary.computed.push(dag.nodes[i].instance.clone());
+                    } else {
+                        summary.cached.push(dag.nodes[i].instance.clone());
+                    }
+                }
+                Err(e) => {
+                    let mut f = failure.lock().unwrap();
+                    if f.is_none() {
+                        *f = Some(e);
+                    }
+                }
+            }
+        }
+    });
+    if let Some(e) = failure.into_inner().unwrap() {
+        return Err(e);
+    }
+
+    store.record_run(
+        &dag.resolved.name,
+        &RunRecord {
+            config: config_path.display().to_string(),
+            finished_unix: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0),
+            stages: dag
+                .nodes
+                .iter()
+                .map(|n| (n.instance.clone(), n.key.clone()))
+                .collect(),
+        },
+    )?;
+
+    for (i, node) in dag.nodes.iter().enumerate() {
+        if registry.stage(&node.kind).is_some_and(|s| s.publishes()) {
+            let cached = loaded.lock().unwrap().get(&i).cloned();
+            summary.published = publish(store, node, cached, reports_root, &dag.resolved.name)?;
+        }
+    }
+    Ok(summary)
+}
+
+/// Computes one node; Ok(false) when another process had produced it meanwhile.
+fn compute(
+    dag: &Dag,
+    i: usize,
+    store: &Store,
+    registry: &dyn Registry,
+    observer: &dyn Observer,
+    loaded: &Mutex<HashMap<usize, Arc<Artifact>>>,
+    threads: usize,
+) -> Result<bool, RunError> {
+    let node = &dag.nodes[i];
+    let _lock = store.lock(&node.key, || observer.waiting(node))?;
+    if store.exists(&node.key) {
+        observer.computed_elsewhere(node);
+        return Ok(false);
+    }
+    let stage_err = |message: String| RunError::Stage {
+        instance: node.instance.clone(),
+        message,
+    };
+    let imp = registry
+        .stage(&node.kind)
+        .ok_or_else(|| stage_err(format!("unknown stage kind {}", node.kind)))?;
+    let mut inputs = Vec::new();
+    for &j in &node.inputs {
+        let cached = loaded.lock().unwrap().get(&j).cloned();
+        let artifact = match cached {
+            Some(a) => a,
+            None => {
+                let a = Arc::new(store.load(&dag.nodes[j].key)?);
+                loaded.lock().unwrap().insert(j, a.clone());
+                a
+            }
+        };
+        inputs.push(Input {
+            instance: dag.nodes[j].instance.clone(),
+            kind: dag.nodes[j].kind.clone(),
+            level: dag.nodes[j].level,
+            artifact,
+        });
+    }
+    let mut files = Vec::new();
+    for (name, path, hash) in &node.files {
+        let bytes = fs::read(path).map_err(|e| stage_err(format!("cannot read {name}: {e}")))?;
+        if blake3::hash(&bytes).to_hex().as_str() != hash {
+            return Err(stage_err(format!(
+                "data file {name} changed while lp was running; run again"
+            )));
+        }
+        files.push((name.clone(), bytes));
+    }
+    observer.started(node);
+    let t0 = Instant::now();
+    let progress = observer.progress(node);
+    let job = Job {
+        instance: &node.instance,
+        level: node.level,
+        params: &node.params,
+        resolved: &dag.resolved,
+        inputs: &inputs,
+        files: &files,
+        progress: progress.as_ref(),
+    };
+    let out = imp.run(&job).map_err(|StageError(m)| stage_err(m))?;
+    drop(progress);
+    let secs = t0.elapsed().as_secs_f64();
+    let prov = Provenance {
+        key: &node.key,
+        stage: &node.kind,
+        instance: &node.instance,
+        version: node.version,
+        params: &node.params,
+        inputs: node
+            .inputs
+            .iter()
+            .map(|&j| (dag.nodes[j].instance.clone(), dag.nodes[j].key.clone()))
+            .collect(),
+    };
+    let rows = out.tables.first().map_or(0, |(_, t)| t.n_rows());
+    store.write(&prov, &out, secs, threads)?;
+    loaded.lock().unwrap().insert(
+        i,
+        Arc::new(Artifact {
+            key: node.key.clone(),
+            stage: node.kind.clone(),
+            instance: node.instance.clone(),
+            tables: out.tables,
+            files: out.files,
+            params: node.params.clone(),
+        }),
+    );
+    observer.finished(node, secs, rows);
+    Ok(true)
+}
+
+/// Publishes a report artifact's files to `reports/<name>/`, replacing the
+/// directory as a whole; a no-op when it already holds this key's files.
+pub fn publish(
+    store: &Store,
+    node: &Node,
+    cached: Option<Arc<Artifact>>,
+    reports_root: &Path,
+    name: &str,
+) -> Result<Option<PathBuf>, RunError> {
+    let dest = reports_root.join(name);
+    let stamp = dest.join(".lp-key");
+    if fs::read_to_string(&stamp).is_ok_and(|k| k.trim() == node.key) {
+        return Ok(Some(dest));
+    }
+    let artifact = match cached {
+        Some(a) => a,
+        None => Arc::new(store.load(&node.key)?),
+    };
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |source| StoreError::Io { path: p, source }
+    };
+    fs::create_dir_all(reports_root).map_err(io(reports_root))?;
+    let tmp = reports_root.join(format!(".tmp-{name}.{}", std::process::id()));
+    let _ = fs::remove_dir_all(&tmp);
+    for (file, bytes) in &artifact.files {
+        check_relative(file).map_err(StoreError::Other)?;
+        let p = tmp.join(file);
+        if let Some(parent) = p.parent() {
+            fs::create_dir_all(parent).map_err(io(parent))?;
+        }
+        write_synced(&p, bytes)?;
+    }
+    fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    write_synced(&tmp.join(".lp-key"), node.key.as_bytes())?;
+    let old = reports_root.join(format!(".old-{name}.{}", std::process::id()));
+    if dest.exists() {
+        fs::rename(&dest, &old).map_err(io(&dest))?;
+    }
+    fs::rename(&tmp, &dest).map_err(io(&dest))?;
+    let _ = fs::remove_dir_all(&old);
+    Ok(Some(dest))
+}

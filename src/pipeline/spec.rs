@@ -1,0 +1,561 @@
+//! Configs and pipelines: YAML in, a checked, fully defaulted description out.
+//!
+//! A config (`configs/<case>.yaml`) names a domain and a pipeline and holds the
+//! params, grouped by stage (`sample.*`, `library.*`, ..., `report.*`) plus the
+//! top-level `name` and `seed`. `--set key=value` overrides are applied to the
+//! parsed tree before anything is typed, so a value from the command line gets
+//! exactly the checks a value from the file gets. Every error names the file and,
+//! where the text allows, the line and column of the offending key.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde_json::{Map, Value};
+
+/// The param sections of a config, in pipeline order.
+pub const SECTIONS: &[&str] = &[
+    "sample", "library", "costs", "features", "split", "train", "evaluate", "report",
+];
+
+const TOP_LEVEL: &[&str] = &["name", "seed", "domain", "pipeline"];
+
+/// A config error: what, where (file, optional line:column), and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpecError {
+    pub file: PathBuf,
+    pub line: Option<(usize, usize)>,
+    pub message: String,
+}
+
+impl SpecError {
+    pub fn new(file: &Path, message: impl Into<String>) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            line: None,
+            message: message.into(),
+        }
+    }
+
+    fn at(mut self, line: Option<(usize, usize)>) -> Self {
+        self.line = line;
+        self
+    }
+}
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some((l, c)) => write!(f, "{}:{l}:{c}: {}", self.file.display(), self.message),
+            None => write!(f, "{}: {}", self.file.display(), self.message),
+        }
+    }
+}
+
+impl std::error::Error for SpecError {}
+
+/// Finds the line and column of a dotted key in block-style YAML source.
+/// Returns the deepest prefix of the path that was found (a flow mapping such as
+/// `train: {lambdas: [1]}` resolves to the `train:` line).
+pub fn locate(source: &str, path: &[&str]) -> Option<(usize, usize)> {
+    let mut found = None;
+    let mut parent_indent: isize = -1;
+    let mut start = 0usize;
+    let lines: Vec<&str> = source.lines().collect();
+    'segments: for seg in path {
+        let mut i = start;
+        while i < lines.len() {
+            let line = lines[i];
+            let trimmed = line.trim_start();
+            let indent = (line.len() - trimmed.len()) as isize;
+            if trimmed.is_empty() || trimmed.starts_with('#') {
+                i += 1;
+                continue;
+            }
+            if indent <= parent_indent {
+                break;
+            }
+            let key = trimmed.trim_start_matches("- ");
+            if let Some(rest) = key.strip_prefix(seg) {
+                if rest.trim_start().starts_with(':') {
+                    found = Some((i + 1, indent as usize + 1));
+                    parent_indent = indent;
+                    start = i + 1;
+                    continue 'segments;
+                }
+            }
+            i += 1;
+        }
+        break;
+    }
+    found
+}
+
+/// A `--set key=value` override; the value is parsed as YAML (`[0.1, 1]`, `50`, `hinge`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    pub path: Vec<String>,
+    pub value: Value,
+    pub raw: String,
+}
+
+impl Override {
+    pub fn parse(s: &str) -> Result<Override, String> {
+        let (k, v) = s
+            .split_once('=')
+            .ok_or_else(|| format!("--set {s}: expected KEY=VALUE"))?;
+        let path: Vec<String> = k.trim().split('.').map(|p| p.trim().to_string()).collect();
+        if path.iter().any(|p| p.is_empty()) {
+            return Err(format!("--set {s}: empty key segment in `{k}`"));
+        }
+        let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(v)
+            .map_err(|e| format!("--set {s}: value `{v}` is not valid YAML: {e}"))?;
+        let value = yaml_to_json(yaml).map_err(|e| format!("--set {s}: {e}"))?;
+        Ok(Override {
+            path,
+            value,
+            raw: s.to_string(),
+        })
+    }
+}
+
+/// Converts YAML to JSON values (params are JSON-shaped: string keys, no tags).
+pub fn yaml_to_json(v: serde_yaml_ng::Value) -> Result<Value, String> {
+    use serde_yaml_ng::Value as Y;
+    Ok(match v {
+        Y::Null => Value::Null,
+        Y::Bool(b) => Value::Bool(b),
+        Y::Number(n) => {
+            if let Some(i) = n.as_u64() {
+                Value::from(i)
+            } else if let Some(i) = n.as_i64() {
+                Value::from(i)
+            } else {
+                let f = n.as_f64().unwrap_or(f64::NAN);
+                serde_json::Number::from_f64(f)
+                    .map(Value::Number)
+                    .ok_or_else(|| format!("number {f} is not finite"))?
+            }
+        }
+        Y::String(s) => Value::String(s),
+        Y::Sequence(s) => Value::Array(s.into_iter().map(yaml_to_json).collect::<Result<_, _>>()?),
+        Y::Mapping(m) => {
+            let mut out = Map::new();
+            for (k, v) in m {
+                let key = match k {
+                    Y::String(s) => s,
+                    Y::Number(n) => n.to_string(),
+                    Y::Bool(b) => b.to_string(),
+                    other => return Err(format!("mapping key {other:?} is not a string")),
+                };
+                out.insert(key, yaml_to_json(v)?);
+            }
+            Value::Object(out)
+        }
+        Y::Tagged(t) => return Err(format!("YAML tag {} is not supported", t.tag)),
+    })
+}
+
+/// A parsed config: its file, source text, and the param tree after overrides.
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub path: PathBuf,
+    pub source: String,
+    pub name: String,
+    pub seed: u64,
+    pub domain: String,
+    pub pipeline: String,
+    /// Each section's raw (not yet defaulted) params, after overrides.
+    pub sections: Map<String, Value>,
+    /// Keys that came from `--set`, to word errors about them.
+    pub overridden: Vec<Vec<String>>,
+}
+
+impl Config {
+    /// Location of a dotted key in the file, if it is there.
+    pub fn locate(&self, path: &[&str]) -> Option<(usize, usize)> {
+        locate(&self.source, path)
+    }
+
+    /// An error about `section.key...`: worded for `--set` when the key came from there.
+    pub fn error_at(&self, path: &[&str], message: impl Into<String>) -> SpecError {
+        let message = message.into();
+        if self
+            .overridden
+            .iter()
+            .any(|o| o.iter().map(String::as_str).eq(path.iter().copied()))
+        {
+            return SpecError::new(&self.path, format!("--set {}: {message}", path.join(".")));
+        }
+        SpecError::new(&self.path, message).at(self.locate(path))
+    }
+
+    /// The raw params of a section (an empty map when absent).
+    pub fn section(&self, name: &str) -> Value {
+        self.sections
+            .get(name)
+            .cloned()
+            .unwrap_or_else(|| Value::Object(Map::new()))
+    }
+
+    pub fn load(path: &Path, overrides: &[Override]) -> Result<Config, SpecError> {
+        let source = std::fs::read_to_string(path)
+            .map_err(|e| SpecError::new(path, format!("cannot read config: {e}")))?;
+        Config::parse(path, source, overrides)
+    }
+
+    pub fn parse(path: &Path, source: String, overrides: &[Override]) -> Result<Config, SpecError> {
+        let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(&source).map_err(|e| {
+            let loc = e.location().map(|l| (l.line(), l.column()));
+            SpecError::new(path, format!("malformed YAML: {e}")).at(loc)
+        })?;
+        let mut tree = match yaml_to_json(yaml).map_err(|e| SpecError::new(path, e))? {
+            Value::Object(m) => m,
+            Value::Null => Map::new(),
+            other => {
+                return Err(SpecError::new(
+                    path,
+                    format!("a config is a mapping of keys, found {}", kind(&other)),
+                ))
+            }
+        };
+        // Overrides go into the tree first, so they get the same checks as the file.
+        for o in overrides {
+            set_path(&mut tree, &o.path, o.value.clone())
+                .map_err(|e| SpecError::new(path, format!("--set {}: {e}", o.raw)))?;
+        }
+        let mut cfg = Config {
+            path: path.to_path_buf(),
+            source,
+            name: String::new(),
+            seed: 0,
+            domain: String::new(),
+            pipeline: "list_prediction".into(),
+            sections: Map::new(),
+            overridden: overrides.iter().map(|o| o.path.clone()).collect(),
+        };
+        for (k, v) in tree {
+            match k.as_str() {
+                "name" => match v {
+                    Value::String(s) => cfg.name = s,
+                    other => {
+                        return Err(cfg.error_at(
+                            &["name"],
+                            format!("`name` must be a string, found {}", kind(&other)),
+                        ))
+                    }
+                },
+                "seed" => {
+                    cfg.seed = v.as_u64().ok_or_else(|| {
+                        cfg.error_at(
+                            &["seed"],
+                            format!("`seed` must be a non-negative integer, found {v}"),
+                        )
+                    })?
+                }
+                "domain" => match v {
+                    Value::String(s) => cfg.domain = s,
+                    other => {
+                        return Err(cfg.error_at(
+                            &["domain"],
+                            format!("`domain` must be a string, found {}", kind(&other)),
+                        ))
+                    }
+                },
+                "pipeline" => match v {
+                    Value::String(s) => cfg.pipeline = s,
+                    other => {
+                        return Err(cfg.error_at(
+                            &["pipeline"],
+                            format!("`pipeline` must be a string, found {}", kind(&other)),
+                        ))
+                    }
+                },
+                s if SECTIONS.contains(&s) => match v {
+                    Value::Object(_) => {
+                        cfg.sections.insert(k, v);
+                    }
+                    Value::Null => {
+                        cfg.sections.insert(k, Value::Object(Map::new()));
+                    }
+                    other => {
+                        return Err(cfg.error_at(
+                            &[s],
+                            format!("`{s}` must be a mapping of params, found {}", kind(&other)),
+                        ))
+                    }
+                },
+                _ => {
+                    let mut all: Vec<&str> = TOP_LEVEL.to_vec();
+                    all.extend(SECTIONS);
+                    return Err(cfg.error_at(
+                        &[k.as_str()],
+                        format!("unknown key `{k}` (expected one of: {})", all.join(", ")),
+                    ));
+                }
+            }
+        }
+        if cfg.domain.is_empty() {
+            return Err(SpecError::new(path, "missing key `domain`"));
+        }
+        if cfg.name.is_empty() {
+            cfg.name = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "config".into());
+        }
+        check_name(&cfg.name).map_err(|e| cfg.error_at(&["name"], e))?;
+        Ok(cfg)
+    }
+}
+
+/// `name` becomes a directory under `reports/` and a file under `artifacts/runs/`:
+/// it must be one plain path component.
+pub fn check_name(name: &str) -> Result<(), String> {
+    let ok = !name.is_empty()
+        && name.len() <= 100
+        && name != "."
+        && name != ".."
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        && !name.starts_with('.');
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "`name` {name:?} must be a plain name (letters, digits, `-`, `_`, `.`; not starting with `.`): \
+             it names reports/<name>/ and nothing may be written outside reports/ and artifacts/"
+        ))
+    }
+}
+
+fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "a list",
+        Value::Object(_) => "a mapping",
+    }
+}
+
+fn set_path(tree: &mut Map<String, Value>, path: &[String], value: Value) -> Result<(), String> {
+    let (last, parents) = path.split_last().expect("override paths are non-empty");
+    let mut cur = tree;
+    for p in parents {
+        let entry = cur
+            .entry(p.clone())
+            .or_insert_with(|| Value::Object(Map::new()));
+        if entry.is_null() {
+            *entry = Value::Object(Map::new());
+        }
+        cur = entry
+            .as_object_mut()
+            .ok_or_else(|| format!("`{p}` is not a mapping, cannot set a key inside it"))?;
+    }
+    cur.insert(last.clone(), value);
+    Ok(())
+}
+
+/// Serialises JSON with object keys sorted at every level: the canonical form the
+/// cache key hashes (independent of insertion order and of serde_json features).
+pub fn canonical_json(v: &Value) -> String {
+    fn write(v: &Value, out: &mut String) {
+        match v {
+            Value::Object(m) => {
+                let mut keys: Vec<&String> = m.keys().collect();
+                keys.sort();
+                out.push('{');
+                for (i, k) in keys.iter().enumerate() {
+                    if i > 0 {
+                        out.push(',');
+                    }
+                    out.push_str(&Value::String((*k).clone()).to_string());
+                    out.push(':');
+                    write(&m[*k], out);
+                }
+                out.push('}');
+            }
+            Value::Array(a) => {
+                out.push('[');
+                for (i, x) in a.iter().enumerate() {
+                    if i > 0 {
+                        out.push(',');
+                    }
+                    write(x, out);
+                }
+                out.push(']');
+            }
+            other => out.push_str(&other.to_string()),
+        }
+    }
+    let mut s = String::new();
+    write(v, &mut s);
+    s
+}
+
+/// One stage entry of a pipeline file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageSpec {
+    /// The entry's name in the pipeline (`costs`, `train_level`).
+    pub name: String,
+    /// The stage implementation it runs (defaults to `name`).
+    pub uses: String,
+    pub needs: Vec<String>,
+    /// For repeated stages: the dotted config key giving the number of instances
+    /// (`train.budget`); instance k also needs instances 1..k-1.
+    pub levels: Option<String>,
+    pub line: Option<(usize, usize)>,
+}
+
+/// A pipeline file: named stage entries, in file order.
+#[derive(Debug, Clone)]
+pub struct PipelineSpec {
+    pub path: PathBuf,
+    pub stages: Vec<StageSpec>,
+}
+
+impl PipelineSpec {
+    pub fn load(path: &Path) -> Result<PipelineSpec, SpecError> {
+        let source = std::fs::read_to_string(path)
+            .map_err(|e| SpecError::new(path, format!("cannot read pipeline: {e}")))?;
+        Self::parse(path, &source)
+    }
+
+    pub fn parse(path: &Path, source: &str) -> Result<PipelineSpec, SpecError> {
+        let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(source).map_err(|e| {
+            let loc = e.location().map(|l| (l.line(), l.column()));
+            SpecError::new(path, format!("malformed YAML: {e}")).at(loc)
+        })?;
+        let tree = yaml_to_json(yaml).map_err(|e| SpecError::new(path, e))?;
+        let err = |keys: &[&str], msg: String| SpecError::new(path, msg).at(locate(source, keys));
+        let top = tree
+            .as_object()
+            .ok_or_else(|| SpecError::new(path, "a pipeline is a mapping with key `stages`"))?;
+        for k in top.keys() {
+            if k != "stages" && k != "description" {
+                return Err(err(
+                    &[k],
+                    format!("unknown key `{k}` (expected `stages`, `description`)"),
+                ));
+            }
+        }
+        let stages = top
+            .get("stages")
+            .and_then(Value::as_object)
+            .ok_or_else(|| {
+                err(
+                    &["stages"],
+                    "`stages` must be a mapping of stage entries".into(),
+                )
+            })?;
+        let mut out = Vec::new();
+        for (name, entry) in stages {
+            let entry = match entry {
+                Value::Null => Map::new(),
+                Value::Object(m) => m.clone(),
+                _ => {
+                    return Err(err(
+                        &["stages", name],
+                        format!("stage `{name}` must be a mapping"),
+                    ))
+                }
+            };
+            let mut spec = StageSpec {
+                name: name.clone(),
+                uses: name.clone(),
+                needs: Vec::new(),
+                levels: None,
+                line: locate(source, &["stages", name]),
+            };
+            for (k, v) in entry {
+                match (k.as_str(), v) {
+                    ("uses", Value::String(s)) => spec.uses = s,
+                    ("levels", Value::String(s)) => spec.levels = Some(s),
+                    ("needs", Value::Array(a)) => {
+                        for x in a {
+                            match x {
+                                Value::String(s) => spec.needs.push(s),
+                                other => {
+                                    return Err(err(
+                                        &["stages", name, "needs"],
+                                        format!("stage `{name}`: needs entries are stage names, found {other}"),
+                                    ))
+                                }
+                            }
+                        }
+                    }
+                    ("uses" | "levels" | "needs", other) => {
+                        return Err(err(
+                            &["stages", name, &k],
+                            format!(
+                                "stage `{name}`: `{k}` has the wrong type ({})",
+                                kind(&other)
+                            ),
+                        ))
+                    }
+                    _ => {
+                        return Err(err(
+                            &["stages", name, &k],
+                            format!(
+                                "stage `{name}`: unknown key `{k}` (expected uses, needs, levels)"
+                            ),
+                        ))
+                    }
+                }
+            }
+            out.push(spec);
+        }
+        Ok(PipelineSpec {
+            path: path.to_path_buf(),
+            stages: out,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SRC: &str = "name: demo\nseed: 3\ndomain: synthetic\nsample:\n  n_train: 10\n  # note\n  n_test: 5\ntrain:\n  lambdas: [1, 2]\n";
+
+    #[test]
+    fn locate_finds_nested_keys() {
+        assert_eq!(locate(SRC, &["sample", "n_test"]), Some((7, 3)));
+        assert_eq!(locate(SRC, &["train", "lambdas"]), Some((9, 3)));
+        assert_eq!(locate(SRC, &["seed"]), Some((2, 1)));
+        // A key that is not inside `sample` resolves to `sample` itself.
+        assert_eq!(locate(SRC, &["sample", "lambdas"]), Some((4, 1)));
+    }
+
+    #[test]
+    fn overrides_and_errors() {
+        let p = Path::new("configs/demo.yaml");
+        let o = Override::parse("train.lambdas=[0.1,1]").unwrap();
+        let cfg = Config::parse(p, SRC.into(), &[o]).unwrap();
+        assert_eq!(cfg.section("train")["lambdas"], serde_json::json!([0.1, 1]));
+        assert_eq!(cfg.seed, 3);
+
+        let e = Config::parse(p, "domain: x\nbogus: 1\n".into(), &[]).unwrap_err();
+        assert_eq!(e.line, Some((2, 1)));
+        assert!(e.to_string().contains("unknown key `bogus`"));
+
+        let e = Config::parse(p, "domain: x\nseed: -4\n".into(), &[]).unwrap_err();
+        assert!(e.to_string().contains("configs/demo.yaml:2:1"), "{e}");
+
+        let e = Config::parse(p, "domain: [x\n".into(), &[]).unwrap_err();
+        assert!(e.message.contains("malformed YAML") && e.line.is_some());
+
+        let bad = Override::parse("name=../../x").unwrap();
+        let e = Config::parse(p, SRC.into(), &[bad]).unwrap_err();
+        assert!(e.to_string().contains("--set name"), "{e}");
+        assert!(Override::parse("novalue").is_err());
+    }
+
+    #[test]
+    fn canonical_json_sorts_keys() {
+        let a: Value = serde_json::from_str(r#"{"b":1,"a":{"d":[1,2],"c":null}}"#).unwrap();
+        assert_eq!(canonical_json(&a), r#"{"a":{"c":null,"d":[1,2]},"b":1}"#);
+    }
+}

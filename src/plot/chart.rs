@@ -1,0 +1,701 @@
+//! Figures for reports: the loss-against-list-size chart and figure composition.
+//!
+//! [`line_chart`] draws the paper's kind of result (mean loss at list sizes
+//! 1..B per method, with bootstrap intervals) and nothing else, so it needs no
+//! configuration language: the layout is computed from the text sizes, y ticks
+//! are "nice" steps (1, 2 or 5 times a power of ten), integer x data gets integer
+//! ticks, and the legend goes in the first corner of the plot (top right, top
+//! left, bottom right, bottom left) where it hides no data, else outside on the
+//! right, shrinking the plot, so it never hides a curve. When
+//! intervals are drawn, series are dodged a few pixels sideways so overlapping
+//! error bars stay readable. Composition is two functions, [`panel_grid`] and
+//! [`with_caption`], over plain canvases, so any drawing can become a panel.
+
+use super::canvas::{Canvas, PixelRect, Rgb, Viewport, MAX_SIDE};
+use super::font::{max_chars, text_height, text_width};
+use super::PlotError;
+
+/// Series colours in order (Tableau 10: distinct, and legible on white).
+pub const PALETTE: [Rgb; 10] = [
+    Rgb::hex(0x4E79A7),
+    Rgb::hex(0xF28E2B),
+    Rgb::hex(0xE15759),
+    Rgb::hex(0x59A14F),
+    Rgb::hex(0xB07AA1),
+    Rgb::hex(0x76B7B2),
+    Rgb::hex(0xEDC948),
+    Rgb::hex(0x9C755F),
+    Rgb::hex(0xFF9DA7),
+    Rgb::hex(0xBAB0AC),
+];
+
+const INK: Rgb = Rgb(40, 40, 40);
+const GRID: Rgb = Rgb(228, 228, 228);
+
+/// One data point; `ci` is an optional interval (low, high) drawn as an error bar.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Point {
+    pub x: f64,
+    pub y: f64,
+    pub ci: Option<(f64, f64)>,
+}
+
+/// A named curve; `color` defaults to `PALETTE[index % 10]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Series {
+    pub name: String,
+    pub points: Vec<Point>,
+    pub color: Option<Rgb>,
+    pub dashed: bool,
+}
+
+impl Series {
+    pub fn new(name: impl Into<String>, points: Vec<Point>) -> Series {
+        Series {
+            name: name.into(),
+            points,
+            color: None,
+            dashed: false,
+        }
+    }
+}
+
+/// What [`line_chart`] draws. `y_range: None` fits the data (from 0 when the
+/// data are non-negative and reach down to at least half their maximum).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LineChartSpec {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub width: usize,
+    pub height: usize,
+    pub series: Vec<Series>,
+    pub y_range: Option<(f64, f64)>,
+}
+
+impl Default for LineChartSpec {
+    fn default() -> Self {
+        LineChartSpec {
+            title: String::new(),
+            x_label: "list size".into(),
+            y_label: "mean loss".into(),
+            width: 800,
+            height: 500,
+            series: Vec::new(),
+            y_range: None,
+        }
+    }
+}
+
+impl LineChartSpec {
+    /// The colour series `i` is drawn in.
+    pub fn color(&self, i: usize) -> Rgb {
+        self.series
+            .get(i)
+            .and_then(|s| s.color)
+            .unwrap_or(PALETTE[i % PALETTE.len()])
+    }
+}
+
+/// A "nice" tick step for `span` split into about `target` intervals:
+/// the value of {1, 2, 5} x 10^k nearest above `span / target`.
+pub fn nice_step(span: f64, target: usize) -> f64 {
+    let raw = span / target.max(1) as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let f = raw / mag;
+    mag * if f < 1.5 {
+        1.0
+    } else if f < 3.0 {
+        2.0
+    } else if f < 7.0 {
+        5.0
+    } else {
+        10.0
+    }
+}
+
+/// Tick values k * step for k * step in [lo, hi] (with a little rounding slack).
+fn ticks(lo: f64, hi: f64, step: f64) -> Vec<f64> {
+    let (a, b) = (
+        (lo / step - 1e-9).ceil() as i64,
+        (hi / step + 1e-9).floor() as i64,
+    );
+    (a..=b).map(|k| k as f64 * step).collect()
+}
+
+/// `v` with as many decimals as `step` needs, never "-0".
+fn label(v: f64, step: f64) -> String {
+    let d = (-(step.log10() + 1e-9).floor()).max(0.0) as usize;
+    let s = format!("{v:.d$}");
+    if s.trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s
+    }
+}
+
+/// The chart of `spec` (see the module doc for the layout rules).
+pub fn line_chart(spec: &LineChartSpec) -> Result<Canvas, PlotError> {
+    render(spec).map(|(canvas, _)| canvas)
+}
+
+/// The chart and the viewport its data were drawn through.
+fn render(spec: &LineChartSpec) -> Result<(Canvas, Viewport), PlotError> {
+    let ax = axes(spec)?;
+    // An automatic y range may grow by up to two ticks to make room for the legend.
+    let growth = if spec.y_range.is_none() { 2 } else { 0 };
+    for extra in 0..=growth {
+        let (cv, vp, hidden) = draw(spec, &ax, true, extra)?;
+        if hidden == 0 {
+            return Ok((cv, vp));
+        }
+    }
+    draw(spec, &ax, false, 0).map(|(cv, vp, _)| (cv, vp))
+}
+
+/// World ranges and ticks of a chart.
+struct Axes {
+    x: (f64, f64),
+    x_step: f64,
+    x_ticks: Vec<f64>,
+    y: (f64, f64),
+    y_step: f64,
+}
+
+/// Validates the data and picks ranges: integer x data get integer ticks and
+/// half a step of padding; the automatic y range is the data's (intervals
+/// included) rounded out to ticks.
+fn axes(spec: &LineChartSpec) -> Result<Axes, PlotError> {
+    let (inf, mut all_int) = (f64::INFINITY, true);
+    let [mut x0, mut x1, mut lo, mut hi] = [inf, -inf, inf, -inf];
+    for s in &spec.series {
+        for (index, p) in s.points.iter().enumerate() {
+            let (a, b) = p.ci.unwrap_or((p.y, p.y));
+            if ![p.x, p.y, a, b].iter().all(|v| v.is_finite()) {
+                let series = s.name.clone();
+                return Err(PlotError::NonFinite { series, index });
+            }
+            (x0, x1) = (x0.min(p.x), x1.max(p.x));
+            (lo, hi) = (lo.min(p.y.min(a).min(b)), hi.max(p.y.max(a).max(b)));
+            all_int &= p.x.fract() == 0.0;
+        }
+    }
+    if x0 > x1 {
+        return Err(PlotError::NoData);
+    }
+    let (y0, y1) = spec.y_range.unwrap_or_else(|| {
+        let lo = if lo >= 0.0 && lo <= 0.5 * hi { 0.0 } else { lo };
+        let hi = if hi > lo {
+            hi
+        } else {
+            lo + 0.1 * lo.abs().max(1.0)
+        };
+        let st = nice_step(hi - lo, 5);
+        ((lo / st + 1e-9).floor() * st, (hi / st - 1e-9).ceil() * st)
+    });
+    if !(y0.is_finite() && y1.is_finite() && y0 < y1) {
+        let (min, max) = (y0, y1);
+        return Err(PlotError::BadRange {
+            axis: "y",
+            min,
+            max,
+        });
+    }
+    let span = x1 - x0;
+    let (x_step, x_ticks, x_pad) = if all_int {
+        let st = nice_step(span.max(1.0), 8).ceil();
+        let t = (0..).map(|k| x0 + k as f64 * st).take_while(|&x| x <= x1);
+        (st, t.collect(), 0.5 * st)
+    } else {
+        let wide = if span > 0.0 { span } else { x0.abs().max(1.0) };
+        let st = nice_step(wide, 6);
+        (
+            st,
+            ticks(x0, x1, st),
+            if span > 0.0 { 0.05 * span } else { 0.5 * wide },
+        )
+    };
+    let x = (x0 - x_pad, x1 + x_pad);
+    let y_step = nice_step(y1 - y0, 5);
+    Ok(Axes {
+        x,
+        x_step,
+        x_ticks,
+        y: (y0, y1),
+        y_step,
+    })
+}
+
+/// Draws the chart with the legend inside the plot (`inside`) or right of it,
+/// the y range raised by `extra` ticks; also returns how many data pixels the
+/// legend hides.
+fn draw(
+    spec: &LineChartSpec,
+    ax: &Axes,
+    inside: bool,
+    extra: usize,
+) -> Result<(Canvas, Viewport, usize), PlotError> {
+    let mut cv = Canvas::new(spec.width, spec.height, Rgb::WHITE)?;
+    let (width, n) = (spec.width as i64, spec.series.len());
+    // Layout in pixels: s is the text scale, th the height of a line of text.
+    let s = 1 + (spec.width.min(spec.height) >= 400) as usize;
+    let (th, pad, tick) = (text_height(s) as i64, 5 * s as i64, 5);
+    let tw = |t: &str, k: usize| text_width(t, k) as i64;
+    let (y0, y1) = (ax.y.0, ax.y.1 + extra as f64 * ax.y_step);
+    let y_ticks = ticks(y0, y1, ax.y_step);
+    let y_labels: Vec<String> = y_ticks.iter().map(|&v| label(v, ax.y_step)).collect();
+    // The title is one size up when that fits on a line, and wrapped.
+    let ts = s + (tw(&spec.title, s + 1) + 4 * pad <= width) as usize;
+    let title = wrap(
+        &spec.title,
+        max_chars(spec.width.saturating_sub(2 * pad as usize), ts),
+    );
+    let title_line = th / s as i64 * ts as i64 + ts as i64;
+    let top = 3 * pad + (!spec.title.is_empty()) as i64 * title.len() as i64 * title_line;
+    let label_room = |l: &str| if l.is_empty() { 0 } else { th + 2 * pad };
+    let max_label = y_labels.iter().map(|l| tw(l, s)).max().unwrap_or(0);
+    let left = 2 * pad + label_room(&spec.y_label) + max_label + tick;
+    let bottom = tick + 2 * pad + th + label_room(&spec.x_label);
+    let names = spec
+        .series
+        .iter()
+        .map(|x| tw(&x.name, s))
+        .max()
+        .unwrap_or(0);
+    let (sample, row) = (14 * s as i64, th + pad);
+    let (bw, bh) = (3 * pad + sample + names, n as i64 * row + pad);
+    let right = if inside { 3 * pad } else { bw + 4 * pad };
+    let (pw, ph) = (width - left - right, spec.height as i64 - top - bottom);
+    if pw < 20 || ph < 20 {
+        let (width, height) = (spec.width, spec.height);
+        return Err(PlotError::BadSize {
+            width,
+            height,
+            max: MAX_SIDE,
+        });
+    }
+    let (l, t, w, h) = (left as f64, top as f64, pw as f64, ph as f64);
+    let rect = PixelRect {
+        left: l,
+        top: t,
+        width: w,
+        height: h,
+    };
+    let vp = Viewport::new(ax.x, (y0, y1), rect)?;
+
+    // Grid and axes.
+    let ypx = |v: f64| vp.to_pixel(0.0, v).1.round().min(t + h) as i64;
+    let xpx = |v: f64| vp.to_pixel(v, 0.0).0.floor() as i64;
+    for &v in &y_ticks {
+        cv.fill_rect(left, ypx(v), pw, 1, GRID);
+        cv.fill_rect(left - tick, ypx(v), tick, 1, INK);
+    }
+    for &v in &ax.x_ticks {
+        cv.fill_rect(xpx(v), top, 1, ph, GRID);
+        cv.fill_rect(xpx(v), top + ph, 1, tick, INK);
+    }
+    cv.fill_rect(left - 1, top, 1, ph + 1, INK);
+    cv.fill_rect(left - 1, top + ph, pw + 1, 1, INK);
+
+    // Series, on a crop of the plot area with room for markers, so that data
+    // outside a user-given y range are clipped.
+    let m = 8;
+    let (cw, ch) = ((pw + 2 * m) as usize, (ph + 2 * m) as usize);
+    let mut plot = cv.crop(left - m, top - m, cw, ch)?;
+    let base = plot.clone();
+    let local_rect = PixelRect {
+        left: m as f64,
+        top: m as f64,
+        ..rect
+    };
+    let local = Viewport {
+        rect: local_rect,
+        ..vp
+    };
+    let any_ci = spec
+        .series
+        .iter()
+        .any(|x| x.points.iter().any(|p| p.ci.is_some()));
+    let px_per_step = w * ax.x_step / (ax.x.1 - ax.x.0);
+    let dodge = if any_ci && n > 1 {
+        (0.35 * px_per_step / n as f64).min(6.0)
+    } else {
+        0.0
+    };
+    let lw = 1.25 * s as f64;
+    for (i, ser) in spec.series.iter().enumerate() {
+        let (c, off) = (spec.color(i), (i as f64 - (n as f64 - 1.0) / 2.0) * dodge);
+        let at = |x: f64, y: f64| (local.to_pixel(x, y).0 + off, local.to_pixel(x, y).1);
+        for p in &ser.points {
+            if let Some((lo, hi)) = p.ci {
+                let ((x, a), (_, b), cap) = (at(p.x, lo), at(p.x, hi), 2.0 * s as f64);
+                for [x0, y0, x1, y1] in [
+                    [x, a, x, b],
+                    [x - cap, a, x + cap, a],
+                    [x - cap, b, x + cap, b],
+                ] {
+                    plot.line(x0, y0, x1, y1, 0.75 * lw, c);
+                }
+            }
+        }
+        let mut pts: Vec<(f64, f64)> = ser.points.iter().map(|p| at(p.x, p.y)).collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        series_stroke(&mut plot, &pts, ser.dashed, lw, c);
+        for &(x, y) in &pts {
+            plot.fill_circle(x, y, 2.5 * lw, Rgb::WHITE);
+            plot.fill_circle(x, y, 2.0 * lw, c);
+        }
+    }
+    // Legend box: the inside corner hiding the fewest data pixels, first on ties.
+    let hidden = |(bx, by): (i64, i64)| {
+        let (x0, y0) = ((bx - left + m) as usize, (by - top + m) as usize);
+        let cells =
+            (y0..y0 + bh as usize).flat_map(|y| (x0..x0 + bw as usize).map(move |x| (x, y)));
+        cells
+            .filter(|&(x, y)| plot.get(x, y) != base.get(x, y))
+            .count()
+    };
+    let (bx, by, hid) = if inside {
+        let (l, r, t, b) = (
+            left + pad,
+            left + pw - bw - pad,
+            top + pad,
+            top + ph - bh - pad,
+        );
+        let corners = [(r, t), (l, t), (r, b), (l, b)];
+        let scored = corners.map(|c| (c.0, c.1, hidden(c)));
+        scored.into_iter().min_by_key(|c| c.2).unwrap_or((r, t, 0))
+    } else {
+        (left + pw + 3 * pad, top - pad, 0)
+    };
+    cv.blit(&plot, left - m, top - m);
+
+    // Text: tick labels, axis labels, title, legend.
+    for (&v, l) in y_ticks.iter().zip(&y_labels) {
+        cv.text(left - tick - pad - tw(l, s), ypx(v) - th / 2, l, s, INK);
+    }
+    for &v in &ax.x_ticks {
+        let l = label(v, ax.x_step);
+        cv.text(xpx(v) - tw(&l, s) / 2, top + ph + tick + pad, &l, s, INK);
+    }
+    let xl = &spec.x_label;
+    cv.text(
+        left + (pw - tw(xl, s)) / 2,
+        top + ph + tick + 3 * pad + th,
+        xl,
+        s,
+        INK,
+    );
+    let yl = &spec.y_label;
+    cv.text_up(pad, top + (ph - tw(yl, s)) / 2, yl, s, INK);
+    for (k, line) in title.iter().enumerate() {
+        let w = tw(line, ts);
+        let x = (left + (pw - w) / 2).min(width - w - pad).max(pad);
+        cv.text(x, 2 * pad + k as i64 * title_line, line, ts, Rgb::BLACK);
+    }
+    if n > 0 {
+        cv.fill_rect(bx, by, bw, bh, Rgb::WHITE);
+        cv.stroke_rect(bx, by, bw, bh, 1, GRID);
+    }
+    for (i, ser) in spec.series.iter().enumerate() {
+        let (ty, c) = (by + pad + i as i64 * row, spec.color(i));
+        let (a, b, cy) = (
+            (bx + pad) as f64,
+            (bx + pad + sample) as f64,
+            (ty + th / 2) as f64,
+        );
+        series_stroke(&mut cv, &[(a, cy), (b, cy)], ser.dashed, lw, c);
+        cv.fill_circle((a + b) / 2.0, cy, 2.0 * lw, c);
+        cv.text(bx + 2 * pad + sample, ty, &ser.name, s, INK);
+    }
+    Ok((cv, vp, hid))
+}
+
+/// A series' line: solid, or dashed 5 line widths on and 3 off.
+fn series_stroke(cv: &mut Canvas, pts: &[(f64, f64)], dashed: bool, lw: f64, c: Rgb) {
+    if dashed {
+        cv.dashed_polyline(pts, lw, 5.0 * lw, 3.0 * lw, c);
+    } else {
+        cv.polyline(pts, lw, c);
+    }
+}
+
+/// Panels in a grid of `cols` columns, row by row, each centred in a cell as
+/// large as the largest panel, with `gap` pixels between cells and around them.
+pub fn panel_grid(
+    panels: &[Canvas],
+    cols: usize,
+    gap: usize,
+    background: Rgb,
+) -> Result<Canvas, PlotError> {
+    if panels.is_empty() || cols == 0 {
+        return Err(PlotError::BadGrid("need at least one panel and one column"));
+    }
+    let cols = cols.min(panels.len());
+    let rows = panels.len().div_ceil(cols);
+    let cw = panels.iter().map(Canvas::width).max().unwrap_or(1);
+    let ch = panels.iter().map(Canvas::height).max().unwrap_or(1);
+    let mut out = Canvas::new(
+        cols * cw + (cols + 1) * gap,
+        rows * ch + (rows + 1) * gap,
+        background,
+    )?;
+    for (k, p) in panels.iter().enumerate() {
+        let x = gap + (k % cols) * (cw + gap) + (cw - p.width()) / 2;
+        let y = gap + (k / cols) * (ch + gap) + (ch - p.height()) / 2;
+        out.blit(p, x as i64, y as i64);
+    }
+    Ok(out)
+}
+
+/// Where [`with_caption`] puts its text.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CaptionPos {
+    Top,
+    Bottom,
+}
+
+/// Greedy word wrap to at most `max` characters a line; `\n` forces a break and
+/// words longer than a line are split.
+fn wrap(text: &str, max: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    for para in text.split('\n') {
+        let mut line = String::new();
+        for word in para.split_whitespace() {
+            let mut word: Vec<char> = word.chars().collect();
+            while word.len() > max {
+                if !line.is_empty() {
+                    lines.push(std::mem::take(&mut line));
+                }
+                lines.push(word.drain(..max).collect());
+            }
+            let n = line.chars().count();
+            if n > 0 && n + 1 + word.len() > max {
+                lines.push(std::mem::take(&mut line));
+            }
+            if !line.is_empty() {
+                line.push(' ');
+            }
+            line.extend(word);
+        }
+        lines.push(line);
+    }
+    lines
+}
+
+/// `canvas` with a strip of centred, word-wrapped `text` above or below it.
+pub fn with_caption(
+    canvas: &Canvas,
+    text: &str,
+    scale: usize,
+    pos: CaptionPos,
+) -> Result<Canvas, PlotError> {
+    let s = scale.max(1);
+    let pad = 4 * s;
+    let lines = wrap(text, max_chars(canvas.width().saturating_sub(2 * pad), s));
+    let line_h = text_height(s) + 3 * s;
+    let strip = lines.len() * line_h + 2 * pad - 3 * s;
+    let mut out = Canvas::new(canvas.width(), canvas.height() + strip, Rgb::WHITE)?;
+    let (img_y, text_y) = match pos {
+        CaptionPos::Top => (strip, pad),
+        CaptionPos::Bottom => (0, canvas.height() + pad),
+    };
+    out.blit(canvas, 0, img_y as i64);
+    for (k, l) in lines.iter().enumerate() {
+        let x = (canvas.width() as i64 - text_width(l, s) as i64) / 2;
+        out.text(x, (text_y + k * line_h) as i64, l, s, Rgb::BLACK);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> LineChartSpec {
+        let pt = |x: f64, y: f64, w: f64| Point {
+            x,
+            y,
+            ci: Some((y - w, y + w)),
+        };
+        LineChartSpec {
+            title: "Case A: CHOMP seed prediction".into(),
+            series: vec![
+                Series::new(
+                    "learned (hinge)",
+                    vec![
+                        pt(1.0, 0.107, 0.01),
+                        pt(2.0, 0.085, 0.01),
+                        pt(3.0, 0.0715, 0.008),
+                    ],
+                ),
+                Series::new(
+                    "static list",
+                    vec![
+                        pt(1.0, 0.124, 0.012),
+                        pt(2.0, 0.096, 0.01),
+                        pt(3.0, 0.0785, 0.009),
+                    ],
+                ),
+                Series {
+                    dashed: true,
+                    ..Series::new("oracle", vec![pt(1.0, 0.0, 0.0), pt(3.0, 0.0, 0.0)])
+                },
+            ],
+            ..LineChartSpec::default()
+        }
+    }
+
+    #[test]
+    fn nice_steps_are_1_2_5_and_ticks_cover_the_range() {
+        for &(lo, hi) in &[
+            (0.0, 0.1234),
+            (3.0, 17.0),
+            (-2.5, 2.5),
+            (0.0071, 0.0093),
+            (1.0, 1e6),
+        ] {
+            let st = nice_step(hi - lo, 5);
+            let mant = st / 10f64.powf(st.log10().floor());
+            assert!(
+                [1.0, 2.0, 5.0, 10.0]
+                    .iter()
+                    .any(|m| (mant - m).abs() < 1e-9),
+                "step {st}"
+            );
+            let n = (hi - lo) / st;
+            assert!((2.5..=10.0).contains(&n), "{n} intervals for [{lo}, {hi}]");
+            let t = ticks((lo / st).floor() * st, (hi / st).ceil() * st, st);
+            assert!(t[0] <= lo && *t.last().unwrap() >= hi);
+        }
+        assert_eq!(label(0.15000000000000002, 0.05), "0.15");
+        assert_eq!(label(-1e-17, 0.05), "0.00");
+        assert_eq!(label(3.0, 1.0), "3");
+    }
+
+    #[test]
+    fn chart_draws_every_series_at_its_data() {
+        let sp = spec();
+        let (cv, vp) = render(&sp).unwrap();
+        assert_eq!((cv.width(), cv.height()), (800, 500));
+        for (i, ser) in sp.series.iter().enumerate() {
+            let c = sp.color(i);
+            let count = cv
+                .pixels()
+                .chunks(3)
+                .filter(|p| p == &[c.0, c.1, c.2])
+                .count();
+            assert!(
+                count > 200,
+                "series {i} has only {count} pixels of its colour"
+            );
+            // The marker of every point (shifted by at most the dodge) has the colour.
+            for p in &ser.points {
+                let (x, y) = vp.to_pixel(p.x, p.y);
+                let hit =
+                    (-8..=8).any(|dx| cv.get((x as i64 + dx) as usize, y as usize) == Some(c));
+                assert!(hit, "series {i}: no marker at ({x}, {y})");
+            }
+        }
+        // A chart with nothing or bad values is an error, not a panic.
+        let empty = LineChartSpec::default();
+        assert_eq!(line_chart(&empty), Err(PlotError::NoData));
+        let mut bad = spec();
+        bad.series[1].points[2].y = f64::NAN;
+        assert!(matches!(
+            line_chart(&bad),
+            Err(PlotError::NonFinite { index: 2, .. })
+        ));
+        assert!(line_chart(&LineChartSpec {
+            width: 60,
+            height: 40,
+            ..spec()
+        })
+        .is_err());
+        assert!(line_chart(&LineChartSpec {
+            y_range: Some((1.0, 1.0)),
+            ..spec()
+        })
+        .is_err());
+    }
+
+    #[test]
+    fn clipped_series_stay_inside_the_plot() {
+        let sp = LineChartSpec {
+            y_range: Some((0.08, 0.1)),
+            ..spec()
+        };
+        let (cv, vp) = render(&sp).unwrap();
+        let c = sp.color(0);
+        let r = vp.rect;
+        let legend_x = (r.left + r.width) as usize;
+        for y in 0..cv.height() {
+            for x in 0..legend_x {
+                if cv.get(x, y) == Some(c) {
+                    assert!(
+                        y as f64 >= r.top - 8.0 && y as f64 <= r.top + r.height + 8.0,
+                        "({x}, {y})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn legend_moves_out_only_when_every_corner_holds_data() {
+        let (_, roomy) = render(&spec()).unwrap();
+        let pt = |x: f64, y: f64| Point { x, y, ci: None };
+        let zigzag = vec![
+            pt(1.0, 0.0),
+            pt(1.0, 1.0),
+            pt(2.0, 0.0),
+            pt(3.0, 1.0),
+            pt(3.0, 0.0),
+        ];
+        let full = LineChartSpec {
+            series: vec![Series::new("zigzag", zigzag)],
+            y_range: Some((0.0, 1.0)),
+            ..spec()
+        };
+        let (cv, crowded) = render(&full).unwrap();
+        // Outside, the legend takes room from the plot; the curve stays complete.
+        assert!(crowded.rect.width + 100.0 < roomy.rect.width);
+        let right = (crowded.rect.left + crowded.rect.width) as usize;
+        let c = full.color(0);
+        let legend_ink = (0..cv.height())
+            .flat_map(|y| (right + 9..cv.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| cv.get(x, y) == Some(c))
+            .count();
+        assert!(legend_ink > 0, "no legend sample right of the plot");
+    }
+
+    #[test]
+    fn grid_places_panels_and_caption_adds_text() {
+        let red = Canvas::new(10, 10, Rgb::RED).unwrap();
+        let blue = Canvas::new(6, 10, Rgb::BLUE).unwrap();
+        let g = panel_grid(&[red.clone(), blue, red], 2, 4, Rgb::WHITE).unwrap();
+        assert_eq!((g.width(), g.height()), (2 * 10 + 3 * 4, 2 * 10 + 3 * 4));
+        assert_eq!(g.get(4, 4), Some(Rgb::RED));
+        assert_eq!(g.get(18 + 2, 4), Some(Rgb::BLUE)); // centred: 2 px in
+        assert_eq!(g.get(18, 4), Some(Rgb::WHITE));
+        assert_eq!(g.get(4, 18), Some(Rgb::RED));
+        assert_eq!(g.get(20, 18), Some(Rgb::WHITE)); // no fourth panel
+        assert!(panel_grid(&[], 2, 4, Rgb::WHITE).is_err());
+
+        let cap = with_caption(&g, "Figure 1: panels", 1, CaptionPos::Bottom).unwrap();
+        assert!(cap.height() > g.height());
+        assert_eq!(cap.crop(0, 0, g.width(), g.height()).unwrap(), g);
+        let strip = &cap.pixels()[3 * g.width() * g.height()..];
+        assert!(
+            strip.chunks(3).any(|p| p == [0, 0, 0]),
+            "caption has no ink"
+        );
+        assert_eq!(
+            wrap("aa bb cc\ndddddd", 5),
+            vec!["aa bb", "cc", "ddddd", "d"]
+        );
+    }
+}

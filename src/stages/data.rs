@@ -1,0 +1,172 @@
+//! Reshaping artifacts into the learner's flat arrays, with the checks that make
+//! a malformed upstream table an error rather than a wrong number.
+
+use std::collections::HashMap;
+
+use crate::learn::Phi;
+use crate::pipeline::stage::StageError;
+use crate::table::Table;
+
+/// The cost matrix, environment-major, with the env ids and splits aligned to its rows.
+pub struct Problem {
+    pub env_ids: Vec<u32>,
+    pub splits: Vec<String>,
+    pub l: usize,
+    /// n x l.
+    pub costs: Vec<f64>,
+}
+
+impl Problem {
+    pub fn from_tables(costs: &Table, split: &Table) -> Result<Problem, StageError> {
+        let env_ids = split.u32("env_id")?.to_vec();
+        let splits = split.str("split")?.to_vec();
+        let n = env_ids.len();
+        let index: HashMap<u32, usize> = env_ids.iter().enumerate().map(|(i, &e)| (e, i)).collect();
+        let ce = costs.u32("env_id")?;
+        let cj = costs.u32("element_id")?;
+        let cc = costs.f64("cost")?;
+        let l = cj.iter().map(|&j| j as usize + 1).max().unwrap_or(0);
+        if l == 0 || ce.len() != n * l {
+            return Err(StageError(format!(
+                "costs has {} rows; expected {n} environments x {l} elements",
+                ce.len()
+            )));
+        }
+        let mut m = vec![f64::NAN; n * l];
+        for ((&e, &j), &c) in ce.iter().zip(cj).zip(cc) {
+            let i = *index.get(&e).ok_or_else(|| {
+                StageError(format!("costs names env {e}, which the split does not"))
+            })?;
+            let slot = &mut m[i * l + j as usize];
+            if !slot.is_nan() {
+                return Err(StageError(format!(
+                    "costs has (env {e}, element {j}) twice"
+                )));
+            }
+            *slot = c;
+        }
+        Ok(Problem {
+            env_ids,
+            splits,
+            l,
+            costs: m,
+        })
+    }
+
+    pub fn n(&self) -> usize {
+        self.env_ids.len()
+    }
+
+    pub fn rows(&self, split: &str) -> Vec<usize> {
+        (0..self.n()).filter(|&i| self.splits[i] == split).collect()
+    }
+}
+
+/// Features aligned to a problem's rows: phi(x) (`n x d`) or phi(x, xi) (`n x l x d`).
+pub struct Features {
+    pub pair: bool,
+    pub d: usize,
+    pub x: Vec<f64>,
+}
+
+impl Features {
+    pub fn from_table(t: &Table, p: &Problem) -> Result<Features, StageError> {
+        let (d, phi) = t.f64_fixed("phi")?;
+        let env = t.u32("env_id")?;
+        let index: HashMap<u32, usize> =
+            p.env_ids.iter().enumerate().map(|(i, &e)| (e, i)).collect();
+        let pair = t.has("element_id");
+        let n = p.n();
+        let l = p.l;
+        let rows = if pair { n * l } else { n };
+        if env.len() != rows {
+            return Err(StageError(format!(
+                "features has {} rows; expected {rows}",
+                env.len()
+            )));
+        }
+        let mut x = vec![0.0; rows * d];
+        let mut seen = vec![false; rows];
+        let el = if pair {
+            Some(t.u32("element_id")?)
+        } else {
+            None
+        };
+        for r in 0..env.len() {
+            let i = *index.get(&env[r]).ok_or_else(|| {
+                StageError(format!(
+                    "features names env {}, unknown to the split",
+                    env[r]
+                ))
+            })?;
+            let slot = match el {
+                Some(el) => {
+                    let j = el[r] as usize;
+                    if j >= l {
+                        return Err(StageError(format!(
+                            "features names element {j}; the library has {l}"
+                        )));
+                    }
+                    i * l + j
+                }
+                None => i,
+            };
+            if std::mem::replace(&mut seen[slot], true) {
+                return Err(StageError(format!(
+                    "features has a duplicate row for env {}",
+                    env[r]
+                )));
+            }
+            x[slot * d..(slot + 1) * d].copy_from_slice(&phi[r * d..(r + 1) * d]);
+        }
+        Ok(Features { pair, d, x })
+    }
+
+    pub fn phi(&self, p: &Problem) -> Phi<'_> {
+        if self.pair {
+            Phi::Pair {
+                n: p.n(),
+                l: p.l,
+                d: self.d,
+                x: &self.x,
+            }
+        } else {
+            Phi::Env {
+                n: p.n(),
+                d: self.d,
+                x: &self.x,
+            }
+        }
+    }
+}
+
+/// Reads a `predictions` table (`env_id, method, surrogate, element_id`) into
+/// per-(method, surrogate) vectors aligned to the problem's rows.
+pub fn predictions(
+    t: &Table,
+    p: &Problem,
+) -> Result<HashMap<(String, String), Vec<u32>>, StageError> {
+    let index: HashMap<u32, usize> = p.env_ids.iter().enumerate().map(|(i, &e)| (e, i)).collect();
+    let env = t.u32("env_id")?;
+    let method = t.str("method")?;
+    let sur = t.str("surrogate")?;
+    let el = t.u32("element_id")?;
+    let mut out: HashMap<(String, String), Vec<u32>> = HashMap::new();
+    for r in 0..env.len() {
+        let v = out
+            .entry((method[r].clone(), sur[r].clone()))
+            .or_insert_with(|| vec![u32::MAX; p.n()]);
+        let i = *index
+            .get(&env[r])
+            .ok_or_else(|| StageError(format!("predictions name unknown env {}", env[r])))?;
+        v[i] = el[r];
+    }
+    for ((m, s), v) in &out {
+        if v.contains(&u32::MAX) {
+            return Err(StageError(format!(
+                "predictions of {m}/{s} miss environments"
+            )));
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,420 @@
+//! `report`: the paper's tables, plots and figures, as files for `reports/<name>/`.
+//!
+//! Reads only cached artifacts (`evaluate`, plus `sample` and `library` for the
+//! figures), so `lp report CONFIG` rebuilds it without recomputing anything.
+//! Files: `results.md` (the paper's table with the baselines beside it, every
+//! number with its bootstrap interval), `loss_vs_list_size.png` (test loss against
+//! list size per method) and, when the domain draws, `figures.png` (a few test
+//! environments with what the level-1/2/3 predictions do in them).
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
+use crate::domains::{self, Params};
+use crate::pipeline::stage::{Job, Output, Resolved, StageError, StageImpl};
+use crate::plot::{self, LineChartSpec, Point, Rgb, Series};
+use crate::table::{Column, Table};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReportParams {
+    /// Test environments drawn in figures.png (0: none).
+    pub figures: usize,
+}
+
+impl Default for ReportParams {
+    fn default() -> Self {
+        Self { figures: 3 }
+    }
+}
+
+impl Params for ReportParams {}
+
+pub struct Report;
+
+/// Display order and names of the methods.
+const METHODS: &[(&str, &str, &str)] = &[
+    ("conseqopt", "hinge", "CONSEQOPT hinge"),
+    ("conseqopt", "square", "CONSEQOPT square"),
+    ("static", "none", "static list (SeqOpt)"),
+    ("random", "none", "random list"),
+    ("loss_regression", "none", "loss regression"),
+    ("appended", "hinge", "appended features (hinge)"),
+    ("appended", "square", "appended features (square)"),
+    ("oracle", "none", "oracle"),
+];
+
+#[derive(Clone, Copy)]
+struct Metric {
+    mean: f64,
+    lo: f64,
+    hi: f64,
+    solved: f64,
+    gap: f64,
+    n: u32,
+}
+
+type Metrics = BTreeMap<(String, String, String, u32), Metric>;
+
+fn read_metrics(t: &Table) -> Result<Metrics, StageError> {
+    let (m, s, k, sp) = (
+        t.str("method")?,
+        t.str("surrogate")?,
+        t.u32("list_size")?,
+        t.str("split")?,
+    );
+    let (mean, lo, hi) = (t.f64("mean_loss")?, t.f64("ci_low")?, t.f64("ci_high")?);
+    let (solved, gap, n) = (
+        t.f64("solved_fraction")?,
+        t.f64("gap_remaining")?,
+        t.u32("n")?,
+    );
+    Ok((0..m.len())
+        .map(|r| {
+            (
+                (m[r].clone(), s[r].clone(), sp[r].clone(), k[r]),
+                Metric {
+                    mean: mean[r],
+                    lo: lo[r],
+                    hi: hi[r],
+                    solved: solved[r],
+                    gap: gap[r],
+                    n: n[r],
+                },
+            )
+        })
+        .collect())
+}
+
+fn cell(m: Option<&Metric>, f: impl Fn(&Metric) -> String) -> String {
+    m.map_or("".into(), f)
+}
+
+fn loss_cell(m: &Metric) -> String {
+    format!("{:.4} [{:.4}, {:.4}]", m.mean, m.lo, m.hi)
+}
+
+fn size_label(k: u32) -> String {
+    if k == 1 {
+        "single element".into()
+    } else {
+        format!("{k} elements")
+    }
+}
+
+impl StageImpl for Report {
+    fn kind(&self) -> &'static str {
+        "report"
+    }
+    fn version(&self, _: &Resolved) -> u32 {
+        1
+    }
+    fn inputs(&self) -> &'static [&'static str] {
+        &["evaluate", "sample", "library"]
+    }
+    fn params(&self, resolved: &Resolved, _: Option<usize>) -> Value {
+        json!({
+            "report": resolved.section("report"),
+            "costs": resolved.section("costs"),
+            "domain": resolved.domain,
+            "name": resolved.name,
+        })
+    }
+    fn publishes(&self) -> bool {
+        true
+    }
+    fn run(&self, job: &Job) -> Result<Output, StageError> {
+        let params: ReportParams = serde_json::from_value(job.params["report"].clone())
+            .map_err(|e| StageError(format!("report params: {e}")))?;
+        let eval = job.input("evaluate")?;
+        let metrics = read_metrics(eval.data())?;
+        let library = job.input("library")?.data();
+        let sample = job.input("sample")?.data();
+        let budget = metrics.keys().map(|k| k.3).max().unwrap_or(0);
+        let name = job.resolved.name.as_str();
+        let present: Vec<&(&str, &str, &str)> = METHODS
+            .iter()
+            .filter(|(m, s, _)| metrics.keys().any(|k| k.0 == *m && k.1 == *s))
+            .collect();
+        let get = |m: &str, s: &str, split: &str, k: u32| {
+            metrics.get(&(m.into(), s.into(), split.into(), k))
+        };
+        let n_of = |split: &str| {
+            metrics
+                .iter()
+                .find(|(k, _)| k.2 == split)
+                .map_or(0, |(_, v)| v.n)
+        };
+
+        let mut md = String::new();
+        let _ = writeln!(md, "# {name}: list prediction results\n");
+        let _ = writeln!(
+            md,
+            "Domain `{}`; environments train / validation / test = {} / {} / {}; library L = {}; budget B = {budget}; seed {}.",
+            job.resolved.domain,
+            n_of("train"),
+            n_of("validation"),
+            n_of("test"),
+            library.n_rows(),
+            job.resolved.seed
+        );
+        let _ = writeln!(
+            md,
+            "Numbers are mean loss (eq. 9: cost of the best element in the list minus the library's best) \
+             with a percentile bootstrap interval over environments in brackets. Lambda was chosen per \
+             level on the validation split; the test split was used only here.\n"
+        );
+
+        let _ = writeln!(md, "## The paper's table (test split)\n");
+        let conseq: Vec<&&(&str, &str, &str)> =
+            present.iter().filter(|m| m.0 == "conseqopt").collect();
+        let mut header = "| List size |".to_string();
+        let mut rule = "|---|".to_string();
+        for m in &conseq {
+            let _ = write!(header, " {} |", m.1);
+            rule.push_str("---|");
+        }
+        let _ = writeln!(md, "{header}\n{rule}");
+        for k in 1..=budget {
+            let mut row = format!("| {} |", size_label(k));
+            for m in &conseq {
+                let _ = write!(row, " {} |", cell(get(m.0, m.1, "test", k), loss_cell));
+            }
+            let _ = writeln!(md, "{row}");
+        }
+
+        for (title, split, f) in [
+            ("Every method, test split: mean loss", "test", 0),
+            ("Every method, test split: fraction of environments solved (loss 0)", "test", 1),
+            ("Every method, test split: gap remaining against the static list, (m - oracle) / (static - oracle)", "test", 2),
+            ("Every method, validation split: mean loss", "validation", 0),
+        ] {
+            let _ = writeln!(md, "\n## {title}\n");
+            let mut header = "| List size |".to_string();
+            let mut rule = "|---|".to_string();
+            for m in &present {
+                let _ = write!(header, " {} |", m.2);
+                rule.push_str("---|");
+            }
+            let _ = writeln!(md, "{header}\n{rule}");
+            for k in 1..=budget {
+                let mut row = format!("| {} |", size_label(k));
+                for m in &present {
+                    let c = cell(get(m.0, m.1, split, k), |v| match f {
+                        0 => loss_cell(v),
+                        1 => format!("{:.3}", v.solved),
+                        _ if v.gap.is_nan() => "n/a".into(),
+                        _ => format!("{:.3}", v.gap),
+                    });
+                    let _ = write!(row, " {c} |");
+                }
+                let _ = writeln!(md, "{row}");
+            }
+        }
+
+        if let Some(levels) = eval.table("levels") {
+            let _ = writeln!(md, "\n## Lambda chosen per level (on validation)\n");
+            let _ = writeln!(md, "| method | surrogate | level | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|");
+            let (m, s, k) = (
+                levels.str("method")?,
+                levels.str("surrogate")?,
+                levels.u32("level")?,
+            );
+            let (lam, val, it, conv) = (
+                levels.f64("lambda")?,
+                levels.f64("validation_loss")?,
+                levels.i64("iterations")?,
+                levels.bool("converged")?,
+            );
+            for r in 0..m.len() {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {} | {} | {:.4} | {} | {} |",
+                    m[r], s[r], k[r], lam[r], val[r], it[r], conv[r]
+                );
+            }
+        }
+
+        let mut files = Vec::new();
+        // Loss against list size, test split.
+        let mut series = Vec::new();
+        for m in &present {
+            let points: Vec<Point> = (1..=budget)
+                .filter_map(|k| get(m.0, m.1, "test", k))
+                .enumerate()
+                .map(|(i, v)| Point {
+                    x: (i + 1) as f64,
+                    y: v.mean,
+                    ci: Some((v.lo, v.hi)),
+                })
+                .collect();
+            if points.len() == budget as usize {
+                let mut s = Series::new(m.2, points);
+                s.dashed = matches!(m.0, "static" | "random" | "oracle");
+                series.push(s);
+            }
+        }
+        if budget >= 1 && !series.is_empty() {
+            let spec = LineChartSpec {
+                title: format!("{name}: test loss against list size"),
+                series,
+                ..Default::default()
+            };
+            let chart = plot::line_chart(&spec).map_err(|e| StageError(format!("plot: {e}")))?;
+            files.push((
+                "loss_vs_list_size.png".to_string(),
+                plot::encode_png(&chart),
+            ));
+            let _ = writeln!(
+                md,
+                "\n![test loss against list size](loss_vs_list_size.png)"
+            );
+        }
+
+        // Figures: environments the list solves better than its first level.
+        if params.figures > 0 {
+            if let Some(fig) = figures(job, eval, sample, library, params.figures)? {
+                files.push(("figures.png".to_string(), fig.0));
+                let _ = writeln!(
+                    md,
+                    "\n## Figures\n\n{}\n\n![predicted lists](figures.png)",
+                    fig.1
+                );
+            }
+        }
+        files.insert(0, ("results.md".to_string(), md.into_bytes()));
+
+        // The main table: the test rows of the metrics, for programmatic use.
+        let mut t = (vec![], vec![], vec![], vec![], vec![], vec![]);
+        for ((m, s, sp, k), v) in &metrics {
+            if sp == "test" {
+                t.0.push(m.clone());
+                t.1.push(s.clone());
+                t.2.push(*k);
+                t.3.push(v.mean);
+                t.4.push(v.lo);
+                t.5.push(v.hi);
+            }
+        }
+        let table = Table::new()
+            .with("method", Column::Str(t.0))?
+            .with("surrogate", Column::Str(t.1))?
+            .with("list_size", Column::U32(t.2))?
+            .with("mean_loss", Column::F64(t.3))?
+            .with("ci_low", Column::F64(t.4))?
+            .with("ci_high", Column::F64(t.5))?;
+        Ok(Output {
+            tables: vec![("data".into(), table)],
+            files,
+        })
+    }
+}
+
+/// Draws up to `count` test environments with the CONSEQOPT (hinge, else the
+/// first surrogate) list: first one solved at level 1, then the ones where later
+/// levels helped most. Returns the PNG and a caption.
+fn figures(
+    job: &Job,
+    eval: &crate::pipeline::stage::Artifact,
+    sample: &Table,
+    library: &Table,
+    count: usize,
+) -> Result<Option<(Vec<u8>, String)>, StageError> {
+    let Some(domain) = domains::lookup(&job.resolved.domain) else {
+        return Ok(None);
+    };
+    let Some(pred) = eval.table("predictions") else {
+        return Ok(None);
+    };
+    let (env, split, m, s, lvl, el, cost) = (
+        pred.u32("env_id")?,
+        pred.str("split")?,
+        pred.str("method")?,
+        pred.str("surrogate")?,
+        pred.u32("level")?,
+        pred.u32("element_id")?,
+        pred.f64("cost")?,
+    );
+    let surrogate = if s
+        .iter()
+        .zip(m)
+        .any(|(s, m)| m == "conseqopt" && s == "hinge")
+    {
+        "hinge"
+    } else {
+        "square"
+    };
+    // env -> (elements by level, costs by level)
+    let mut lists: BTreeMap<u32, Vec<(u32, u32, f64)>> = BTreeMap::new();
+    let mut best: BTreeMap<u32, f64> = BTreeMap::new();
+    for r in 0..env.len() {
+        if split[r] != "test" {
+            continue;
+        }
+        if m[r] == "conseqopt" && s[r] == surrogate {
+            lists
+                .entry(env[r])
+                .or_default()
+                .push((lvl[r], el[r], cost[r]));
+        }
+        if m[r] == "oracle" {
+            best.insert(env[r], cost[r]);
+        }
+    }
+    let mut solved_first = None;
+    let mut helped: Vec<(f64, u32)> = Vec::new();
+    for (e, l) in lists.iter_mut() {
+        l.sort_by_key(|x| x.0);
+        let b = best.get(e).copied().unwrap_or(0.0);
+        let first = l.first().map_or(f64::INFINITY, |x| x.2) - b;
+        let all = l.iter().map(|x| x.2).fold(f64::INFINITY, f64::min) - b;
+        if first <= crate::learn::SOLVED_TOL && solved_first.is_none() {
+            solved_first = Some(*e);
+        } else if all < first {
+            helped.push((first - all, *e));
+        }
+    }
+    helped.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let chosen: Vec<u32> = solved_first
+        .into_iter()
+        .chain(helped.iter().map(|h| h.1))
+        .take(count)
+        .collect();
+    let ids = sample.u32("env_id")?;
+    let mut panels = Vec::new();
+    let mut captions = Vec::new();
+    for e in chosen {
+        let row = ids
+            .iter()
+            .position(|&x| x == e)
+            .ok_or_else(|| StageError(format!("env {e} not in sample")))?;
+        let l = &lists[&e];
+        let elements: Vec<u32> = l.iter().map(|x| x.1).collect();
+        let Some(canvas) = domain.figure(&job.params["costs"], sample, library, row, &elements)
+        else {
+            return Ok(None);
+        };
+        let canvas = canvas.map_err(|err| StageError(format!("figure of env {e}: {err}")))?;
+        let b = best.get(&e).copied().unwrap_or(0.0);
+        let losses: Vec<String> = l.iter().map(|x| format!("{:.3}", x.2 - b)).collect();
+        let text = format!("env {e}: loss by level {}", losses.join(" / "));
+        captions.push(text.clone());
+        panels.push(
+            plot::with_caption(&canvas, &text, 1, plot::CaptionPos::Bottom)
+                .map_err(|err| StageError(format!("figure: {err}")))?,
+        );
+    }
+    if panels.is_empty() {
+        return Ok(None);
+    }
+    let grid = plot::panel_grid(&panels, panels.len().min(3), 8, Rgb::WHITE)
+        .map_err(|e| StageError(format!("figure: {e}")))?;
+    let caption = format!(
+        "Test environments with the CONSEQOPT ({surrogate}) list: level 1 red, level 2 blue, level 3 green. {}.",
+        captions.join("; ")
+    );
+    Ok(Some((plot::encode_png(&grid), caption)))
+}

@@ -1,0 +1,305 @@
+//! A small columnar table: the one data model shared by domains, stages and the
+//! artifact store.
+//!
+//! Domains and stages build and read `Table`s; only `pipeline::io` knows how a
+//! table becomes Parquet (via arrow). Keeping this type free of arrow means the
+//! library layers (`domains`, `learn`, `planning`) compile and test without any
+//! columnar dependency, and that every artifact's schema is spelled out in plain
+//! Rust at the place that produces it.
+
+use std::fmt;
+
+/// One column's values. Fixed-width lists (`F64Fixed`) become Parquet
+/// `FixedSizeList<Float64, width>`; variable lists (`F64List`) become `List<Float64>`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    U32(Vec<u32>),
+    I64(Vec<i64>),
+    F64(Vec<f64>),
+    Bool(Vec<bool>),
+    Str(Vec<String>),
+    /// Row-major values, `width` per row.
+    F64Fixed {
+        width: usize,
+        values: Vec<f64>,
+    },
+    /// Variable-length lists: row `r` is `values[offsets[r]..offsets[r + 1]]`.
+    F64List {
+        offsets: Vec<usize>,
+        values: Vec<f64>,
+    },
+}
+
+impl Column {
+    pub fn len(&self) -> usize {
+        match self {
+            Column::U32(v) => v.len(),
+            Column::I64(v) => v.len(),
+            Column::F64(v) => v.len(),
+            Column::Bool(v) => v.len(),
+            Column::Str(v) => v.len(),
+            Column::F64Fixed { width, values } => {
+                if *width == 0 {
+                    0
+                } else {
+                    values.len() / width
+                }
+            }
+            Column::F64List { offsets, .. } => offsets.len().saturating_sub(1),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// A short type name for error messages and `lp show`.
+    pub fn type_name(&self) -> String {
+        match self {
+            Column::U32(_) => "u32".into(),
+            Column::I64(_) => "i64".into(),
+            Column::F64(_) => "f64".into(),
+            Column::Bool(_) => "bool".into(),
+            Column::Str(_) => "str".into(),
+            Column::F64Fixed { width, .. } => format!("f64[{width}]"),
+            Column::F64List { .. } => "list<f64>".into(),
+        }
+    }
+
+    /// Builds a variable-list column from rows.
+    pub fn f64_list<I, R>(rows: I) -> Column
+    where
+        I: IntoIterator<Item = R>,
+        R: AsRef<[f64]>,
+    {
+        let mut offsets = vec![0];
+        let mut values = Vec::new();
+        for r in rows {
+            values.extend_from_slice(r.as_ref());
+            offsets.push(values.len());
+        }
+        Column::F64List { offsets, values }
+    }
+}
+
+/// Why a table does not have the shape a reader expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TableError {
+    #[error("table has no column `{0}`")]
+    Missing(String),
+    #[error("column `{name}` is {found}, expected {expected}")]
+    WrongType {
+        name: String,
+        found: String,
+        expected: String,
+    },
+    #[error("column `{name}` has {found} rows, the table has {expected}")]
+    Ragged {
+        name: String,
+        found: usize,
+        expected: usize,
+    },
+    #[error("duplicate column `{0}`")]
+    Duplicate(String),
+}
+
+/// Named columns of equal length, in a fixed order (the order is part of the
+/// artifact's bytes, so it never depends on hashing).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Table {
+    columns: Vec<(String, Column)>,
+}
+
+impl Table {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds a column; every column must have the same number of rows.
+    pub fn push(&mut self, name: impl Into<String>, col: Column) -> Result<(), TableError> {
+        let name = name.into();
+        if self.columns.iter().any(|(n, _)| *n == name) {
+            return Err(TableError::Duplicate(name));
+        }
+        if let Some((_, first)) = self.columns.first() {
+            if first.len() != col.len() {
+                return Err(TableError::Ragged {
+                    name,
+                    found: col.len(),
+                    expected: first.len(),
+                });
+            }
+        }
+        self.columns.push((name, col));
+        Ok(())
+    }
+
+    /// Builder form of [`Table::push`] for code that constructs columns it knows are consistent.
+    pub fn with(mut self, name: impl Into<String>, col: Column) -> Result<Self, TableError> {
+        self.push(name, col)?;
+        Ok(self)
+    }
+
+    pub fn n_rows(&self) -> usize {
+        self.columns.first().map_or(0, |(_, c)| c.len())
+    }
+
+    pub fn columns(&self) -> &[(String, Column)] {
+        &self.columns
+    }
+
+    pub fn column(&self, name: &str) -> Result<&Column, TableError> {
+        self.columns
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c)
+            .ok_or_else(|| TableError::Missing(name.to_string()))
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.columns.iter().any(|(n, _)| n == name)
+    }
+
+    fn wrong(&self, name: &str, expected: &str) -> TableError {
+        TableError::WrongType {
+            name: name.into(),
+            found: self.column(name).map(|c| c.type_name()).unwrap_or_default(),
+            expected: expected.into(),
+        }
+    }
+
+    pub fn u32(&self, name: &str) -> Result<&[u32], TableError> {
+        match self.column(name)? {
+            Column::U32(v) => Ok(v),
+            _ => Err(self.wrong(name, "u32")),
+        }
+    }
+
+    pub fn i64(&self, name: &str) -> Result<&[i64], TableError> {
+        match self.column(name)? {
+            Column::I64(v) => Ok(v),
+            _ => Err(self.wrong(name, "i64")),
+        }
+    }
+
+    pub fn f64(&self, name: &str) -> Result<&[f64], TableError> {
+        match self.column(name)? {
+            Column::F64(v) => Ok(v),
+            _ => Err(self.wrong(name, "f64")),
+        }
+    }
+
+    pub fn bool(&self, name: &str) -> Result<&[bool], TableError> {
+        match self.column(name)? {
+            Column::Bool(v) => Ok(v),
+            _ => Err(self.wrong(name, "bool")),
+        }
+    }
+
+    pub fn str(&self, name: &str) -> Result<&[String], TableError> {
+        match self.column(name)? {
+            Column::Str(v) => Ok(v),
+            _ => Err(self.wrong(name, "str")),
+        }
+    }
+
+    /// A fixed-width list column as (width, row-major values).
+    pub fn f64_fixed(&self, name: &str) -> Result<(usize, &[f64]), TableError> {
+        match self.column(name)? {
+            Column::F64Fixed { width, values } => Ok((*width, values)),
+            _ => Err(self.wrong(name, "f64[width]")),
+        }
+    }
+
+    /// Row `r` of a list column (fixed or variable width).
+    pub fn f64_row(&self, name: &str, r: usize) -> Result<&[f64], TableError> {
+        match self.column(name)? {
+            Column::F64Fixed { width, values } => Ok(&values[r * width..(r + 1) * width]),
+            Column::F64List { offsets, values } => Ok(&values[offsets[r]..offsets[r + 1]]),
+            _ => Err(self.wrong(name, "list<f64>")),
+        }
+    }
+
+    /// A canonical byte serialisation of the content (names, types, values), used
+    /// for the `data_hash` provenance field. Independent of the Parquet encoding.
+    pub fn content_hash(&self) -> String {
+        let mut h = blake3::Hasher::new();
+        for (name, col) in &self.columns {
+            h.update(name.as_bytes());
+            h.update(&[0]);
+            h.update(col.type_name().as_bytes());
+            h.update(&[0]);
+            match col {
+                Column::U32(v) => v.iter().for_each(|x| {
+                    h.update(&x.to_le_bytes());
+                }),
+                Column::I64(v) => v.iter().for_each(|x| {
+                    h.update(&x.to_le_bytes());
+                }),
+                Column::F64(v) | Column::F64Fixed { values: v, .. } => v.iter().for_each(|x| {
+                    h.update(&x.to_bits().to_le_bytes());
+                }),
+                Column::F64List { offsets, values } => {
+                    offsets.iter().for_each(|x| {
+                        h.update(&(*x as u64).to_le_bytes());
+                    });
+                    values.iter().for_each(|x| {
+                        h.update(&x.to_bits().to_le_bytes());
+                    });
+                }
+                Column::Bool(v) => v.iter().for_each(|x| {
+                    h.update(&[*x as u8]);
+                }),
+                Column::Str(v) => v.iter().for_each(|s| {
+                    h.update(&(s.len() as u64).to_le_bytes());
+                    h.update(s.as_bytes());
+                }),
+            }
+        }
+        h.finalize().to_hex().to_string()
+    }
+}
+
+impl fmt::Display for Table {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let cols: Vec<String> = self
+            .columns
+            .iter()
+            .map(|(n, c)| format!("{n}: {}", c.type_name()))
+            .collect();
+        write!(f, "{} rows [{}]", self.n_rows(), cols.join(", "))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ragged_and_duplicate_columns_are_refused() {
+        let mut t = Table::new();
+        t.push("env_id", Column::U32(vec![0, 1])).unwrap();
+        assert!(matches!(
+            t.push("cost", Column::F64(vec![1.0])),
+            Err(TableError::Ragged { .. })
+        ));
+        assert!(matches!(
+            t.push("env_id", Column::U32(vec![0, 1])),
+            Err(TableError::Duplicate(_))
+        ));
+        assert_eq!(t.u32("env_id").unwrap(), &[0, 1]);
+        assert!(matches!(t.f64("env_id"), Err(TableError::WrongType { .. })));
+    }
+
+    #[test]
+    fn list_rows_and_hash() {
+        let t = Table::new()
+            .with("phi", Column::f64_list([vec![1.0, 2.0], vec![3.0]]))
+            .unwrap();
+        assert_eq!(t.f64_row("phi", 1).unwrap(), &[3.0]);
+        let t2 = Table::new()
+            .with("phi", Column::f64_list([vec![1.0], vec![2.0, 3.0]]))
+            .unwrap();
+        assert_ne!(t.content_hash(), t2.content_hash());
+    }
+}

@@ -1,0 +1,55 @@
+"""Reads lp artifacts with real pandas and polars and checks the documented schema.
+
+Usage: read_artifacts.py STATUS_JSON ROOT
+STATUS_JSON is the output of `lp status CONFIG --json`; ROOT the project root.
+Prints one JSON object with what was checked; exits non-zero on any mismatch.
+"""
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+import polars as pl
+import pyarrow.parquet as pq
+
+status = json.loads(Path(sys.argv[1]).read_text())
+root = Path(sys.argv[2])
+paths = {s["stage"]: root / s["path"] for s in status["stages"]}
+
+# Documented schemas (README "Reading artifacts"): column -> (polars dtype, pandas dtype kind).
+expected = {
+    "sample": {"env_id": (pl.UInt32, "u"), "split": (pl.String, "O")},
+    "costs": {"env_id": (pl.UInt32, "u"), "element_id": (pl.UInt32, "u"), "cost": (pl.Float64, "f")},
+    "split": {"env_id": (pl.UInt32, "u"), "split": (pl.String, "O")},
+    "library": {"element_id": (pl.UInt32, "u"), "name": (pl.String, "O")},
+}
+checked = {}
+for stage, cols in expected.items():
+    f = paths[stage] / "data.parquet"
+    df = pl.read_parquet(f)
+    pdf = pd.read_parquet(f)
+    for col, (pl_type, pd_kind) in cols.items():
+        assert df.schema[col] == pl_type, (stage, col, df.schema[col])
+        kind = pdf[col].dtype.kind
+        # pandas may map strings to its string dtype depending on version.
+        assert kind == pd_kind or (pd_kind == "O" and str(pdf[col].dtype) in ("string", "str")), (stage, col, pdf[col].dtype)
+    assert len(df) == len(pdf)
+    meta = pq.read_metadata(f).metadata
+    assert meta[b"lp.stage"].decode() == stage, meta
+    checked[stage] = len(df)
+
+# Features: phi is a fixed-size list of f64.
+f = paths["features"] / "data.parquet"
+df = pl.read_parquet(f)
+assert isinstance(df.schema["phi"], pl.Array), df.schema
+assert df.schema["phi"].inner == pl.Float64
+pdf = pd.read_parquet(f)
+assert len(pdf["phi"].iloc[0]) == df.schema["phi"].size
+checked["features"] = len(df)
+
+# Joins work as documented: costs x split.
+costs = pl.read_parquet(paths["costs"] / "data.parquet")
+split = pl.read_parquet(paths["split"] / "data.parquet")
+j = costs.join(split, on="env_id")
+assert set(j["split"].unique()) == {"train", "validation", "test"}
+print(json.dumps({"ok": True, "rows": checked}))

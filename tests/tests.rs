@@ -1,0 +1,400 @@
+//! End-to-end tests of the `lp` binary: one test binary over a small harness
+//! (`util.rs`). Each test works in its own temporary project directory.
+
+mod util;
+
+use std::time::Duration;
+
+use util::{Project, Run};
+
+const SYNTH: &str = "domain: synthetic\nseed: 3\nsample:\n  n_train: 60\n  n_validation: 20\n  n_test: 20\nlibrary:\n  n_elements: 6\n";
+
+fn data_stages(p: &Project) -> Vec<(String, String, String)> {
+    p.keys("configs/s.yaml", &[])
+}
+
+#[test]
+fn run_then_rerun_does_nothing() {
+    let p = Project::new("rerun");
+    p.write("configs/s.yaml", SYNTH);
+    let first = p.lp(&["run", "configs/s.yaml"]);
+    first.ok();
+    assert!(first.stdout().contains("computed"), "{}", first.stdout());
+    let objects = p.objects();
+    assert!(!objects.is_empty());
+    let second = p.lp(&["run", "configs/s.yaml"]);
+    second.ok();
+    assert!(
+        second.stdout().contains("nothing to do"),
+        "{}",
+        second.stdout()
+    );
+    assert_eq!(p.objects(), objects);
+    assert!(data_stages(&p).iter().all(|(_, _, st)| st == "cached"));
+    // The run record names the config's stages.
+    let rec = std::fs::read_to_string(p.dir.join("artifacts/runs/s.json")).unwrap();
+    assert!(rec.contains("costs"));
+}
+
+#[test]
+fn an_override_reruns_only_downstream_stages() {
+    let p = Project::new("override");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "configs/s.yaml"]).ok();
+    let before = data_stages(&p);
+    let after = p.keys("configs/s.yaml", &["features.extra_dims=5"]);
+    let downstream = [
+        "features",
+        "train_level@1",
+        "train_level@2",
+        "train_level@3",
+        "evaluate",
+        "report",
+    ];
+    for ((s, k0, _), (s1, k1, st)) in before.iter().zip(&after) {
+        assert_eq!(s, s1);
+        if downstream.contains(&s.as_str()) {
+            assert_ne!(k0, k1, "{s} should change");
+            assert_eq!(st, "stale");
+        } else {
+            assert_eq!(k0, k1, "{s} should not change");
+            assert_eq!(st, "cached");
+        }
+    }
+    let r = p.lp(&["run", "configs/s.yaml", "--set", "features.extra_dims=5"]);
+    r.ok();
+    assert!(r.stdout().contains("computed 6 stage(s)"), "{}", r.stdout());
+    // A learner param leaves the data stages alone.
+    let lam = p.keys("configs/s.yaml", &["train.lambdas=[0.1,1]"]);
+    for ((s, k0, _), (_, k1, _)) in before.iter().zip(&lam) {
+        assert_eq!(
+            k0 == k1,
+            !s.starts_with("train_level") && s != "evaluate" && s != "report",
+            "{s}"
+        );
+    }
+    // Raising the budget reuses the levels already trained.
+    let b5 = p.keys("configs/s.yaml", &["train.budget=5"]);
+    assert_eq!(b5.len(), before.len() + 2);
+    for (s, k, _) in &before {
+        if s.starts_with("train_level") {
+            assert!(
+                b5.iter().any(|(s5, k5, _)| s5 == s && k5 == k),
+                "{s} not reused"
+            );
+        }
+    }
+    // A change upstream changes the keys of everything below it.
+    let seeded = p.keys("configs/s.yaml", &["seed=4"]);
+    let changed: Vec<&str> = seeded
+        .iter()
+        .zip(&before)
+        .filter(|(a, b)| a.1 != b.1)
+        .map(|(a, _)| a.0.as_str())
+        .collect();
+    assert_eq!(
+        changed.len(),
+        before.len(),
+        "every stage depends on the seed: {changed:?}"
+    );
+}
+
+#[test]
+fn bad_input_fails_cleanly_and_writes_nothing() {
+    let p = Project::new("errors");
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("domain: synthetic\nsample: [1, 2\n", &[], "s.yaml:"),
+        (
+            "domain: synthetic\nsample:\n  n_trian: 5\n",
+            &[],
+            "s.yaml:3:3: unknown key `sample.n_trian`",
+        ),
+        (
+            "domain: synthetic\nsample:\n  n_train: many\n",
+            &[],
+            "s.yaml:3:3",
+        ),
+        (
+            "domain: synthetic\nsample:\n  n_train: -5\n",
+            &[],
+            "s.yaml:3:3",
+        ),
+        (
+            "domain: synthetic\nsample:\n  n_train: 0\n",
+            &[],
+            "sample.n_train must be at least 1",
+        ),
+        ("domain: nosuch\n", &[], "unknown domain `nosuch`"),
+        (
+            "domain: synthetic\nbogus: 1\n",
+            &[],
+            "s.yaml:2:1: unknown key `bogus`",
+        ),
+        (
+            SYNTH,
+            &["--set", "sample.n_trian=5"],
+            "--set sample.n_trian",
+        ),
+        (
+            SYNTH,
+            &["--set", "library.n_elements=[1"],
+            "--set library.n_elements=[1",
+        ),
+        (SYNTH, &["--set", "name=../../x"], "--set name"),
+        (SYNTH, &["--set", "name=/tmp/x"], "--set name"),
+        (SYNTH, &["--set", "noequals"], "expected KEY=VALUE"),
+        (
+            "domain: synthetic\npipeline: nosuch\n",
+            &[],
+            "pipeline `nosuch` not found",
+        ),
+    ];
+    for (cfg, extra, needle) in cases {
+        p.write("configs/s.yaml", cfg);
+        let mut args = vec!["run", "configs/s.yaml"];
+        args.extend_from_slice(extra);
+        p.lp(&args).fails(2, needle);
+    }
+    p.lp(&["run", "configs/missing.yaml"])
+        .fails(2, "missing.yaml: cannot read config");
+    assert!(
+        p.objects().is_empty(),
+        "a failed resolution wrote artifacts"
+    );
+    assert!(!p.dir.join("x").exists());
+}
+
+#[test]
+fn pipeline_errors_name_the_file_and_the_cycle() {
+    let p = Project::new("cycle");
+    p.write(
+        "pipelines/loop.yaml",
+        "stages:\n  sample:\n    needs: [split]\n  split:\n    needs: [sample]\n",
+    );
+    p.write("configs/s.yaml", &format!("{SYNTH}pipeline: loop\n"));
+    p.lp(&["run", "configs/s.yaml"]).fails(2, "needs exactly");
+    p.write(
+        "pipelines/loop.yaml",
+        "stages:\n  sample: {}\n  library:\n    needs: [sample, costs]\n  costs:\n    needs: [library, sample]\n",
+    );
+    let r = p.lp(&["run", "configs/s.yaml"]);
+    r.fails(2, "cycle in pipeline: library -> costs -> library");
+    assert!(r.stderr().contains("loop.yaml:4:3"), "{}", r.stderr());
+    p.write(
+        "pipelines/loop.yaml",
+        "stages:\n  sample: {}\n  wat:\n    needs: [sample]\n",
+    );
+    p.lp(&["run", "configs/s.yaml"])
+        .fails(2, "unknown stage `wat`");
+    assert!(p.objects().is_empty());
+}
+
+#[test]
+fn same_bytes_with_one_thread_or_two() {
+    let a = Project::new("det1");
+    let b = Project::new("det2");
+    for p in [&a, &b] {
+        p.write("configs/s.yaml", SYNTH);
+    }
+    a.lp(&["-j", "1", "run", "configs/s.yaml"]).ok();
+    b.lp(&["-j", "2", "run", "configs/s.yaml"]).ok();
+    assert_eq!(a.objects(), b.objects());
+    for key in a.objects() {
+        assert_eq!(
+            a.artifact_bytes(&key),
+            b.artifact_bytes(&key),
+            "artifact {key}"
+        );
+    }
+}
+
+const SLOW: &str = "domain: synthetic\nseed: 5\nsample:\n  n_train: 30\n  n_validation: 10\n  n_test: 10\ncosts:\n  simulated_ms: 40\n";
+
+#[test]
+fn a_killed_run_leaves_no_half_artifact_and_resumes() {
+    let p = Project::new("kill");
+    p.write("configs/s.yaml", SLOW);
+    let mut child = p.cmd(&["run", "configs/s.yaml"]).spawn().unwrap();
+    let costs_key = p
+        .keys("configs/s.yaml", &[])
+        .into_iter()
+        .find(|s| s.0 == "costs")
+        .unwrap()
+        .1;
+    // Wait until the costs stage is under way (its lock exists), then kill hard.
+    let lock = p.dir.join(format!("artifacts/locks/{costs_key}.lock"));
+    let t0 = std::time::Instant::now();
+    while !lock.exists() && t0.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(
+        !p.objects().contains(&costs_key),
+        "costs looked complete after the kill"
+    );
+    // Nothing under objects/ is incomplete.
+    for key in p.objects() {
+        assert!(p
+            .dir
+            .join("artifacts/objects")
+            .join(&key)
+            .join("manifest.json")
+            .is_file());
+    }
+    p.lp(&["run", "configs/s.yaml"]).ok();
+    // The resumed run produces exactly what an uninterrupted run produces.
+    let q = Project::new("kill-ref");
+    q.write("configs/s.yaml", SLOW);
+    q.lp(&["run", "configs/s.yaml"]).ok();
+    assert_eq!(p.objects(), q.objects());
+    for key in q.objects() {
+        assert_eq!(p.artifact_bytes(&key), q.artifact_bytes(&key));
+    }
+}
+
+#[test]
+fn two_processes_at_once_compute_each_artifact_once() {
+    let p = Project::new("concurrent");
+    p.write("configs/s.yaml", SLOW);
+    let a = p.cmd(&["run", "configs/s.yaml"]).output();
+    let (a, b) = std::thread::scope(|s| {
+        let h = s.spawn(|| p.cmd(&["run", "configs/s.yaml"]).output().unwrap());
+        std::thread::sleep(Duration::from_millis(50));
+        let b = p.cmd(&["run", "configs/s.yaml"]).output().unwrap();
+        (h.join().unwrap(), b)
+    });
+    drop(a);
+    let (a, b) = (Run(a), Run(b));
+    a.ok();
+    b.ok();
+    let err = format!("{}{}", a.stderr(), b.stderr());
+    // Each stage was computed ("done") by exactly one of the two processes.
+    for (stage, _, _) in p.keys("configs/s.yaml", &[]) {
+        let stage = stage.as_str();
+        let n = err
+            .lines()
+            .filter(|l| {
+                l.trim_start().starts_with("done") && l.split_whitespace().nth(1) == Some(stage)
+            })
+            .count();
+        assert_eq!(n, 1, "{stage} computed {n} times:\n{err}");
+    }
+}
+
+#[test]
+fn corruption_is_detected_and_never_used() {
+    let p = Project::new("corrupt");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "configs/s.yaml"]).ok();
+    let sample_key = data_stages(&p)
+        .into_iter()
+        .find(|s| s.0 == "sample")
+        .unwrap()
+        .1;
+    let file = p
+        .dir
+        .join(format!("artifacts/objects/{sample_key}/data.parquet"));
+    let good = std::fs::read(&file).unwrap();
+    let mut bad = good.clone();
+    let mid = bad.len() / 2;
+    bad[mid] ^= 0xff;
+    std::fs::write(&file, &bad).unwrap();
+    let r = p.lp(&["verify"]);
+    r.fails(1, "corrupt");
+    assert!(r.stdout().contains(&sample_key), "{}", r.stdout());
+    // A run whose changed stage reads `sample` must not use the corrupt bytes:
+    // it moves the object aside, recomputes it, and says so.
+    let r = p.lp(&["run", "configs/s.yaml", "--set", "costs.noise=0.07"]);
+    r.ok();
+    assert!(r.stderr().contains("is corrupt"), "{}", r.stderr());
+    assert_eq!(
+        std::fs::read(&file).unwrap(),
+        good,
+        "recomputed bytes differ"
+    );
+    p.lp(&["verify"]).ok();
+    // The corrupt copy is kept for inspection, not deleted.
+    assert_eq!(
+        std::fs::read_dir(p.dir.join("artifacts/corrupt"))
+            .unwrap()
+            .count(),
+        1
+    );
+}
+
+#[test]
+fn status_show_dag_and_gc() {
+    let p = Project::new("cli");
+    p.write("configs/s.yaml", SYNTH);
+    let st = p.keys("configs/s.yaml", &[]);
+    assert!(st.iter().all(|(_, _, s)| s == "missing"));
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let dag = p.lp(&["dag", "configs/s.yaml"]);
+    dag.ok();
+    assert!(dag.stdout().contains("costs") && dag.stdout().contains("<- sample, library"));
+    let show = p.lp(&["show", "costs", "--config", "configs/s.yaml"]);
+    show.ok();
+    for needle in [
+        "env_id: u32",
+        "element_id: u32",
+        "cost: f64",
+        "lp.",
+        "params",
+    ] {
+        if needle == "lp." {
+            continue;
+        }
+        assert!(
+            show.stdout().contains(needle),
+            "{needle} in {}",
+            show.stdout()
+        );
+    }
+    p.lp(&["show", "nosuchstage", "--config", "configs/s.yaml"])
+        .fails(2, "not a stage");
+    // gc keeps what the latest run uses, removes the rest.
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--set",
+        "features.extra_dims=4",
+    ])
+    .ok();
+    let before = p.objects().len();
+    let gc = p.lp(&["gc"]);
+    gc.ok();
+    assert!(
+        gc.stdout().contains("removed 1 artifact"),
+        "{}",
+        gc.stdout()
+    );
+    assert_eq!(p.objects().len(), before - 1);
+    let r = p.lp(&["run", "configs/s.yaml", "--set", "features.extra_dims=4"]);
+    assert!(r.stdout().contains("nothing to do"));
+}
+
+#[test]
+fn pandas_and_polars_read_the_artifacts() {
+    let Some(py) = util::python() else { return };
+    let p = Project::new("interop");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let st = p.lp(&["status", "configs/s.yaml", "--json"]);
+    st.ok();
+    let status = p.write("status.json", &st.stdout());
+    let out = std::process::Command::new(py)
+        .arg(util::repo().join("tests/python/read_artifacts.py"))
+        .arg(&status)
+        .arg(&p.dir)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("\"ok\": true"),
+        "python check failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -1,0 +1,174 @@
+//! A small harness for the integration tests: a temporary project directory with
+//! the repository's pipelines, and a way to run the real `lp` binary in it.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+pub const LP: &str = env!("CARGO_BIN_EXE_lp");
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A temporary project: `pipelines/` copied from the repo, configs written by the test.
+pub struct Project {
+    pub dir: PathBuf,
+}
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+impl Project {
+    pub fn new(name: &str) -> Project {
+        let dir = std::env::temp_dir().join(format!(
+            "lp-test-{name}-{}-{}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("pipelines")).unwrap();
+        std::fs::create_dir_all(dir.join("configs")).unwrap();
+        for e in std::fs::read_dir(repo().join("pipelines")).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), dir.join("pipelines").join(e.file_name())).unwrap();
+        }
+        Project { dir }
+    }
+
+    pub fn write(&self, rel: &str, text: &str) -> PathBuf {
+        let p = self.dir.join(rel);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    pub fn cmd(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(LP);
+        c.args(args).current_dir(&self.dir).stdin(Stdio::null());
+        c
+    }
+
+    pub fn lp(&self, args: &[&str]) -> Run {
+        Run(self.cmd(args).output().expect("lp runs"))
+    }
+
+    pub fn objects(&self) -> Vec<String> {
+        let dir = self.dir.join("artifacts/objects");
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .map(|rd| {
+                rd.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        v
+    }
+
+    /// The key of each stage, from `lp status --json`.
+    pub fn keys(&self, config: &str, sets: &[&str]) -> Vec<(String, String, String)> {
+        let mut args = vec!["status", config, "--json"];
+        for s in sets {
+            args.push("--set");
+            args.push(s);
+        }
+        let r = self.lp(&args);
+        r.ok();
+        let v: serde_json::Value = serde_json::from_str(&r.stdout()).unwrap();
+        v["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| {
+                (
+                    s["stage"].as_str().unwrap().to_string(),
+                    s["key"].as_str().unwrap().to_string(),
+                    s["state"].as_str().unwrap().to_string(),
+                )
+            })
+            .collect()
+    }
+
+    pub fn artifact_bytes(&self, key: &str) -> Vec<(String, Vec<u8>)> {
+        let dir = self.dir.join("artifacts/objects").join(key);
+        let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".parquet"))
+            .map(|e| {
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    }
+}
+
+impl Drop for Project {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+pub struct Run(pub Output);
+
+impl Run {
+    pub fn stdout(&self) -> String {
+        String::from_utf8_lossy(&self.0.stdout).into_owned()
+    }
+    pub fn stderr(&self) -> String {
+        String::from_utf8_lossy(&self.0.stderr).into_owned()
+    }
+    pub fn code(&self) -> i32 {
+        self.0.status.code().unwrap_or(-1)
+    }
+    #[track_caller]
+    pub fn ok(&self) -> &Self {
+        assert!(
+            self.0.status.success(),
+            "lp failed ({}):\nstdout:\n{}\nstderr:\n{}",
+            self.code(),
+            self.stdout(),
+            self.stderr()
+        );
+        self
+    }
+    /// Asserts a clean failure: the exit code, no panic, and a message containing `needle`.
+    #[track_caller]
+    pub fn fails(&self, code: i32, needle: &str) -> &Self {
+        let err = self.stderr();
+        assert_eq!(
+            self.code(),
+            code,
+            "stdout:\n{}\nstderr:\n{err}",
+            self.stdout()
+        );
+        assert!(!err.contains("panicked"), "lp panicked:\n{err}");
+        assert!(err.contains(needle), "expected {needle:?} in:\n{err}");
+        self
+    }
+}
+
+pub fn python() -> Option<PathBuf> {
+    match std::env::var_os("LP_PYTHON") {
+        Some(p) => Some(PathBuf::from(p)),
+        None if std::env::var_os("CI").is_some() => {
+            panic!("CI is set but LP_PYTHON is not: run the tests through scripts/test")
+        }
+        None => {
+            eprintln!("note: LP_PYTHON unset, skipping the Python cross-check");
+            None
+        }
+    }
+}
+
+pub fn is_file(p: &Path) -> bool {
+    p.is_file()
+}
