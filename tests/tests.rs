@@ -172,14 +172,15 @@ fn pipeline_errors_name_the_file_and_the_cycle() {
         "stages:\n  sample:\n    needs: [split]\n  split:\n    needs: [sample]\n",
     );
     p.write("configs/s.yaml", &format!("{SYNTH}pipeline: loop\n"));
-    p.lp(&["run", "configs/s.yaml"]).fails(2, "needs exactly");
+    p.lp(&["run", "configs/s.yaml"])
+        .fails(2, "cycle in pipeline: sample -> split -> sample");
     p.write(
         "pipelines/loop.yaml",
         "stages:\n  sample: {}\n  library:\n    needs: [sample, costs]\n  costs:\n    needs: [library, sample]\n",
     );
     let r = p.lp(&["run", "configs/s.yaml"]);
     r.fails(2, "cycle in pipeline: library -> costs -> library");
-    assert!(r.stderr().contains("loop.yaml:4:3"), "{}", r.stderr());
+    assert!(r.stderr().contains("loop.yaml:3:3"), "{}", r.stderr());
     p.write(
         "pipelines/loop.yaml",
         "stages:\n  sample: {}\n  wat:\n    needs: [sample]\n",
@@ -258,14 +259,12 @@ fn a_killed_run_leaves_no_half_artifact_and_resumes() {
 fn two_processes_at_once_compute_each_artifact_once() {
     let p = Project::new("concurrent");
     p.write("configs/s.yaml", SLOW);
-    let a = p.cmd(&["run", "configs/s.yaml"]).output();
     let (a, b) = std::thread::scope(|s| {
         let h = s.spawn(|| p.cmd(&["run", "configs/s.yaml"]).output().unwrap());
         std::thread::sleep(Duration::from_millis(50));
         let b = p.cmd(&["run", "configs/s.yaml"]).output().unwrap();
         (h.join().unwrap(), b)
     });
-    drop(a);
     let (a, b) = (Run(a), Run(b));
     a.ok();
     b.ok();
@@ -366,12 +365,13 @@ fn status_show_dag_and_gc() {
     let before = p.objects().len();
     let gc = p.lp(&["gc"]);
     gc.ok();
+    // features, the three levels, evaluate and report of the first run.
     assert!(
-        gc.stdout().contains("removed 1 artifact"),
+        gc.stdout().contains("removed 6 artifact"),
         "{}",
         gc.stdout()
     );
-    assert_eq!(p.objects().len(), before - 1);
+    assert_eq!(p.objects().len(), before - 6);
     let r = p.lp(&["run", "configs/s.yaml", "--set", "features.extra_dims=4"]);
     assert!(r.stdout().contains("nothing to do"));
 }

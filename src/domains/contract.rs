@@ -27,6 +27,34 @@ pub trait Params: Serialize + DeserializeOwned + Default + Clone + Send + Sync {
     }
 }
 
+/// Deserialises and validates a param section. serde's messages for a wrong
+/// type do not say which key held it, so on failure each key is tried alone to
+/// find the culprit: the message then reads ``key `n_train`: invalid type ...``.
+pub fn parse_params<P: Params>(raw: serde_json::Value) -> Result<P, String> {
+    match serde_json::from_value::<P>(raw.clone()) {
+        Ok(p) => {
+            p.validate()?;
+            Ok(p)
+        }
+        Err(e) => {
+            let msg = e.to_string();
+            if msg.contains("unknown field") || msg.contains("missing field") {
+                return Err(msg);
+            }
+            if let serde_json::Value::Object(m) = &raw {
+                for (k, v) in m {
+                    let mut one = serde_json::Map::new();
+                    one.insert(k.clone(), v.clone());
+                    if let Err(e1) = serde_json::from_value::<P>(serde_json::Value::Object(one)) {
+                        return Err(format!("key `{k}`: {e1}"));
+                    }
+                }
+            }
+            Err(msg)
+        }
+    }
+}
+
 /// Progress of a long stage, counted in work items (e.g. cost evaluations).
 pub trait Progress: Sync {
     /// Announces the number of items (may be called again to re-announce).

@@ -69,14 +69,8 @@ pub trait AnyDomain: Send + Sync {
     ) -> Result<Table, DomainError>;
 }
 
-fn typed<P: Params>(section: Value) -> Result<P, String> {
-    let p: P = serde_json::from_value(section).map_err(|e| e.to_string())?;
-    p.validate()?;
-    Ok(p)
-}
-
 fn canonical<P: Params>(section: Value) -> Result<Value, String> {
-    let p: P = typed(section)?;
+    let p: P = parse_params(section)?;
     serde_json::to_value(p).map_err(|e| e.to_string())
 }
 

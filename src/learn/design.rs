@@ -35,12 +35,13 @@ pub(crate) trait Design: Sync {
     /// `out = A^T g` for `g` of shape `rows x l` (the gradient of `sum g_ij s_ij`), already in
     /// the feasible subspace (centred for Env).
     fn adjoint(&self, g: &[f64], out: &mut [f64]);
-    /// `diag(A^T C A)` for per-pair weights `c` (`rows x l`), in weight coordinates.
-    fn curvature_diag(&self, c: &[f64], out: &mut [f64]);
-    /// Applies the inverse of the diagonal preconditioner `h` to a feasible vector `r`,
-    /// restricted to the feasible subspace (for Env: minimise `sum h y^2/2 - r.y` subject to
-    /// `sum_j y_j = 0`, i.e. `y_jk = (r_jk - mu_k) / h_jk`).
-    fn precondition(&self, h: &[f64], r: &[f64], out: &mut [f64]);
+    /// Preconditioner data for the Hessian `A^T C A + lambda I` (per-pair curvature `c`,
+    /// `rows x l`).
+    type Pre: Sync;
+    fn preconditioner(&self, c: &[f64], lambda: f64) -> Self::Pre;
+    /// Applies the preconditioner to a feasible vector `r`; the result is feasible (centred
+    /// for Env).
+    fn precondition(&self, pre: &Self::Pre, r: &[f64], out: &mut [f64]);
 }
 
 /// phi(x): per-element weights `U` (`l x r`).
@@ -52,6 +53,14 @@ pub(crate) struct EnvDesign {
     pub z: Vec<f64>,
     /// `r x n`.
     pub zt: Vec<f64>,
+    /// `Lambda^-1 Z^T` (`r x n`), `Lambda = diag(Z^T Z)`: the pseudo-inverse of Z when its
+    /// columns are orthogonal, as those of `linalg::basis` are.
+    pub zpinv: Vec<f64>,
+    /// `Z Lambda^-1` (`n x r`).
+    pub zl: Vec<f64>,
+    /// `kappa_i = (K^+)_ii = sum_k z_ik^2 / Lambda_k^2`, the diagonal of the pseudo-inverse
+    /// of the Gram matrix `K = Z Z^T`.
+    pub kappa: Vec<f64>,
     pub losses: Vec<f64>,
 }
 
@@ -132,6 +141,20 @@ impl Reduced<EnvDesign> {
         let b = basis(&x, act.len(), dp);
         let n = act.len();
         let zt = transpose(&b.z, n, b.r);
+        let r = b.r;
+        let colsq: Vec<f64> = zt
+            .chunks_exact(n.max(1))
+            .take(r)
+            .map(|c| dot(c, c))
+            .collect();
+        let mut zpinv = zt.clone();
+        for (row, &lk) in zpinv.chunks_exact_mut(n.max(1)).take(r).zip(&colsq) {
+            row.iter_mut().for_each(|v| *v /= lk);
+        }
+        let zl = transpose(&zpinv, r, n);
+        let kappa = (0..n)
+            .map(|i| (0..r).map(|k| (b.z[i * r + k] / colsq[k]).powi(2)).sum())
+            .collect();
         Reduced {
             design: EnvDesign {
                 n,
@@ -139,6 +162,9 @@ impl Reduced<EnvDesign> {
                 r: b.r,
                 z: b.z,
                 zt,
+                zpinv,
+                zl,
+                kappa,
                 losses: act_losses,
             },
             q: b.q,
@@ -208,31 +234,87 @@ impl Design for EnvDesign {
         gemm_nt(&gt, self.l, &self.zt, self.r, self.n, out);
         centre(out, self.l, self.r);
     }
-    fn curvature_diag(&self, c: &[f64], out: &mut [f64]) {
-        // out[j][k] = sum_i c_ij z_ik^2, as a product (C^T)(Z o Z).
-        let zsq_t: Vec<f64> = self.zt.iter().map(|v| v * v).collect();
-        let ct = transpose(c, self.n, self.l);
-        gemm_nt(&ct, self.l, &zsq_t, self.r, self.n, out);
-    }
-    fn precondition(&self, h: &[f64], r: &[f64], out: &mut [f64]) {
-        let (l, rr) = (self.l, self.r);
-        let mut num = vec![0.0; rr];
-        let mut den = vec![0.0; rr];
-        for j in 0..l {
-            for k in 0..rr {
-                num[k] += r[j * rr + k] / h[j * rr + k];
-                den[k] += 1.0 / h[j * rr + k];
+    type Pre = EnvPre;
+    fn preconditioner(&self, c: &[f64], lambda: f64) -> EnvPre {
+        let (n, l, r) = (self.n, self.l, self.r);
+        // Score space: in terms of s_j = Z u_j the Hessian block is C_j + lambda K^-1, whose
+        // diagonal approximation is good when the curvature dominates lambda K^-1.
+        let mut weight_dom = 0usize;
+        let mut score_dom = 0usize;
+        for i in 0..n {
+            for j in 0..l {
+                let cij = c[i * l + j];
+                if cij > lambda * self.kappa[i] {
+                    score_dom += 1;
+                } else {
+                    weight_dom += 1;
+                }
             }
         }
-        for k in 0..rr {
-            num[k] /= den[k];
+        if score_dom >= weight_dom && std::env::var("LP_JACOBI").is_err() {
+            let e = (0..n * l)
+                .map(|k| 1.0 / (c[k] + lambda * self.kappa[k / l]))
+                .collect();
+            EnvPre::Score(e)
+        } else {
+            // Jacobi in weight space: diag(A^T C A) + lambda, out[j][k] = sum_i c_ij z_ik^2.
+            let zsq_t: Vec<f64> = self.zt.iter().map(|v| v * v).collect();
+            let ct = transpose(c, n, l);
+            let mut h = vec![0.0; l * r];
+            gemm_nt(&ct, l, &zsq_t, r, n, &mut h);
+            h.iter_mut().for_each(|v| *v += lambda);
+            EnvPre::Jacobi(h)
         }
-        for j in 0..l {
-            for k in 0..rr {
-                out[j * rr + k] = (r[j * rr + k] - num[k]) / h[j * rr + k];
+    }
+    fn precondition(&self, pre: &EnvPre, r: &[f64], out: &mut [f64]) {
+        let (n, l, rr) = (self.n, self.l, self.r);
+        match pre {
+            EnvPre::Jacobi(h) => {
+                // Minimise sum h y^2 / 2 - r.y subject to sum_j y_j = 0.
+                let mut num = vec![0.0; rr];
+                let mut den = vec![0.0; rr];
+                for j in 0..l {
+                    for k in 0..rr {
+                        num[k] += r[j * rr + k] / h[j * rr + k];
+                        den[k] += 1.0 / h[j * rr + k];
+                    }
+                }
+                for k in 0..rr {
+                    num[k] /= den[k];
+                }
+                for j in 0..l {
+                    for k in 0..rr {
+                        out[j * rr + k] = (r[j * rr + k] - num[k]) / h[j * rr + k];
+                    }
+                }
+            }
+            EnvPre::Score(e) => {
+                // rho_j = Z^+T r_j (env space), rho_ij <- e_ij (rho_ij - m_i) with m_i the
+                // e-weighted mean over j (keeps sum_j y_j = 0), y_j = Z^+ rho_j.
+                let mut rho = vec![0.0; l * n];
+                gemm_nt(r, l, &self.zl, n, rr, &mut rho);
+                let mut rt = transpose(&rho, l, n);
+                for i in 0..n {
+                    let row = &mut rt[i * l..(i + 1) * l];
+                    let ei = &e[i * l..(i + 1) * l];
+                    let m = dot(ei, row) / ei.iter().sum::<f64>();
+                    for (v, &w) in row.iter_mut().zip(ei) {
+                        *v = w * (*v - m);
+                    }
+                }
+                let rho = transpose(&rt, n, l);
+                gemm_nt(&rho, l, &self.zpinv, rr, n, out);
             }
         }
     }
+}
+
+/// Preconditioner of the Env design.
+pub(crate) enum EnvPre {
+    /// Diagonal of the Hessian in weight coordinates (`l x r`).
+    Jacobi(Vec<f64>),
+    /// Inverse diagonal of the score-space Hessian `C + lambda K^-1` (`n x l`).
+    Score(Vec<f64>),
 }
 
 /// Subtracts the mean row from a `l x r` matrix, in place (exact centring over elements).
@@ -285,10 +367,11 @@ impl Design for PairDesign {
             }
         }
     }
-    fn curvature_diag(&self, c: &[f64], out: &mut [f64]) {
-        out.fill(0.0);
+    type Pre = Vec<f64>;
+    fn preconditioner(&self, c: &[f64], lambda: f64) -> Vec<f64> {
+        let mut out = vec![lambda; self.r];
         if self.r == 0 {
-            return;
+            return out;
         }
         for (&ci, zi) in c.iter().zip(self.z.chunks_exact(self.r)) {
             if ci != 0.0 {
@@ -297,8 +380,9 @@ impl Design for PairDesign {
                 }
             }
         }
+        out
     }
-    fn precondition(&self, h: &[f64], r: &[f64], out: &mut [f64]) {
+    fn precondition(&self, h: &Vec<f64>, r: &[f64], out: &mut [f64]) {
         for ((o, ri), hi) in out.iter_mut().zip(r).zip(h) {
             *o = ri / hi;
         }

@@ -156,7 +156,11 @@ fn section_error(cfg: &Config, section: &str, msg: &str) -> SpecError {
     let field = msg
         .split('`')
         .nth(1)
-        .filter(|_| msg.contains("unknown field") || msg.contains("missing field"))
+        .filter(|_| {
+            msg.contains("unknown field")
+                || msg.contains("missing field")
+                || msg.starts_with("key `")
+        })
         .map(str::to_string)
         .or_else(|| {
             // Messages from validate() name `section.key`.
@@ -172,6 +176,10 @@ fn section_error(cfg: &Config, section: &str, msg: &str) -> SpecError {
             &[section, &f],
             format!("unknown key `{section}.{f}`: {msg}"),
         ),
+        Some(f) if msg.starts_with("key `") => {
+            let rest = msg.split_once("`: ").map_or(msg, |x| x.1);
+            cfg.error_at(&[section, &f], format!("{section}.{f}: {rest}"))
+        }
         Some(f) => cfg.error_at(&[section, &f], format!("{section}: {msg}")),
         None => cfg.error_at(&[section], format!("{section}: {msg}")),
     }
@@ -226,7 +234,7 @@ pub fn build(
     let entries: HashMap<&str, &StageSpec> =
         pipe.stages.iter().map(|s| (s.name.as_str(), s)).collect();
     for s in &pipe.stages {
-        let Some(imp) = registry.stage(&s.uses) else {
+        if registry.stage(&s.uses).is_none() {
             return Err(err(
                 s,
                 format!(
@@ -236,7 +244,7 @@ pub fn build(
                     registry.kinds().join(", ")
                 ),
             ));
-        };
+        }
         for n in &s.needs {
             if !entries.contains_key(n.as_str()) {
                 return Err(err(
@@ -248,6 +256,10 @@ pub fn build(
                 ));
             }
         }
+    }
+    cycle_check(pipe)?;
+    for s in &pipe.stages {
+        let imp = registry.stage(&s.uses).expect("checked above");
         let mut have: Vec<&str> = s
             .needs
             .iter()
@@ -270,7 +282,6 @@ pub fn build(
             ));
         }
     }
-    cycle_check(pipe)?;
 
     // Expand repeated entries into instances.
     let mut counts: HashMap<&str, usize> = HashMap::new();

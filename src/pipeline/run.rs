@@ -310,6 +310,11 @@ pub fn publish(
     if fs::read_to_string(&stamp).is_ok_and(|k| k.trim() == node.key) {
         return Ok(Some(dest));
     }
+    // Two processes publishing the same report take turns; the second finds it done.
+    let _lock = store.lock(&format!("publish-{name}"), || {})?;
+    if fs::read_to_string(&stamp).is_ok_and(|k| k.trim() == node.key) {
+        return Ok(Some(dest));
+    }
     let artifact = match cached {
         Some(a) => a,
         None => Arc::new(store.load(&node.key)?),

@@ -122,6 +122,44 @@ impl Features {
         Ok(Features { pair, d, x })
     }
 
+    /// phi(x, xi) only (a no-op for phi(x)): appends `e_j (x) (1, mean_l phi_il)`,
+    /// the one-hot of the element id times the environment's mean feature vector
+    /// and a constant. A shared weight vector on these columns is exactly the
+    /// per-element weights of the phi(x) model (eq. 16) on the environment part
+    /// of the features, with a per-element bias; without them, features that are
+    /// constant over the library cancel in the centring, and a learner whose
+    /// features do not identify the statically best element cannot fall back to it.
+    pub fn with_element_weights(mut self, l: usize) -> Features {
+        if !self.pair {
+            return self;
+        }
+        let d = self.d;
+        let n = self.x.len() / (d * l).max(1);
+        let w = d + l * (d + 1);
+        let mut x = vec![0.0; n * l * w];
+        for i in 0..n {
+            let mut mean = vec![0.0; d];
+            for j in 0..l {
+                for (m, v) in mean
+                    .iter_mut()
+                    .zip(&self.x[(i * l + j) * d..(i * l + j + 1) * d])
+                {
+                    *m += v / l as f64;
+                }
+            }
+            for j in 0..l {
+                let row = &mut x[(i * l + j) * w..(i * l + j + 1) * w];
+                row[..d].copy_from_slice(&self.x[(i * l + j) * d..(i * l + j + 1) * d]);
+                let block = &mut row[d + j * (d + 1)..d + (j + 1) * (d + 1)];
+                block[0] = 1.0;
+                block[1..].copy_from_slice(&mean);
+            }
+        }
+        self.x = x;
+        self.d = w;
+        self
+    }
+
     pub fn phi(&self, p: &Problem) -> Phi<'_> {
         if self.pair {
             Phi::Pair {

@@ -181,14 +181,14 @@ impl StageImpl for Evaluate {
             (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
         for list in &lists {
             for (k, lvl) in list.levels.iter().enumerate() {
-                for i in 0..n {
+                for (i, &e) in lvl.iter().enumerate() {
                     p_env.push(problem.env_ids[i]);
                     p_split.push(problem.splits[i].clone());
                     p_m.push(list.method.clone());
                     p_s.push(list.surrogate.clone());
                     p_lvl.push(k as u32 + 1);
-                    p_el.push(lvl[i]);
-                    p_c.push(problem.costs[i * l + lvl[i] as usize]);
+                    p_el.push(e);
+                    p_c.push(problem.costs[i * l + e as usize]);
                 }
             }
         }

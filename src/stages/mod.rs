@@ -28,8 +28,7 @@ pub(crate) fn typed_section<P>(raw: Value) -> Result<Value, String>
 where
     P: Serialize + DeserializeOwned + crate::domains::Params,
 {
-    let p: P = serde_json::from_value(raw).map_err(|e| e.to_string())?;
-    p.validate()?;
+    let p: P = crate::domains::parse_params(raw)?;
     serde_json::to_value(p).map_err(|e| e.to_string())
 }
 

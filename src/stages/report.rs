@@ -410,7 +410,13 @@ fn figures(
     if panels.is_empty() {
         return Ok(None);
     }
-    let grid = plot::panel_grid(&panels, panels.len().min(3), 8, Rgb::WHITE)
+    // Wide panels (one picture per level) stack one environment per row.
+    let cols = if panels[0].width() > 700 {
+        1
+    } else {
+        panels.len().min(3)
+    };
+    let grid = plot::panel_grid(&panels, cols, 8, Rgb::WHITE)
         .map_err(|e| StageError(format!("figure: {e}")))?;
     let caption = format!(
         "Test environments with the CONSEQOPT ({surrogate}) list: level 1 red, level 2 blue, level 3 green. {}.",

@@ -71,6 +71,10 @@ pub struct TrainParams {
     pub loss_regression: bool,
     /// Also train with appended features (eq. 25; phi(x, xi) only).
     pub appended: bool,
+    /// phi(x, xi) only: add per-element weights on the environment's mean
+    /// features and a per-element bias (the phi(x) model of eq. 16) to the shared
+    /// weights of eq. 15; see `Features::with_element_weights`.
+    pub element_weights: bool,
 }
 
 impl Default for TrainParams {
@@ -83,6 +87,7 @@ impl Default for TrainParams {
             max_iterations: 2000,
             loss_regression: true,
             appended: true,
+            element_weights: false,
         }
     }
 }
@@ -153,7 +158,10 @@ impl StageImpl for TrainLevel {
             .map_err(|e| StageError(format!("train params: {e}")))?;
         let level = job.level.unwrap_or(1);
         let problem = Problem::from_tables(job.input("costs")?.data(), job.input("split")?.data())?;
-        let features = Features::from_table(job.input("features")?.data(), &problem)?;
+        let mut features = Features::from_table(job.input("features")?.data(), &problem)?;
+        if params.element_weights {
+            features = features.with_element_weights(problem.l);
+        }
         let phi = features.phi(&problem);
         let train_rows = problem.rows("train");
         let val_rows = problem.rows("validation");

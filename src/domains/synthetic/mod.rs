@@ -78,12 +78,12 @@ impl Params for SampleParams {
         if self
             .group_weights
             .iter()
-            .any(|w| !(*w >= 0.0) || !w.is_finite())
+            .any(|w| !w.is_finite() || *w < 0.0)
             || (!self.group_weights.is_empty() && self.group_weights.iter().sum::<f64>() <= 0.0)
         {
             return Err("sample.group_weights must be non-negative with a positive sum".into());
         }
-        if !(self.obs_noise >= 0.0) {
+        if !self.obs_noise.is_finite() || self.obs_noise < 0.0 {
             return Err(format!(
                 "sample.obs_noise must be >= 0, got {}",
                 self.obs_noise
@@ -155,7 +155,7 @@ impl Params for CostParams {
             ("generalist", self.generalist),
             ("mismatch", self.mismatch),
         ] {
-            if !(v >= 0.0) || !v.is_finite() {
+            if !v.is_finite() || v < 0.0 {
                 return Err(format!("costs.{k} must be a finite value >= 0, got {v}"));
             }
         }
