@@ -1,6 +1,8 @@
 //! End-to-end tests of the `lp` binary: one test binary over a small harness
 //! (`util.rs`). Each test works in its own temporary project directory.
 
+mod case_studies;
+mod learning;
 mod util;
 
 use std::time::Duration;

@@ -172,3 +172,75 @@ pub fn python() -> Option<PathBuf> {
 pub fn is_file(p: &Path) -> bool {
     p.is_file()
 }
+
+/// One row of an evaluate metrics table.
+#[derive(Debug, Clone)]
+pub struct MetricRow {
+    pub method: String,
+    pub surrogate: String,
+    pub list_size: u32,
+    pub split: String,
+    pub mean_loss: f64,
+    pub solved_fraction: f64,
+}
+
+impl Project {
+    /// The path of a stage's artifact directory.
+    pub fn artifact_dir(&self, config: &str, stage: &str, sets: &[&str]) -> PathBuf {
+        let key = self
+            .keys(config, sets)
+            .into_iter()
+            .find(|s| s.0 == stage)
+            .unwrap_or_else(|| panic!("no stage {stage}"))
+            .1;
+        self.dir.join("artifacts/objects").join(key)
+    }
+
+    /// The evaluate metrics of a config, read with lp's own Parquet reader.
+    pub fn metrics(&self, config: &str, sets: &[&str]) -> Vec<MetricRow> {
+        let dir = self.artifact_dir(config, "evaluate", sets);
+        let (t, _) =
+            lp::io::read_parquet(std::fs::read(dir.join("data.parquet")).unwrap()).unwrap();
+        let (m, s, k, sp) = (
+            t.str("method").unwrap(),
+            t.str("surrogate").unwrap(),
+            t.u32("list_size").unwrap(),
+            t.str("split").unwrap(),
+        );
+        let (ml, sf) = (
+            t.f64("mean_loss").unwrap(),
+            t.f64("solved_fraction").unwrap(),
+        );
+        (0..m.len())
+            .map(|r| MetricRow {
+                method: m[r].clone(),
+                surrogate: s[r].clone(),
+                list_size: k[r],
+                split: sp[r].clone(),
+                mean_loss: ml[r],
+                solved_fraction: sf[r],
+            })
+            .collect()
+    }
+
+    /// Symlinks a repository folder (e.g. `data`) into the project.
+    pub fn link_repo(&self, rel: &str) {
+        std::os::unix::fs::symlink(repo().join(rel), self.dir.join(rel)).unwrap();
+    }
+
+    /// Copies a repository config into the project.
+    pub fn copy_config(&self, rel: &str) {
+        let text = std::fs::read_to_string(repo().join(rel)).unwrap();
+        self.write(rel, &text);
+    }
+}
+
+/// The mean loss of (method, surrogate) at a list size on a split.
+pub fn loss(rows: &[MetricRow], method: &str, surrogate: &str, k: u32, split: &str) -> f64 {
+    rows.iter()
+        .find(|r| {
+            r.method == method && r.surrogate == surrogate && r.list_size == k && r.split == split
+        })
+        .unwrap_or_else(|| panic!("no metric {method}/{surrogate}/{k}/{split}"))
+        .mean_loss
+}

@@ -10,6 +10,13 @@ sample:
   namespace: qf
 train:
   budget: 3
+  # The 17 ConSeqOpt features alone do not let a shared linear scorer identify
+  # the statically best seeds (4 of them are constant over the library and cancel
+  # in the centring); per-element weights on the environment's mean features
+  # (the phi(x) model of eq. 16 added to eq. 15) do. Chosen on validation: with
+  # it the level-1 validation loss is 0.074, without it 0.333 (hinge), against
+  # the static list's 0.185.
+  element_weights: true
   lambdas: [0.01, 1, 100]
 evaluate:
   bootstrap: 200

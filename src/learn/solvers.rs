@@ -16,7 +16,7 @@
 //!   Env); since the Hessian is `>= lambda I`, `J(w) - J* <= ||grad J(w)||^2 / (2 lambda)`,
 //!   and CG stops when that bound is below `tol * J(w)`. Hinge surrogate -> Newton-CG on the
 //!   Huber-smoothed hinge `h_mu` (quadratic on `0 < 1 + t < mu`), with continuation
-//!   `mu = 1, 0.1, 0.01, ...` and warm starts; the dual point
+//!   `mu = 0.1, 0.01, ...` and warm starts; the dual point
 //!   `a_ij = l_ij h_mu'(1 + s_ij) in [0, l_ij]` gives a lower bound
 //!   `D(a) = sum a_ij - ||A^T a||^2 / (2 lambda)` on the hinge optimum, and the solver stops
 //!   when the duality gap `J(w) - D(a) <= tol * J(w)`. Pairs with `l_ij = 0` contribute
@@ -176,7 +176,7 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
     match (opts.kind, sur) {
         (SolverKind::Subgradient, _) => subgradient(d, sur, lambda, opts),
         (SolverKind::Fast, Surrogate::Square) => pcg_square(d, lambda, opts),
-        (SolverKind::Fast, Surrogate::Hinge) => mm_hinge(d, lambda, opts),
+        (SolverKind::Fast, Surrogate::Hinge) => newton_hinge(d, lambda, opts),
     }
 }
 
@@ -310,20 +310,25 @@ fn huber_d(u: f64, mu: f64) -> f64 {
     (u / mu).clamp(0.0, 1.0)
 }
 
-/// Hinge by majorize-minimize (iteratively reweighted least squares), stopped by the
-/// duality gap.
+/// Huber-smoothed hinge: `h_mu(u) = 0 (u <= 0), u^2 / (2 mu) (0 < u < mu), u - mu/2 (u >= mu)`
+/// at `u = 1 + t`; its derivative is `clip(u / mu, 0, 1)`.
+#[inline]
+fn huber_d(u: f64, mu: f64) -> f64 {
+    (u / mu).clamp(0.0, 1.0)
+}
+
+/// Newton-CG with continuation on the smoothed hinge, stopped by the hinge duality gap.
 ///
-/// With `u = 1 + s` and `(u)_+ = (u + |u|) / 2`, the bound `|u| <= u^2 / (2 m) + m / 2`
-/// (tight at `|u| = m`) majorises the objective at the current point by a weighted square
-/// problem with per-pair curvature `c_ij = l_ij / (2 m_ij)`, `m_ij = max(|u_ij|, eps)`; one
-/// preconditioned Newton (PCG) step minimises it, and an exact line search on the true
-/// hinge objective along that step keeps the descent. Every pair has positive curvature,
-/// which is what makes the score-space preconditioner effective. `eps` shrinks geometrically.
-///
-/// Certificate: for any `a in [0, l]`, `D(a) = sum a - ||A^T a||^2 / (2 lambda) <= J*`, and
-/// `J(w) - D(a) = sum_ij [l_ij (u_ij)_+ - a_ij u_ij] + ||lambda w + A^T a||^2 / (2 lambda)`.
-/// The dual point used is the majoriser's gradient map `a = l clip((1 + u / m) / 2, 0, 1)`.
-fn mm_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+/// At the current `w` with `a = l h_mu'(1 + s)` and `g = lambda w + A^T a` (the smoothed
+/// gradient), the hinge gap splits exactly as
+/// `J(w) - D(a) = sum_ij [l_ij (1 + s_ij)_+ - a_ij (1 + s_ij)] + ||g||^2 / (2 lambda)`:
+/// the first part is the smoothing bias, the second the distance to the smoothed optimum.
+/// When the bias dominates, `mu` is divided by 10; otherwise a Newton step is taken (inner
+/// PCG to relative residual 0.1, then an exact line search on the piecewise-quadratic
+/// objective along the step). It starts from a rough square-surrogate solution at
+/// `mu = 0.1`, and gives up (not converged) after 10 steps without progress in the hinge
+/// objective, which is where rounding puts a floor under the gap.
+fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let (m, p) = (d.rows() * d.l(), d.dim());
     let losses = d.losses();
     // Start from the square-surrogate solution (a few CG steps): it already pushes the
@@ -344,83 +349,93 @@ fn mm_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let mut ga = vec![0.0; p];
     let mut g = vec![0.0; p];
     let mut c = vec![0.0; m];
-    let mut gq = vec![0.0; m];
     let mut q = vec![0.0; m];
-    let mut eps: f64 = 0.1;
+    let mut mu: f64 = 0.1;
     let mut best_w = w.clone();
     let mut best = f64::INFINITY;
     let mut hv = 0;
     let mut converged = false;
     let mut stall = 0;
     loop {
+        // Dual point, gradient, objective and gap at w.
         let mut hinge = 0.0;
+        let mut bias = 0.0;
         let mut sum_a = 0.0;
         for k in 0..m {
             let l = losses[k];
             if l == 0.0 {
                 a[k] = 0.0;
-                c[k] = 0.0;
-                gq[k] = 0.0;
                 continue;
             }
             let u = 1.0 + s[k];
-            let mk = u.abs().max(eps);
-            c[k] = l / (2.0 * mk);
-            // Gradient of the majoriser in s: l (1 + u / m) / 2.
-            gq[k] = 0.5 * l * (1.0 + u / mk);
-            a[k] = gq[k].clamp(0.0, l);
+            a[k] = l * huber_d(u, mu);
             hinge += l * u.max(0.0);
+            bias += l * u.max(0.0) - a[k] * u;
             sum_a += a[k];
         }
         d.adjoint(&a, &mut ga);
+        for k in 0..p {
+            g[k] = ga[k] + lambda * w[k];
+        }
         let primal = hinge + 0.5 * lambda * dot(&w, &w);
         let dual = sum_a - dot(&ga, &ga) / (2.0 * lambda);
-        if primal < best * (1.0 - 1e-12) {
+        if primal < best * (1.0 - 1e-10) {
             best = primal;
             best_w.copy_from_slice(&w);
             stall = 0;
         } else {
             stall += 1;
         }
-        if std::env::var("LP_LEARN_TRACE").is_ok() {
-            eprintln!(
-                "eps {eps:.1e} primal {primal:.8e} gap {:.3e} hv {hv}",
-                primal - dual
-            );
-        }
-        if primal - dual <= opts.tol * primal.abs().max(f64::MIN_POSITIVE) {
+        let gap = primal - dual;
+        if gap <= opts.tol * primal.abs().max(f64::MIN_POSITIVE) {
             converged = true;
             break;
         }
-        if hv >= opts.max_iter || stall > 5 {
+        if hv >= opts.max_iter || stall > 10 {
             break;
         }
-        // Newton step on the majoriser: (A^T C A + lambda I) step = -(A^T gq + lambda w).
-        d.adjoint(&gq, &mut g);
-        for k in 0..p {
-            g[k] = -(g[k] + lambda * w[k]);
+        let opt_part = dot(&g, &g) / (2.0 * lambda);
+        if bias >= opt_part && mu > 1e-12 {
+            mu /= 10.0;
+            stall = 0;
+            continue;
         }
-        let target = 1e-4 * dot(&g, &g);
+        // Newton step: (A^T C A + lambda I) step = -g, C = l / mu on the quadratic band.
+        for k in 0..m {
+            let u = 1.0 + s[k];
+            c[k] = if losses[k] != 0.0 && u > 0.0 && u < mu {
+                losses[k] / mu
+            } else {
+                0.0
+            };
+        }
+        let minus_g: Vec<f64> = g.iter().map(|v| -v).collect();
+        let target = 0.01 * dot(&g, &g);
         let budget = (opts.max_iter - hv).clamp(1, 50);
-        let (step, used, _) = pcg(d, &c, lambda, &g, budget, |_, rr, _| rr <= target);
+        let (step, used, _) = pcg(d, &c, lambda, &minus_g, budget, |_, rr, _| rr <= target);
         hv += used.max(1);
         d.scores(&step, &mut q);
         let t = line_search(
             losses,
             &s,
             &q,
-            1e-12,
+            mu,
             lambda,
             dot(&w, &step),
             dot(&step, &step),
         );
-        if t > 0.0 {
-            for k in 0..p {
-                w[k] += t * step[k];
+        if t <= 0.0 {
+            if mu <= 1e-12 {
+                break;
             }
-            d.scores(&w, &mut s);
+            mu /= 10.0;
+            continue;
         }
-        eps = (eps * 0.3).max(1e-10);
+        for k in 0..p {
+            w[k] += t * step[k];
+        }
+        // Recompute scores exactly rather than accumulating s += t q.
+        d.scores(&w, &mut s);
     }
     let objective = objective(d, Surrogate::Hinge, lambda, &best_w, &mut s);
     Solution {

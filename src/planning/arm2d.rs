@@ -361,7 +361,7 @@ pub struct Lattice {
 
 impl Lattice {
     pub fn new(n: usize) -> Result<Lattice, ArmError> {
-        if !(4..=32).contains(&n) || n % 2 != 0 {
+        if !(4..=32).contains(&n) || !n.is_multiple_of(2) {
             return Err(ArmError::Resolution(n));
         }
         let n_states = n.pow(N_JOINTS as u32);

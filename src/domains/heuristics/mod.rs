@@ -223,7 +223,7 @@ impl Params for CostParams {
             }
         }
         let n = self.lattice_resolution;
-        if !(4..=32).contains(&n) || n % 2 != 0 {
+        if !(4..=32).contains(&n) || !n.is_multiple_of(2) {
             return Err(format!(
                 "costs.lattice_resolution must be an even number in 4..=32, got {n}"
             ));

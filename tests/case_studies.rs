@@ -1,0 +1,100 @@
+//! The reduced case-study pipelines (configs/ci/*.yaml) end to end, checked for
+//! the paper's qualitative result.
+
+use crate::util::{loss, Project};
+
+#[test]
+fn manipulator_real_data_beats_the_static_list() {
+    let p = Project::new("manipulator");
+    p.link_repo("data");
+    p.copy_config("configs/ci/manipulator.yaml");
+    p.lp(&["run", "-q", "configs/ci/manipulator.yaml"]).ok();
+    let m = p.metrics("configs/ci/manipulator.yaml", &[]);
+    // The data README's static-list reference: 0.222 / 0.099 / 0.075 failures.
+    let stat: Vec<f64> = (1..=3)
+        .map(|k| loss(&m, "static", "none", k, "test"))
+        .collect();
+    for (got, want) in stat.iter().zip([0.222, 0.099, 0.075]) {
+        assert!((got - want).abs() < 0.006, "static list {stat:?}");
+    }
+    let best = ["hinge", "square"]
+        .iter()
+        .map(|s| loss(&m, "conseqopt", s, 3, "test"))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        best < stat[2],
+        "learned list of 3 {best} vs static {}",
+        stat[2]
+    );
+    let single = loss(&m, "conseqopt", "square", 1, "test");
+    assert!(
+        single < stat[0],
+        "learned single {single} vs static {}",
+        stat[0]
+    );
+}
+
+#[test]
+fn a_malformed_dataset_is_named_with_its_line() {
+    let p = Project::new("baddata");
+    p.write("d/train.txt", "1 1 1 7|qf 1:0.5 2:1.0\n0 1 1 7|qf 1:0.25\n");
+    p.write("d/val.txt", "1 1 1 8|qf 1:0.5 2:1.0\n");
+    p.write("d/test.txt", "1 1 1 9|qf 1:0.5 2:1.0\n");
+    p.write(
+        "configs/b.yaml",
+        "domain: import\nsample:\n  format: vw\n  train: d/train.txt\n  validation: d/val.txt\n  test: d/test.txt\n",
+    );
+    p.lp(&["run", "configs/b.yaml"])
+        .fails(1, "d/train.txt:2: line has 1 feature dimensions");
+    p.write("configs/b.yaml", "domain: import\nsample:\n  format: vw\n  train: d/nope.txt\n  validation: d/val.txt\n  test: d/test.txt\n");
+    p.lp(&["run", "configs/b.yaml"])
+        .fails(2, "cannot read data file d/nope.txt");
+    // Nothing half-written: only complete objects (the sample stage failed).
+    for key in p.objects() {
+        assert!(p
+            .dir
+            .join("artifacts/objects")
+            .join(&key)
+            .join("manifest.json")
+            .is_file());
+    }
+}
+
+fn ci_case(config: &str, stem: &str) -> Vec<crate::util::MetricRow> {
+    let p = Project::new(stem);
+    p.copy_config(config);
+    p.lp(&["run", "-q", config]).ok();
+    let report = p.dir.join(format!("reports/ci-{stem}"));
+    assert!(report.join("results.md").is_file());
+    assert!(
+        report.join("figures.png").is_file(),
+        "no figures in {}",
+        report.display()
+    );
+    p.metrics(config, &[])
+}
+
+#[test]
+fn heuristics_ci_shows_the_papers_effect() {
+    let m = ci_case("configs/ci/heuristics.yaml", "heuristics");
+    for s in ["hinge", "square"] {
+        let single = loss(&m, "conseqopt", s, 1, "test");
+        let list = loss(&m, "conseqopt", s, 3, "test");
+        assert!(list < 0.7 * single, "{s}: list {list} vs single {single}");
+    }
+    let best3 = ["hinge", "square"]
+        .iter()
+        .map(|s| loss(&m, "conseqopt", s, 3, "test"))
+        .fold(f64::INFINITY, f64::min);
+    assert!(best3 < loss(&m, "static", "none", 3, "test"));
+}
+
+#[test]
+fn seeds2d_ci_shows_the_papers_effect() {
+    let m = ci_case("configs/ci/seeds2d.yaml", "seeds2d");
+    let single = loss(&m, "conseqopt", "hinge", 1, "test");
+    let list = loss(&m, "conseqopt", "hinge", 3, "test");
+    assert!(list < 0.7 * single, "list {list} vs single {single}");
+    // Loss regression (Dey et al.) does worse than loss-sensitive classification.
+    assert!(loss(&m, "loss_regression", "none", 3, "test") > list);
+}
