@@ -193,9 +193,8 @@ impl Standardizer {
 pub fn best_so_far(costs: &[f64], l: usize, previous: &[Vec<u32>]) -> Result<Vec<f64>> {
     let n = check_costs(costs, l)?;
     let mut m = vec![f64::INFINITY; n];
-    for (level, pred) in previous.iter().enumerate() {
+    for pred in previous {
         check_predictions("previous predictions", pred, n, l)?;
-        let _ = level;
         for (i, &e) in pred.iter().enumerate() {
             m[i] = m[i].min(costs[i * l + e as usize]);
         }
@@ -278,7 +277,7 @@ pub(crate) fn check_costs(costs: &[f64], l: usize) -> Result<usize> {
             why: "the library must have at least one element",
         });
     }
-    if costs.len() % l != 0 {
+    if costs.len() / l * l != costs.len() {
         return Err(LearnError::Shape {
             what: "costs (n x l)",
             expected: (costs.len() / l + 1) * l,

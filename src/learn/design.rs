@@ -1,6 +1,6 @@
 //! The reduced linear model a solver works on: a map `A` from a weight vector `w` to the
 //! scores `s_ij` of the *active* training environments (those with some `l_ij > 0`), with
-//! its adjoint, and a diagonal preconditioner.
+//! its adjoint, and a preconditioner for Hessians of the form `A^T C A + lambda I`.
 //!
 //! Both feature cases become one of these after projection onto an orthonormal basis `Q` of
 //! the active training features (representer theorem, see `linalg::basis`):
@@ -14,6 +14,16 @@
 //!
 //! Inactive environments contribute nothing to the objective and are left out, so deep levels
 //! (most environments solved) are cheap. Full-space weights are `Q^T u_j` / `Q^T w`.
+//!
+//! Preconditioning is what makes the Env case fast. In score space (`s_j = Z u_j`) the
+//! Hessian block of element j is `C_j + lambda K^+` with `K = Z Z^T` the Gram matrix; when the
+//! per-pair curvature `C` dominates `lambda K^+` its diagonal approximation
+//! `e_ij = 1 / (c_ij + lambda (K^+)_ii)` is nearly exact, and the centring constraint then
+//! reduces to an `e`-weighted mean over elements per environment. Mapping to and from score
+//! space costs two products with `Z Lambda^-1` (columns of Z are orthogonal), about one
+//! Hessian product. On a case C-sized square problem this takes CG from ~500 to ~10
+//! iterations. When `lambda K^+` dominates (large lambda) a projected Jacobi preconditioner in
+//! weight space is used instead.
 
 use super::data::{Phi, Standardizer};
 use super::linalg::{axpy, basis, dot, gemm_nt, transpose};
@@ -251,7 +261,7 @@ impl Design for EnvDesign {
                 }
             }
         }
-        if score_dom >= weight_dom && std::env::var("LP_JACOBI").is_err() {
+        if score_dom >= weight_dom {
             let e = (0..n * l)
                 .map(|k| 1.0 / (c[k] + lambda * self.kappa[k / l]))
                 .collect();

@@ -558,7 +558,7 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
             rowj[k] = s / rowk[k];
         }
         let s = rowj[j] - dot(&rowj[..j], &rowj[..j]);
-        if !(s > 0.0) {
+        if s.is_nan() || s <= 0.0 {
             return false;
         }
         rowj[j] = s.sqrt();
@@ -688,44 +688,5 @@ mod tests {
                 }
             }
         }
-    }
-}
-#[cfg(test)]
-mod timing_probe {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn timing() {
-        let mut s = 1u64;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64) / ((1u64 << 53) as f64)
-        };
-        let (m, d) = (675, 1621);
-        let x: Vec<f64> = (0..m * d).map(|_| r()).collect();
-        let t = std::time::Instant::now();
-        let mut k = vec![0.0; m * m];
-        gemm_nt(&x, m, &x, m, d, &mut k);
-        let e = t.elapsed().as_secs_f64();
-        println!("gram {e:.3}s {:.2} GMAC/s", (m * m * d) as f64 / e / 1e9);
-        let t = std::time::Instant::now();
-        let _ = sym_eigen(&k, m);
-        println!("eigen {:.3}s", t.elapsed().as_secs_f64());
-        let t = std::time::Instant::now();
-        let b = basis(&x, m, d);
-        println!("basis {:.3}s r {}", t.elapsed().as_secs_f64(), b.r);
-        let u: Vec<f64> = (0..100 * m).map(|_| r()).collect();
-        let mut o = vec![0.0; m * 100];
-        let t = std::time::Instant::now();
-        for _ in 0..10 {
-            gemm_nt(&b.z, m, &u, 100, m, &mut o);
-        }
-        let e = t.elapsed().as_secs_f64() / 10.0;
-        println!(
-            "scores gemm {e:.4}s {:.2} GMAC/s",
-            (m * m * 100) as f64 / e / 1e9
-        );
     }
 }

@@ -126,7 +126,7 @@ pub fn solved_fraction(losses: &[f64]) -> f64 {
 /// is undefined; 0 means the method closed the whole gap to the oracle, 1 means it is no
 /// better than the static list.
 pub fn gap_remaining(mean_loss: f64, static_loss: f64) -> Option<f64> {
-    if !(static_loss.abs() > SOLVED_TOL) || !mean_loss.is_finite() {
+    if static_loss.is_nan() || static_loss.abs() <= SOLVED_TOL || !mean_loss.is_finite() {
         return None;
     }
     Some(mean_loss / static_loss)

@@ -11,9 +11,9 @@
 //!   the same method as in the full space. It has no stopping test: `converged` is false
 //!   unless the subgradient vanishes.
 //! - [`SolverKind::Fast`]: a certified stop at relative accuracy [`SolverOpts::tol`].
-//!   Square surrogate -> preconditioned conjugate gradients on the quadratic, with a Jacobi
-//!   preconditioner in the basis of `linalg::basis` (projected onto the centred subspace for
-//!   Env); since the Hessian is `>= lambda I`, `J(w) - J* <= ||grad J(w)||^2 / (2 lambda)`,
+//!   Square surrogate -> preconditioned conjugate gradients on the quadratic, with the
+//!   design's preconditioner (see `design.rs`: score-space or weight-space diagonal, both
+//!   respecting the centring for Env); since the Hessian is `>= lambda I`, `J(w) - J* <= ||grad J(w)||^2 / (2 lambda)`,
 //!   and CG stops when that bound is below `tol * J(w)`. Hinge surrogate -> Newton-CG on the
 //!   Huber-smoothed hinge `h_mu` (quadratic on `0 < 1 + t < mu`), with continuation
 //!   `mu = 0.1, 0.01, ...` and warm starts; the dual point
@@ -74,11 +74,11 @@ impl Surrogate {
 pub enum SolverKind {
     /// The paper's primal subgradient method (fidelity).
     Subgradient,
-    /// Conjugate gradients (square) / dual coordinate ascent with a duality-gap stop (hinge).
+    /// Conjugate gradients (square) / Newton-CG on the smoothed hinge with a duality-gap stop.
     Fast,
 }
 
-/// Solver options. `SolverOpts::default()` is the fast solver at relative accuracy 1e-6.
+/// Solver options. `SolverOpts::default()` is the fast solver at relative accuracy 1e-5.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverOpts {
     pub kind: SolverKind,
@@ -94,8 +94,8 @@ impl Default for SolverOpts {
     fn default() -> Self {
         SolverOpts {
             kind: SolverKind::Fast,
-            max_iter: 5000,
-            tol: 1e-6,
+            max_iter: 3000,
+            tol: 1e-5,
             step0: None,
         }
     }
@@ -219,7 +219,7 @@ fn subgradient<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &SolverOpts)
 }
 
 /// Preconditioned conjugate gradients on `(A^T C A + lambda I) x = b` from `x = 0`, with the
-/// projected Jacobi preconditioner of the design. `stop(iterations, ||r||^2, decrease)` is
+/// design's preconditioner. `stop(iterations, ||r||^2, decrease)` is
 /// asked after every step, where `decrease = q(0) - q(x)` for the quadratic
 /// `q(x) = x^T H x / 2 - b^T x` (for PCG each step lowers q by `alpha r.z / 2`).
 /// Returns `(x, iterations, stopped)`.
@@ -256,7 +256,7 @@ fn pcg<D: Design>(
             *hk += lambda * dk;
         }
         let curv = dot(&dir, &hd);
-        if !(curv > 0.0) || !(rz > 0.0) {
+        if curv.is_nan() || curv <= 0.0 || rz.is_nan() || rz <= 0.0 {
             return (x, it, true);
         }
         let alpha = rz / curv;
@@ -301,13 +301,6 @@ fn pcg_square<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         iterations,
         converged,
     }
-}
-
-/// Huber-smoothed hinge: `h_mu(u) = 0 (u <= 0), u^2 / (2 mu) (0 < u < mu), u - mu/2 (u >= mu)`
-/// at `u = 1 + t`; its derivative is `clip(u / mu, 0, 1)`.
-#[inline]
-fn huber_d(u: f64, mu: f64) -> f64 {
-    (u / mu).clamp(0.0, 1.0)
 }
 
 /// Huber-smoothed hinge: `h_mu(u) = 0 (u <= 0), u^2 / (2 mu) (0 < u < mu), u - mu/2 (u >= mu)`
@@ -469,7 +462,7 @@ fn line_search(
         v
     };
     let d0 = dphi(0.0);
-    if !(d0 < 0.0) {
+    if d0.is_nan() || d0 >= 0.0 {
         return 0.0;
     }
     let (mut lo, mut dlo) = (0.0, d0);
@@ -509,4 +502,73 @@ fn line_search(
         }
     }
     0.5 * (lo + hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learn::data::{marginal_losses, Phi, Standardizer};
+    use crate::learn::design::Reduced;
+    use crate::learn::metrics::SplitMix64;
+
+    fn check_grad<D: Design>(d: &D, seed: u64) {
+        let mut g = SplitMix64::new(seed);
+        let p = d.dim();
+        let m = d.rows() * d.l();
+        for sur in [Surrogate::Square, Surrogate::Hinge] {
+            let mut w: Vec<f64> = (0..p).map(|_| 0.3 * (g.next_f64() - 0.5)).collect();
+            // Keep Env weights feasible (centred), as every solver iterate is.
+            let mut dir: Vec<f64> = (0..p).map(|_| g.next_f64() - 0.5).collect();
+            let mut tmp = vec![0.0; p];
+            d.adjoint(&vec![0.0; m], &mut tmp); // exercises the empty adjoint
+            let proj = |v: &mut Vec<f64>| {
+                // Project via the adjoint of a zero-mean trick: A^T is centred for Env, so
+                // centre explicitly using blocks.
+                let b = d.blocks();
+                let r = p / b;
+                crate::learn::design::centre(v, b.max(1), r);
+            };
+            if d.blocks() > 1 {
+                proj(&mut w);
+                proj(&mut dir);
+            }
+            let (mut s, mut gs, mut grad) = (vec![0.0; m], vec![0.0; m], vec![0.0; p]);
+            objective_grad(d, sur, 0.7, &w, &mut s, &mut gs, &mut grad);
+            // Away from hinge kinks for a clean finite difference.
+            assert!(s.iter().all(|t| (1.0 + t).abs() > 1e-3));
+            let h = 1e-6;
+            let wp: Vec<f64> = w.iter().zip(&dir).map(|(a, b)| a + h * b).collect();
+            let wm: Vec<f64> = w.iter().zip(&dir).map(|(a, b)| a - h * b).collect();
+            let fd = (objective(d, sur, 0.7, &wp, &mut s) - objective(d, sur, 0.7, &wm, &mut s))
+                / (2.0 * h);
+            let an = dot(&grad, &dir);
+            assert!(
+                (fd - an).abs() <= 1e-6 * an.abs().max(1.0),
+                "{sur:?}: fd {fd} vs {an}"
+            );
+            // Adjoint consistency: <A dir, gs> = <dir, A^T gs> for feasible dir.
+            d.scores(&dir, &mut s);
+            d.adjoint(&gs, &mut tmp);
+            let lhs = dot(&s, &gs);
+            let rhs = dot(&dir, &tmp);
+            assert!((lhs - rhs).abs() <= 1e-10 * lhs.abs().max(1.0));
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut g = SplitMix64::new(3);
+        let (n, l, d) = (9usize, 4usize, 5usize);
+        let costs: Vec<f64> = (0..n * l).map(|_| 4.0 * g.next_f64()).collect();
+        let losses = marginal_losses(&costs, l, &vec![f64::INFINITY; n]).unwrap();
+        let rows: Vec<usize> = (0..n).collect();
+        let xe: Vec<f64> = (0..n * d).map(|_| g.next_f64()).collect();
+        let phi = Phi::Env { n, d, x: &xe };
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        check_grad(&Reduced::env(&phi, &std, &losses, l, &rows).design, 1);
+        let xp: Vec<f64> = (0..n * l * d).map(|_| g.next_f64()).collect();
+        let phi = Phi::Pair { n, l, d, x: &xp };
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        check_grad(&Reduced::pair(&phi, &std, &losses, l, &rows).design, 2);
+    }
 }

@@ -139,7 +139,8 @@ impl StageImpl for TrainLevel {
         "train_level"
     }
     fn version(&self, _: &Resolved) -> u32 {
-        1
+        // 2: preconditioned CG (square) and smoothed Newton-CG (hinge) solvers.
+        2
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]

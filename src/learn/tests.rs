@@ -1,0 +1,860 @@
+//! Tests of the learner against independent computations written plainly here: dense normal
+//! equations (square surrogate, ridge), a long projected-gradient run on the hinge dual
+//! (whose dual value is a certified lower bound), brute-force enumeration (static and random
+//! lists), and planted problems for greedy list training.
+
+use super::*;
+
+fn rng(seed: u64) -> SplitMix64 {
+    SplitMix64::new(seed)
+}
+
+/// Random costs in [0, 5] with ties at 0 (about a quarter of the pairs).
+fn random_costs(g: &mut SplitMix64, n: usize, l: usize) -> Vec<f64> {
+    (0..n * l)
+        .map(|_| {
+            if g.next_f64() < 0.25 {
+                0.0
+            } else {
+                5.0 * g.next_f64()
+            }
+        })
+        .collect()
+}
+
+fn random_x(g: &mut SplitMix64, len: usize) -> Vec<f64> {
+    (0..len).map(|_| 3.0 * g.next_f64() - 1.0).collect()
+}
+
+/// Dense Gaussian elimination with partial pivoting (square system, row-major).
+fn gauss(mut a: Vec<f64>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| a[i * n + c].abs().total_cmp(&a[j * n + c].abs()))
+            .unwrap();
+        for k in 0..n {
+            a.swap(c * n + k, p * n + k);
+        }
+        b.swap(c, p);
+        for r in c + 1..n {
+            let f = a[r * n + c] / a[c * n + c];
+            for k in c..n {
+                a[r * n + k] -= f * a[c * n + k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r * n + k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r * n + r];
+    }
+    x
+}
+
+/// Independently standardised design rows: Env `(std(phi_i), 1)`; Pair
+/// `std(phi_ij) - mean_l std(phi_il)`. Population statistics over `rows` (all pairs for
+/// Pair); constant features get scale 1.
+fn design_rows(phi: &Phi, l: usize, rows: &[usize]) -> (Vec<Vec<f64>>, usize) {
+    let d = phi.d();
+    let vecs: Vec<&[f64]> = match *phi {
+        Phi::Env { d, x, .. } => rows.iter().map(|&i| &x[i * d..(i + 1) * d]).collect(),
+        Phi::Pair { l, d, x, .. } => rows
+            .iter()
+            .flat_map(|&i| (0..l).map(move |j| &x[(i * l + j) * d..(i * l + j + 1) * d]))
+            .collect(),
+    };
+    let cnt = vecs.len() as f64;
+    let mean: Vec<f64> = (0..d)
+        .map(|c| vecs.iter().map(|v| v[c]).sum::<f64>() / cnt)
+        .collect();
+    let sd: Vec<f64> = (0..d)
+        .map(|c| {
+            let v = (vecs.iter().map(|v| (v[c] - mean[c]).powi(2)).sum::<f64>() / cnt).sqrt();
+            if v < 1e-12 {
+                1.0
+            } else {
+                v
+            }
+        })
+        .collect();
+    let stdz = |v: &[f64]| -> Vec<f64> { (0..d).map(|c| (v[c] - mean[c]) / sd[c]).collect() };
+    match *phi {
+        Phi::Env { d, x, .. } => {
+            let out = rows
+                .iter()
+                .map(|&i| {
+                    let mut r = stdz(&x[i * d..(i + 1) * d]);
+                    r.push(1.0);
+                    r
+                })
+                .collect();
+            (out, d + 1)
+        }
+        Phi::Pair { d, x, .. } => {
+            let mut out = Vec::new();
+            for &i in rows {
+                let block: Vec<Vec<f64>> = (0..l)
+                    .map(|j| stdz(&x[(i * l + j) * d..(i * l + j + 1) * d]))
+                    .collect();
+                for j in 0..l {
+                    out.push(
+                        (0..d)
+                            .map(|c| {
+                                block[j][c] - block.iter().map(|b| b[c]).sum::<f64>() / l as f64
+                            })
+                            .collect(),
+                    );
+                }
+            }
+            (out, d)
+        }
+    }
+}
+
+/// Scores `rows.len() x l` of full-space weights on independently standardised rows.
+fn indep_scores(kind: FeatureKind, xr: &[Vec<f64>], l: usize, w: &[f64], dp: usize) -> Vec<f64> {
+    match kind {
+        FeatureKind::Env => xr
+            .iter()
+            .flat_map(|x| (0..l).map(move |j| (0..dp).map(|c| w[j * dp + c] * x[c]).sum::<f64>()))
+            .collect(),
+        FeatureKind::Pair => xr
+            .iter()
+            .map(|x| (0..dp).map(|c| w[c] * x[c]).sum())
+            .collect(),
+    }
+}
+
+/// `J = sum l psi(s) + lambda/2 ||w||^2` computed plainly.
+fn indep_objective(s: &[f64], losses: &[f64], w: &[f64], sur: Surrogate, lambda: f64) -> f64 {
+    let loss: f64 = s
+        .iter()
+        .zip(losses)
+        .map(|(&t, &l)| {
+            l * match sur {
+                Surrogate::Hinge => (1.0 + t).max(0.0),
+                Surrogate::Square => (1.0 + t).powi(2),
+            }
+        })
+        .sum();
+    loss + 0.5 * lambda * w.iter().map(|v| v * v).sum::<f64>()
+}
+
+fn row_losses(losses: &[f64], l: usize, rows: &[usize]) -> Vec<f64> {
+    rows.iter()
+        .flat_map(|&i| losses[i * l..(i + 1) * l].to_vec())
+        .collect()
+}
+
+struct Problem {
+    n: usize,
+    l: usize,
+    d: usize,
+    x: Vec<f64>,
+    costs: Vec<f64>,
+    kind: FeatureKind,
+}
+
+impl Problem {
+    fn random(seed: u64, kind: FeatureKind, n: usize, l: usize, d: usize) -> Problem {
+        let mut g = rng(seed);
+        let len = match kind {
+            FeatureKind::Env => n * d,
+            FeatureKind::Pair => n * l * d,
+        };
+        Problem {
+            n,
+            l,
+            d,
+            x: random_x(&mut g, len),
+            costs: random_costs(&mut g, n, l),
+            kind,
+        }
+    }
+    fn phi(&self) -> Phi<'_> {
+        match self.kind {
+            FeatureKind::Env => Phi::Env {
+                n: self.n,
+                d: self.d,
+                x: &self.x,
+            },
+            FeatureKind::Pair => Phi::Pair {
+                n: self.n,
+                l: self.l,
+                d: self.d,
+                x: &self.x,
+            },
+        }
+    }
+    fn losses(&self) -> Vec<f64> {
+        marginal_losses(&self.costs, self.l, &vec![f64::INFINITY; self.n]).unwrap()
+    }
+}
+
+/// Square optimum from the KKT system written densely.
+fn square_optimum(
+    kind: FeatureKind,
+    xr: &[Vec<f64>],
+    lr: &[f64],
+    l: usize,
+    dp: usize,
+    lambda: f64,
+) -> Vec<f64> {
+    match kind {
+        FeatureKind::Env => {
+            // Unknowns beta_j (l x dp) and a multiplier mu (dp) for sum_j beta_j = 0:
+            // (2 X^T D_j X + lambda I) beta_j + mu = -2 X^T D_j 1.
+            let nv = (l + 1) * dp;
+            let mut a = vec![0.0; nv * nv];
+            let mut b = vec![0.0; nv];
+            for j in 0..l {
+                for r in 0..dp {
+                    let row = j * dp + r;
+                    for c in 0..dp {
+                        let mut h = 0.0;
+                        for (i, x) in xr.iter().enumerate() {
+                            h += 2.0 * lr[i * l + j] * x[r] * x[c];
+                        }
+                        a[row * nv + j * dp + c] = h + if r == c { lambda } else { 0.0 };
+                    }
+                    a[row * nv + l * dp + r] = 1.0;
+                    b[row] = -2.0
+                        * xr.iter()
+                            .enumerate()
+                            .map(|(i, x)| lr[i * l + j] * x[r])
+                            .sum::<f64>();
+                }
+            }
+            for r in 0..dp {
+                for j in 0..l {
+                    a[(l * dp + r) * nv + j * dp + r] = 1.0;
+                }
+            }
+            gauss(a, b)[..l * dp].to_vec()
+        }
+        FeatureKind::Pair => {
+            let mut a = vec![0.0; dp * dp];
+            let mut b = vec![0.0; dp];
+            for (k, x) in xr.iter().enumerate() {
+                for r in 0..dp {
+                    for c in 0..dp {
+                        a[r * dp + c] += 2.0 * lr[k] * x[r] * x[c];
+                    }
+                    b[r] -= 2.0 * lr[k] * x[r];
+                }
+            }
+            for r in 0..dp {
+                a[r * dp + r] += lambda;
+            }
+            gauss(a, b)
+        }
+    }
+}
+
+/// Hinge: accelerated projected gradient ascent on the dual (box `0 <= a <= l`), in the full
+/// standardised space. Returns (certified lower bound D(a), primal J(w(a)), w(a)).
+fn hinge_dual(
+    kind: FeatureKind,
+    xr: &[Vec<f64>],
+    lr: &[f64],
+    l: usize,
+    dp: usize,
+    lambda: f64,
+    iters: usize,
+) -> (f64, f64, Vec<f64>) {
+    let m = lr.len();
+    // w(a) = -P(sum a_ij xhat_ij) / lambda.
+    let weights = |a: &[f64]| -> Vec<f64> {
+        match kind {
+            FeatureKind::Env => {
+                let mut w = vec![0.0; l * dp];
+                for (i, x) in xr.iter().enumerate() {
+                    for j in 0..l {
+                        for c in 0..dp {
+                            w[j * dp + c] += a[i * l + j] * x[c];
+                        }
+                    }
+                }
+                for c in 0..dp {
+                    let mean = (0..l).map(|j| w[j * dp + c]).sum::<f64>() / l as f64;
+                    for j in 0..l {
+                        w[j * dp + c] = -(w[j * dp + c] - mean) / lambda;
+                    }
+                }
+                w
+            }
+            FeatureKind::Pair => {
+                let mut w = vec![0.0; dp];
+                for (k, x) in xr.iter().enumerate() {
+                    for c in 0..dp {
+                        w[c] -= a[k] * x[c] / lambda;
+                    }
+                }
+                w
+            }
+        }
+    };
+    let dual = |a: &[f64]| -> f64 {
+        let w = weights(a);
+        a.iter().sum::<f64>() - 0.5 * lambda * w.iter().map(|v| v * v).sum::<f64>()
+    };
+    // Lipschitz constant of the dual gradient by power iteration on a -> -A w(a).
+    let mut v: Vec<f64> = (0..m).map(|k| 1.0 + (k % 3) as f64).collect();
+    let mut lip = 0.0;
+    for _ in 0..100 {
+        let w = weights(&v);
+        let s = indep_scores(kind, xr, l, &w, dp);
+        let nv = v.iter().map(|t| t * t).sum::<f64>().sqrt();
+        let ns = s.iter().map(|t| t * t).sum::<f64>().sqrt();
+        lip = ns / nv;
+        v = s.iter().map(|t| -t / ns).collect();
+    }
+    let step = 1.0 / (1.05 * lip);
+    let mut a = vec![0.0; m];
+    let mut y = a.clone();
+    let mut tk = 1.0f64;
+    for _ in 0..iters {
+        let s = indep_scores(kind, xr, l, &weights(&y), dp);
+        let next: Vec<f64> = (0..m)
+            .map(|k| (y[k] + step * (1.0 + s[k])).clamp(0.0, lr[k]))
+            .collect();
+        let tn = (1.0 + (1.0 + 4.0 * tk * tk).sqrt()) / 2.0;
+        y = (0..m)
+            .map(|k| next[k] + (tk - 1.0) / tn * (next[k] - a[k]))
+            .collect();
+        a = next;
+        tk = tn;
+    }
+    let w = weights(&a);
+    let s = indep_scores(kind, xr, l, &w, dp);
+    (
+        dual(&a),
+        indep_objective(&s, lr, &w, Surrogate::Hinge, lambda),
+        w,
+    )
+}
+
+fn cases() -> Vec<Problem> {
+    vec![
+        Problem::random(1, FeatureKind::Env, 14, 4, 3),
+        // d > n: the basis projection is exercised.
+        Problem::random(2, FeatureKind::Env, 6, 3, 9),
+        Problem::random(3, FeatureKind::Pair, 10, 4, 3),
+        Problem::random(4, FeatureKind::Pair, 3, 3, 12),
+    ]
+}
+
+#[test]
+fn fast_square_matches_normal_equations() {
+    for p in cases() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).filter(|i| i % 5 != 4).collect();
+        let (xr, dp) = design_rows(&phi, p.l, &rows);
+        let lr = row_losses(&losses, p.l, &rows);
+        for &lambda in &[0.01, 1.0, 100.0] {
+            let opts = SolverOpts {
+                tol: 1e-10,
+                ..Default::default()
+            };
+            let f = fit(&phi, &losses, &rows, p.l, Surrogate::Square, lambda, &opts).unwrap();
+            let w_opt = square_optimum(p.kind, &xr, &lr, p.l, dp, lambda);
+            let j_opt = indep_objective(
+                &indep_scores(p.kind, &xr, p.l, &w_opt, dp),
+                &lr,
+                &w_opt,
+                Surrogate::Square,
+                lambda,
+            );
+            let s = indep_scores(p.kind, &xr, p.l, &f.scorer.weights, dp);
+            let j_fit = indep_objective(&s, &lr, &f.scorer.weights, Surrogate::Square, lambda);
+            assert!(f.converged);
+            assert!(
+                (j_fit - j_opt).abs() <= 1e-8 * j_opt,
+                "{:?} lambda {lambda}: {j_fit} vs {j_opt}",
+                p.kind
+            );
+            assert!(
+                (f.objective - j_fit).abs() <= 1e-8 * j_opt,
+                "reported objective {} vs {j_fit}",
+                f.objective
+            );
+            // Default tolerance: within 1e-4 (certified 1e-5).
+            let f = fit(
+                &phi,
+                &losses,
+                &rows,
+                p.l,
+                Surrogate::Square,
+                lambda,
+                &SolverOpts::default(),
+            )
+            .unwrap();
+            let s = indep_scores(p.kind, &xr, p.l, &f.scorer.weights, dp);
+            let j_fit = indep_objective(&s, &lr, &f.scorer.weights, Surrogate::Square, lambda);
+            assert!(j_fit - j_opt <= 1e-5 * j_opt);
+        }
+    }
+}
+
+#[test]
+fn fast_hinge_matches_dual_lower_bound() {
+    for p in cases() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let (xr, dp) = design_rows(&phi, p.l, &rows);
+        let lr = row_losses(&losses, p.l, &rows);
+        for &lambda in &[0.1, 1.0, 10.0] {
+            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
+            // The independent run itself must be tight for the comparison to mean anything.
+            assert!(
+                primal - dual <= 1e-5 * primal,
+                "{:?} lambda {lambda}: dual run gap {} / {primal}",
+                p.kind,
+                primal - dual
+            );
+            let opts = SolverOpts {
+                tol: 1e-7,
+                ..Default::default()
+            };
+            let f = fit(&phi, &losses, &rows, p.l, Surrogate::Hinge, lambda, &opts).unwrap();
+            let s = indep_scores(p.kind, &xr, p.l, &f.scorer.weights, dp);
+            let j_fit = indep_objective(&s, &lr, &f.scorer.weights, Surrogate::Hinge, lambda);
+            assert!(
+                j_fit >= dual - 1e-9 * dual.abs(),
+                "below a lower bound: {j_fit} < {dual}"
+            );
+            assert!(
+                j_fit - dual <= 1e-4 * j_fit,
+                "{:?} lambda {lambda}: {j_fit} vs bound {dual}",
+                p.kind
+            );
+            assert!((f.objective - j_fit).abs() <= 1e-8 * j_fit);
+        }
+    }
+}
+
+#[test]
+fn subgradient_approaches_the_optimum() {
+    // The paper's method has no stopping test; after 50000 steps on these small problems
+    // its best iterate is within 2% of the optimum (stated tolerance; it converges as
+    // O(1/sqrt(t)) with the default schedule).
+    for p in cases() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        for sur in [Surrogate::Hinge, Surrogate::Square] {
+            for &lambda in &[1.0, 10.0] {
+                let exact = fit(
+                    &phi,
+                    &losses,
+                    &rows,
+                    p.l,
+                    sur,
+                    lambda,
+                    &SolverOpts {
+                        tol: 1e-9,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                let sg = fit(
+                    &phi,
+                    &losses,
+                    &rows,
+                    p.l,
+                    sur,
+                    lambda,
+                    &SolverOpts::subgradient(50000),
+                )
+                .unwrap();
+                assert_eq!(sg.iterations, 50000);
+                let rel = (sg.objective - exact.objective) / exact.objective;
+                assert!(rel >= -1e-9, "subgradient below the optimum: {rel}");
+                assert!(
+                    rel <= 2e-2,
+                    "{:?} {sur:?} lambda {lambda}: rel {rel}",
+                    p.kind
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn static_list_matches_brute_force_greedy() {
+    let mut g = rng(7);
+    let (n, l) = (30, 6);
+    let costs = random_costs(&mut g, n, l);
+    let rows: Vec<usize> = (0..n).filter(|i| i % 3 != 0).collect();
+    let list = static_list(&costs, l, &rows, 4).unwrap();
+    let mut prefix: Vec<u32> = Vec::new();
+    for &chosen in &list {
+        // Brute force: evaluate every extension with the metric code path.
+        let mut best = (f64::INFINITY, 0u32);
+        for e in 0..l as u32 {
+            let mut cand = prefix.clone();
+            cand.push(e);
+            let v = mean(&static_list_losses(&costs, l, &cand, &rows).unwrap());
+            if v < best.0 - 1e-12 {
+                best = (v, e);
+            }
+        }
+        assert_eq!(chosen, best.1);
+        prefix.push(chosen);
+    }
+    // The optimal pair by enumeration is never worse than the greedy pair.
+    let greedy2 = mean(&static_list_losses(&costs, l, &list[..2], &rows).unwrap());
+    let mut opt2 = f64::INFINITY;
+    for a in 0..l as u32 {
+        for b in a + 1..l as u32 {
+            opt2 = opt2.min(mean(
+                &static_list_losses(&costs, l, &[a, b], &rows).unwrap(),
+            ));
+        }
+    }
+    assert!(opt2 <= greedy2 + 1e-12);
+}
+
+#[test]
+fn random_list_expectation_matches_enumeration() {
+    let mut g = rng(11);
+    let (n, l) = (5, 6);
+    let mut costs = random_costs(&mut g, n, l);
+    costs[3] = costs[4]; // an exact tie away from zero
+    let rows: Vec<usize> = (0..n).collect();
+    for k in 1..=l {
+        let exact = random_list_expected_loss(&costs, l, &rows, k).unwrap();
+        for &i in &rows {
+            let row = &costs[i * l..(i + 1) * l];
+            let best = row.iter().copied().fold(f64::INFINITY, f64::min);
+            let (mut total, mut count) = (0.0, 0.0);
+            for mask in 0u32..(1 << l) {
+                if mask.count_ones() as usize == k {
+                    let m = (0..l)
+                        .filter(|&j| mask & (1 << j) != 0)
+                        .map(|j| row[j])
+                        .fold(f64::INFINITY, f64::min);
+                    total += m - best;
+                    count += 1.0;
+                }
+            }
+            assert!((exact[i] - total / count).abs() < 1e-12, "k {k} env {i}");
+        }
+    }
+    assert!(random_list_expected_loss(&costs, l, &rows, 0).is_err());
+}
+
+#[test]
+fn loss_regression_matches_least_squares() {
+    for p in [
+        Problem::random(21, FeatureKind::Env, 15, 4, 3),
+        Problem::random(22, FeatureKind::Pair, 8, 3, 4),
+    ] {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).filter(|i| i % 4 != 1).collect();
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        let lambda = 0.7;
+        let (scorer, _) = fit_regression(&phi, &std, &losses, &rows, p.l, lambda).unwrap();
+        let got = scorer.scores(&phi, &rows).unwrap();
+        // Direct least squares with an unpenalised intercept: [X 1] theta = y,
+        // (A^T A + diag(lambda/2, .., 0)) theta = A^T y, on standardised features.
+        let d = p.d;
+        let feat = |i: usize, j: usize| -> Vec<f64> {
+            let v = match p.kind {
+                FeatureKind::Env => &p.x[i * d..(i + 1) * d],
+                FeatureKind::Pair => &p.x[(i * p.l + j) * d..(i * p.l + j + 1) * d],
+            };
+            let mut out: Vec<f64> = (0..d)
+                .map(|c| (v[c] - std.mean[c]) / std.scale[c])
+                .collect();
+            out.push(1.0);
+            out
+        };
+        let solve = |samples: &[(Vec<f64>, f64)]| -> Vec<f64> {
+            let k = d + 1;
+            let mut a = vec![0.0; k * k];
+            let mut b = vec![0.0; k];
+            for (x, y) in samples {
+                for r in 0..k {
+                    for c in 0..k {
+                        a[r * k + c] += x[r] * x[c];
+                    }
+                    b[r] += x[r] * y;
+                }
+            }
+            for r in 0..d {
+                a[r * k + r] += lambda / 2.0;
+            }
+            gauss(a, b)
+        };
+        let pred: Vec<f64> = match p.kind {
+            FeatureKind::Env => {
+                let thetas: Vec<Vec<f64>> = (0..p.l)
+                    .map(|j| {
+                        solve(
+                            &rows
+                                .iter()
+                                .map(|&i| (feat(i, 0), losses[i * p.l + j]))
+                                .collect::<Vec<_>>(),
+                        )
+                    })
+                    .collect();
+                rows.iter()
+                    .flat_map(|&i| {
+                        let x = feat(i, 0);
+                        thetas
+                            .iter()
+                            .map(move |t| t.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>())
+                            .collect::<Vec<_>>()
+                    })
+                    .collect()
+            }
+            FeatureKind::Pair => {
+                let samples: Vec<(Vec<f64>, f64)> = rows
+                    .iter()
+                    .flat_map(|&i| (0..p.l).map(move |j| (i, j)))
+                    .map(|(i, j)| (feat(i, j), losses[i * p.l + j]))
+                    .collect();
+                let t = solve(&samples);
+                rows.iter()
+                    .flat_map(|&i| (0..p.l).map(move |j| (i, j)))
+                    .map(|(i, j)| t.iter().zip(&feat(i, j)).map(|(a, b)| a * b).sum())
+                    .collect()
+            }
+        };
+        // Scores are the negated predicted losses, centred per environment.
+        for (k, _) in rows.iter().enumerate() {
+            let pr = &pred[k * p.l..(k + 1) * p.l];
+            let m = pr.iter().sum::<f64>() / p.l as f64;
+            for j in 0..p.l {
+                assert!(
+                    (got[k * p.l + j] + (pr[j] - m)).abs() < 1e-8,
+                    "{:?}",
+                    p.kind
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn featureless_problem_falls_back_to_the_static_list() {
+    let mut g = rng(5);
+    let (n, l) = (40, 5);
+    let mut costs = random_costs(&mut g, n, l);
+    for i in 0..n {
+        costs[i * l + 3] *= 0.3; // element 3 is best on average
+    }
+    let x = vec![2.5; n]; // one constant feature: only the bias is informative
+    let phi = Phi::Env { n, d: 1, x: &x };
+    let train: Vec<usize> = (0..30).collect();
+    let val: Vec<usize> = (30..40).collect();
+    let stat = static_list(&costs, l, &train, 1).unwrap();
+    for sur in [Surrogate::Hinge, Surrogate::Square] {
+        let f = train_level(
+            &phi,
+            &costs,
+            l,
+            &train,
+            &val,
+            &[],
+            sur,
+            &[0.01, 1.0, 100.0],
+            &SolverOpts::default(),
+        )
+        .unwrap();
+        assert!(
+            f.predictions.iter().all(|&e| e == stat[0]),
+            "{sur:?}: {:?} vs {}",
+            f.predictions,
+            stat[0]
+        );
+    }
+}
+
+/// Six groups; features reveal only the pair of groups {2q, 2q + 1}; group g is solved by
+/// element g (cost 0), its twin's element costs 2, everything else 4 + noise.
+fn planted(seed: u64, n: usize) -> (Vec<f64>, Vec<f64>, usize, usize) {
+    let (l, d) = (8, 4);
+    let mut g = rng(seed);
+    let mut x = vec![0.0; n * d];
+    let mut costs = vec![0.0; n * l];
+    for i in 0..n {
+        let grp = (g.next_u64() % 6) as usize;
+        let q = grp / 2;
+        for c in 0..d {
+            x[i * d + c] = if c == q { 1.0 } else { 0.0 } + 0.1 * g.next_f64();
+        }
+        for j in 0..l {
+            costs[i * l + j] = 4.0 + g.next_f64();
+        }
+        costs[i * l + grp] = 0.0;
+        costs[i * l + (grp ^ 1)] = 2.0;
+    }
+    (x, costs, l, d)
+}
+
+#[test]
+fn greedy_levels_on_a_planted_problem() {
+    let n = 240;
+    let (x, costs, l, d) = planted(9, n);
+    let phi = Phi::Env { n, d, x: &x };
+    let train: Vec<usize> = (0..150).collect();
+    let val: Vec<usize> = (150..200).collect();
+    let test: Vec<usize> = (200..n).collect();
+    for sur in [Surrogate::Hinge, Surrogate::Square] {
+        let mut prev: Vec<Vec<u32>> = Vec::new();
+        for _ in 0..3 {
+            let f = train_level(
+                &phi,
+                &costs,
+                l,
+                &train,
+                &val,
+                &prev,
+                sur,
+                &[0.01, 0.1, 1.0, 10.0],
+                &SolverOpts::default(),
+            )
+            .unwrap();
+            prev.push(f.predictions);
+        }
+        let l1 = mean(&list_losses(&costs, l, &prev[..1], &test).unwrap());
+        let l3 = mean(&list_losses(&costs, l, &prev, &test).unwrap());
+        // Level 1 can only pick one element per group pair (expected loss ~1); two levels
+        // cover both groups of a pair.
+        assert!(l1 > 0.5, "{sur:?}: level 1 {l1}");
+        assert!(l3 < 0.2 * l1, "{sur:?}: list of 3 {l3} vs level 1 {l1}");
+        // On training data a list of B is never worse than a list of 1, environment-wise.
+        let t1 = list_losses(&costs, l, &prev[..1], &train).unwrap();
+        let t3 = list_losses(&costs, l, &prev, &train).unwrap();
+        assert!(t1.iter().zip(&t3).all(|(a, b)| b <= a));
+        assert!(mean(&t3) <= mean(&t1));
+    }
+}
+
+#[test]
+fn scorer_roundtrip_and_centred_scores() {
+    for p in cases() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let f = fit(
+            &phi,
+            &losses,
+            &rows,
+            p.l,
+            Surrogate::Square,
+            0.5,
+            &SolverOpts::default(),
+        )
+        .unwrap();
+        let s = f.scorer.scores(&phi, &rows).unwrap();
+        let back = Scorer::new(
+            f.scorer.kind,
+            p.l,
+            f.scorer.standardizer.clone(),
+            f.scorer.weights.clone(),
+        )
+        .unwrap();
+        assert_eq!(back.scores(&phi, &rows).unwrap(), s);
+        for row in s.chunks_exact(p.l) {
+            let sum: f64 = row.iter().sum();
+            let scale: f64 = row.iter().map(|v| v.abs()).sum::<f64>().max(1.0);
+            assert!(sum.abs() <= 1e-12 * scale, "scores not centred: {sum}");
+        }
+        assert!(Scorer::new(
+            f.scorer.kind,
+            p.l,
+            f.scorer.standardizer.clone(),
+            vec![0.0; 1]
+        )
+        .is_err());
+    }
+}
+
+#[test]
+fn appended_features_hand_checked() {
+    // n = 1, l = 3, d = 2.
+    let x = [0.0, 1.0, 2.0, 5.0, -1.0, 3.0];
+    let phi = Phi::Pair {
+        n: 1,
+        l: 3,
+        d: 2,
+        x: &x,
+    };
+    let (f1, d1) = append_features(&phi, &[]).unwrap();
+    assert_eq!((f1.as_slice(), d1), (&x[..], 2));
+    // Earlier levels predicted elements 1 then 2.
+    let (f, dk) = append_features(&phi, &[vec![1], vec![2]]).unwrap();
+    assert_eq!(dk, 6);
+    // Element 0: diffs to element 1 = (2, 4), to element 2 = (1, 2).
+    assert_eq!(&f[0..6], &[0.0, 1.0, 1.5, 3.0, 1.0, 2.0]);
+    // Element 1: diffs (0, 0) and (3, 2).
+    assert_eq!(&f[6..12], &[2.0, 5.0, 1.5, 1.0, 0.0, 0.0]);
+    assert!(append_features(
+        &Phi::Env {
+            n: 1,
+            d: 1,
+            x: &[0.0]
+        },
+        &[]
+    )
+    .is_err());
+}
+
+#[test]
+fn bad_parameters_are_errors() {
+    let p = Problem::random(1, FeatureKind::Env, 6, 3, 2);
+    let phi = p.phi();
+    let losses = p.losses();
+    assert!(fit(
+        &phi,
+        &losses,
+        &[0, 1],
+        3,
+        Surrogate::Hinge,
+        -1.0,
+        &SolverOpts::default()
+    )
+    .is_err());
+    assert!(fit(
+        &phi,
+        &losses,
+        &[0, 9],
+        3,
+        Surrogate::Hinge,
+        1.0,
+        &SolverOpts::default()
+    )
+    .is_err());
+    assert!(train_level(
+        &phi,
+        &p.costs,
+        3,
+        &[0, 1],
+        &[],
+        &[],
+        Surrogate::Hinge,
+        &[1.0],
+        &SolverOpts::default()
+    )
+    .is_err());
+    assert!(train_level(
+        &phi,
+        &p.costs,
+        3,
+        &[0, 1],
+        &[2],
+        &[vec![0; 5]],
+        Surrogate::Hinge,
+        &[1.0],
+        &SolverOpts::default()
+    )
+    .is_err());
+}
