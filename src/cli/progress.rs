@@ -100,21 +100,11 @@ impl Observer for Reporter {
     fn progress<'a>(&'a self, node: &Node) -> Box<dyn Progress + 'a> {
         match self.mode {
             Mode::Quiet => Box::new(lp::domains::NoProgress),
-            Mode::Bars => {
-                let bar = self.multi.add(ProgressBar::new(0));
-                bar.set_style(
-                    ProgressStyle::with_template(
-                        "  {prefix:<16} [{bar:30}] {pos}/{len} {per_sec} eta {eta}",
-                    )
-                    .unwrap_or_else(|_| ProgressStyle::default_bar())
-                    .progress_chars("=> "),
-                );
-                bar.set_prefix(node.instance.clone());
-                Box::new(Bar {
-                    bar,
-                    multi: &self.multi,
-                })
-            }
+            Mode::Bars => Box::new(Bar {
+                name: node.instance.clone(),
+                bar: Mutex::new(None),
+                multi: &self.multi,
+            }),
             Mode::Lines => Box::new(Lines {
                 name: node.instance.clone(),
                 total: AtomicU64::new(0),
@@ -126,24 +116,47 @@ impl Observer for Reporter {
     }
 }
 
+/// A bar that appears only once its stage announces work (a stage that never
+/// calls `set_total` shows no empty bar).
 struct Bar<'a> {
-    bar: ProgressBar,
+    name: String,
+    bar: Mutex<Option<ProgressBar>>,
     multi: &'a MultiProgress,
 }
 
 impl Progress for Bar<'_> {
     fn set_total(&self, total: u64) {
-        self.bar.set_length(total);
+        let mut slot = self.bar.lock().unwrap_or_else(|e| e.into_inner());
+        match slot.as_ref() {
+            Some(b) => b.set_length(total),
+            None if total > 0 => {
+                let bar = self.multi.add(ProgressBar::new(total));
+                bar.set_style(
+                    ProgressStyle::with_template(
+                        "  {prefix:<16} [{bar:30}] {pos}/{len} {per_sec:.1} eta {eta}",
+                    )
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+                );
+                bar.set_prefix(self.name.clone());
+                *slot = Some(bar);
+            }
+            None => {}
+        }
     }
     fn inc(&self, n: u64) {
-        self.bar.inc(n);
+        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+            b.inc(n);
+        }
     }
 }
 
 impl Drop for Bar<'_> {
     fn drop(&mut self) {
-        self.bar.finish_and_clear();
-        self.multi.remove(&self.bar);
+        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            b.finish_and_clear();
+            self.multi.remove(&b);
+        }
     }
 }
 
