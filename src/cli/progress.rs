@@ -133,7 +133,7 @@ impl Progress for Bar<'_> {
                 let bar = self.multi.add(ProgressBar::new(total));
                 bar.set_style(
                     ProgressStyle::with_template(
-                        "  {prefix:<16} [{bar:30}] {pos}/{len} {per_sec:.1} eta {eta}",
+                        "  {prefix:<16} [{bar:30}] {pos}/{len} {per_sec} eta {eta}",
                     )
                     .unwrap_or_else(|_| ProgressStyle::default_bar())
                     .progress_chars("=> "),
