@@ -29,6 +29,17 @@ pub const PALETTE: [Rgb; 10] = [
     Rgb::hex(0xBAB0AC),
 ];
 
+/// The colour of list level `k` (0-based) in figures: red, blue, green as in
+/// the paper's Figs. 3-5, then the palette.
+pub fn level_colour(k: usize) -> Rgb {
+    match k {
+        0 => Rgb::RED,
+        1 => Rgb::BLUE,
+        2 => Rgb::GREEN,
+        _ => PALETTE[(k - 3) % PALETTE.len()],
+    }
+}
+
 const INK: Rgb = Rgb(40, 40, 40);
 const GRID: Rgb = Rgb(228, 228, 228);
 

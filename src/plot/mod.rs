@@ -24,7 +24,8 @@ pub mod png;
 
 pub use canvas::{Canvas, PixelRect, Rgb, Viewport};
 pub use chart::{
-    line_chart, panel_grid, with_caption, CaptionPos, LineChartSpec, Point, Series, PALETTE,
+    level_colour, line_chart, panel_grid, with_caption, CaptionPos, LineChartSpec, Point, Series,
+    PALETTE,
 };
 pub use png::encode_png;
 

@@ -6,7 +6,7 @@
 //! what the cost matrix scored.
 
 use crate::domains::DomainError;
-use crate::plot::{self, Canvas, PixelRect, Rgb, Viewport};
+use crate::plot::{self, level_colour, Canvas, PixelRect, Rgb, Viewport};
 use crate::table::Table;
 
 use super::{elements_from_table, envs_from_table, link_points, plan, CostParams, BOUNDS};
@@ -16,16 +16,6 @@ const H: usize = 250;
 
 fn plot_err(e: plot::PlotError) -> DomainError {
     DomainError::Data(format!("figure: {e}"))
-}
-
-/// The colour of list level `k` (0-based): red, blue, green as in the paper.
-fn level_colour(k: usize) -> Rgb {
-    match k {
-        0 => Rgb::RED,
-        1 => Rgb::BLUE,
-        2 => Rgb::GREEN,
-        _ => plot::PALETTE[(k - 3) % plot::PALETTE.len()],
-    }
 }
 
 fn arm(cv: &mut Canvas, vp: &Viewport, theta: [f64; 4], width: f64, c: Rgb, dashed: bool) {

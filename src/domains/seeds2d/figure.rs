@@ -9,7 +9,7 @@
 
 use crate::domains::DomainError;
 use crate::planning::chomp::w_obs;
-use crate::plot::{Canvas, PixelRect, Rgb, Viewport, PALETTE};
+use crate::plot::{level_colour, Canvas, PixelRect, Rgb, Viewport};
 use crate::table::Table;
 
 use super::{element_waypoints, env_squares, optimise, CostParams, GOAL, START};
@@ -19,16 +19,6 @@ pub const SIZE: usize = 420;
 
 fn plot_err(e: crate::plot::PlotError) -> DomainError {
     DomainError::Data(format!("figure: {e}"))
-}
-
-/// The colour of list level `k` (0-based).
-pub fn level_colour(k: usize) -> Rgb {
-    match k {
-        0 => Rgb::RED,
-        1 => Rgb::BLUE,
-        2 => Rgb::GREEN,
-        _ => PALETTE[(k - 3) % PALETTE.len()],
-    }
 }
 
 /// Draws environment row `env_row` with the listed elements' seeds and optimised trajectories.
