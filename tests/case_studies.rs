@@ -95,6 +95,8 @@ fn seeds2d_ci_shows_the_papers_effect() {
     let single = loss(&m, "conseqopt", "hinge", 1, "test");
     let list = loss(&m, "conseqopt", "hinge", 3, "test");
     assert!(list < 0.7 * single, "list {list} vs single {single}");
-    // Loss regression (Dey et al.) does worse than loss-sensitive classification.
+    // Loss regression (Dey et al.) does worse than loss-sensitive classification
+    // (the paper's Table 4), appended features (eq. 25) do better (Table 6).
     assert!(loss(&m, "loss_regression", "none", 3, "test") > list);
+    assert!(loss(&m, "appended", "hinge", 3, "test") < list);
 }
