@@ -50,14 +50,7 @@ fn a_malformed_dataset_is_named_with_its_line() {
     p.lp(&["run", "configs/b.yaml"])
         .fails(2, "cannot read data file d/nope.txt");
     // Nothing half-written: only complete objects (the sample stage failed).
-    for key in p.objects() {
-        assert!(p
-            .dir
-            .join("artifacts/objects")
-            .join(&key)
-            .join("manifest.json")
-            .is_file());
-    }
+    p.assert_objects_complete();
 }
 
 fn ci_case(config: &str, stem: &str) -> Vec<crate::util::MetricRow> {

@@ -238,14 +238,7 @@ fn a_killed_run_leaves_no_half_artifact_and_resumes() {
         "costs looked complete after the kill"
     );
     // Nothing under objects/ is incomplete.
-    for key in p.objects() {
-        assert!(p
-            .dir
-            .join("artifacts/objects")
-            .join(&key)
-            .join("manifest.json")
-            .is_file());
-    }
+    p.assert_objects_complete();
     p.lp(&["run", "configs/s.yaml"]).ok();
     // The resumed run produces exactly what an uninterrupted run produces.
     let q = Project::new("kill-ref");

@@ -223,6 +223,19 @@ impl Project {
             .collect()
     }
 
+    /// Every object under `artifacts/objects` is complete (has its manifest).
+    #[track_caller]
+    pub fn assert_objects_complete(&self) {
+        for key in self.objects() {
+            let manifest = self
+                .dir
+                .join("artifacts/objects")
+                .join(&key)
+                .join("manifest.json");
+            assert!(manifest.is_file(), "incomplete object {key}");
+        }
+    }
+
     /// Symlinks a repository folder (e.g. `data`) into the project.
     pub fn link_repo(&self, rel: &str) {
         std::os::unix::fs::symlink(repo().join(rel), self.dir.join(rel)).unwrap();
