@@ -330,16 +330,7 @@ fn status_show_dag_and_gc() {
     assert!(dag.stdout().contains("costs") && dag.stdout().contains("<- sample, library"));
     let show = p.lp(&["show", "costs", "--config", "configs/s.yaml"]);
     show.ok();
-    for needle in [
-        "env_id: u32",
-        "element_id: u32",
-        "cost: f64",
-        "lp.",
-        "params",
-    ] {
-        if needle == "lp." {
-            continue;
-        }
+    for needle in ["env_id: u32", "element_id: u32", "cost: f64", "params"] {
         assert!(
             show.stdout().contains(needle),
             "{needle} in {}",

@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -167,10 +167,6 @@ pub fn python() -> Option<PathBuf> {
             None
         }
     }
-}
-
-pub fn is_file(p: &Path) -> bool {
-    p.is_file()
 }
 
 /// One row of an evaluate metrics table.

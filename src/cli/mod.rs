@@ -247,10 +247,7 @@ fn cmd_run(
         &project.reports(),
         n_threads,
     )
-    .map_err(|e| match e {
-        run::RunError::Stage { .. } => failed(e),
-        run::RunError::Store(e) => failed(e),
-    })?;
+    .map_err(failed)?;
     let secs = t0.elapsed().as_secs_f64();
     if summary.computed.is_empty() {
         println!(
@@ -286,6 +283,7 @@ fn cmd_status(
 ) -> Result<(), Failure> {
     let (_, dag) = project.resolve(args, registry)?;
     let store = project.store()?;
+    let last = store.read_run(&dag.resolved.name);
     let rows: Vec<(String, String, String, &str)> = dag
         .nodes
         .iter()
@@ -295,7 +293,7 @@ fn cmd_status(
                 n.instance.clone(),
                 n.key.clone(),
                 path,
-                run::state(&store, &dag, n),
+                run::state(&store, last.as_ref(), n),
             )
         })
         .collect();

@@ -45,12 +45,14 @@ pub struct Summary {
     pub published: Option<PathBuf>,
 }
 
-/// The state of a node for `lp status`.
-pub fn state(store: &Store, dag: &Dag, node: &Node) -> &'static str {
+/// The state of a node for `lp status`: `cached` when its artifact exists,
+/// `stale` when the config's last recorded run (`last`, read once by the caller)
+/// used another artifact for it that still exists, else `missing`.
+pub fn state(store: &Store, last: Option<&RunRecord>, node: &Node) -> &'static str {
     if store.exists(&node.key) {
         return "cached";
     }
-    match store.read_run(&dag.resolved.name) {
+    match last {
         Some(rec)
             if rec
                 .stages
