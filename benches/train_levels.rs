@@ -6,7 +6,8 @@
 //! saturated at 10 (many ties at 10, exact ties at 0).
 //!
 //! Run: `cargo bench --bench train_levels` (plain `fn main`, `harness = false`). Prints wall
-//! time per level and in total, and the peak resident set size (VmHWM).
+//! time per level and in total, and the peak resident set size (VmHWM). For a quick look at
+//! a few lambdas only, set `LP_BENCH_LAMBDAS`, e.g. `LP_BENCH_LAMBDAS=100,1000`.
 
 use std::time::Instant;
 
@@ -71,7 +72,17 @@ fn main() {
     let val: Vec<usize> = (N_TRAIN..N_TRAIN + N_VAL).collect();
     let test: Vec<usize> = (N_TRAIN + N_VAL..n).collect();
     let phi = Phi::Env { n, d: D, x: &x };
-    let lambdas: Vec<f64> = (-3..=3).map(|e| 10f64.powi(e)).collect();
+    let lambdas: Vec<f64> = match std::env::var("LP_BENCH_LAMBDAS") {
+        Ok(list) => list
+            .split(',')
+            .map(|v| {
+                v.trim()
+                    .parse()
+                    .unwrap_or_else(|_| panic!("LP_BENCH_LAMBDAS: {v:?} is not a number"))
+            })
+            .collect(),
+        Err(_) => (-3..=3).map(|e| 10f64.powi(e)).collect(),
+    };
     let opts = SolverOpts::default();
     println!(
         "train_levels: N = {N_TRAIN}/{N_VAL}/{N_TEST}, d = {D} (+1 bias), L = {L}, B = {B}, \

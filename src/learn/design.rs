@@ -52,6 +52,10 @@ pub(crate) trait Design: Sync {
     /// Applies the preconditioner to a feasible vector `r`; the result is feasible (centred
     /// for Env).
     fn precondition(&self, pre: &Self::Pre, r: &[f64], out: &mut [f64]);
+    /// The diagonal of `A^T A` on the feasible subspace (length [`Design::dim`]). It is the
+    /// whole of `A^T A`: [`super::linalg::basis`] makes the columns of Z orthogonal, so
+    /// `A^T A w` is this diagonal times `w` for feasible `w` (up to rounding).
+    fn gram_diag(&self) -> Vec<f64>;
 }
 
 /// phi(x): per-element weights `U` (`l x r`).
@@ -71,6 +75,8 @@ pub(crate) struct EnvDesign {
     /// `kappa_i = (K^+)_ii = sum_k z_ik^2 / Lambda_k^2`, the diagonal of the pseudo-inverse
     /// of the Gram matrix `K = Z Z^T`.
     pub kappa: Vec<f64>,
+    /// `Lambda = diag(Z^T Z)` (`r`), the eigenvalues of K.
+    pub colsq: Vec<f64>,
     pub losses: Vec<f64>,
 }
 
@@ -175,6 +181,7 @@ impl Reduced<EnvDesign> {
                 zpinv,
                 zl,
                 kappa,
+                colsq,
                 losses: act_losses,
             },
             q: b.q,
@@ -317,6 +324,10 @@ impl Design for EnvDesign {
             }
         }
     }
+    fn gram_diag(&self) -> Vec<f64> {
+        // Block j of A^T A w is centre(Z^T Z u_j) = Lambda u_j for centred u.
+        self.colsq.repeat(self.l)
+    }
 }
 
 /// Preconditioner of the Env design.
@@ -396,5 +407,14 @@ impl Design for PairDesign {
         for ((o, ri), hi) in out.iter_mut().zip(r).zip(h) {
             *o = ri / hi;
         }
+    }
+    fn gram_diag(&self) -> Vec<f64> {
+        let mut out = vec![0.0; self.r];
+        for zi in self.z.chunks_exact(self.r.max(1)) {
+            for (o, v) in out.iter_mut().zip(zi) {
+                *o += v * v;
+            }
+        }
+        out
     }
 }

@@ -24,7 +24,8 @@ pub struct Fit {
     /// `J = sum_ij l_ij psi(s_ij) + lambda/2 ||beta||^2` at the returned weights, with the
     /// features standardised by `scorer.standardizer` (eq. 15 / 16).
     pub objective: f64,
-    /// Hessian-vector products (Fast: CG steps, inner steps of Newton-CG) or subgradient steps.
+    /// Products with the design (Fast: CG steps, inner steps of Newton-CG, ADMM steps) or
+    /// subgradient steps.
     pub iterations: usize,
     /// Whether the solver's stopping test was met (always false for the subgradient method
     /// unless it hit a zero subgradient).

@@ -7,8 +7,8 @@
 //! - Both feature cases of the paper (3.1.1 `phi(x, xi)`, 3.1.2 `phi(x)`) go through one
 //!   [`Phi`] enum; internally each becomes a *design* (see `design.rs`) that maps a weight
 //!   vector to the scores of the training pairs and back. Every solver works on a design, so
-//!   the subgradient method, conjugate gradients and Newton-CG on the smoothed hinge share
-//!   one code path for both cases.
+//!   the subgradient method, conjugate gradients, Newton-CG on the smoothed hinge and ADMM
+//!   share one code path for both cases.
 //! - The training features are first projected onto an orthonormal basis of their own span
 //!   (representer theorem: the loss sees the weights only through the training features and
 //!   the L2 penalty kills the orthogonal part), so a problem with d = 1620 features and

@@ -19,8 +19,12 @@
 //!   `mu = 0.1, 0.01, ...` and warm starts; the dual point
 //!   `a_ij = l_ij h_mu'(1 + s_ij) in [0, l_ij]` gives a lower bound
 //!   `D(a) = sum a_ij - ||A^T a||^2 / (2 lambda)` on the hinge optimum, and the solver stops
-//!   when the duality gap `J(w) - D(a) <= tol * J(w)`. Pairs with `l_ij = 0` contribute
-//!   nothing and are skipped throughout; inactive environments never enter the design.
+//!   when the duality gap `J(w) - D(a) <= tol * J(w)`. When Newton-CG has not met that
+//!   test within [`NEWTON_BUDGET`] products, ADMM takes over from its best point and stops
+//!   on the same gap (see [`hinge_fast`]: at large lambda most pairs sit on the hinge's kink
+//!   and the smoothed Newton systems become ill-conditioned). Pairs with `l_ij = 0`
+//!   contribute nothing and are skipped throughout; inactive environments never enter the
+//!   design.
 //!
 //! The optimum of either objective is unique (strictly convex), so all solvers aim at the
 //! same point and their objectives can be compared directly (see the tests).
@@ -74,7 +78,8 @@ impl Surrogate {
 pub enum SolverKind {
     /// The paper's primal subgradient method (fidelity).
     Subgradient,
-    /// Conjugate gradients (square) / Newton-CG on the smoothed hinge with a duality-gap stop.
+    /// Conjugate gradients (square) / Newton-CG on the smoothed hinge, then ADMM if needed,
+    /// with a duality-gap stop.
     Fast,
 }
 
@@ -82,7 +87,8 @@ pub enum SolverKind {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverOpts {
     pub kind: SolverKind,
-    /// Iteration cap: Hessian-vector products (CG steps) for Fast, steps for Subgradient.
+    /// Iteration cap: for Fast, products with the design (CG steps, Newton-CG's inner steps,
+    /// ADMM steps, each a product with A and one with `A^T`); steps for Subgradient.
     pub max_iter: usize,
     /// Fast: certified relative accuracy of the objective (see the module doc).
     pub tol: f64,
@@ -176,7 +182,7 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
     match (opts.kind, sur) {
         (SolverKind::Subgradient, _) => subgradient(d, sur, lambda, opts),
         (SolverKind::Fast, Surrogate::Square) => pcg_square(d, lambda, opts),
-        (SolverKind::Fast, Surrogate::Hinge) => newton_hinge(d, lambda, opts),
+        (SolverKind::Fast, Surrogate::Hinge) => hinge_fast(d, lambda, opts),
     }
 }
 
@@ -353,7 +359,6 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         // Dual point, gradient, objective and gap at w.
         let mut hinge = 0.0;
         let mut bias = 0.0;
-        let mut sum_a = 0.0;
         for k in 0..m {
             let l = losses[k];
             if l == 0.0 {
@@ -364,14 +369,12 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             a[k] = l * huber_d(u, mu);
             hinge += l * u.max(0.0);
             bias += l * u.max(0.0) - a[k] * u;
-            sum_a += a[k];
         }
         d.adjoint(&a, &mut ga);
         for k in 0..p {
             g[k] = ga[k] + lambda * w[k];
         }
         let primal = hinge + 0.5 * lambda * dot(&w, &w);
-        let dual = sum_a - dot(&ga, &ga) / (2.0 * lambda);
         if primal < best * (1.0 - 1e-10) {
             best = primal;
             best_w.copy_from_slice(&w);
@@ -379,7 +382,9 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         } else {
             stall += 1;
         }
-        let gap = primal - dual;
+        // The gap J(w) - D(a) in its cancellation-free split (see `hinge_gap`).
+        let opt_part = dot(&g, &g) / (2.0 * lambda);
+        let gap = bias + opt_part;
         if gap <= opts.tol * primal.abs().max(f64::MIN_POSITIVE) {
             converged = true;
             break;
@@ -387,7 +392,6 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         if hv >= opts.max_iter || stall > 10 {
             break;
         }
-        let opt_part = dot(&g, &g) / (2.0 * lambda);
         if bias >= opt_part && mu > 1e-12 {
             mu /= 10.0;
             stall = 0;
@@ -437,6 +441,204 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         iterations: hv,
         converged,
     }
+}
+
+/// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
+const NEWTON_BUDGET: usize = 300;
+
+/// The fast hinge solver: Newton-CG ([`newton_hinge`]) for up to [`NEWTON_BUDGET`] products,
+/// then, if its gap test is not met, ADMM ([`admm_hinge`]) from Newton's best point for the
+/// rest of `opts.max_iter`. Newton is quick when few pairs sit on the hinge's kink at the
+/// optimum (small lambda); when most do (large lambda), the smoothed Newton systems grow
+/// ill-conditioned as `mu -> 0`, while ADMM's steps stay exact and cheap. Both stop on the
+/// same certified duality gap.
+fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+    let newton = newton_hinge(
+        d,
+        lambda,
+        &SolverOpts {
+            max_iter: opts.max_iter.min(NEWTON_BUDGET),
+            ..*opts
+        },
+    );
+    // Newton also stops early when rounding puts a floor under the gap (tiny lambda); ADMM
+    // cannot do better there, so it takes over only from a Newton run that used its budget.
+    if newton.converged || newton.iterations < NEWTON_BUDGET || newton.iterations >= opts.max_iter {
+        return newton;
+    }
+    // ADMM keeps the best point it has seen, starting from Newton's, so it is never worse.
+    let mut sol = admm_hinge(
+        d,
+        lambda,
+        opts.tol,
+        opts.max_iter - newton.iterations,
+        &newton.w,
+    );
+    sol.iterations += newton.iterations;
+    sol
+}
+
+/// ADMM's initial penalty is `rho = ADMM_RHO sqrt(lambda lbar)`, `lbar` the mean positive
+/// loss. This respects the problem's scaling (`(c l, c lambda)` is `(l, lambda)` with the
+/// objective times c, so rho must scale by c too). The constant comes from sweeps of rho
+/// per lambda on the benchmark's problem, where the best rho grew about as the square root
+/// of lambda from 10 to 1000; it sets the speed, never the answer, which the gap certifies.
+/// (A rule linear in lambda did better on case C at lambda <= 0.01 but failed to certify
+/// small test problems, so it was dropped.)
+const ADMM_RHO: f64 = 0.013;
+
+/// ADMM's over-relaxation factor (Boyd et al. 2011, section 3.4.3).
+const ADMM_ALPHA: f64 = 1.6;
+
+/// ADMM (Boyd et al. 2011, scaled form) on the split `min_{s, w} sum l (1 + s)_+ + lambda/2
+/// ||w||^2` subject to `s = A w`:
+/// - `s <- prox(A w - y)`: per pair, the prox of `l (1 + .)_+ / rho`, in closed form;
+/// - `w <- argmin lambda/2 ||w||^2 + rho/2 ||s + y - A w||^2 = rho (lambda + rho G)^-1 A^T (s + y)`,
+///   exact and elementwise because `A^T A = G` is diagonal in the design's basis
+///   ([`Design::gram_diag`]); for Env the centring commutes with it;
+/// - `y <- y + s - A w`.
+///
+/// The s-step's optimality gives `a = rho (A w - y - s)`, which lies in `[0, l]` exactly, so
+/// every iterate yields a dual-feasible point and the certified gap `J(w) - D(a)` of
+/// [`newton_hinge`]. Every 10 steps the gap is measured (at `w` and at the dual's primal
+/// point `-A^T a / lambda`), and `rho` is rebalanced (doubled or halved when the primal and
+/// dual residuals differ tenfold). Iterations count products with A or `A^T` in pairs, as a
+/// Hessian-vector product does.
+pub(crate) fn admm_hinge<D: Design>(
+    d: &D,
+    lambda: f64,
+    tol: f64,
+    budget: usize,
+    start: &[f64],
+) -> Solution {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    let losses = d.losses();
+    let (count, total) = losses
+        .iter()
+        .filter(|&&l| l > 0.0)
+        .fold((0usize, 0.0), |(c, t), &l| (c + 1, t + l));
+    let mut rho = ADMM_RHO * (lambda * total / count.max(1) as f64).sqrt();
+    let gd = d.gram_diag();
+    let hinge_at = |t: &[f64]| -> f64 {
+        losses
+            .iter()
+            .zip(t)
+            .filter(|(&l, _)| l > 0.0)
+            .map(|(&l, &v)| l * (1.0 + v).max(0.0))
+            .sum()
+    };
+    let mut w = start.to_vec();
+    let mut t = vec![0.0; m];
+    d.scores(&w, &mut t);
+    let mut best = hinge_at(&t) + 0.5 * lambda * dot(&w, &w);
+    let mut best_w = w.clone();
+    // The scaled dual y = -a / rho, started from the hinge subgradient at the start.
+    let mut y: Vec<f64> = (0..m)
+        .map(|k| {
+            if losses[k] > 0.0 && 1.0 + t[k] > 0.0 {
+                -losses[k] / rho
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let (mut s, mut a, mut sy) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    let (mut t_old, mut ga, mut wa) = (vec![0.0; m], vec![0.0; p], vec![0.0; p]);
+    let mut used = 0;
+    let mut converged = false;
+    while used < budget {
+        for k in 0..m {
+            let (l, v) = (losses[k], t[k] - y[k]);
+            s[k] = if l <= 0.0 || 1.0 + v < 0.0 {
+                v
+            } else if 1.0 + v > l / rho {
+                v - l / rho
+            } else {
+                -1.0
+            };
+            a[k] = rho * (v - s[k]);
+            // Over-relaxed: s_hat + y with s_hat = alpha s + (1 - alpha) A w.
+            sy[k] = ADMM_ALPHA * s[k] + (1.0 - ADMM_ALPHA) * t[k] + y[k];
+        }
+        d.adjoint(&sy, &mut w);
+        for (wk, &g) in w.iter_mut().zip(&gd) {
+            *wk *= rho / (lambda + rho * g);
+        }
+        std::mem::swap(&mut t, &mut t_old);
+        d.scores(&w, &mut t);
+        for k in 0..m {
+            y[k] = sy[k] - t[k];
+        }
+        used += 1;
+        if used % 10 != 0 && used < budget {
+            continue;
+        }
+        // Certified gaps against the dual point a, at w (t = A w) and at w_a = -A^T a / lambda.
+        d.adjoint(&a, &mut ga);
+        for k in 0..p {
+            wa[k] = -ga[k] / lambda;
+        }
+        d.scores(&wa, &mut sy);
+        used += 1;
+        let candidates = [
+            (&w, &t, hinge_gap(losses, &a, &t, lambda, &w, &ga)),
+            (&wa, &sy, hinge_gap(losses, &a, &sy, lambda, &wa, &ga)),
+        ];
+        // A certified candidate x bounds the best point too: J(best) <= J(x).
+        let mut certified = false;
+        for (x, sx, gap) in candidates {
+            let j = hinge_at(sx) + 0.5 * lambda * dot(x, x);
+            if j < best {
+                best = j;
+                best_w.copy_from_slice(x);
+            }
+            certified |= gap <= tol * j.abs().max(f64::MIN_POSITIVE);
+        }
+        if certified {
+            converged = true;
+            break;
+        }
+        // Residual balancing.
+        let (mut rp, mut rd) = (0.0, 0.0);
+        for k in 0..m {
+            rp += (s[k] - t[k]).powi(2);
+            rd += (t[k] - t_old[k]).powi(2);
+        }
+        let (rp, rd) = (rp.sqrt(), rho * rd.sqrt());
+        if rp > 10.0 * rd {
+            rho *= 2.0;
+            y.iter_mut().for_each(|v| *v /= 2.0);
+        } else if rd > 10.0 * rp {
+            rho /= 2.0;
+            y.iter_mut().for_each(|v| *v *= 2.0);
+        }
+    }
+    Solution {
+        w: best_w,
+        objective: best,
+        iterations: used,
+        converged,
+    }
+}
+
+/// The hinge duality gap `J(w) - D(a)` for `s = A w`, `a` in `[0, l]` and `ga = A^T a`, in the
+/// form `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)] + ||lambda w + A^T a||^2 / (2 lambda)`. Both
+/// parts are non-negative, so nothing cancels; `J(w) - D(a)` computed directly loses the gap
+/// to rounding when `||A^T a||^2 / (2 lambda)` dwarfs `J` (small lambda).
+fn hinge_gap(losses: &[f64], a: &[f64], s: &[f64], lambda: f64, w: &[f64], ga: &[f64]) -> f64 {
+    let bias: f64 = losses
+        .iter()
+        .zip(a)
+        .zip(s)
+        .filter(|((&l, _), _)| l > 0.0)
+        .map(|((&l, &ak), &sk)| l * (1.0 + sk).max(0.0) - ak * (1.0 + sk))
+        .sum();
+    let opt: f64 = w
+        .iter()
+        .zip(ga)
+        .map(|(&wk, &gk)| (lambda * wk + gk).powi(2))
+        .sum();
+    bias + opt / (2.0 * lambda)
 }
 
 /// Minimiser over `t >= 0` of `phi(t) = sum l h_mu(1 + s + t q) + lambda/2 ||w + t p||^2`,

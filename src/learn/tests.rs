@@ -437,6 +437,70 @@ fn fast_hinge_matches_dual_lower_bound() {
     }
 }
 
+/// ADMM alone from `w = 0`, mapped back to the full standardised space as `fit` does.
+fn admm_full_weights(
+    phi: &Phi,
+    losses: &[f64],
+    rows: &[usize],
+    l: usize,
+    lambda: f64,
+) -> (Vec<f64>, bool) {
+    use super::design::{centre, Design};
+    use super::levels::AnyReduced;
+    use super::solvers::admm_hinge;
+    let std = Standardizer::fit(phi, rows).unwrap();
+    match AnyReduced::build(phi, &std, losses, l, rows) {
+        AnyReduced::Env(r) => {
+            let sol = admm_hinge(&r.design, lambda, 1e-7, 200_000, &vec![0.0; r.design.dim()]);
+            let mut w = r.full_weights(&sol.w);
+            centre(&mut w, l, r.full_dim);
+            (w, sol.converged)
+        }
+        AnyReduced::Pair(r) => {
+            let sol = admm_hinge(&r.design, lambda, 1e-7, 200_000, &vec![0.0; r.design.dim()]);
+            (r.full_weights(&sol.w), sol.converged)
+        }
+    }
+}
+
+/// ADMM is what the fast hinge solver hands over to at large lambda (case C's size), which
+/// small test problems never reach through `fit`; so it is checked on its own here, against
+/// the same independent dual bound, from small to large lambda.
+#[test]
+fn admm_hinge_matches_dual_lower_bound() {
+    for p in cases() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let (xr, dp) = design_rows(&phi, p.l, &rows);
+        let lr = row_losses(&losses, p.l, &rows);
+        for &lambda in &[0.1, 1.0, 10.0, 100.0] {
+            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
+            assert!(
+                primal - dual <= 1e-5 * primal,
+                "independent dual run not tight"
+            );
+            let (w, converged) = admm_full_weights(&phi, &losses, &rows, p.l, lambda);
+            assert!(
+                converged,
+                "{:?} lambda {lambda}: ADMM did not certify",
+                p.kind
+            );
+            let s = indep_scores(p.kind, &xr, p.l, &w, dp);
+            let j = indep_objective(&s, &lr, &w, Surrogate::Hinge, lambda);
+            assert!(
+                j >= dual - 1e-9 * dual.abs(),
+                "below a lower bound: {j} < {dual}"
+            );
+            assert!(
+                j - dual <= 1e-4 * j,
+                "{:?} lambda {lambda}: {j} vs bound {dual}",
+                p.kind
+            );
+        }
+    }
+}
+
 #[test]
 fn subgradient_approaches_the_optimum() {
     // The paper's method has no stopping test; after 50000 steps on these small problems

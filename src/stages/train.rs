@@ -50,7 +50,7 @@ impl SurrogateName {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolverName {
-    /// Conjugate gradients (square) / dual coordinate ascent (hinge), to tolerance.
+    /// Conjugate gradients (square) / Newton-CG then ADMM (hinge), to a certified tolerance.
     Fast,
     /// The paper's primal subgradient method.
     Subgradient,
@@ -65,7 +65,7 @@ pub struct TrainParams {
     /// Candidate regularisation weights; each level picks one on validation.
     pub lambdas: Vec<f64>,
     pub solver: SolverName,
-    /// Iteration cap (CG iterations, SDCA epochs or subgradient steps).
+    /// Iteration cap (products with the design for the fast solvers, or subgradient steps).
     pub max_iterations: usize,
     /// Also train the loss-regression baseline (Dey et al.).
     pub loss_regression: bool,
@@ -140,7 +140,8 @@ impl StageImpl for TrainLevel {
     }
     fn version(&self, _: &Resolved) -> u32 {
         // 2: preconditioned CG (square) and smoothed Newton-CG (hinge) solvers.
-        2
+        // 3: hinge hands over to ADMM after 300 Newton-CG products; cancellation-free gap.
+        3
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
