@@ -399,44 +399,6 @@ fn fast_square_matches_normal_equations() {
     }
 }
 
-#[test]
-fn fast_hinge_matches_dual_lower_bound() {
-    for p in cases() {
-        let phi = p.phi();
-        let losses = p.losses();
-        let rows: Vec<usize> = (0..p.n).collect();
-        let (xr, dp) = design_rows(&phi, p.l, &rows);
-        let lr = row_losses(&losses, p.l, &rows);
-        for &lambda in &[0.1, 1.0, 10.0] {
-            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
-            // The independent run itself must be tight for the comparison to mean anything.
-            assert!(
-                primal - dual <= 1e-5 * primal,
-                "{:?} lambda {lambda}: dual run gap {} / {primal}",
-                p.kind,
-                primal - dual
-            );
-            let opts = SolverOpts {
-                tol: 1e-7,
-                ..Default::default()
-            };
-            let f = fit(&phi, &losses, &rows, p.l, Surrogate::Hinge, lambda, &opts).unwrap();
-            let s = indep_scores(p.kind, &xr, p.l, &f.scorer.weights, dp);
-            let j_fit = indep_objective(&s, &lr, &f.scorer.weights, Surrogate::Hinge, lambda);
-            assert!(
-                j_fit >= dual - 1e-9 * dual.abs(),
-                "below a lower bound: {j_fit} < {dual}"
-            );
-            assert!(
-                j_fit - dual <= 1e-4 * j_fit,
-                "{:?} lambda {lambda}: {j_fit} vs bound {dual}",
-                p.kind
-            );
-            assert!((f.objective - j_fit).abs() <= 1e-8 * j_fit);
-        }
-    }
-}
-
 /// ADMM alone from `w = 0`, mapped back to the full standardised space as `fit` does.
 fn admm_full_weights(
     phi: &Phi,
@@ -463,11 +425,23 @@ fn admm_full_weights(
     }
 }
 
-/// ADMM is what the fast hinge solver hands over to at large lambda (case C's size), which
-/// small test problems never reach through `fit`; so it is checked on its own here, against
-/// the same independent dual bound, from small to large lambda.
+/// Checks a hinge objective value against the independent lower bound.
+fn assert_within_bound(what: &str, kind: FeatureKind, lambda: f64, j: f64, dual: f64) {
+    assert!(
+        j >= dual - 1e-9 * dual.abs(),
+        "{what} {kind:?} lambda {lambda}: below a lower bound: {j} < {dual}"
+    );
+    assert!(
+        j - dual <= 1e-4 * j,
+        "{what} {kind:?} lambda {lambda}: {j} vs bound {dual}"
+    );
+}
+
+/// The fast hinge solver (through `fit`) and ADMM on its own, against the certified lower
+/// bound of an independent dual run. ADMM is what the fast solver hands over to at large
+/// lambda at case C's size, which these small problems never reach through `fit`.
 #[test]
-fn admm_hinge_matches_dual_lower_bound() {
+fn hinge_solvers_match_dual_lower_bound() {
     for p in cases() {
         let phi = p.phi();
         let losses = p.losses();
@@ -476,10 +450,23 @@ fn admm_hinge_matches_dual_lower_bound() {
         let lr = row_losses(&losses, p.l, &rows);
         for &lambda in &[0.1, 1.0, 10.0, 100.0] {
             let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
+            // The independent run itself must be tight for the comparison to mean anything.
             assert!(
                 primal - dual <= 1e-5 * primal,
-                "independent dual run not tight"
+                "{:?} lambda {lambda}: dual run gap {} / {primal}",
+                p.kind,
+                primal - dual
             );
+            let opts = SolverOpts {
+                tol: 1e-7,
+                ..Default::default()
+            };
+            let f = fit(&phi, &losses, &rows, p.l, Surrogate::Hinge, lambda, &opts).unwrap();
+            let s = indep_scores(p.kind, &xr, p.l, &f.scorer.weights, dp);
+            let j = indep_objective(&s, &lr, &f.scorer.weights, Surrogate::Hinge, lambda);
+            assert_within_bound("fast", p.kind, lambda, j, dual);
+            assert!((f.objective - j).abs() <= 1e-8 * j);
+
             let (w, converged) = admm_full_weights(&phi, &losses, &rows, p.l, lambda);
             assert!(
                 converged,
@@ -488,15 +475,7 @@ fn admm_hinge_matches_dual_lower_bound() {
             );
             let s = indep_scores(p.kind, &xr, p.l, &w, dp);
             let j = indep_objective(&s, &lr, &w, Surrogate::Hinge, lambda);
-            assert!(
-                j >= dual - 1e-9 * dual.abs(),
-                "below a lower bound: {j} < {dual}"
-            );
-            assert!(
-                j - dual <= 1e-4 * j,
-                "{:?} lambda {lambda}: {j} vs bound {dual}",
-                p.kind
-            );
+            assert_within_bound("ADMM", p.kind, lambda, j, dual);
         }
     }
 }
