@@ -85,22 +85,27 @@ impl AnyReduced {
         lambda: f64,
         opts: &SolverOpts,
     ) -> (Vec<f64>, f64, usize, bool) {
+        let sol = match self {
+            AnyReduced::Env(r) => solve(&r.design, sur, lambda, opts),
+            AnyReduced::Pair(r) => solve(&r.design, sur, lambda, opts),
+        };
+        (
+            self.full_weights(&sol.w),
+            sol.objective,
+            sol.iterations,
+            sol.converged,
+        )
+    }
+
+    /// Maps reduced weights back to the full feature space (Env weights centred exactly).
+    pub(crate) fn full_weights(&self, w: &[f64]) -> Vec<f64> {
         match self {
             AnyReduced::Env(r) => {
-                let sol = solve(&r.design, sur, lambda, opts);
-                let mut w = r.full_weights(&sol.w);
-                centre(&mut w, r.design.l(), r.full_dim);
-                (w, sol.objective, sol.iterations, sol.converged)
+                let mut full = r.full_weights(w);
+                centre(&mut full, r.design.l(), r.full_dim);
+                full
             }
-            AnyReduced::Pair(r) => {
-                let sol = solve(&r.design, sur, lambda, opts);
-                (
-                    r.full_weights(&sol.w),
-                    sol.objective,
-                    sol.iterations,
-                    sol.converged,
-                )
-            }
+            AnyReduced::Pair(r) => r.full_weights(w),
         }
     }
 }

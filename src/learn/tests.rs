@@ -407,22 +407,19 @@ fn admm_full_weights(
     l: usize,
     lambda: f64,
 ) -> (Vec<f64>, bool) {
-    use super::design::{centre, Design};
+    use super::design::Design;
     use super::levels::AnyReduced;
     use super::solvers::admm_hinge;
-    let std = Standardizer::fit(phi, rows).unwrap();
-    match AnyReduced::build(phi, &std, losses, l, rows) {
-        AnyReduced::Env(r) => {
-            let sol = admm_hinge(&r.design, lambda, 1e-7, 200_000, &vec![0.0; r.design.dim()]);
-            let mut w = r.full_weights(&sol.w);
-            centre(&mut w, l, r.full_dim);
-            (w, sol.converged)
-        }
-        AnyReduced::Pair(r) => {
-            let sol = admm_hinge(&r.design, lambda, 1e-7, 200_000, &vec![0.0; r.design.dim()]);
-            (r.full_weights(&sol.w), sol.converged)
-        }
+    fn run<D: Design>(d: &D, lambda: f64) -> super::solvers::Solution {
+        admm_hinge(d, lambda, 1e-7, 200_000, &vec![0.0; d.dim()])
     }
+    let std = Standardizer::fit(phi, rows).unwrap();
+    let red = AnyReduced::build(phi, &std, losses, l, rows);
+    let sol = match &red {
+        AnyReduced::Env(r) => run(&r.design, lambda),
+        AnyReduced::Pair(r) => run(&r.design, lambda),
+    };
+    (red.full_weights(&sol.w), sol.converged)
 }
 
 /// Checks a hinge objective value against the independent lower bound.
