@@ -122,7 +122,7 @@ fn main() {
             println!(
                 "{:6} level {k}: {secs:6.2} s, lambda {:.0e}, test list loss {test_loss:.4}; \
                  lambda:val/iters(! = not converged) {}",
-                sur.name(),
+                sur,
                 fit.lambda,
                 per.join(" ")
             );

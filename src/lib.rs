@@ -10,9 +10,14 @@ pub mod domains;
 pub mod features;
 pub mod io;
 pub mod learn;
+pub mod names;
+pub mod params;
 pub mod pipeline;
 pub mod planning;
 pub mod plot;
+pub mod progress;
 pub mod rng;
 pub mod stages;
 pub mod table;
+#[cfg(test)]
+mod testing;

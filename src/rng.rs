@@ -133,6 +133,16 @@ mod tests {
         assert_ne!(a[0], c.next_u64());
     }
 
+    /// Known answers of xoshiro256** from state (1, 2, 3, 4), as the reference C
+    /// code (Blackman & Vigna, xoshiro256starstar.c) computes them (recomputed
+    /// with an independent Python transcription).
+    #[test]
+    fn xoshiro256starstar_known_answers() {
+        let mut r = Rng { s: [1, 2, 3, 4] };
+        let got: Vec<u64> = (0..4).map(|_| r.next_u64()).collect();
+        assert_eq!(got, [11520, 0, 1509978240, 1215971899390074240]);
+    }
+
     #[test]
     fn moments_are_right() {
         let mut r = Rng::derive(1, "test", &[]);

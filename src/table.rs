@@ -9,6 +9,8 @@
 
 use std::fmt;
 
+use crate::names::Named;
+
 /// One column's values. Fixed-width lists (`F64Fixed`) become Parquet
 /// `FixedSizeList<Float64, width>`; variable lists (`F64List`) become `List<Float64>`.
 #[derive(Debug, Clone, PartialEq)]
@@ -101,6 +103,8 @@ pub enum TableError {
     },
     #[error("duplicate column `{0}`")]
     Duplicate(String),
+    #[error("column `{name}`: {why}")]
+    BadValue { name: String, why: String },
 }
 
 /// Named columns of equal length, in a fixed order (the order is part of the
@@ -260,6 +264,144 @@ impl Table {
     }
 }
 
+/// A type that can be one column's values: what [`table_row!`] builds on.
+pub trait Cell: Sized + Clone {
+    fn column(values: Vec<Self>) -> Column;
+    fn read(t: &Table, name: &str) -> Result<Vec<Self>, TableError>;
+}
+
+macro_rules! plain_cell {
+    ($ty:ty, $variant:ident, $getter:ident) => {
+        impl Cell for $ty {
+            fn column(values: Vec<Self>) -> Column {
+                Column::$variant(values)
+            }
+            fn read(t: &Table, name: &str) -> Result<Vec<Self>, TableError> {
+                Ok(t.$getter(name)?.to_vec())
+            }
+        }
+    };
+}
+plain_cell!(u32, U32, u32);
+plain_cell!(i64, I64, i64);
+plain_cell!(f64, F64, f64);
+plain_cell!(bool, Bool, bool);
+plain_cell!(String, Str, str);
+
+/// Variable-length lists of floats (`List<Float64>`); reads fixed-width lists too.
+impl Cell for Vec<f64> {
+    fn column(values: Vec<Self>) -> Column {
+        Column::f64_list(values)
+    }
+    fn read(t: &Table, name: &str) -> Result<Vec<Self>, TableError> {
+        (0..t.n_rows())
+            .map(|r| t.f64_row(name, r).map(<[f64]>::to_vec))
+            .collect()
+    }
+}
+
+/// A [`Named`] enum is stored as its string form.
+impl<T: Named> Cell for T {
+    fn column(values: Vec<Self>) -> Column {
+        Column::Str(values.into_iter().map(|v| v.as_str().to_string()).collect())
+    }
+    fn read(t: &Table, name: &str) -> Result<Vec<Self>, TableError> {
+        t.str(name)?
+            .iter()
+            .map(|s| {
+                T::parse_or_explain(s).map_err(|why| TableError::BadValue {
+                    name: name.to_string(),
+                    why,
+                })
+            })
+            .collect()
+    }
+}
+
+/// An optional [`Named`] value is its string form, or `none`.
+impl<T: Named> Cell for Option<T> {
+    fn column(values: Vec<Self>) -> Column {
+        Column::Str(
+            values
+                .into_iter()
+                .map(|v| v.map_or("none", |v| v.as_str()).to_string())
+                .collect(),
+        )
+    }
+    fn read(t: &Table, name: &str) -> Result<Vec<Self>, TableError> {
+        t.str(name)?
+            .iter()
+            .map(|s| match s.as_str() {
+                "none" => Ok(None),
+                s => T::parse_or_explain(s)
+                    .map(Some)
+                    .map_err(|why| TableError::BadValue {
+                        name: name.to_string(),
+                        why,
+                    }),
+            })
+            .collect()
+    }
+}
+
+/// Declares a row struct and its conversions to and from a [`Table`] with one
+/// column per field, named as the field, in declaration order. Stages write and
+/// read their tables through such rows, so a table's schema is written once.
+#[macro_export]
+macro_rules! table_row {
+    (
+        $(#[$meta:meta])*
+        $vis:vis struct $name:ident {
+            $( $(#[$fmeta:meta])* $fvis:vis $field:ident : $ty:ty ),+ $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, PartialEq)]
+        $vis struct $name {
+            $( $(#[$fmeta])* $fvis $field: $ty ),+
+        }
+
+        impl $name {
+            /// The table of these rows.
+            #[allow(dead_code)]
+            pub fn to_table(rows: &[Self]) -> Result<$crate::table::Table, $crate::table::TableError> {
+                let mut t = $crate::table::Table::new();
+                $(
+                    t.push(
+                        stringify!($field),
+                        <$ty as $crate::table::Cell>::column(
+                            rows.iter().map(|r| r.$field.clone()).collect(),
+                        ),
+                    )?;
+                )+
+                Ok(t)
+            }
+
+            /// The rows of a table with (at least) these columns.
+            #[allow(dead_code)]
+            pub fn from_table(t: &$crate::table::Table) -> Result<Vec<Self>, $crate::table::TableError> {
+                $(
+                    let mut $field = <$ty as $crate::table::Cell>::read(t, stringify!($field))?
+                        .into_iter();
+                )+
+                let mut rows = Vec::with_capacity(t.n_rows());
+                for _ in 0..t.n_rows() {
+                    rows.push($name {
+                        $(
+                            $field: $field.next().ok_or_else(|| $crate::table::TableError::Ragged {
+                                name: stringify!($field).to_string(),
+                                found: rows.len(),
+                                expected: t.n_rows(),
+                            })?,
+                        )+
+                    });
+                }
+                Ok(rows)
+            }
+        }
+    };
+}
+
 impl fmt::Display for Table {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let cols: Vec<String> = self
@@ -289,6 +431,52 @@ mod tests {
         ));
         assert_eq!(t.u32("env_id").unwrap(), &[0, 1]);
         assert!(matches!(t.f64("env_id"), Err(TableError::WrongType { .. })));
+    }
+
+    crate::named_enum! {
+        enum Side: "side" { Left = "left", Right = "right" }
+    }
+
+    crate::table_row! {
+        struct Row {
+            id: u32,
+            side: Side,
+            other: Option<Side>,
+            cost: f64,
+            path: Vec<f64>,
+        }
+    }
+
+    #[test]
+    fn typed_rows_round_trip_and_name_bad_values() {
+        let rows = vec![
+            Row {
+                id: 3,
+                side: Side::Left,
+                other: None,
+                cost: 0.5,
+                path: vec![1.0],
+            },
+            Row {
+                id: 1,
+                side: Side::Right,
+                other: Some(Side::Left),
+                cost: -1.0,
+                path: vec![],
+            },
+        ];
+        let t = Row::to_table(&rows).unwrap();
+        let names: Vec<&str> = t.columns().iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["id", "side", "other", "cost", "path"]);
+        assert_eq!(t.str("other").unwrap(), &["none", "left"]);
+        assert_eq!(Row::from_table(&t).unwrap(), rows);
+        let bad = Table::new()
+            .with("id", Column::U32(vec![0]))
+            .unwrap()
+            .with("side", Column::Str(vec!["up".into()]))
+            .unwrap();
+        let e = Row::from_table(&bad).unwrap_err().to_string();
+        assert!(e.contains("unknown side `up`"), "{e}");
     }
 
     #[test]

@@ -10,12 +10,17 @@ fn manipulator_real_data_beats_the_static_list() {
     p.copy_config("configs/ci/manipulator.yaml");
     p.lp(&["run", "-q", "configs/ci/manipulator.yaml"]).ok();
     let m = p.metrics("configs/ci/manipulator.yaml", &[]);
-    // The data README's static-list reference: 0.222 / 0.099 / 0.075 failures.
+    // The data README's static-list reference, 0.222 / 0.099 / 0.075 failures:
+    // the greedy list [27, 19, 17] fails 47, 21 and 16 of the 212 test
+    // environments (recomputed from data/ with a separate Python script).
     let stat: Vec<f64> = (1..=3)
         .map(|k| loss(&m, "static", "none", k, "test"))
         .collect();
-    for (got, want) in stat.iter().zip([0.222, 0.099, 0.075]) {
-        assert!((got - want).abs() < 0.006, "static list {stat:?}");
+    for (got, failures) in stat.iter().zip([47.0, 21.0, 16.0]) {
+        assert!(
+            (got * 212.0 - failures).abs() < 1e-9,
+            "static list {stat:?}: expected {failures} of 212 failures"
+        );
     }
     let best = ["hinge", "square"]
         .iter()

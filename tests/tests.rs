@@ -2,6 +2,8 @@
 //! (`util.rs`). Each test works in its own temporary project directory.
 
 mod case_studies;
+mod engine;
+mod fuzz;
 mod learning;
 mod util;
 
@@ -33,9 +35,24 @@ fn run_then_rerun_does_nothing() {
     );
     assert_eq!(p.objects(), objects);
     assert!(data_stages(&p).iter().all(|(_, _, st)| st == "cached"));
-    // The run record names the config's stages.
-    let rec = std::fs::read_to_string(p.dir.join("artifacts/runs/s.json")).unwrap();
-    assert!(rec.contains("costs"));
+    // One run record (one config, one set of params), naming the config's stages;
+    // no run is left registered as in progress.
+    let records: Vec<_> = std::fs::read_dir(p.dir.join("artifacts/runs/s"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(records.len(), 1, "{records:?}");
+    let rec = std::fs::read_to_string(&records[0]).unwrap();
+    assert!(
+        rec.contains("costs") && rec.contains("\"name\": \"s\""),
+        "{rec}"
+    );
+    assert_eq!(
+        std::fs::read_dir(p.dir.join("artifacts/runs/active"))
+            .unwrap()
+            .count(),
+        0
+    );
 }
 
 #[test]
@@ -109,7 +126,7 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
         (
             "domain: synthetic\nsample:\n  n_trian: 5\n",
             &[],
-            "s.yaml:3:3: unknown key `sample.n_trian`",
+            "s.yaml:3:3: sample.n_trian: unknown key (expected one of: n_train,",
         ),
         (
             "domain: synthetic\nsample:\n  n_train: many\n",
@@ -124,9 +141,13 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
         (
             "domain: synthetic\nsample:\n  n_train: 0\n",
             &[],
-            "sample.n_train must be at least 1",
+            "s.yaml:3:3: sample.n_train: must be at least 1",
         ),
-        ("domain: nosuch\n", &[], "unknown domain `nosuch`"),
+        (
+            "domain: nosuch\n",
+            &[],
+            "s.yaml:1:1: unknown domain `nosuch` (known: synthetic, import,",
+        ),
         (
             "domain: synthetic\nbogus: 1\n",
             &[],
@@ -217,22 +238,31 @@ const SLOW: &str = "domain: synthetic\nseed: 5\nsample:\n  n_train: 30\n  n_vali
 fn a_killed_run_leaves_no_half_artifact_and_resumes() {
     let p = Project::new("kill");
     p.write("configs/s.yaml", SLOW);
-    let mut child = p.cmd(&["run", "configs/s.yaml"]).spawn().unwrap();
     let costs_key = p
         .keys("configs/s.yaml", &[])
         .into_iter()
         .find(|s| s.0 == "costs")
         .unwrap()
         .1;
-    // Wait until the costs stage is under way (its lock exists), then kill hard.
-    let lock = p.dir.join(format!("artifacts/locks/{costs_key}.lock"));
-    let t0 = std::time::Instant::now();
-    while !lock.exists() && t0.elapsed() < Duration::from_secs(20) {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
+    let mut child = p.spawn(&["run", "configs/s.yaml"]);
+    // The kill must land mid-stage: after costs started (it holds its lock and
+    // announced itself) and before it finished (no object, no "done" line).
+    assert!(
+        child.wait_for("run   costs", Duration::from_secs(60)),
+        "costs never started: {:?}",
+        child.seen
+    );
+    assert!(
+        p.lock_is_held(&costs_key),
+        "costs announced itself without holding its lock"
+    );
+    child.child.kill().unwrap(); // SIGKILL
+    child.child.wait().unwrap();
+    let (_, stderr) = child.finish(Duration::from_secs(10));
+    assert!(
+        !stderr.contains("done  costs"),
+        "the kill landed after costs finished:\n{stderr}"
+    );
     assert!(
         !p.objects().contains(&costs_key),
         "costs looked complete after the kill"
@@ -254,16 +284,19 @@ fn a_killed_run_leaves_no_half_artifact_and_resumes() {
 fn two_processes_at_once_compute_each_artifact_once() {
     let p = Project::new("concurrent");
     p.write("configs/s.yaml", SLOW);
-    let (a, b) = std::thread::scope(|s| {
-        let h = s.spawn(|| p.cmd(&["run", "configs/s.yaml"]).output().unwrap());
-        std::thread::sleep(Duration::from_millis(50));
-        let b = p.cmd(&["run", "configs/s.yaml"]).output().unwrap();
-        (h.join().unwrap(), b)
-    });
-    let (a, b) = (Run(a), Run(b));
-    a.ok();
+    let mut a = p.spawn(&["run", "configs/s.yaml"]);
+    // Start b only once a is inside costs, so the two really contend for its lock.
+    assert!(a.wait_for("run   costs", Duration::from_secs(60)));
+    let b = Run(p.cmd(&["run", "configs/s.yaml"]).output().unwrap());
+    let (code, a_err) = a.finish(Duration::from_secs(120));
+    assert_eq!(code, 0, "{a_err}");
     b.ok();
-    let err = format!("{}{}", a.stderr(), b.stderr());
+    assert!(
+        b.stderr().contains("wait  costs") || b.stderr().contains("got   costs"),
+        "b never met a's lock on costs:\n{}",
+        b.stderr()
+    );
+    let err = format!("{a_err}\n{}", b.stderr());
     // Each stage was computed ("done") by exactly one of the two processes.
     for (stage, _, _) in p.keys("configs/s.yaml", &[]) {
         let stage = stage.as_str();
@@ -339,7 +372,8 @@ fn status_show_dag_and_gc() {
     }
     p.lp(&["show", "nosuchstage", "--config", "configs/s.yaml"])
         .fails(2, "not a stage");
-    // gc keeps what the latest run uses, removes the rest.
+    // gc keeps what every recorded run uses; with --keep-runs latest, only what
+    // the newest run of each config name uses.
     p.lp(&[
         "run",
         "-q",
@@ -350,6 +384,13 @@ fn status_show_dag_and_gc() {
     .ok();
     let before = p.objects().len();
     let gc = p.lp(&["gc"]);
+    gc.ok();
+    assert!(
+        gc.stdout().contains("removed 0 artifact"),
+        "{}",
+        gc.stdout()
+    );
+    let gc = p.lp(&["gc", "--keep-runs", "latest"]);
     gc.ok();
     // features, the three levels, evaluate and report of the first run.
     assert!(
@@ -364,7 +405,7 @@ fn status_show_dag_and_gc() {
 
 #[test]
 fn pandas_and_polars_read_the_artifacts() {
-    let Some(py) = util::python() else { return };
+    let py = util::python();
     let p = Project::new("interop");
     p.write("configs/s.yaml", SYNTH);
     p.lp(&["run", "-q", "configs/s.yaml"]).ok();

@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
 
 pub const LP: &str = env!("CARGO_BIN_EXE_lp");
 
@@ -156,15 +157,100 @@ impl Run {
     }
 }
 
-pub fn python() -> Option<PathBuf> {
+/// The Python with the reference libraries (tests/python/requirements.txt).
+/// A cross-check never passes without checking: without `LP_PYTHON` it fails,
+/// saying how to run it.
+#[track_caller]
+pub fn python() -> PathBuf {
     match std::env::var_os("LP_PYTHON") {
-        Some(p) => Some(PathBuf::from(p)),
-        None if std::env::var_os("CI").is_some() => {
-            panic!("CI is set but LP_PYTHON is not: run the tests through scripts/test")
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => panic!(
+            "LP_PYTHON is not set: this test checks lp against Python reference libraries. \
+             Run the tests with ./scripts/test (it creates the venv), or set LP_PYTHON to a \
+             Python with tests/python/requirements.txt installed"
+        ),
+    }
+}
+
+/// A running `lp` whose stderr lines arrive as they are written.
+pub struct Child {
+    pub child: std::process::Child,
+    rx: std::sync::mpsc::Receiver<String>,
+    pub seen: Vec<String>,
+}
+
+impl Child {
+    /// Waits for a stderr line containing `needle`; false on timeout or exit.
+    pub fn wait_for(&mut self, needle: &str, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        while t0.elapsed() < timeout {
+            match self.rx.recv_timeout(Duration::from_millis(20)) {
+                Ok(line) => {
+                    let hit = line.contains(needle);
+                    self.seen.push(line);
+                    if hit {
+                        return true;
+                    }
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return false,
+            }
         }
-        None => {
-            eprintln!("note: LP_PYTHON unset, skipping the Python cross-check");
-            None
+        false
+    }
+
+    /// Waits for the process to end (killing it and failing the test if it does
+    /// not within `timeout`: a hang is a failure); returns the exit code and all
+    /// of stderr.
+    #[track_caller]
+    pub fn finish(mut self, timeout: Duration) -> (i32, String) {
+        let t0 = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                while let Ok(line) = self.rx.recv_timeout(Duration::from_millis(200)) {
+                    self.seen.push(line);
+                }
+                return (status.code().unwrap_or(-1), self.seen.join("\n"));
+            }
+            if t0.elapsed() > timeout {
+                let _ = self.child.kill();
+                panic!(
+                    "lp did not finish within {timeout:?} (hung?); stderr so far:\n{}",
+                    self.seen.join("\n")
+                );
+            }
+            while let Ok(line) = self.rx.try_recv() {
+                self.seen.push(line);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Project {
+    /// Starts `lp` with its stderr read line by line (progress in plain-line mode).
+    pub fn spawn(&self, args: &[&str]) -> Child {
+        use std::io::BufRead;
+        let mut child = self
+            .cmd(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("lp starts");
+        let err = child.stderr.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(err).lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Child {
+            child,
+            rx,
+            seen: Vec::new(),
         }
     }
 }
@@ -229,6 +315,19 @@ impl Project {
                 .join(&key)
                 .join("manifest.json");
             assert!(manifest.is_file(), "incomplete object {key}");
+        }
+    }
+
+    /// Whether another process holds a key's lock right now.
+    pub fn lock_is_held(&self, key: &str) -> bool {
+        let path = self.dir.join(format!("artifacts/locks/{key}.lock"));
+        let Ok(f) = std::fs::OpenOptions::new().write(true).open(path) else {
+            return false;
+        };
+        match f.try_lock() {
+            Ok(()) => false,
+            Err(std::fs::TryLockError::WouldBlock) => true,
+            Err(e) => panic!("{e:?}"),
         }
     }
 

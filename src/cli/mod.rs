@@ -7,8 +7,10 @@
 mod progress;
 mod show;
 
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Mutex;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
@@ -16,7 +18,8 @@ use clap::{Parser, Subcommand};
 use lp::pipeline::dag::{self, Dag};
 use lp::pipeline::run;
 use lp::pipeline::spec::{Config, Override, PipelineSpec};
-use lp::pipeline::store::Store;
+use lp::pipeline::stage::Registry;
+use lp::pipeline::store::{KeepRuns, Store};
 use lp::stages::Stages;
 
 #[derive(Parser)]
@@ -28,7 +31,7 @@ use lp::stages::Stages;
 pub struct Cli {
     /// Rayon worker threads for the stages (default: all cores).
     #[arg(short = 'j', long = "jobs", global = true)]
-    jobs: Option<usize>,
+    jobs: Option<u64>,
     /// No progress output.
     #[arg(short, long, global = true)]
     quiet: bool,
@@ -80,11 +83,19 @@ enum Command {
     },
     /// Rebuild reports/<name>/ from cached artifacts.
     Report(ConfigArgs),
-    /// Delete artifacts that no recorded run uses.
-    Gc,
+    /// Delete artifacts that no recorded run (finished or in progress) uses.
+    Gc {
+        /// Which run records to keep first: `all` (every config and params ever
+        /// run), or `latest` (the newest run of each config name; older records
+        /// are dropped, and then their artifacts).
+        #[arg(long, value_name = "all|latest", default_value = "all")]
+        keep_runs: String,
+    },
     /// Re-hash every artifact and name any whose bytes changed.
     Verify,
 }
+
+const MAX_THREADS_PER_CORE: usize = 8;
 
 /// A failure, already worded; `code` is the exit code.
 pub struct Failure {
@@ -111,8 +122,14 @@ struct Project {
 }
 
 impl Project {
+    /// The store, created if needed (for commands that write).
     fn store(&self) -> Result<Store, Failure> {
         Store::open(&self.root.join("artifacts")).map_err(failed)
+    }
+
+    /// The store as it is (for commands that only read: nothing is created).
+    fn store_read(&self) -> Store {
+        Store::at(&self.root.join("artifacts"))
     }
 
     fn reports(&self) -> PathBuf {
@@ -126,7 +143,7 @@ impl Project {
             .map(|s| Override::parse(s))
             .collect::<Result<Vec<_>, _>>()
             .map_err(usage)?;
-        let cfg = Config::load(&args.config, &overrides).map_err(usage)?;
+        let cfg = Config::load(&args.config, &overrides, registry.sections()).map_err(usage)?;
         let pipe_path = dag::find_pipeline(&cfg, &self.root).map_err(usage)?;
         let pipe = PipelineSpec::load(&pipe_path).map_err(usage)?;
         let dag = dag::resolve(&cfg, &pipe, registry, &self.root).map_err(usage)?;
@@ -134,22 +151,54 @@ impl Project {
     }
 }
 
+/// Where the last panic happened: the hook records it, the error message shows it.
+static PANIC_AT: Mutex<Option<String>> = Mutex::new(None);
+
 pub fn main() -> ExitCode {
+    // A panic is a bug: lp reports it once, as an error naming the stage (see
+    // `pipeline::run`) and the source location, instead of the default dump.
+    std::panic::set_hook(Box::new(|info| {
+        if let Some(l) = info.location() {
+            *PANIC_AT.lock().unwrap_or_else(|p| p.into_inner()) =
+                Some(format!("{}:{}", l.file(), l.line()));
+        }
+    }));
     let cli = Cli::parse();
-    match run_cli(cli) {
+    let result = catch_unwind(AssertUnwindSafe(|| run_cli(cli))).unwrap_or_else(|payload| {
+        Err(failed(format!(
+            "internal error (a bug in lp, please report it): {}",
+            run::panic_message(payload.as_ref())
+        )))
+    });
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
-            eprintln!("lp: error: {}", f.message);
+            let at = PANIC_AT.lock().unwrap_or_else(|p| p.into_inner()).take();
+            match at {
+                Some(at) if f.message.contains("internal error") => {
+                    eprintln!("lp: error: {} (at {at})", f.message)
+                }
+                _ => eprintln!("lp: error: {}", f.message),
+            }
             ExitCode::from(f.code)
         }
     }
 }
 
-fn threads(jobs: Option<usize>) -> Result<usize, Failure> {
+/// Worker threads: `-j N`, at most [`MAX_THREADS_PER_CORE`] per core (more only
+/// costs thread start-up and contention), default all cores.
+fn threads(jobs: Option<u64>) -> Result<usize, Failure> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let max = MAX_THREADS_PER_CORE * cores;
     let n = match jobs {
         Some(0) => return Err(usage("-j must be at least 1")),
-        Some(n) => n,
-        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        Some(n) if n > max as u64 => {
+            return Err(usage(format!(
+                "-j {n}: at most {max} worker threads ({MAX_THREADS_PER_CORE} per core; this machine has {cores})"
+            )))
+        }
+        Some(n) => n as usize,
+        None => cores,
     };
     // Ignore the error when a pool already exists (only in tests calling twice).
     let _ = rayon::ThreadPoolBuilder::new()
@@ -160,6 +209,12 @@ fn threads(jobs: Option<usize>) -> Result<usize, Failure> {
 
 fn run_cli(cli: Cli) -> Result<(), Failure> {
     let root = match &cli.root {
+        Some(r) if !r.is_dir() => {
+            return Err(usage(format!(
+            "--root {}: no such directory (the project directory holding artifacts/ and reports/)",
+            r.display()
+        )))
+        }
         Some(r) => r.clone(),
         None => std::env::current_dir().map_err(failed)?,
     };
@@ -181,7 +236,7 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
             table,
             rows,
         } => {
-            let store = project.store()?;
+            let store = project.store_read();
             let key = match config {
                 Some(config) => {
                     let (_, dag) = project.resolve(&ConfigArgs { config, set }, &registry)?;
@@ -194,13 +249,32 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
             };
             show::show(&store, &key, table.as_deref(), rows)
         }
-        Command::Gc => {
-            let store = project.store()?;
-            let (n, bytes) = store.gc().map_err(failed)?;
+        Command::Gc { keep_runs } => {
+            let keep = match keep_runs.as_str() {
+                "all" => KeepRuns::All,
+                "latest" => KeepRuns::Latest,
+                other => {
+                    return Err(usage(format!(
+                        "--keep-runs {other}: expected `all` or `latest`"
+                    )))
+                }
+            };
+            let store = project.store_read();
+            let r = store.gc(keep).map_err(failed)?;
             println!(
-                "lp gc: removed {n} artifact(s), freed {:.1} MiB",
-                bytes as f64 / 1048576.0
+                "lp gc: removed {} artifact(s), freed {:.1} MiB",
+                r.removed,
+                r.bytes as f64 / 1048576.0
             );
+            if r.busy > 0 {
+                println!(
+                    "lp gc: left {} unused artifact(s) that another lp process holds",
+                    r.busy
+                );
+            }
+            if r.records_dropped > 0 {
+                println!("lp gc: dropped {} run record(s)", r.records_dropped);
+            }
             Ok(())
         }
         Command::Verify => cmd_verify(&project),
@@ -211,12 +285,13 @@ fn cmd_run(
     project: &Project,
     registry: &Stages,
     args: &ConfigArgs,
-    jobs: Option<usize>,
+    jobs: Option<u64>,
     quiet: bool,
     report_only: bool,
 ) -> Result<(), Failure> {
     let t0 = Instant::now();
     let (cfg, dag) = project.resolve(args, registry)?;
+    let n_threads = threads(jobs)?;
     let store = project.store()?;
     if report_only {
         // `lp report` rebuilds from cached artifacts: everything upstream must exist.
@@ -236,7 +311,6 @@ fn cmd_run(
         // Force the report to be rebuilt and republished.
         let _ = std::fs::remove_file(project.reports().join(&cfg.name).join(".lp-key"));
     }
-    let n_threads = threads(jobs)?;
     let reporter = progress::Reporter::new(quiet);
     let summary = run::run(
         &dag,
@@ -282,8 +356,8 @@ fn cmd_status(
     json: bool,
 ) -> Result<(), Failure> {
     let (_, dag) = project.resolve(args, registry)?;
-    let store = project.store()?;
-    let last = store.read_run(&dag.resolved.name);
+    let store = project.store_read();
+    let last = store.latest_run(&dag.resolved.name).map_err(failed)?;
     let rows: Vec<(String, String, String, &str)> = dag
         .nodes
         .iter()
@@ -313,7 +387,7 @@ fn cmd_status(
 }
 
 fn cmd_verify(project: &Project) -> Result<(), Failure> {
-    let store = project.store()?;
+    let store = project.store_read();
     let keys = store.keys().map_err(failed)?;
     let mut bad = Vec::new();
     for k in &keys {

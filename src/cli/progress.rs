@@ -8,9 +8,9 @@ use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use lp::domains::Progress;
 use lp::pipeline::dag::Node;
 use lp::pipeline::run::Observer;
+use lp::progress::Progress;
 
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -99,7 +99,7 @@ impl Observer for Reporter {
 
     fn progress<'a>(&'a self, node: &Node) -> Box<dyn Progress + 'a> {
         match self.mode {
-            Mode::Quiet => Box::new(lp::domains::NoProgress),
+            Mode::Quiet => Box::new(lp::progress::NoProgress),
             Mode::Bars => Box::new(Bar {
                 name: node.instance.clone(),
                 bar: Mutex::new(None),

@@ -34,6 +34,16 @@ pub fn show(store: &Store, key: &str, table: Option<&str>, rows: usize) -> Resul
         )));
     }
     let m = store.verify(key).map_err(failed)?;
+    if let Some(name) = table {
+        if !m.tables.iter().any(|t| t.name == name) {
+            let names: Vec<&str> = m.tables.iter().map(|t| t.name.as_str()).collect();
+            return Err(usage(format!(
+                "--table {name}: {} has no such table (it has: {})",
+                m.instance,
+                names.join(", ")
+            )));
+        }
+    }
     println!("artifact  {}", m.key);
     println!(
         "stage     {} ({}, version {})",

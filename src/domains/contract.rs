@@ -14,67 +14,18 @@
 //! - features: `env_id u32`, [`element_id u32`], `phi f64[d]`; with `element_id`
 //!   the features are phi(x, xi) (paper 3.1.1), without it phi(x) (3.1.2).
 
-use serde::{de::DeserializeOwned, Serialize};
+use serde::Serialize;
 
 use crate::table::{Table, TableError};
 
-/// Params of one domain stage: defaulted (`#[serde(default, deny_unknown_fields)]`)
-/// and validated once, before anything runs.
-pub trait Params: Serialize + DeserializeOwned + Default + Clone + Send + Sync {
-    /// Checks values serde cannot (ranges, consistency). The message names the key.
-    fn validate(&self) -> Result<(), String> {
-        Ok(())
-    }
-}
-
-/// Deserialises and validates a param section. serde's messages for a wrong
-/// type do not say which key held it, so on failure each key is tried alone to
-/// find the culprit: the message then reads ``key `n_train`: invalid type ...``.
-pub fn parse_params<P: Params>(raw: serde_json::Value) -> Result<P, String> {
-    match serde_json::from_value::<P>(raw.clone()) {
-        Ok(p) => {
-            p.validate()?;
-            Ok(p)
-        }
-        Err(e) => {
-            let msg = e.to_string();
-            if msg.contains("unknown field") || msg.contains("missing field") {
-                return Err(msg);
-            }
-            if let serde_json::Value::Object(m) = &raw {
-                for (k, v) in m {
-                    let mut one = serde_json::Map::new();
-                    one.insert(k.clone(), v.clone());
-                    if let Err(e1) = serde_json::from_value::<P>(serde_json::Value::Object(one)) {
-                        return Err(format!("key `{k}`: {e1}"));
-                    }
-                }
-            }
-            Err(msg)
-        }
-    }
-}
-
-/// Progress of a long stage, counted in work items (e.g. cost evaluations).
-pub trait Progress: Sync {
-    /// Announces the number of items (may be called again to re-announce).
-    fn set_total(&self, total: u64);
-    fn inc(&self, n: u64);
-}
-
-/// A progress sink that ignores everything (tests, library use).
-pub struct NoProgress;
-
-impl Progress for NoProgress {
-    fn set_total(&self, _: u64) {}
-    fn inc(&self, _: u64) {}
-}
+pub use crate::params::{parse_params, ParamError, Params};
+pub use crate::progress::{NoProgress, Progress};
 
 #[derive(Debug, thiserror::Error)]
 pub enum DomainError {
     /// A param value that passed parsing but cannot be used.
-    #[error("invalid parameter: {0}")]
-    Param(String),
+    #[error("invalid parameter {0}")]
+    Param(ParamError),
     /// Input data (an imported file, an upstream table) that is malformed.
     #[error("{0}")]
     Data(String),
@@ -96,12 +47,21 @@ impl Sizes {
         self.n_train + self.n_validation + self.n_test
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    /// Training needs environments, and env ids are u32. (The pipeline also
+    /// needs a validation and a test environment; it checks that itself, so a
+    /// library user may sample training environments only.)
+    pub fn validate(&self) -> Result<(), ParamError> {
         if self.n_train == 0 {
-            return Err("sample.n_train must be at least 1".into());
+            return Err(ParamError::new("n_train", "must be at least 1"));
         }
         if self.total() > u32::MAX as usize {
-            return Err("sample sizes exceed u32 env ids".into());
+            return Err(ParamError::new(
+                "n_train",
+                format!(
+                    "the split sizes add up to {}, beyond u32 env ids",
+                    self.total()
+                ),
+            ));
         }
         Ok(())
     }
@@ -146,6 +106,13 @@ pub trait Domain: Send + Sync {
     }
 
     fn sample(&self, p: &Self::SampleParams, seed: u64) -> Result<Table, DomainError>;
+
+    /// The library size L these params give, when it is known before the
+    /// library stage runs (lets the config check `train.budget <= L` up front).
+    fn library_size(&self, p: &Self::LibraryParams) -> Option<usize> {
+        let _ = p;
+        None
+    }
 
     /// Files the sample stage reads (imported datasets), as written in the config.
     /// The pipeline hashes their contents into the cache key and hands them to

@@ -17,24 +17,32 @@ pub use contract::*;
 use serde::de::DeserializeOwned;
 use serde_json::Value;
 
+use crate::names::Named;
 use crate::table::Table;
 
-/// The four stages a domain implements.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DomainStage {
-    Sample,
-    Library,
-    Costs,
-    Features,
+crate::named_enum! {
+    /// The four stages a domain implements; each reads its config section of the
+    /// same name.
+    pub enum DomainStage: "domain stage" {
+        Sample = "sample",
+        Library = "library",
+        Costs = "costs",
+        Features = "features",
+    }
 }
 
 impl DomainStage {
     pub fn name(self) -> &'static str {
+        self.as_str()
+    }
+
+    /// The stages whose tables this one reads, in the order [`AnyDomain::run`]
+    /// receives them: written here once, for the DAG and for the run.
+    pub fn inputs(self) -> &'static [&'static str] {
         match self {
-            DomainStage::Sample => "sample",
-            DomainStage::Library => "library",
-            DomainStage::Costs => "costs",
-            DomainStage::Features => "features",
+            DomainStage::Sample => &[],
+            DomainStage::Library => &["sample"],
+            DomainStage::Costs | DomainStage::Features => &["sample", "library"],
         }
     }
 }
@@ -44,7 +52,11 @@ pub trait AnyDomain: Send + Sync {
     fn name(&self) -> &'static str;
     fn version(&self, stage: DomainStage) -> u32;
     /// Defaults and validates a config section; the result is canonical JSON.
-    fn resolve(&self, stage: DomainStage, section: Value) -> Result<Value, String>;
+    /// Error paths are relative to the section.
+    fn resolve(&self, stage: DomainStage, section: Value) -> Result<Value, ParamError>;
+    /// The library size the resolved `library` params give, when known before
+    /// the library is built (checks `train.budget` up front).
+    fn library_size(&self, library_params: &Value) -> Option<usize>;
     /// See [`Domain::figure`]; `cost_params` are the resolved `costs` section.
     fn figure(
         &self,
@@ -56,8 +68,8 @@ pub trait AnyDomain: Send + Sync {
     ) -> Option<Result<crate::plot::Canvas, DomainError>>;
     /// Files the sample stage reads, from its resolved params.
     fn data_files(&self, sample_params: &Value) -> Result<Vec<String>, DomainError>;
-    /// Runs a stage. `inputs` are: sample: none; library: [sample];
-    /// costs and features: [sample, library]. `files` go to the sample stage.
+    /// Runs a stage. `inputs` are the tables of [`DomainStage::inputs`], in that
+    /// order; `files` go to the sample stage.
     fn run(
         &self,
         stage: DomainStage,
@@ -69,13 +81,14 @@ pub trait AnyDomain: Send + Sync {
     ) -> Result<Table, DomainError>;
 }
 
-fn canonical<P: Params>(section: Value) -> Result<Value, String> {
+fn canonical<P: Params>(section: Value) -> Result<Value, ParamError> {
     let p: P = parse_params(section)?;
-    serde_json::to_value(p).map_err(|e| e.to_string())
+    serde_json::to_value(p).map_err(|e| ParamError::whole(e.to_string()))
 }
 
 fn parse<P: DeserializeOwned>(v: &Value) -> Result<P, DomainError> {
-    serde_json::from_value(v.clone()).map_err(|e| DomainError::Param(e.to_string()))
+    serde_json::from_value(v.clone())
+        .map_err(|e| DomainError::Param(ParamError::whole(e.to_string())))
 }
 
 impl<D: Domain> AnyDomain for D {
@@ -87,7 +100,11 @@ impl<D: Domain> AnyDomain for D {
         Domain::version(self, stage.name())
     }
 
-    fn resolve(&self, stage: DomainStage, section: Value) -> Result<Value, String> {
+    fn library_size(&self, library_params: &Value) -> Option<usize> {
+        Domain::library_size(self, &parse(library_params).ok()?)
+    }
+
+    fn resolve(&self, stage: DomainStage, section: Value) -> Result<Value, ParamError> {
         match stage {
             DomainStage::Sample => canonical::<D::SampleParams>(section),
             DomainStage::Library => canonical::<D::LibraryParams>(section),
@@ -123,17 +140,13 @@ impl<D: Domain> AnyDomain for D {
         files: &[DataFile],
         progress: &dyn Progress,
     ) -> Result<Table, DomainError> {
-        let need = |n: usize| {
-            if inputs.len() < n {
-                Err(DomainError::Data(format!(
-                    "stage {} needs {n} input tables, got {}",
-                    stage.name(),
-                    inputs.len()
-                )))
-            } else {
-                Ok(())
-            }
-        };
+        if inputs.len() != stage.inputs().len() {
+            return Err(DomainError::Data(format!(
+                "stage {stage} reads {} input tables, got {}",
+                stage.inputs().len(),
+                inputs.len()
+            )));
+        }
         match stage {
             DomainStage::Sample => {
                 let p = parse(params)?;
@@ -143,32 +156,33 @@ impl<D: Domain> AnyDomain for D {
                     self.sample_files(&p, seed, files)
                 }
             }
-            DomainStage::Library => {
-                need(1)?;
-                self.library(&parse(params)?, seed, inputs[0], progress)
-            }
-            DomainStage::Costs => {
-                need(2)?;
-                self.costs(&parse(params)?, seed, inputs[0], inputs[1], progress)
-            }
-            DomainStage::Features => {
-                need(2)?;
-                self.features(&parse(params)?, inputs[0], inputs[1], progress)
-            }
+            DomainStage::Library => self.library(&parse(params)?, seed, inputs[0], progress),
+            DomainStage::Costs => self.costs(&parse(params)?, seed, inputs[0], inputs[1], progress),
+            DomainStage::Features => self.features(&parse(params)?, inputs[0], inputs[1], progress),
         }
     }
 }
 
-/// Every domain lp knows, by config name.
+/// Every domain lp knows: its config name and its constructor. The one place a
+/// domain is registered.
+type Constructor = fn() -> Box<dyn AnyDomain>;
+
+const DOMAINS: &[(&str, Constructor)] = &[
+    ("synthetic", || Box::new(synthetic::Synthetic)),
+    ("import", || Box::new(import::Import)),
+    ("heuristics", || Box::new(heuristics::Heuristics)),
+    ("seeds2d", || Box::new(seeds2d::Seeds2d)),
+];
+
+/// The domain a config names.
 pub fn lookup(name: &str) -> Option<Box<dyn AnyDomain>> {
-    match name {
-        "synthetic" => Some(Box::new(synthetic::Synthetic)),
-        "import" => Some(Box::new(import::Import)),
-        "heuristics" => Some(Box::new(heuristics::Heuristics)),
-        "seeds2d" => Some(Box::new(seeds2d::Seeds2d)),
-        _ => None,
-    }
+    DOMAINS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, make)| make())
 }
 
-/// The names [`lookup`] accepts, for error messages.
-pub const NAMES: &[&str] = &["synthetic", "import", "heuristics", "seeds2d"];
+/// The names [`lookup`] accepts, in registration order.
+pub fn names() -> Vec<&'static str> {
+    DOMAINS.iter().map(|(n, _)| *n).collect()
+}

@@ -378,6 +378,19 @@ mod tests {
             let plain: f64 = v.iter().sum();
             assert!((numpy_sum(&v) - plain).abs() <= 1e-12 * (1.0 + plain));
         }
+        // numpy's order, where it differs from a left-to-right sum: worked by hand,
+        // eight accumulators then ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)).
+        // Left to right, each 2^53 + 1 rounds back to 2^53 and the sum is 7; numpy
+        // (np.sum(np.array(v))) gives 14.
+        let big = 9007199254740992.0; // 2^53
+        let mut v = vec![big, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+        v.extend([-big, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
+        assert_eq!(v.iter().sum::<f64>(), 7.0);
+        assert_eq!(numpy_sum(&v), 14.0);
+        // Beyond 128 numpy splits in halves (at a multiple of 8): the same pattern
+        // in each half of 256 values gives 14 per 16-value block, 16 blocks.
+        let w: Vec<f64> = v.iter().copied().cycle().take(256).collect();
+        assert_eq!(numpy_sum(&w), 14.0 * 16.0);
         assert_eq!(numpy_mod(-90.0, 180.0), 90.0);
         assert_eq!(numpy_mod(-180.0, 180.0), 0.0);
         assert_eq!(numpy_mod(45.0, 180.0), 45.0);
@@ -435,19 +448,6 @@ mod tests {
 
     /// The interpreter for reference tests: `LP_PYTHON`, or `None` (skip) when
     /// unset, except under CI, where a skipped reference test is a failure.
-    fn python() -> Option<String> {
-        match std::env::var("LP_PYTHON") {
-            Ok(p) if !p.is_empty() => Some(p),
-            _ if std::env::var_os("CI").is_some() => {
-                panic!("CI is set but LP_PYTHON is not: the scikit-image HoG reference must run")
-            }
-            _ => {
-                eprintln!("note: LP_PYTHON is unset, skipping the scikit-image HoG comparison");
-                None
-            }
-        }
-    }
-
     fn reference(python: &str, img: &[f64], rows: usize, cols: usize, p: &HogParams) -> Vec<f64> {
         let path = std::env::temp_dir().join(format!(
             "lp-hog-{}-{rows}x{cols}-{}.npy",
@@ -487,7 +487,7 @@ mod tests {
     /// wrong bin, cell or block order would differ by 1e-3 or more.
     #[test]
     fn matches_scikit_image() {
-        let Some(python) = python() else { return };
+        let python = crate::testing::python();
         use crate::features::raster::{Frame, Image};
         let mut cases: Vec<(Vec<f64>, usize, usize, HogParams)> = Vec::new();
         // The paper's setting on a rendered environment: blocks with fractional

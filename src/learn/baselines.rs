@@ -103,6 +103,44 @@ pub fn random_list_expected_loss(
         .collect())
 }
 
+/// The oracle's "list": for every environment the element of lowest cost (ties to the
+/// lowest id), so its loss is 0 by definition (eq. 1).
+pub fn oracle_list(costs: &[f64], l: usize) -> Result<Vec<u32>> {
+    check_costs(costs, l)?;
+    Ok(costs
+        .chunks_exact(l)
+        .map(|row| {
+            let mut pick = 0;
+            for j in 1..l {
+                if row[j] < row[pick] {
+                    pick = j;
+                }
+            }
+            pick as u32
+        })
+        .collect())
+}
+
+/// Probability that a uniformly random list of `k` distinct elements contains an
+/// optimal element of `row` (cost within [`SOLVED_TOL`] of the best):
+/// `1 - C(L - z, k) / C(L, k)` with `z` optimal elements, computed as
+/// `1 - prod_{t<k} (L - z - t) / (L - t)`.
+pub fn random_solve_probability(row: &[f64], k: usize) -> f64 {
+    let l = row.len();
+    let best = row.iter().copied().fold(f64::INFINITY, f64::min);
+    let z = row.iter().filter(|&&c| c - best <= SOLVED_TOL).count();
+    let k = k.min(l);
+    let mut p_miss = 1.0;
+    for t in 0..k {
+        if z + t >= l {
+            p_miss = 0.0;
+            break;
+        }
+        p_miss *= (l - z - t) as f64 / (l - t) as f64;
+    }
+    1.0 - p_miss
+}
+
 /// Builds the appended features of eq. (25) for level k = `previous.len() + 1` from
 /// `phi(x, xi)`: `phi^k_ij = (phi_ij, mean_m |phi_ij - phi_i,xi^m|, min_m |phi_ij -
 /// phi_i,xi^m|)` (absolute values per component) over the elements `xi^m = previous[m][i]`

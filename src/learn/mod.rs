@@ -32,7 +32,8 @@ mod scorer;
 mod solvers;
 
 pub use baselines::{
-    append_features, fit_regression, random_list_expected_loss, static_list, train_level_regression,
+    append_features, fit_regression, oracle_list, random_list_expected_loss,
+    random_solve_probability, static_list, train_level_regression,
 };
 pub use data::{argmax_predict, best_so_far, marginal_losses, FeatureKind, Phi, Standardizer};
 pub use levels::{fit, fit_standardized, train_level, Fit, LambdaResult, LevelFit};
@@ -42,6 +43,33 @@ pub use metrics::{
 };
 pub use scorer::{scores, Scorer};
 pub use solvers::{SolverKind, SolverOpts, Surrogate};
+
+crate::named_enum! {
+    /// The methods whose lists lp trains or computes (learned, baselines, bound).
+    pub enum Method: "method" {
+        /// The paper's greedy list of loss-sensitive classifiers (eq. 12-13).
+        Conseqopt = "conseqopt",
+        /// Dey et al.: regress the marginal losses, predict the argmin.
+        LossRegression = "loss_regression",
+        /// CONSEQOPT with features appended down the levels (eq. 25).
+        Appended = "appended",
+        /// The greedy list without features (SeqOpt), fitted on train.
+        Static = "static",
+        /// A uniformly random list of distinct elements (exact expectation).
+        Random = "random",
+        /// The best element of every environment: loss 0 by definition.
+        Oracle = "oracle",
+    }
+}
+
+crate::named_enum! {
+    /// Which part of the data an environment belongs to.
+    pub enum Split: "split" {
+        Train = "train",
+        Validation = "validation",
+        Test = "test",
+    }
+}
 
 /// Errors of the learner: bad shapes, bad parameters, bad values. Messages name the value.
 #[derive(Debug, thiserror::Error, PartialEq)]

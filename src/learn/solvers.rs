@@ -32,13 +32,14 @@
 use super::design::Design;
 use super::linalg::dot;
 
-/// The convex surrogate `psi` of eq. (7).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Surrogate {
-    /// `psi(t) = (1 + t)_+` (eq. 15a / 16a).
-    Hinge,
-    /// `psi(t) = (1 + t)^2` (eq. 15b / 16b).
-    Square,
+crate::named_enum! {
+    /// The convex surrogate `psi` of eq. (7).
+    pub enum Surrogate: "surrogate" {
+        /// `psi(t) = (1 + t)_+` (eq. 15a / 16a).
+        Hinge = "hinge",
+        /// `psi(t) = (1 + t)^2` (eq. 15b / 16b).
+        Square = "square",
+    }
 }
 
 impl Surrogate {
@@ -61,14 +62,6 @@ impl Surrogate {
                 }
             }
             Surrogate::Square => 2.0 * (1.0 + t),
-        }
-    }
-
-    /// Lower-case name, as stored in artifacts (`"hinge"`, `"square"`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Surrogate::Hinge => "hinge",
-            Surrogate::Square => "square",
         }
     }
 }

@@ -898,3 +898,29 @@ fn bad_parameters_are_errors() {
     )
     .is_err());
 }
+
+#[test]
+fn random_solve_probability_matches_enumeration() {
+    let row = [0.0, 1.0, 0.0, 2.0, 3.0];
+    for k in 1..=5 {
+        // Enumerate all k-subsets of the 5 elements.
+        let (mut hit, mut total) = (0, 0);
+        for mask in 0u32..32 {
+            if mask.count_ones() as usize != k {
+                continue;
+            }
+            total += 1;
+            if (0..5).any(|j| mask & (1 << j) != 0 && row[j] == 0.0) {
+                hit += 1;
+            }
+        }
+        let p = super::random_solve_probability(&row, k);
+        assert!((p - hit as f64 / total as f64).abs() < 1e-12, "k={k}");
+    }
+}
+
+#[test]
+fn oracle_list_picks_the_cheapest_lowest_id() {
+    let costs = [3.0, 1.0, 1.0, 0.5, 2.0, 0.5];
+    assert_eq!(super::oracle_list(&costs, 3).unwrap(), vec![1, 0]);
+}

@@ -4,17 +4,21 @@
 //! validated by the stage registry, repeated stages (`levels: train.budget`) are
 //! expanded into one instance per level, `needs` are checked against what each
 //! stage implementation consumes, cycles are reported as `a -> b -> a`, and each
-//! instance gets its key: blake3 over the canonical JSON of (stage, version,
-//! params, input keys). Keys depend only on params and upstream keys, never on
-//! data, so a fully cached pipeline is recognised without reading any artifact.
+//! instance gets its key (see [`super::key`]).
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 use serde_json::{json, Map, Value};
 
-use super::spec::{canonical_json, Config, PipelineSpec, SpecError, StageSpec, SECTIONS};
+use super::key::CacheKey;
+use super::spec::{Config, PipelineSpec, SpecError, StageSpec};
 use super::stage::{Registry, Resolved};
+use crate::params::ParamError;
+
+/// The most instances a repeated stage may have (a list of 1000 levels is far
+/// beyond any library; the bound keeps a DAG's size, O(levels^2) edges, small).
+pub const MAX_LEVELS: u64 = 1000;
 
 /// One runnable instance of a stage.
 #[derive(Debug, Clone)]
@@ -30,6 +34,9 @@ pub struct Node {
     pub params: Value,
     /// Indices of input nodes, in the order the stage receives them.
     pub inputs: Vec<usize>,
+    /// The inputs whose keys enter this node's key: `inputs`, except that a
+    /// level names only the level before it (see [`super::key`]).
+    pub key_inputs: Vec<usize>,
     /// Data files it reads: (path as written, resolved path, blake3 of the contents).
     pub files: Vec<(String, std::path::PathBuf, String)>,
     pub key: String,
@@ -132,57 +139,32 @@ fn cycle_check(pipe: &PipelineSpec) -> Result<(), SpecError> {
 
 /// Defaults and validates every section of the config.
 pub fn resolve_config(cfg: &Config, registry: &dyn Registry) -> Result<Resolved, SpecError> {
+    let domains = registry.domains();
+    if !domains.contains(&cfg.domain.as_str()) {
+        return Err(cfg.error_at(
+            &["domain"],
+            format!(
+                "unknown domain `{}` (known: {})",
+                cfg.domain,
+                domains.join(", ")
+            ),
+        ));
+    }
     let mut sections = Map::new();
-    for s in SECTIONS {
+    for s in registry.sections() {
         let v = registry
             .resolve_section(&cfg.domain, s, cfg.section(s))
-            .map_err(|e| section_error(cfg, s, &e))?;
+            .map_err(|e| cfg.param_error(&e.within(s)))?;
         sections.insert((*s).to_string(), v);
     }
-    Ok(Resolved {
+    let resolved = Resolved {
         name: cfg.name.clone(),
         seed: cfg.seed,
         domain: cfg.domain.clone(),
         sections,
-    })
-}
-
-/// Words a param error with the best location: the offending key's line when the
-/// message names a field (`unknown field `x``), else the section's line.
-fn section_error(cfg: &Config, section: &str, msg: &str) -> SpecError {
-    if msg.starts_with("unknown domain") {
-        return cfg.error_at(&["domain"], msg.to_string());
-    }
-    let field = msg
-        .split('`')
-        .nth(1)
-        .filter(|_| {
-            msg.contains("unknown field")
-                || msg.contains("missing field")
-                || msg.starts_with("key `")
-        })
-        .map(str::to_string)
-        .or_else(|| {
-            // Messages from validate() name `section.key`.
-            msg.split(|c: char| c.is_whitespace() || c == ':')
-                .find_map(|w| w.strip_prefix(&format!("{section}.")))
-                .map(|k| {
-                    k.trim_matches(|c: char| !c.is_alphanumeric() && c != '_')
-                        .to_string()
-                })
-        });
-    match field {
-        Some(f) if msg.contains("unknown field") => cfg.error_at(
-            &[section, &f],
-            format!("unknown key `{section}.{f}`: {msg}"),
-        ),
-        Some(f) if msg.starts_with("key `") => {
-            let rest = msg.split_once("`: ").map_or(msg, |x| x.1);
-            cfg.error_at(&[section, &f], format!("{section}.{f}: {rest}"))
-        }
-        Some(f) => cfg.error_at(&[section, &f], format!("{section}: {msg}")),
-        None => cfg.error_at(&[section], format!("{section}: {msg}")),
-    }
+    };
+    registry.check(&resolved).map_err(|e| cfg.param_error(&e))?;
+    Ok(resolved)
 }
 
 pub fn resolve(
@@ -196,10 +178,7 @@ pub fn resolve(
         &resolved,
         pipe,
         registry,
-        &|s: &str, msg: String| {
-            let section = s.split('.').next().unwrap_or(s);
-            cfg.error_at(&[section], msg)
-        },
+        &|e: ParamError| cfg.param_error(&e),
         root,
     )
 }
@@ -223,7 +202,7 @@ pub fn build(
     resolved: &Resolved,
     pipe: &PipelineSpec,
     registry: &dyn Registry,
-    config_error: &dyn Fn(&str, String) -> SpecError,
+    config_error: &dyn Fn(ParamError) -> SpecError,
     root: &Path,
 ) -> Result<Dag, SpecError> {
     let err = |s: &StageSpec, msg: String| SpecError {
@@ -298,15 +277,18 @@ pub fn build(
                         ),
                     )
                 })?;
-                let k = v.as_u64().filter(|&k| k >= 1).ok_or_else(|| {
-                    err(
-                        s,
-                        format!(
-                            "stage `{}`: `{key}` must be an integer >= 1, found {v}",
-                            s.name
-                        ),
-                    )
-                })?;
+                let k = v
+                    .as_u64()
+                    .filter(|&k| (1..=MAX_LEVELS).contains(&k))
+                    .ok_or_else(|| {
+                        err(
+                            s,
+                            format!(
+                                "stage `{}`: `{key}` must be an integer in 1..={MAX_LEVELS}, found {v}",
+                                s.name
+                            ),
+                        )
+                    })?;
                 k as usize
             }
         };
@@ -343,32 +325,32 @@ pub fn build(
             for need in &s.needs {
                 inputs.extend(index[need.as_str()].iter().copied());
             }
+            let mut key_inputs = inputs.clone();
             if level.is_some() {
-                inputs.extend(index.get(&s.name).into_iter().flatten().copied());
+                let earlier = index.get(&s.name).map(Vec::as_slice).unwrap_or_default();
+                inputs.extend(earlier.iter().copied());
+                key_inputs.extend(earlier.last().copied());
             }
             let mut params = imp.params(resolved, level);
             let files = imp
                 .files(resolved)
                 .and_then(|f| hash_files(f, root))
-                .map_err(|e| config_error(&s.uses, e))?;
+                .map_err(|e| config_error(ParamError::whole(e).within(&s.uses)))?;
             if !files.is_empty() {
                 // Content, not path: moving a dataset does not invalidate its artifacts.
                 params["data_files"] = Value::Array(files.iter().map(|f| json!(f.2)).collect());
             }
             let version = imp.version(resolved);
-            let input_keys: Vec<Value> = inputs
-                .iter()
-                .map(|&i| json!([nodes[i].instance, nodes[i].key]))
-                .collect();
-            let key_src = json!({
-                "stage": s.uses,
-                "version": version,
-                "params": params,
-                "inputs": input_keys,
-            });
-            let key = blake3::hash(canonical_json(&key_src).as_bytes())
-                .to_hex()
-                .to_string();
+            let key = CacheKey {
+                stage: &s.uses,
+                version,
+                params: &params,
+                inputs: key_inputs
+                    .iter()
+                    .map(|&i| (nodes[i].instance.as_str(), nodes[i].key.as_str()))
+                    .collect(),
+            }
+            .hash();
             index.entry(s.name.clone()).or_default().push(nodes.len());
             nodes.push(Node {
                 instance,
@@ -378,6 +360,7 @@ pub fn build(
                 version,
                 params,
                 inputs,
+                key_inputs,
                 files,
                 key,
             });

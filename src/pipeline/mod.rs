@@ -5,6 +5,7 @@
 //! through the [`stage::Registry`] trait.
 
 pub mod dag;
+pub mod key;
 pub mod run;
 pub mod spec;
 pub mod stage;

@@ -1,23 +1,31 @@
 //! The scheduler: runs the stages whose artifacts are missing, in dependency
 //! order, independent stages in parallel.
 //!
-//! A fully cached pipeline is recognised from keys alone (no artifact is read),
-//! which is what makes a no-op `lp run` fast. Before computing anything, every
-//! cached input the computation will read is loaded and verified; a corrupt one
-//! is moved to `artifacts/corrupt/`, reported, and recomputed. Each computed
-//! stage takes its key's lock, re-checks the store (another process may have
-//! finished it meanwhile), runs, and writes atomically.
+//! A run first registers itself (its active record names every key of its DAG,
+//! so `lp gc` keeps them), then re-hashes every cached artifact of the DAG
+//! against its manifest without parsing it (a flipped byte, a folder without
+//! its manifest, a file in a folder's place): a damaged one is moved to
+//! `artifacts/corrupt/`, reported, and recomputed, never used. Cached inputs a
+//! computation will read are then loaded. Each computed stage takes its key's
+//! lock, re-checks the store (another process may have finished it meanwhile),
+//! runs, and writes atomically. A stage that panics fails the run like a stage
+//! error: the other running stages finish, nothing is published, and the
+//! message names the stage.
 
 use std::collections::{HashMap, HashSet};
 use std::fs;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Instant;
 
 use super::dag::{Dag, Node};
+use super::key::RunKey;
 use super::stage::{Artifact, Input, Job, Registry, StageError};
-use super::store::{check_relative, write_synced, Provenance, RunRecord, Store, StoreError};
-use crate::domains::Progress;
+use super::store::{
+    check_relative, write_synced, ObjectState, Provenance, RunRecord, Store, StoreError,
+};
+use crate::progress::Progress;
 
 /// What the CLI is told while a run proceeds (progress bars, log lines).
 pub trait Observer: Sync {
@@ -34,8 +42,26 @@ pub trait Observer: Sync {
 pub enum RunError {
     #[error("stage {instance} failed: {message}")]
     Stage { instance: String, message: String },
+    /// A stage panicked: a bug in lp (or a domain), reported like a failure.
+    #[error("stage {instance} failed: internal error (a bug in lp, please report it): {message}")]
+    Panic { instance: String, message: String },
     #[error(transparent)]
     Store(#[from] StoreError),
+}
+
+/// Locks a mutex, whatever a panicking holder left: the maps it guards are only
+/// ever inserted into whole, so a poisoned one is still consistent.
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The text of a panic payload (`panic!("...")` gives a `&str` or a `String`).
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".to_string())
 }
 
 #[derive(Debug, Default, Clone)]
@@ -43,6 +69,31 @@ pub struct Summary {
     pub computed: Vec<String>,
     pub cached: Vec<String>,
     pub published: Option<PathBuf>,
+}
+
+/// The record a run of this DAG writes: its run id and every (instance, key).
+pub fn run_record(dag: &Dag, config_path: &Path) -> RunRecord {
+    let stages: Vec<(String, String)> = dag
+        .nodes
+        .iter()
+        .map(|n| (n.instance.clone(), n.key.clone()))
+        .collect();
+    let run_id = RunKey {
+        name: &dag.resolved.name,
+        stages: stages
+            .iter()
+            .map(|(i, k)| (i.as_str(), k.as_str()))
+            .collect(),
+    }
+    .hash();
+    RunRecord {
+        name: dag.resolved.name.clone(),
+        run_id,
+        config: config_path.display().to_string(),
+        finished_unix: 0,
+        finished_unix_ms: 0,
+        stages,
+    }
 }
 
 /// The state of a node for `lp status`: `cached` when its artifact exists,
@@ -76,12 +127,45 @@ pub fn run(
     threads: usize,
 ) -> Result<Summary, RunError> {
     let n = dag.nodes.len();
-    let mut todo: HashSet<usize> = (0..n)
-        .filter(|&i| !store.exists(&dag.nodes[i].key))
-        .collect();
+    let mut record = run_record(dag, config_path);
+    let active = store.begin_run(&record)?;
+
+    // Re-hash every cached artifact; a damaged one is quarantined and recomputed.
+    let quarantine = |i: usize, why: &str| -> Result<(), RunError> {
+        let node = &dag.nodes[i];
+        let moved = store.quarantine(&node.key)?;
+        observer.warn(&format!(
+            "artifact {} of stage {} is corrupt ({why}); moved it to {} and recomputing",
+            &node.key[..12],
+            node.instance,
+            moved.display()
+        ));
+        Ok(())
+    };
+    let mut todo: HashSet<usize> = HashSet::new();
+    for (i, node) in dag.nodes.iter().enumerate() {
+        match store.state(&node.key) {
+            ObjectState::Absent => {
+                todo.insert(i);
+            }
+            ObjectState::Incomplete(why) => {
+                quarantine(i, &why)?;
+                todo.insert(i);
+            }
+            ObjectState::Complete => match store.verify(&node.key) {
+                Ok(_) => {}
+                Err(StoreError::Corrupt { why, .. }) => {
+                    quarantine(i, &why)?;
+                    todo.insert(i);
+                }
+                Err(e) => return Err(e.into()),
+            },
+        }
+    }
     let mut loaded: HashMap<usize, Arc<Artifact>> = HashMap::new();
 
-    // Load and verify every cached input a computation will read; recompute corrupt ones.
+    // Load every cached input a computation will read (a file that changed since
+    // the check above is caught here too, and recomputed).
     loop {
         let mut changed = false;
         let mut need: Vec<usize> = todo
@@ -97,14 +181,8 @@ pub fn run(
                 Ok(a) => {
                     loaded.insert(i, Arc::new(a));
                 }
-                Err(StoreError::Corrupt { key, why }) => {
-                    let moved = store.quarantine(&key)?;
-                    observer.warn(&format!(
-                        "artifact {} of stage {} is corrupt ({why}); moved it to {} and recomputing",
-                        &key[..12],
-                        node.instance,
-                        moved.display()
-                    ));
+                Err(StoreError::Corrupt { why, .. }) => {
+                    quarantine(i, &why)?;
                     todo.insert(i);
                     changed = true;
                 }
@@ -133,7 +211,7 @@ pub fn run(
     std::thread::scope(|scope| {
         let mut running = 0usize;
         loop {
-            let stop = failure.lock().unwrap().is_some();
+            let stop = failure.lock().unwrap_or_else(|p| p.into_inner()).is_some();
             if !stop {
                 for i in 0..n {
                     if todo.contains(&i)
@@ -145,7 +223,17 @@ pub fn run(
                         let tx = tx.clone();
                         let loaded = &loaded;
                         scope.spawn(move || {
-                            let r = compute(dag, i, store, registry, observer, loaded, threads);
+                            // A panicking stage must still report, or the scheduler
+                            // would wait for it forever.
+                            let r = catch_unwind(AssertUnwindSafe(|| {
+                                compute(dag, i, store, registry, observer, loaded, threads)
+                            }))
+                            .unwrap_or_else(|payload| {
+                                Err(RunError::Panic {
+                                    instance: dag.nodes[i].instance.clone(),
+                                    message: panic_message(payload.as_ref()),
+                                })
+                            });
                             let _ = tx.send((i, r));
                         });
                     }
@@ -166,7 +254,7 @@ pub fn run(
                     }
                 }
                 Err(e) => {
-                    let mut f = failure.lock().unwrap();
+                    let mut f = failure.lock().unwrap_or_else(|p| p.into_inner());
                     if f.is_none() {
                         *f = Some(e);
                     }
@@ -174,29 +262,20 @@ pub fn run(
             }
         }
     });
-    if let Some(e) = failure.into_inner().unwrap() {
+    if let Some(e) = failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
         return Err(e);
     }
 
-    store.record_run(
-        &dag.resolved.name,
-        &RunRecord {
-            config: config_path.display().to_string(),
-            finished_unix: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0),
-            stages: dag
-                .nodes
-                .iter()
-                .map(|n| (n.instance.clone(), n.key.clone()))
-                .collect(),
-        },
-    )?;
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    record.finished_unix = now.as_secs();
+    record.finished_unix_ms = now.as_millis() as u64;
+    store.finish_run(active, &record)?;
 
     for (i, node) in dag.nodes.iter().enumerate() {
         if registry.stage(&node.kind).is_some_and(|s| s.publishes()) {
-            let cached = loaded.lock().unwrap().get(&i).cloned();
+            let cached = lock(&loaded).get(&i).cloned();
             summary.published = publish(store, node, cached, reports_root, &dag.resolved.name)?;
         }
     }
@@ -228,12 +307,12 @@ fn compute(
         .ok_or_else(|| stage_err(format!("unknown stage kind {}", node.kind)))?;
     let mut inputs = Vec::new();
     for &j in &node.inputs {
-        let cached = loaded.lock().unwrap().get(&j).cloned();
+        let cached = lock(loaded).get(&j).cloned();
         let artifact = match cached {
             Some(a) => a,
             None => {
                 let a = Arc::new(store.load(&dag.nodes[j].key)?);
-                loaded.lock().unwrap().insert(j, a.clone());
+                lock(loaded).insert(j, a.clone());
                 a
             }
         };
@@ -283,7 +362,7 @@ fn compute(
     };
     let rows = out.tables.first().map_or(0, |(_, t)| t.n_rows());
     store.write(&prov, &out, secs, threads)?;
-    loaded.lock().unwrap().insert(
+    lock(loaded).insert(
         i,
         Arc::new(Artifact {
             key: node.key.clone(),
@@ -326,18 +405,34 @@ pub fn publish(
         move |source| StoreError::Io { path: p, source }
     };
     fs::create_dir_all(reports_root).map_err(io(reports_root))?;
-    let tmp = reports_root.join(format!(".tmp-{name}.{}", std::process::id()));
-    let _ = fs::remove_dir_all(&tmp);
-    for (file, bytes) in &artifact.files {
-        check_relative(file).map_err(StoreError::Other)?;
-        let p = tmp.join(file);
-        if let Some(parent) = p.parent() {
-            fs::create_dir_all(parent).map_err(io(parent))?;
+    // Under the lock no one else publishes this name: any `.tmp-`/`.old-` of it
+    // is a leftover of an interrupted publish (a full disk, a kill).
+    if let Ok(rd) = fs::read_dir(reports_root) {
+        for e in rd.flatten() {
+            let f = e.file_name().to_string_lossy().into_owned();
+            if f.starts_with(&format!(".tmp-{name}.")) || f.starts_with(&format!(".old-{name}.")) {
+                let _ = fs::remove_dir_all(e.path());
+            }
         }
-        write_synced(&p, bytes)?;
     }
-    fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    write_synced(&tmp.join(".lp-key"), node.key.as_bytes())?;
+    let tmp = reports_root.join(format!(".tmp-{name}.{}", std::process::id()));
+    let staged = (|| -> Result<(), RunError> {
+        fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+        for (file, bytes) in &artifact.files {
+            check_relative(file).map_err(StoreError::Other)?;
+            let p = tmp.join(file);
+            if let Some(parent) = p.parent() {
+                fs::create_dir_all(parent).map_err(io(parent))?;
+            }
+            write_synced(&p, bytes)?;
+        }
+        write_synced(&tmp.join(".lp-key"), node.key.as_bytes())?;
+        Ok(())
+    })();
+    if let Err(e) = staged {
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
     let old = reports_root.join(format!(".old-{name}.{}", std::process::id()));
     if dest.exists() {
         fs::rename(&dest, &old).map_err(io(&dest))?;

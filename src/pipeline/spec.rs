@@ -12,12 +12,15 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Map, Value};
 
-/// The param sections of a config, in pipeline order.
-pub const SECTIONS: &[&str] = &[
-    "sample", "library", "costs", "features", "split", "train", "evaluate", "report",
-];
+use crate::params::{kind, ParamError};
 
 const TOP_LEVEL: &[&str] = &["name", "seed", "domain", "pipeline"];
+
+/// Configs and pipelines are small files: anything larger is refused before the
+/// YAML parser sees it, as is nesting deeper than [`MAX_DEPTH`] (a parser's time
+/// on deeply nested flow collections grows faster than linearly).
+pub const MAX_SOURCE_BYTES: usize = 1 << 20;
+pub const MAX_DEPTH: usize = 64;
 
 /// A config error: what, where (file, optional line:column), and why.
 #[derive(Debug, Clone, PartialEq)]
@@ -90,6 +93,138 @@ pub fn locate(source: &str, path: &[&str]) -> Option<(usize, usize)> {
     found
 }
 
+/// Refuses a source that is too large or nests too deeply, with the place.
+fn precheck(source: &str) -> Result<(), (String, Option<(usize, usize)>)> {
+    if source.len() > MAX_SOURCE_BYTES {
+        return Err((
+            format!(
+                "{} bytes: larger than the {} MiB a config or pipeline may be",
+                source.len(),
+                MAX_SOURCE_BYTES >> 20
+            ),
+            None,
+        ));
+    }
+    let too_deep = |line: usize, col: usize| {
+        Err((
+            format!("nested deeper than {MAX_DEPTH} levels"),
+            Some((line, col)),
+        ))
+    };
+    let mut flow = 0usize;
+    let mut blocks: Vec<usize> = Vec::new();
+    for (i, line) in source.lines().enumerate() {
+        let trimmed = line.trim_start_matches(' ');
+        if flow == 0 && !trimmed.is_empty() && !trimmed.starts_with('#') {
+            let mut indent = line.len() - trimmed.len();
+            while blocks.last().is_some_and(|&b| b >= indent) {
+                blocks.pop();
+            }
+            blocks.push(indent);
+            // `- - - x` opens one level per dash.
+            let mut rest = trimmed;
+            while let Some(r) = rest.strip_prefix("- ") {
+                indent += 2;
+                blocks.push(indent);
+                rest = r.trim_start_matches(' ');
+            }
+            if blocks.len() > MAX_DEPTH {
+                return too_deep(i + 1, indent + 1);
+            }
+        }
+        let (mut single, mut double, mut prev) = (false, false, ' ');
+        for (col, ch) in line.chars().enumerate() {
+            match ch {
+                '\'' if !double => single = !single,
+                '"' if !single && prev != '\\' => double = !double,
+                '#' if !single && !double && prev.is_whitespace() => break,
+                '[' | '{' if !single && !double => {
+                    flow += 1;
+                    if flow + blocks.len() > MAX_DEPTH {
+                        return too_deep(i + 1, col + 1);
+                    }
+                }
+                ']' | '}' if !single && !double => flow = flow.saturating_sub(1),
+                _ => {}
+            }
+            prev = ch;
+        }
+    }
+    Ok(())
+}
+
+/// The first key that repeats within one block mapping: (line, column, key).
+/// serde's YAML error for a duplicate key points at the mapping, not at the key.
+fn find_duplicate_key(source: &str) -> Option<(usize, usize, String)> {
+    let mut levels: Vec<(usize, std::collections::HashSet<String>)> = Vec::new();
+    let mut scalar_indent: Option<usize> = None;
+    for (i, line) in source.lines().enumerate() {
+        let trimmed = line.trim_start_matches(' ');
+        if trimmed.is_empty() || trimmed.starts_with('#') {
+            continue;
+        }
+        let mut indent = line.len() - trimmed.len();
+        if let Some(s) = scalar_indent {
+            if indent > s {
+                continue; // inside a block scalar (`key: |`)
+            }
+            scalar_indent = None;
+        }
+        let mut content = trimmed;
+        while let Some(r) = content.strip_prefix("- ") {
+            let item = indent + 2 + (r.len() - r.trim_start_matches(' ').len());
+            while levels.last().is_some_and(|l| l.0 >= item) {
+                levels.pop();
+            }
+            levels.push((item, Default::default()));
+            indent = item;
+            content = r.trim_start_matches(' ');
+        }
+        let Some(colon) = content.find(':') else {
+            continue;
+        };
+        let after = &content[colon + 1..];
+        if !(after.is_empty() || after.starts_with(' ')) || content.starts_with(['[', '{']) {
+            continue;
+        }
+        let key = content[..colon]
+            .trim()
+            .trim_matches(['"', '\''])
+            .to_string();
+        while levels.last().is_some_and(|l| l.0 > indent) {
+            levels.pop();
+        }
+        if levels.last().is_none_or(|l| l.0 < indent) {
+            levels.push((indent, Default::default()));
+        }
+        let set = &mut levels.last_mut().expect("pushed above").1;
+        if !set.insert(key.clone()) {
+            return Some((i + 1, indent + 1, key));
+        }
+        let value = after.trim();
+        if value.starts_with('|') || value.starts_with('>') {
+            scalar_indent = Some(indent);
+        }
+    }
+    None
+}
+
+/// Parses YAML source into JSON values, with errors placed in the file.
+fn parse_yaml(path: &Path, source: &str) -> Result<Value, SpecError> {
+    precheck(source).map_err(|(m, at)| SpecError::new(path, m).at(at))?;
+    let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(source).map_err(|e| {
+        let msg = e.to_string();
+        if msg.contains("duplicate") {
+            if let Some((l, c, key)) = find_duplicate_key(source) {
+                return SpecError::new(path, format!("duplicate key `{key}`")).at(Some((l, c)));
+            }
+        }
+        let loc = e.location().map(|l| (l.line(), l.column()));
+        SpecError::new(path, format!("malformed YAML: {e}")).at(loc)
+    })?;
+    yaml_to_json(yaml).map_err(|e| SpecError::new(path, e))
+}
+
 /// A `--set key=value` override; the value is parsed as YAML (`[0.1, 1]`, `50`, `hinge`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Override {
@@ -102,19 +237,34 @@ impl Override {
     pub fn parse(s: &str) -> Result<Override, String> {
         let (k, v) = s
             .split_once('=')
-            .ok_or_else(|| format!("--set {s}: expected KEY=VALUE"))?;
+            .ok_or_else(|| format!("--set {}: expected KEY=VALUE", shorten(s)))?;
+        let (s, v_shown) = (&shorten(s), shorten(v));
         let path: Vec<String> = k.trim().split('.').map(|p| p.trim().to_string()).collect();
         if path.iter().any(|p| p.is_empty()) {
             return Err(format!("--set {s}: empty key segment in `{k}`"));
         }
-        let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(v)
-            .map_err(|e| format!("--set {s}: value `{v}` is not valid YAML: {e}"))?;
-        let value = yaml_to_json(yaml).map_err(|e| format!("--set {s}: {e}"))?;
+        let value = parse_yaml(Path::new("--set"), v).map_err(|e| {
+            format!(
+                "--set {s}: value `{v_shown}` is not valid YAML: {}",
+                e.message
+            )
+        })?;
         Ok(Override {
             path,
             value,
             raw: s.to_string(),
         })
+    }
+}
+
+/// A user's text, cut to a length that fits in a message.
+fn shorten(s: &str) -> String {
+    const MAX: usize = 60;
+    if s.chars().count() <= MAX {
+        s.to_string()
+    } else {
+        let head: String = s.chars().take(MAX).collect();
+        format!("{head}... ({} characters)", s.chars().count())
     }
 }
 
@@ -176,6 +326,20 @@ impl Config {
         locate(&self.source, path)
     }
 
+    /// A param error, placed at its key's line (or worded for `--set` when the
+    /// key, or a mapping holding it, came from there).
+    pub fn param_error(&self, e: &ParamError) -> SpecError {
+        let from_set = self.overridden.iter().any(|o| {
+            let n = o.len().min(e.path.len());
+            n > 0 && o[..n] == e.path[..n]
+        });
+        if from_set {
+            return SpecError::new(&self.path, format!("--set {e}"));
+        }
+        let path: Vec<&str> = e.path.iter().map(String::as_str).collect();
+        SpecError::new(&self.path, e.to_string()).at(self.locate(&path))
+    }
+
     /// An error about `section.key...`: worded for `--set` when the key came from there.
     pub fn error_at(&self, path: &[&str], message: impl Into<String>) -> SpecError {
         let message = message.into();
@@ -197,18 +361,24 @@ impl Config {
             .unwrap_or_else(|| Value::Object(Map::new()))
     }
 
-    pub fn load(path: &Path, overrides: &[Override]) -> Result<Config, SpecError> {
-        let source = std::fs::read_to_string(path)
-            .map_err(|e| SpecError::new(path, format!("cannot read config: {e}")))?;
-        Config::parse(path, source, overrides)
+    /// Reads and parses a config; `sections` are the param sections it may hold
+    /// (the registry's).
+    pub fn load(
+        path: &Path,
+        overrides: &[Override],
+        sections: &[&str],
+    ) -> Result<Config, SpecError> {
+        let source = read_source(path, "config")?;
+        Config::parse(path, source, overrides, sections)
     }
 
-    pub fn parse(path: &Path, source: String, overrides: &[Override]) -> Result<Config, SpecError> {
-        let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(&source).map_err(|e| {
-            let loc = e.location().map(|l| (l.line(), l.column()));
-            SpecError::new(path, format!("malformed YAML: {e}")).at(loc)
-        })?;
-        let mut tree = match yaml_to_json(yaml).map_err(|e| SpecError::new(path, e))? {
+    pub fn parse(
+        path: &Path,
+        source: String,
+        overrides: &[Override],
+        sections: &[&str],
+    ) -> Result<Config, SpecError> {
+        let mut tree = match parse_yaml(path, &source)? {
             Value::Object(m) => m,
             Value::Null => Map::new(),
             other => {
@@ -270,7 +440,7 @@ impl Config {
                         ))
                     }
                 },
-                s if SECTIONS.contains(&s) => match v {
+                s if sections.contains(&s) => match v {
                     Value::Object(_) => {
                         cfg.sections.insert(k, v);
                     }
@@ -286,7 +456,7 @@ impl Config {
                 },
                 _ => {
                     let mut all: Vec<&str> = TOP_LEVEL.to_vec();
-                    all.extend(SECTIONS);
+                    all.extend(sections);
                     return Err(cfg.error_at(
                         &[k.as_str()],
                         format!("unknown key `{k}` (expected one of: {})", all.join(", ")),
@@ -329,17 +499,6 @@ pub fn check_name(name: &str) -> Result<(), String> {
     }
 }
 
-fn kind(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "a list",
-        Value::Object(_) => "a mapping",
-    }
-}
-
 fn set_path(tree: &mut Map<String, Value>, path: &[String], value: Value) -> Result<(), String> {
     let (last, parents) = path.split_last().expect("override paths are non-empty");
     let mut cur = tree;
@@ -356,6 +515,32 @@ fn set_path(tree: &mut Map<String, Value>, path: &[String], value: Value) -> Res
     }
     cur.insert(last.clone(), value);
     Ok(())
+}
+
+/// Reads a config or pipeline file, refusing one too large before reading it.
+fn read_source(path: &Path, what: &str) -> Result<String, SpecError> {
+    let meta = std::fs::metadata(path)
+        .map_err(|e| SpecError::new(path, format!("cannot read {what}: {e}")))?;
+    if !meta.is_file() {
+        return Err(SpecError::new(
+            path,
+            format!("cannot read {what}: not a file"),
+        ));
+    }
+    if meta.len() > MAX_SOURCE_BYTES as u64 {
+        return Err(SpecError::new(
+            path,
+            format!(
+                "{} bytes: larger than the {} MiB a {what} may be",
+                meta.len(),
+                MAX_SOURCE_BYTES >> 20
+            ),
+        ));
+    }
+    let bytes = std::fs::read(path)
+        .map_err(|e| SpecError::new(path, format!("cannot read {what}: {e}")))?;
+    String::from_utf8(bytes)
+        .map_err(|e| SpecError::new(path, format!("cannot read {what}: not UTF-8 text ({e})")))
 }
 
 /// Serialises JSON with object keys sorted at every level: the canonical form the
@@ -418,17 +603,12 @@ pub struct PipelineSpec {
 
 impl PipelineSpec {
     pub fn load(path: &Path) -> Result<PipelineSpec, SpecError> {
-        let source = std::fs::read_to_string(path)
-            .map_err(|e| SpecError::new(path, format!("cannot read pipeline: {e}")))?;
+        let source = read_source(path, "pipeline")?;
         Self::parse(path, &source)
     }
 
     pub fn parse(path: &Path, source: &str) -> Result<PipelineSpec, SpecError> {
-        let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(source).map_err(|e| {
-            let loc = e.location().map(|l| (l.line(), l.column()));
-            SpecError::new(path, format!("malformed YAML: {e}")).at(loc)
-        })?;
-        let tree = yaml_to_json(yaml).map_err(|e| SpecError::new(path, e))?;
+        let tree = parse_yaml(path, source)?;
         let err = |keys: &[&str], msg: String| SpecError::new(path, msg).at(locate(source, keys));
         let top = tree
             .as_object()
@@ -518,6 +698,8 @@ impl PipelineSpec {
 mod tests {
     use super::*;
 
+    const SECTIONS: &[&str] = &["sample", "train"];
+
     const SRC: &str = "name: demo\nseed: 3\ndomain: synthetic\nsample:\n  n_train: 10\n  # note\n  n_test: 5\ntrain:\n  lambdas: [1, 2]\n";
 
     #[test]
@@ -533,24 +715,72 @@ mod tests {
     fn overrides_and_errors() {
         let p = Path::new("configs/demo.yaml");
         let o = Override::parse("train.lambdas=[0.1,1]").unwrap();
-        let cfg = Config::parse(p, SRC.into(), &[o]).unwrap();
+        let cfg = Config::parse(p, SRC.into(), &[o], SECTIONS).unwrap();
         assert_eq!(cfg.section("train")["lambdas"], serde_json::json!([0.1, 1]));
         assert_eq!(cfg.seed, 3);
 
-        let e = Config::parse(p, "domain: x\nbogus: 1\n".into(), &[]).unwrap_err();
+        let e = Config::parse(p, "domain: x\nbogus: 1\n".into(), &[], SECTIONS).unwrap_err();
         assert_eq!(e.line, Some((2, 1)));
         assert!(e.to_string().contains("unknown key `bogus`"));
 
-        let e = Config::parse(p, "domain: x\nseed: -4\n".into(), &[]).unwrap_err();
+        let e = Config::parse(p, "domain: x\nseed: -4\n".into(), &[], SECTIONS).unwrap_err();
         assert!(e.to_string().contains("configs/demo.yaml:2:1"), "{e}");
 
-        let e = Config::parse(p, "domain: [x\n".into(), &[]).unwrap_err();
+        let e = Config::parse(p, "domain: [x\n".into(), &[], SECTIONS).unwrap_err();
         assert!(e.message.contains("malformed YAML") && e.line.is_some());
 
         let bad = Override::parse("name=../../x").unwrap();
-        let e = Config::parse(p, SRC.into(), &[bad]).unwrap_err();
+        let e = Config::parse(p, SRC.into(), &[bad], SECTIONS).unwrap_err();
         assert!(e.to_string().contains("--set name"), "{e}");
         assert!(Override::parse("novalue").is_err());
+    }
+
+    #[test]
+    fn deep_nesting_and_huge_sources_are_refused_fast() {
+        let p = Path::new("c.yaml");
+        let deep = format!(
+            "domain: x\nsample: {}{}\n",
+            "[".repeat(100_000),
+            "]".repeat(100_000)
+        );
+        let t0 = std::time::Instant::now();
+        let e = Config::parse(p, deep, &[], SECTIONS).unwrap_err();
+        assert!(e.message.contains("nested deeper than 64"), "{e}");
+        assert_eq!(e.line, Some((2, 72)));
+        // Far below the 41 s the parser took on this input (a bound, not a benchmark).
+        assert!(t0.elapsed().as_secs() < 5);
+        let mut block = String::from("domain: x\n");
+        for d in 0..70 {
+            block.push_str(&format!("{}k{d}:\n", " ".repeat(d)));
+        }
+        let e = Config::parse(p, block, &[], SECTIONS).unwrap_err();
+        assert!(e.message.contains("nested deeper"), "{e}");
+        // 64 levels of flow nesting are fine.
+        let ok = format!("x: {}1{}\n", "[".repeat(60), "]".repeat(60));
+        assert!(precheck(&ok).is_ok());
+        // Brackets inside quotes and comments do not count.
+        assert!(precheck(&format!("x: '{}' # {}\n", "[".repeat(100), "{".repeat(100))).is_ok());
+        let big = "#".repeat(MAX_SOURCE_BYTES + 1);
+        assert!(Config::parse(p, big, &[], SECTIONS)
+            .unwrap_err()
+            .message
+            .contains("larger than"));
+    }
+
+    #[test]
+    fn duplicate_keys_are_placed_at_their_line() {
+        let p = Path::new("c.yaml");
+        let src = "domain: x\nsample:\n  n_train: 1\n  n_test: 2\n  n_train: 3\n";
+        let e = Config::parse(p, src.into(), &[], SECTIONS).unwrap_err();
+        assert_eq!(e.line, Some((5, 3)), "{e}");
+        assert!(e.message.contains("duplicate key `n_train`"), "{e}");
+        // Same key names in different mappings, sequences and block scalars are fine.
+        let fine = "a:\n  x: 1\nb:\n  x: 2\nc:\n  - x: 1\n  - x: 2\nd: |\n  x: 1\n  x: 1\n";
+        assert_eq!(find_duplicate_key(fine), None);
+        assert_eq!(
+            find_duplicate_key("top: 1\nlist:\n  - a: 1\n    a: 2\n"),
+            Some((4, 5, "a".into()))
+        );
     }
 
     #[test]

@@ -9,7 +9,8 @@ use std::sync::Arc;
 
 use serde_json::{Map, Value};
 
-use crate::domains::Progress;
+use crate::params::ParamError;
+use crate::progress::Progress;
 use crate::table::Table;
 
 /// A config after every section was defaulted and validated.
@@ -119,12 +120,6 @@ impl Output {
 #[error("{0}")]
 pub struct StageError(pub String);
 
-impl From<crate::domains::DomainError> for StageError {
-    fn from(e: crate::domains::DomainError) -> Self {
-        StageError(e.to_string())
-    }
-}
-
 impl From<crate::table::TableError> for StageError {
     fn from(e: crate::table::TableError) -> Self {
         StageError(e.to_string())
@@ -152,9 +147,23 @@ pub trait StageImpl: Send + Sync {
     fn run(&self, job: &Job) -> Result<Output, StageError>;
 }
 
+/// What the engine knows of the stages: their kinds, the config sections they
+/// read, the domains a config may name, and how to default and check params.
 pub trait Registry: Sync {
     fn stage(&self, kind: &str) -> Option<&dyn StageImpl>;
     fn kinds(&self) -> Vec<&'static str>;
-    /// Defaults and validates one config section for a domain.
-    fn resolve_section(&self, domain: &str, section: &str, raw: Value) -> Result<Value, String>;
+    /// The param sections a config may hold, in pipeline order.
+    fn sections(&self) -> &'static [&'static str];
+    /// The domains a config may name.
+    fn domains(&self) -> Vec<&'static str>;
+    /// Defaults and validates one config section for a domain; error paths are
+    /// relative to the section.
+    fn resolve_section(&self, domain: &str, section: &str, raw: Value)
+        -> Result<Value, ParamError>;
+    /// Checks across sections once each is resolved (e.g. the budget against the
+    /// library size); error paths are absolute (`train.budget`).
+    fn check(&self, resolved: &Resolved) -> Result<(), ParamError> {
+        let _ = resolved;
+        Ok(())
+    }
 }

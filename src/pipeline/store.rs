@@ -6,12 +6,29 @@
 //!   complete: it is assembled under `tmp/` and renamed into place.
 //! - `locks/<key>.lock`: advisory file locks (released by the OS when a process
 //!   dies, so a killed run never leaves a lock that blocks the next one).
-//! - `runs/<name>.json`: which keys the latest run of each config used (what
+//!   `locks/gc.lock` orders run registration against `lp gc`.
+//! - `runs/<name>/<run id>.json`: which keys a finished run used, one record per
+//!   (config name, resolved params), so two configs that share a name, or one
+//!   config run with different `--set` values, keep separate records (what
 //!   `lp gc` keeps, and what `lp status` compares against to call a stage stale).
+//! - `runs/active/<run id>.<pid>.json`: the keys of a run in progress, locked by
+//!   its process for as long as it lives; `lp gc` keeps them too, and removes a
+//!   record whose process is gone.
 //! - `corrupt/`: objects that failed verification, moved aside, never deleted.
 //!
-//! Every load re-hashes the files against the manifest, so a corrupted artifact
-//! is never silently used as an input.
+//! Every load re-hashes the files against the manifest, and a run re-hashes
+//! every cached artifact it names before trusting it, so a corrupted artifact is
+//! never silently used. An object directory without its manifest (or a file in
+//! its place) is incomplete: it is quarantined like a corrupt one, and a fresh
+//! write replaces it.
+//!
+//! Why `lp gc` cannot delete what a run uses: a run writes its active record
+//! (every key of its DAG) under a shared lock of `locks/gc.lock` *before* it
+//! looks at the store; gc holds that lock exclusively while it reads the records
+//! and deletes, and takes each key's own lock before deleting it (skipping keys
+//! another process holds). So a run either registered before gc read the records
+//! (its keys are kept) or registers after gc finished (it sees the store as gc
+//! left it, and computes what is missing).
 
 use std::fs;
 use std::io::Write;
@@ -95,16 +112,70 @@ pub struct Provenance<'a> {
     pub inputs: Vec<(String, String)>,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
 pub struct RunRecord {
+    /// The config's name (records before run ids carried it in the file name).
+    #[serde(default)]
+    pub name: String,
+    /// See [`super::key::RunKey`].
+    #[serde(default)]
+    pub run_id: String,
     pub config: String,
     pub finished_unix: u64,
+    /// The same instant in milliseconds: orders runs finished within a second.
+    #[serde(default)]
+    pub finished_unix_ms: u64,
     /// (instance, key) in topological order.
     pub stages: Vec<(String, String)>,
 }
 
+/// Whether an object is there, complete, or a leftover to repair.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ObjectState {
+    Complete,
+    /// Something is at the object's path but it is not a complete object.
+    Incomplete(String),
+    Absent,
+}
+
+/// A run in progress: its record is in `runs/active/` for as long as this lives.
+pub struct ActiveRun {
+    path: PathBuf,
+    _file: fs::File,
+}
+
+impl Drop for ActiveRun {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.path);
+    }
+}
+
+/// Which run records `lp gc` keeps before it deletes unused objects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeepRuns {
+    /// Every record: artifacts of any recorded run stay.
+    All,
+    /// Only the newest record of each config name (older records are removed).
+    Latest,
+}
+
+/// What `lp gc` did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GcReport {
+    pub removed: usize,
+    pub bytes: u64,
+    /// Unused objects left alone because another process held their lock.
+    pub busy: usize,
+    /// Run records dropped (`KeepRuns::Latest`) or found stale (dead processes).
+    pub records_dropped: usize,
+}
+
 pub struct Store {
     root: PathBuf,
+}
+
+fn is_key(name: &str) -> bool {
+    name.len() == 64 && name.chars().all(|c| c.is_ascii_hexdigit())
 }
 
 /// Holds a per-key lock until dropped.
@@ -144,14 +215,23 @@ pub fn check_relative(name: &str) -> Result<(), String> {
 }
 
 impl Store {
+    /// Opens the store at `root`, creating its folders (for commands that write).
     pub fn open(root: &Path) -> Result<Store, StoreError> {
-        for sub in ["objects", "locks", "runs", "tmp"] {
+        for sub in ["objects", "locks", "runs/active", "tmp"] {
             let p = root.join(sub);
             fs::create_dir_all(&p).map_err(io_err(&p))?;
         }
         Ok(Store {
             root: root.to_path_buf(),
         })
+    }
+
+    /// The store at `root` as it is, creating nothing (for commands that only
+    /// read: a missing store reads as empty).
+    pub fn at(root: &Path) -> Store {
+        Store {
+            root: root.to_path_buf(),
+        }
     }
 
     pub fn root(&self) -> &Path {
@@ -166,16 +246,37 @@ impl Store {
         self.object_dir(key).join("manifest.json").is_file()
     }
 
-    /// Blocks until this process holds the lock for `key`. `on_wait` is called once
-    /// if another process holds it.
-    pub fn lock(&self, key: &str, on_wait: impl FnOnce()) -> Result<KeyLock, StoreError> {
-        let path = self.root.join("locks").join(format!("{key}.lock"));
+    pub fn state(&self, key: &str) -> ObjectState {
+        let dir = self.object_dir(key);
+        match fs::symlink_metadata(&dir) {
+            Err(_) => ObjectState::Absent,
+            Ok(m) if !m.is_dir() => {
+                ObjectState::Incomplete("a file stands where the object folder should be".into())
+            }
+            Ok(_) if !dir.join("manifest.json").is_file() => {
+                ObjectState::Incomplete("incomplete object: it has no manifest.json".into())
+            }
+            Ok(_) => ObjectState::Complete,
+        }
+    }
+
+    fn lock_file(&self, name: &str) -> Result<(fs::File, PathBuf), StoreError> {
+        let dir = self.root.join("locks");
+        fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+        let path = dir.join(format!("{name}.lock"));
         let file = fs::OpenOptions::new()
             .create(true)
             .truncate(false)
             .write(true)
             .open(&path)
             .map_err(io_err(&path))?;
+        Ok((file, path))
+    }
+
+    /// Blocks until this process holds the lock for `key`. `on_wait` is called once
+    /// if another process holds it.
+    pub fn lock(&self, key: &str, on_wait: impl FnOnce()) -> Result<KeyLock, StoreError> {
+        let (file, path) = self.lock_file(key)?;
         match file.try_lock() {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
@@ -185,6 +286,16 @@ impl Store {
             Err(fs::TryLockError::Error(e)) => return Err(io_err(&path)(e)),
         }
         Ok(KeyLock { _file: file })
+    }
+
+    /// The lock for `key` if no other process holds it, else `None`.
+    pub fn try_lock(&self, key: &str) -> Result<Option<KeyLock>, StoreError> {
+        let (file, path) = self.lock_file(key)?;
+        match file.try_lock() {
+            Ok(()) => Ok(Some(KeyLock { _file: file })),
+            Err(fs::TryLockError::WouldBlock) => Ok(None),
+            Err(fs::TryLockError::Error(e)) => Err(io_err(&path)(e)),
+        }
     }
 
     pub fn manifest(&self, key: &str) -> Result<Manifest, StoreError> {
@@ -202,8 +313,19 @@ impl Store {
         })
     }
 
-    /// Re-hashes every file of an object against its manifest.
+    /// Re-hashes every file of an object against its manifest. An incomplete
+    /// object is corrupt; an absent one is `Missing`.
     pub fn verify(&self, key: &str) -> Result<Manifest, StoreError> {
+        match self.state(key) {
+            ObjectState::Absent => return Err(StoreError::Missing(key.to_string())),
+            ObjectState::Incomplete(why) => {
+                return Err(StoreError::Corrupt {
+                    key: key.to_string(),
+                    why,
+                })
+            }
+            ObjectState::Complete => {}
+        }
         let m = self.manifest(key)?;
         let dir = self.object_dir(key);
         let corrupt = |why: String| StoreError::Corrupt {
@@ -375,10 +497,18 @@ impl Store {
         let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
         write_synced(&tmp.join("manifest.json"), text.as_bytes())?;
         let dest = self.object_dir(prov.key);
-        if dest.exists() {
-            // Another writer finished first (possible only without the lock); keep theirs.
-            let _ = fs::remove_dir_all(tmp);
-            return Ok(manifest);
+        match self.state(prov.key) {
+            ObjectState::Complete => {
+                // Another writer finished first (possible only without the lock); keep theirs.
+                let _ = fs::remove_dir_all(tmp);
+                return Ok(manifest);
+            }
+            // A leftover in the way (a folder without its manifest, a file): move it
+            // aside, as a corrupt object, and put the complete one in its place.
+            ObjectState::Incomplete(_) => {
+                self.quarantine(prov.key)?;
+            }
+            ObjectState::Absent => {}
         }
         fs::rename(tmp, &dest).map_err(io_err(&dest))?;
         if let Ok(d) = fs::File::open(self.root.join("objects")) {
@@ -391,19 +521,29 @@ impl Store {
     pub fn quarantine(&self, key: &str) -> Result<PathBuf, StoreError> {
         let dir = self.root.join("corrupt");
         fs::create_dir_all(&dir).map_err(io_err(&dir))?;
-        let dest = dir.join(format!("{key}.{}", now_unix()));
+        let stamp = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let dest = dir.join(format!("{key}.{stamp}"));
         let src = self.object_dir(key);
         fs::rename(&src, &dest).map_err(io_err(&src))?;
         Ok(dest)
     }
 
+    /// Every key with something at its object path (complete or not).
     pub fn keys(&self) -> Result<Vec<String>, StoreError> {
         let dir = self.root.join("objects");
+        let rd = match fs::read_dir(&dir) {
+            Ok(rd) => rd,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(io_err(&dir)(e)),
+        };
         let mut keys = Vec::new();
-        for e in fs::read_dir(&dir).map_err(io_err(&dir))? {
+        for e in rd {
             let e = e.map_err(io_err(&dir))?;
             if let Some(name) = e.file_name().to_str() {
-                if name.len() == 64 && name.chars().all(|c| c.is_ascii_hexdigit()) {
+                if is_key(name) {
                     keys.push(name.to_string());
                 }
             }
@@ -421,76 +561,208 @@ impl Store {
             .collect())
     }
 
-    pub fn record_run(&self, name: &str, rec: &RunRecord) -> Result<(), StoreError> {
-        let path = self.root.join("runs").join(format!("{name}.json"));
+    fn record_path(&self, rec: &RunRecord) -> PathBuf {
+        self.root
+            .join("runs")
+            .join(&rec.name)
+            .join(format!("{}.json", rec.run_id))
+    }
+
+    /// Registers a run before it looks at the store (see the module docs): its
+    /// record, with every key of its DAG, under `runs/active/`, locked by this
+    /// process until the returned guard is dropped.
+    pub fn begin_run(&self, rec: &RunRecord) -> Result<ActiveRun, StoreError> {
+        let (gc, gc_path) = self.lock_file("gc")?;
+        gc.lock_shared().map_err(io_err(&gc_path))?;
+        let dir = self.root.join("runs").join("active");
+        fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+        let path = dir.join(format!("{}.{}.json", rec.run_id, std::process::id()));
+        let text = serde_json::to_string_pretty(rec).unwrap_or_default();
+        let mut file = fs::File::create(&path).map_err(io_err(&path))?;
+        file.lock().map_err(io_err(&path))?;
+        file.write_all(text.as_bytes()).map_err(io_err(&path))?;
+        file.sync_all().map_err(io_err(&path))?;
+        drop(gc);
+        Ok(ActiveRun { path, _file: file })
+    }
+
+    /// Writes a finished run's record (replacing an earlier run of the same
+    /// config and params) and ends its registration.
+    pub fn finish_run(&self, active: ActiveRun, rec: &RunRecord) -> Result<(), StoreError> {
+        let path = self.record_path(rec);
+        let dir = path.parent().expect("records live in runs/<name>/");
+        fs::create_dir_all(dir).map_err(io_err(dir))?;
         let tmp = self
             .root
             .join("tmp")
-            .join(format!("run-{name}.{}", std::process::id()));
+            .join(format!("run-{}.{}", rec.run_id, std::process::id()));
         let text = serde_json::to_string_pretty(rec).unwrap_or_default();
         write_synced(&tmp, text.as_bytes())?;
-        fs::rename(&tmp, &path).map_err(io_err(&path))
+        fs::rename(&tmp, &path).map_err(io_err(&path))?;
+        drop(active);
+        Ok(())
     }
 
-    pub fn read_run(&self, name: &str) -> Option<RunRecord> {
-        let path = self.root.join("runs").join(format!("{name}.json"));
-        serde_json::from_str(&fs::read_to_string(path).ok()?).ok()
+    /// The newest finished record of a config name.
+    pub fn latest_run(&self, name: &str) -> Result<Option<RunRecord>, StoreError> {
+        Ok(self
+            .runs()?
+            .into_iter()
+            .filter(|(_, r)| r.name == name)
+            .max_by_key(|(_, r)| (r.finished_unix, r.finished_unix_ms))
+            .map(|(_, r)| r))
     }
 
-    pub fn runs(&self) -> Result<Vec<(String, RunRecord)>, StoreError> {
+    /// Every finished run record, with its file, by name then age. Records of
+    /// lp before run ids (`runs/<name>.json`) are read too.
+    pub fn runs(&self) -> Result<Vec<(PathBuf, RunRecord)>, StoreError> {
         let dir = self.root.join("runs");
-        let mut out = Vec::new();
-        for e in fs::read_dir(&dir).map_err(io_err(&dir))? {
+        let mut files = Vec::new();
+        let rd = match fs::read_dir(&dir) {
+            Ok(rd) => rd,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(io_err(&dir)(e)),
+        };
+        for e in rd {
             let e = e.map_err(io_err(&dir))?;
             let name = e.file_name().to_string_lossy().into_owned();
-            if let Some(stem) = name.strip_suffix(".json") {
-                let text = fs::read_to_string(e.path()).map_err(io_err(&e.path()))?;
-                let rec: RunRecord = serde_json::from_str(&text).map_err(|err| {
-                    StoreError::Other(format!(
-                        "{}: not a run record ({err}); move it away or fix it",
-                        e.path().display()
-                    ))
-                })?;
-                out.push((stem.to_string(), rec));
+            let path = e.path();
+            if name == "active" {
+                continue;
+            }
+            if path.is_dir() {
+                for f in fs::read_dir(&path).map_err(io_err(&path))? {
+                    let f = f.map_err(io_err(&path))?;
+                    if f.file_name().to_string_lossy().ends_with(".json") {
+                        files.push((f.path(), name.clone()));
+                    }
+                }
+            } else if let Some(stem) = name.strip_suffix(".json") {
+                files.push((path, stem.to_string()));
             }
         }
-        out.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut out = Vec::new();
+        for (path, name) in files {
+            let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+            let mut rec: RunRecord = serde_json::from_str(&text).map_err(|err| {
+                StoreError::Other(format!(
+                    "{}: not a run record ({err}); move it away or fix it",
+                    path.display()
+                ))
+            })?;
+            if rec.name.is_empty() {
+                rec.name = name;
+            }
+            out.push((path, rec));
+        }
+        out.sort_by(|a, b| {
+            let order = |x: &(PathBuf, RunRecord)| {
+                (
+                    x.1.name.clone(),
+                    x.1.finished_unix,
+                    x.1.finished_unix_ms,
+                    x.0.clone(),
+                )
+            };
+            order(a).cmp(&order(b))
+        });
         Ok(out)
     }
 
-    /// Deletes objects no run record uses, and leftovers of dead processes in `tmp/`.
-    /// Returns (objects removed, bytes freed).
-    pub fn gc(&self) -> Result<(usize, u64), StoreError> {
-        let mut keep = std::collections::HashSet::new();
-        for (_, rec) in self.runs()? {
-            for (_, k) in rec.stages {
-                keep.insert(k);
+    /// The records of runs in progress; records of processes that are gone are
+    /// removed (their lock is free). Returns (records, stale ones removed).
+    fn active_runs(&self) -> Result<(Vec<RunRecord>, usize), StoreError> {
+        let dir = self.root.join("runs").join("active");
+        let rd = match fs::read_dir(&dir) {
+            Ok(rd) => rd,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((Vec::new(), 0)),
+            Err(e) => return Err(io_err(&dir)(e)),
+        };
+        let (mut live, mut stale) = (Vec::new(), 0);
+        for e in rd {
+            let path = e.map_err(io_err(&dir))?.path();
+            let Ok(file) = fs::File::open(&path) else {
+                continue; // finished meanwhile
+            };
+            match file.try_lock_shared() {
+                Ok(()) => {
+                    // Nobody holds it: the run's process is gone.
+                    let _ = fs::remove_file(&path);
+                    stale += 1;
+                }
+                Err(fs::TryLockError::WouldBlock) => {
+                    let text = fs::read_to_string(&path).unwrap_or_default();
+                    if let Ok(rec) = serde_json::from_str::<RunRecord>(&text) {
+                        live.push(rec);
+                    }
+                }
+                Err(fs::TryLockError::Error(err)) => return Err(io_err(&path)(err)),
             }
         }
-        let mut removed = 0;
-        let mut bytes = 0;
+        Ok((live, stale))
+    }
+
+    /// Deletes objects no run record (finished or in progress) uses, and
+    /// leftovers of dead processes in `tmp/` (see the module docs for why this
+    /// is safe while runs are in progress).
+    pub fn gc(&self, keep_runs: KeepRuns) -> Result<GcReport, StoreError> {
+        let (gc, gc_path) = self.lock_file("gc")?;
+        gc.lock().map_err(io_err(&gc_path))?;
+        let mut report = GcReport::default();
+        let mut records = self.runs()?;
+        if keep_runs == KeepRuns::Latest {
+            // Sorted by name then age: keep the last of each name.
+            let mut kept: Vec<(PathBuf, RunRecord)> = Vec::new();
+            for (path, rec) in records {
+                if let Some(prev) = kept.last() {
+                    if prev.1.name == rec.name {
+                        let old = kept.pop().expect("checked");
+                        fs::remove_file(&old.0).map_err(io_err(&old.0))?;
+                        report.records_dropped += 1;
+                    }
+                }
+                kept.push((path, rec));
+            }
+            records = kept;
+        }
+        let (active, stale) = self.active_runs()?;
+        report.records_dropped += stale;
+        let keep: std::collections::HashSet<String> = records
+            .into_iter()
+            .map(|(_, r)| r)
+            .chain(active)
+            .flat_map(|r| r.stages.into_iter().map(|(_, k)| k))
+            .collect();
         for key in self.keys()? {
             if keep.contains(&key) {
                 continue;
             }
-            // Skip objects another process is writing or reading under lock.
-            let lock_path = self.root.join("locks").join(format!("{key}.lock"));
+            // Skip objects another process is writing or reading under its lock.
+            let Some(lock) = self.try_lock(&key)? else {
+                report.busy += 1;
+                continue;
+            };
             let dir = self.object_dir(&key);
-            bytes += dir_size(&dir);
-            fs::remove_dir_all(&dir).map_err(io_err(&dir))?;
-            let _ = fs::remove_file(lock_path);
-            removed += 1;
+            report.bytes += dir_size(&dir);
+            fs::remove_dir_all(&dir)
+                .or_else(|_| fs::remove_file(&dir))
+                .map_err(io_err(&dir))?;
+            let _ = fs::remove_file(self.root.join("locks").join(format!("{key}.lock")));
+            drop(lock);
+            report.removed += 1;
         }
         let tmp = self.root.join("tmp");
-        for e in fs::read_dir(&tmp).map_err(io_err(&tmp))?.flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            let pid = name.split('.').nth(1).and_then(|p| p.parse::<u32>().ok());
-            if pid.is_some_and(|p| !pid_alive(p)) {
-                bytes += dir_size(&e.path());
-                let _ = fs::remove_dir_all(e.path()).or_else(|_| fs::remove_file(e.path()));
+        if let Ok(rd) = fs::read_dir(&tmp) {
+            for e in rd.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let pid = name.split('.').nth(1).and_then(|p| p.parse::<u32>().ok());
+                if pid.is_some_and(|p| !pid_alive(p)) {
+                    report.bytes += dir_size(&e.path());
+                    let _ = fs::remove_dir_all(e.path()).or_else(|_| fs::remove_file(e.path()));
+                }
             }
         }
-        Ok((removed, bytes))
+        Ok(report)
     }
 }
 

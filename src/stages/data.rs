@@ -3,14 +3,19 @@
 
 use std::collections::HashMap;
 
-use crate::learn::Phi;
+use super::rows::{LevelPredictionRow, SplitRow};
+use crate::learn::{Method, Phi, Split, Surrogate};
+use crate::names::Named;
 use crate::pipeline::stage::StageError;
 use crate::table::Table;
+
+/// A learned method's identity in tables: the method and, for the learned ones, the surrogate.
+pub type MethodKey = (Method, Option<Surrogate>);
 
 /// The cost matrix, environment-major, with the env ids and splits aligned to its rows.
 pub struct Problem {
     pub env_ids: Vec<u32>,
-    pub splits: Vec<String>,
+    pub splits: Vec<Split>,
     pub l: usize,
     /// n x l.
     pub costs: Vec<f64>,
@@ -18,8 +23,9 @@ pub struct Problem {
 
 impl Problem {
     pub fn from_tables(costs: &Table, split: &Table) -> Result<Problem, StageError> {
-        let env_ids = split.u32("env_id")?.to_vec();
-        let splits = split.str("split")?.to_vec();
+        let rows = SplitRow::from_table(split)?;
+        let env_ids: Vec<u32> = rows.iter().map(|r| r.env_id).collect();
+        let splits: Vec<Split> = rows.iter().map(|r| r.split).collect();
         let n = env_ids.len();
         let index: HashMap<u32, usize> = env_ids.iter().enumerate().map(|(i, &e)| (e, i)).collect();
         let ce = costs.u32("env_id")?;
@@ -57,7 +63,7 @@ impl Problem {
         self.env_ids.len()
     }
 
-    pub fn rows(&self, split: &str) -> Vec<usize> {
+    pub fn rows(&self, split: Split) -> Vec<usize> {
         (0..self.n()).filter(|&i| self.splits[i] == split).collect()
     }
 }
@@ -178,31 +184,31 @@ impl Features {
     }
 }
 
-/// Reads a `predictions` table (`env_id, method, surrogate, element_id`) into
-/// per-(method, surrogate) vectors aligned to the problem's rows.
-pub fn predictions(
-    t: &Table,
-    p: &Problem,
-) -> Result<HashMap<(String, String), Vec<u32>>, StageError> {
+/// Reads a level's `predictions` table into per-method vectors aligned to the
+/// problem's rows.
+pub fn predictions(t: &Table, p: &Problem) -> Result<HashMap<MethodKey, Vec<u32>>, StageError> {
     let index: HashMap<u32, usize> = p.env_ids.iter().enumerate().map(|(i, &e)| (e, i)).collect();
-    let env = t.u32("env_id")?;
-    let method = t.str("method")?;
-    let sur = t.str("surrogate")?;
-    let el = t.u32("element_id")?;
-    let mut out: HashMap<(String, String), Vec<u32>> = HashMap::new();
-    for r in 0..env.len() {
+    let mut out: HashMap<MethodKey, Vec<u32>> = HashMap::new();
+    for r in LevelPredictionRow::from_table(t)? {
         let v = out
-            .entry((method[r].clone(), sur[r].clone()))
+            .entry((r.method, r.surrogate))
             .or_insert_with(|| vec![u32::MAX; p.n()]);
         let i = *index
-            .get(&env[r])
-            .ok_or_else(|| StageError(format!("predictions name unknown env {}", env[r])))?;
-        v[i] = el[r];
+            .get(&r.env_id)
+            .ok_or_else(|| StageError(format!("predictions name unknown env {}", r.env_id)))?;
+        if r.element_id as usize >= p.l {
+            return Err(StageError(format!(
+                "predictions name element {}; the library has {}",
+                r.element_id, p.l
+            )));
+        }
+        v[i] = r.element_id;
     }
     for ((m, s), v) in &out {
         if v.contains(&u32::MAX) {
             return Err(StageError(format!(
-                "predictions of {m}/{s} miss environments"
+                "predictions of {m}/{} miss environments",
+                s.map_or("none", |s| s.as_str())
             )));
         }
     }

@@ -7,6 +7,8 @@
 use serde_json::{json, Value};
 
 use crate::domains::{self, DomainStage};
+use crate::learn::Split;
+use crate::names::Named;
 use crate::pipeline::stage::{Job, Output, Resolved, StageError, StageImpl};
 
 pub struct DomainStageImpl(pub DomainStage);
@@ -32,11 +34,7 @@ impl StageImpl for DomainStageImpl {
     }
 
     fn inputs(&self) -> &'static [&'static str] {
-        match self.0 {
-            DomainStage::Sample => &[],
-            DomainStage::Library => &["sample"],
-            DomainStage::Costs | DomainStage::Features => &["sample", "library"],
-        }
+        self.0.inputs()
     }
 
     fn files(&self, resolved: &Resolved) -> Result<Vec<String>, String> {
@@ -46,7 +44,7 @@ impl StageImpl for DomainStageImpl {
         Self::domain(resolved)
             .map_err(|e| e.0)?
             .data_files(&resolved.section("sample"))
-            .map_err(|e| e.to_string())
+            .map_err(|e| stage_error(self.0, e).0)
     }
 
     fn params(&self, resolved: &Resolved, _level: Option<usize>) -> Value {
@@ -62,13 +60,12 @@ impl StageImpl for DomainStageImpl {
 
     fn run(&self, job: &Job) -> Result<Output, StageError> {
         let domain = Self::domain(job.resolved)?;
-        let tables: Vec<&crate::table::Table> = match self.0 {
-            DomainStage::Sample => vec![],
-            DomainStage::Library => vec![job.input("sample")?.data()],
-            DomainStage::Costs | DomainStage::Features => {
-                vec![job.input("sample")?.data(), job.input("library")?.data()]
-            }
-        };
+        let tables = self
+            .0
+            .inputs()
+            .iter()
+            .map(|kind| job.input(kind).map(|a| a.data()))
+            .collect::<Result<Vec<_>, _>>()?;
         let files = job
             .files
             .iter()
@@ -91,16 +88,28 @@ impl StageImpl for DomainStageImpl {
                 })
             })
             .collect::<Result<Vec<_>, StageError>>()?;
-        let table = domain.run(
-            self.0,
-            &job.params["params"],
-            job.resolved.seed,
-            &tables,
-            &files,
-            job.progress,
-        )?;
+        let table = domain
+            .run(
+                self.0,
+                &job.params["params"],
+                job.resolved.seed,
+                &tables,
+                &files,
+                job.progress,
+            )
+            .map_err(|e| stage_error(self.0, e))?;
         check_schema(self.0, &table)?;
         Ok(Output::table(table))
+    }
+}
+
+/// A domain's error, with a param error's key placed in the stage's section.
+fn stage_error(stage: DomainStage, e: domains::DomainError) -> StageError {
+    match e {
+        domains::DomainError::Param(p) => {
+            StageError(format!("invalid parameter {}", p.within(stage.name())))
+        }
+        other => other.into(),
     }
 }
 
@@ -115,10 +124,7 @@ fn check_schema(stage: DomainStage, t: &crate::table::Table) -> Result<(), Stage
                 return Err(fail("env_id must be 0..n in order".into()));
             }
             let split = t.str("split").map_err(|e| fail(e.to_string()))?;
-            if let Some(bad) = split
-                .iter()
-                .find(|s| !matches!(s.as_str(), "train" | "validation" | "test"))
-            {
+            if let Some(bad) = split.iter().find(|s| Split::parse(s).is_none()) {
                 return Err(fail(format!("split value {bad:?}")));
             }
         }

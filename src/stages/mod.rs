@@ -9,27 +9,38 @@ mod data;
 mod domain_stages;
 mod evaluate;
 mod report;
+pub mod rows;
 mod split;
 mod train;
 
-use serde::{de::DeserializeOwned, Serialize};
+use serde::Serialize;
 use serde_json::Value;
 
-use crate::domains;
-use crate::pipeline::stage::{Registry, StageImpl};
+use crate::domains::{self, DomainError, DomainStage};
+use crate::names::Named;
+use crate::params::{ParamError, Params};
+use crate::pipeline::stage::{Registry, Resolved, StageError, StageImpl};
 
 pub use evaluate::EvaluateParams;
 pub use report::ReportParams;
 pub use split::SplitParams;
-pub use train::TrainParams;
+pub use train::{TrainParams, MAX_BUDGET};
+
+impl From<DomainError> for StageError {
+    fn from(e: DomainError) -> Self {
+        StageError(e.to_string())
+    }
+}
+
+/// The config sections, in pipeline order: the four domain stages' and the shared ones'.
+const SECTIONS: &[&str] = &[
+    "sample", "library", "costs", "features", "split", "train", "evaluate", "report",
+];
 
 /// Parses, defaults and validates a generic section.
-pub(crate) fn typed_section<P>(raw: Value) -> Result<Value, String>
-where
-    P: Serialize + DeserializeOwned + crate::domains::Params,
-{
-    let p: P = crate::domains::parse_params(raw)?;
-    serde_json::to_value(p).map_err(|e| e.to_string())
+fn typed_section<P: Params + Serialize>(raw: Value) -> Result<Value, ParamError> {
+    let p: P = crate::params::parse_params(raw)?;
+    serde_json::to_value(p).map_err(|e| ParamError::whole(e.to_string()))
 }
 
 /// The standard registry: every stage kind lp provides.
@@ -39,19 +50,15 @@ pub struct Stages {
 
 impl Default for Stages {
     fn default() -> Self {
-        use domains::DomainStage::*;
-        Stages {
-            stages: vec![
-                Box::new(domain_stages::DomainStageImpl(Sample)),
-                Box::new(domain_stages::DomainStageImpl(Library)),
-                Box::new(domain_stages::DomainStageImpl(Costs)),
-                Box::new(domain_stages::DomainStageImpl(Features)),
-                Box::new(split::Split),
-                Box::new(train::TrainLevel),
-                Box::new(evaluate::Evaluate),
-                Box::new(report::Report),
-            ],
-        }
+        let mut stages: Vec<Box<dyn StageImpl>> = DomainStage::ALL
+            .iter()
+            .map(|&s| Box::new(domain_stages::DomainStageImpl(s)) as Box<dyn StageImpl>)
+            .collect();
+        stages.push(Box::new(split::Split));
+        stages.push(Box::new(train::TrainLevel));
+        stages.push(Box::new(evaluate::Evaluate));
+        stages.push(Box::new(report::Report));
+        Stages { stages }
     }
 }
 
@@ -67,25 +74,62 @@ impl Registry for Stages {
         self.stages.iter().map(|s| s.kind()).collect()
     }
 
-    fn resolve_section(&self, domain: &str, section: &str, raw: Value) -> Result<Value, String> {
-        let dom = || {
-            domains::lookup(domain).ok_or_else(|| {
-                format!(
-                    "unknown domain `{domain}` (known: {})",
-                    domains::NAMES.join(", ")
-                )
-            })
-        };
+    fn sections(&self) -> &'static [&'static str] {
+        SECTIONS
+    }
+
+    fn domains(&self) -> Vec<&'static str> {
+        domains::names()
+    }
+
+    fn resolve_section(
+        &self,
+        domain: &str,
+        section: &str,
+        raw: Value,
+    ) -> Result<Value, ParamError> {
+        if let Some(stage) = DomainStage::parse(section) {
+            let dom = domains::lookup(domain)
+                .ok_or_else(|| ParamError::whole(format!("unknown domain `{domain}`")))?;
+            return dom.resolve(stage, raw);
+        }
         match section {
-            "sample" => dom()?.resolve(domains::DomainStage::Sample, raw),
-            "library" => dom()?.resolve(domains::DomainStage::Library, raw),
-            "costs" => dom()?.resolve(domains::DomainStage::Costs, raw),
-            "features" => dom()?.resolve(domains::DomainStage::Features, raw),
             "split" => typed_section::<SplitParams>(raw),
             "train" => typed_section::<TrainParams>(raw),
             "evaluate" => typed_section::<EvaluateParams>(raw),
             "report" => typed_section::<ReportParams>(raw),
-            other => Err(format!("unknown section `{other}`")),
+            other => Err(ParamError::whole(format!("unknown section `{other}`"))),
         }
+    }
+
+    fn check(&self, resolved: &Resolved) -> Result<(), ParamError> {
+        // The split stage needs every split (lambda is chosen on validation, the
+        // report reads test): a generated domain's size of zero is refused here.
+        let sample = resolved.section("sample");
+        for &split in crate::learn::Split::ALL {
+            let key = format!("n_{split}");
+            if sample.get(&key).and_then(Value::as_u64) == Some(0) {
+                return Err(ParamError::new(
+                    &format!("sample.{key}"),
+                    "must be at least 1",
+                ));
+            }
+        }
+        let Some(dom) = domains::lookup(&resolved.domain) else {
+            return Ok(());
+        };
+        let budget = resolved.section("train")["budget"].as_u64().unwrap_or(0) as usize;
+        if let Some(l) = dom.library_size(&resolved.section("library")) {
+            if budget > l {
+                return Err(ParamError::new(
+                    "train.budget",
+                    format!(
+                        "is {budget}, longer than the library (L = {l}): a list never needs \
+                         more levels than there are elements"
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 }

@@ -13,10 +13,14 @@ use std::fmt::Write;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use crate::domains::{self, Params};
+use super::rows::{LevelRow, ListPredictionRow, MetricRow, ReportRow};
+use crate::domains;
+use crate::learn::{Method, Split, Surrogate};
+use crate::names::Named;
+use crate::params::Params;
 use crate::pipeline::stage::{Job, Output, Resolved, StageError, StageImpl};
 use crate::plot::{self, LineChartSpec, Point, Rgb, Series};
-use crate::table::{Column, Table};
+use crate::table::Table;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -36,65 +40,45 @@ impl Params for ReportParams {}
 pub struct Report;
 
 /// Display order and names of the methods.
-const METHODS: &[(&str, &str, &str)] = &[
-    ("conseqopt", "hinge", "CONSEQOPT hinge"),
-    ("conseqopt", "square", "CONSEQOPT square"),
-    ("static", "none", "static list (SeqOpt)"),
-    ("random", "none", "random list"),
-    ("loss_regression", "none", "loss regression"),
-    ("appended", "hinge", "appended features (hinge)"),
-    ("appended", "square", "appended features (square)"),
-    ("oracle", "none", "oracle"),
+const METHODS: &[(Method, Option<Surrogate>, &str)] = &[
+    (Method::Conseqopt, Some(Surrogate::Hinge), "CONSEQOPT hinge"),
+    (
+        Method::Conseqopt,
+        Some(Surrogate::Square),
+        "CONSEQOPT square",
+    ),
+    (Method::Static, None, "static list (SeqOpt)"),
+    (Method::Random, None, "random list"),
+    (Method::LossRegression, None, "loss regression"),
+    (
+        Method::Appended,
+        Some(Surrogate::Hinge),
+        "appended features (hinge)",
+    ),
+    (
+        Method::Appended,
+        Some(Surrogate::Square),
+        "appended features (square)",
+    ),
+    (Method::Oracle, None, "oracle"),
 ];
 
-#[derive(Clone, Copy)]
-struct Metric {
-    mean: f64,
-    lo: f64,
-    hi: f64,
-    solved: f64,
-    gap: f64,
-    n: u32,
-}
-
-type Metrics = BTreeMap<(String, String, String, u32), Metric>;
+/// Metrics by (method, surrogate, split, list size).
+type Metrics = BTreeMap<(Method, Option<Surrogate>, Split, u32), MetricRow>;
 
 fn read_metrics(t: &Table) -> Result<Metrics, StageError> {
-    let (m, s, k, sp) = (
-        t.str("method")?,
-        t.str("surrogate")?,
-        t.u32("list_size")?,
-        t.str("split")?,
-    );
-    let (mean, lo, hi) = (t.f64("mean_loss")?, t.f64("ci_low")?, t.f64("ci_high")?);
-    let (solved, gap, n) = (
-        t.f64("solved_fraction")?,
-        t.f64("gap_remaining")?,
-        t.u32("n")?,
-    );
-    Ok((0..m.len())
-        .map(|r| {
-            (
-                (m[r].clone(), s[r].clone(), sp[r].clone(), k[r]),
-                Metric {
-                    mean: mean[r],
-                    lo: lo[r],
-                    hi: hi[r],
-                    solved: solved[r],
-                    gap: gap[r],
-                    n: n[r],
-                },
-            )
-        })
+    Ok(MetricRow::from_table(t)?
+        .into_iter()
+        .map(|r| ((r.method, r.surrogate, r.split, r.list_size), r))
         .collect())
 }
 
-fn cell(m: Option<&Metric>, f: impl Fn(&Metric) -> String) -> String {
+fn cell(m: Option<&MetricRow>, f: impl Fn(&MetricRow) -> String) -> String {
     m.map_or("".into(), f)
 }
 
-fn loss_cell(m: &Metric) -> String {
-    format!("{:.4} [{:.4}, {:.4}]", m.mean, m.lo, m.hi)
+fn loss_cell(m: &MetricRow) -> String {
+    format!("{:.4} [{:.4}, {:.4}]", m.mean_loss, m.ci_low, m.ci_high)
 }
 
 fn size_label(k: u32) -> String {
@@ -135,14 +119,13 @@ impl StageImpl for Report {
         let sample = job.input("sample")?.data();
         let budget = metrics.keys().map(|k| k.3).max().unwrap_or(0);
         let name = job.resolved.name.as_str();
-        let present: Vec<&(&str, &str, &str)> = METHODS
+        let present: Vec<&(Method, Option<Surrogate>, &str)> = METHODS
             .iter()
             .filter(|(m, s, _)| metrics.keys().any(|k| k.0 == *m && k.1 == *s))
             .collect();
-        let get = |m: &str, s: &str, split: &str, k: u32| {
-            metrics.get(&(m.into(), s.into(), split.into(), k))
-        };
-        let n_of = |split: &str| {
+        let get =
+            |m: Method, s: Option<Surrogate>, split: Split, k: u32| metrics.get(&(m, s, split, k));
+        let n_of = |split: Split| {
             metrics
                 .iter()
                 .find(|(k, _)| k.2 == split)
@@ -155,9 +138,9 @@ impl StageImpl for Report {
             md,
             "Domain `{}`; environments train / validation / test = {} / {} / {}; library L = {}; budget B = {budget}; seed {}.",
             job.resolved.domain,
-            n_of("train"),
-            n_of("validation"),
-            n_of("test"),
+            n_of(Split::Train),
+            n_of(Split::Validation),
+            n_of(Split::Test),
             library.n_rows(),
             job.resolved.seed
         );
@@ -169,28 +152,30 @@ impl StageImpl for Report {
         );
 
         let _ = writeln!(md, "## The paper's table (test split)\n");
-        let conseq: Vec<&&(&str, &str, &str)> =
-            present.iter().filter(|m| m.0 == "conseqopt").collect();
+        let conseq: Vec<&&(Method, Option<Surrogate>, &str)> = present
+            .iter()
+            .filter(|m| m.0 == Method::Conseqopt)
+            .collect();
         let mut header = "| List size |".to_string();
         let mut rule = "|---|".to_string();
         for m in &conseq {
-            let _ = write!(header, " {} |", m.1);
+            let _ = write!(header, " {} |", m.1.map_or("none", |s| s.as_str()));
             rule.push_str("---|");
         }
         let _ = writeln!(md, "{header}\n{rule}");
         for k in 1..=budget {
             let mut row = format!("| {} |", size_label(k));
             for m in &conseq {
-                let _ = write!(row, " {} |", cell(get(m.0, m.1, "test", k), loss_cell));
+                let _ = write!(row, " {} |", cell(get(m.0, m.1, Split::Test, k), loss_cell));
             }
             let _ = writeln!(md, "{row}");
         }
 
         for (title, split, f) in [
-            ("Every method, test split: mean loss", "test", 0),
-            ("Every method, test split: fraction of environments solved (loss 0)", "test", 1),
-            ("Every method, test split: gap remaining against the static list, (m - oracle) / (static - oracle)", "test", 2),
-            ("Every method, validation split: mean loss", "validation", 0),
+            ("Every method, test split: mean loss", Split::Test, 0),
+            ("Every method, test split: fraction of environments solved (loss 0)", Split::Test, 1),
+            ("Every method, test split: gap remaining against the static list, (m - oracle) / (static - oracle)", Split::Test, 2),
+            ("Every method, validation split: mean loss", Split::Validation, 0),
         ] {
             let _ = writeln!(md, "\n## {title}\n");
             let mut header = "| List size |".to_string();
@@ -205,9 +190,9 @@ impl StageImpl for Report {
                 for m in &present {
                     let c = cell(get(m.0, m.1, split, k), |v| match f {
                         0 => loss_cell(v),
-                        1 => format!("{:.3}", v.solved),
-                        _ if v.gap.is_nan() => "n/a".into(),
-                        _ => format!("{:.3}", v.gap),
+                        1 => format!("{:.3}", v.solved_fraction),
+                        _ if v.gap_remaining.is_nan() => "n/a".into(),
+                        _ => format!("{:.3}", v.gap_remaining),
                     });
                     let _ = write!(row, " {c} |");
                 }
@@ -218,22 +203,17 @@ impl StageImpl for Report {
         if let Some(levels) = eval.table("levels") {
             let _ = writeln!(md, "\n## Lambda chosen per level (on validation)\n");
             let _ = writeln!(md, "| method | surrogate | level | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|");
-            let (m, s, k) = (
-                levels.str("method")?,
-                levels.str("surrogate")?,
-                levels.u32("level")?,
-            );
-            let (lam, val, it, conv) = (
-                levels.f64("lambda")?,
-                levels.f64("validation_loss")?,
-                levels.i64("iterations")?,
-                levels.bool("converged")?,
-            );
-            for r in 0..m.len() {
+            for r in LevelRow::from_table(levels)? {
                 let _ = writeln!(
                     md,
                     "| {} | {} | {} | {} | {:.4} | {} | {} |",
-                    m[r], s[r], k[r], lam[r], val[r], it[r], conv[r]
+                    r.method,
+                    r.surrogate.map_or("none", |s| s.as_str()),
+                    r.level,
+                    r.lambda,
+                    r.validation_loss,
+                    r.iterations,
+                    r.converged
                 );
             }
         }
@@ -243,17 +223,17 @@ impl StageImpl for Report {
         let mut series = Vec::new();
         for m in &present {
             let points: Vec<Point> = (1..=budget)
-                .filter_map(|k| get(m.0, m.1, "test", k))
+                .filter_map(|k| get(m.0, m.1, Split::Test, k))
                 .enumerate()
                 .map(|(i, v)| Point {
                     x: (i + 1) as f64,
-                    y: v.mean,
-                    ci: Some((v.lo, v.hi)),
+                    y: v.mean_loss,
+                    ci: Some((v.ci_low, v.ci_high)),
                 })
                 .collect();
             if points.len() == budget as usize {
                 let mut s = Series::new(m.2, points);
-                s.dashed = matches!(m.0, "static" | "random" | "oracle");
+                s.dashed = matches!(m.0, Method::Static | Method::Random | Method::Oracle);
                 series.push(s);
             }
         }
@@ -288,26 +268,20 @@ impl StageImpl for Report {
         files.insert(0, ("results.md".to_string(), md.into_bytes()));
 
         // The main table: the test rows of the metrics, for programmatic use.
-        let mut t = (vec![], vec![], vec![], vec![], vec![], vec![]);
-        for ((m, s, sp, k), v) in &metrics {
-            if sp == "test" {
-                t.0.push(m.clone());
-                t.1.push(s.clone());
-                t.2.push(*k);
-                t.3.push(v.mean);
-                t.4.push(v.lo);
-                t.5.push(v.hi);
-            }
-        }
-        let table = Table::new()
-            .with("method", Column::Str(t.0))?
-            .with("surrogate", Column::Str(t.1))?
-            .with("list_size", Column::U32(t.2))?
-            .with("mean_loss", Column::F64(t.3))?
-            .with("ci_low", Column::F64(t.4))?
-            .with("ci_high", Column::F64(t.5))?;
+        let rows: Vec<ReportRow> = metrics
+            .values()
+            .filter(|m| m.split == Split::Test)
+            .map(|m| ReportRow {
+                method: m.method,
+                surrogate: m.surrogate,
+                list_size: m.list_size,
+                mean_loss: m.mean_loss,
+                ci_low: m.ci_low,
+                ci_high: m.ci_high,
+            })
+            .collect();
         Ok(Output {
-            tables: vec![("data".into(), table)],
+            tables: vec![("data".into(), ReportRow::to_table(&rows)?)],
             files,
         })
     }
@@ -329,39 +303,28 @@ fn figures(
     let Some(pred) = eval.table("predictions") else {
         return Ok(None);
     };
-    let (env, split, m, s, lvl, el, cost) = (
-        pred.u32("env_id")?,
-        pred.str("split")?,
-        pred.str("method")?,
-        pred.str("surrogate")?,
-        pred.u32("level")?,
-        pred.u32("element_id")?,
-        pred.f64("cost")?,
-    );
-    let surrogate = if s
+    let pred = ListPredictionRow::from_table(pred)?;
+    let hinge = Some(Surrogate::Hinge);
+    let surrogate = if pred
         .iter()
-        .zip(m)
-        .any(|(s, m)| m == "conseqopt" && s == "hinge")
+        .any(|r| r.method == Method::Conseqopt && r.surrogate == hinge)
     {
-        "hinge"
+        Surrogate::Hinge
     } else {
-        "square"
+        Surrogate::Square
     };
-    // env -> (elements by level, costs by level)
+    // env -> (level, element, cost) of the CONSEQOPT list, and the best cost.
     let mut lists: BTreeMap<u32, Vec<(u32, u32, f64)>> = BTreeMap::new();
     let mut best: BTreeMap<u32, f64> = BTreeMap::new();
-    for r in 0..env.len() {
-        if split[r] != "test" {
-            continue;
-        }
-        if m[r] == "conseqopt" && s[r] == surrogate {
+    for r in pred.iter().filter(|r| r.split == Split::Test) {
+        if r.method == Method::Conseqopt && r.surrogate == Some(surrogate) {
             lists
-                .entry(env[r])
+                .entry(r.env_id)
                 .or_default()
-                .push((lvl[r], el[r], cost[r]));
+                .push((r.level, r.element_id, r.cost));
         }
-        if m[r] == "oracle" {
-            best.insert(env[r], cost[r]);
+        if r.method == Method::Oracle {
+            best.insert(r.env_id, r.cost);
         }
     }
     let mut solved_first = None;

@@ -8,9 +8,11 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use crate::domains::Params;
+use super::rows::SplitRow;
+use crate::learn::Split as SplitName;
+use crate::names::Named;
+use crate::params::Params;
 use crate::pipeline::stage::{Job, Output, Resolved, StageError, StageImpl};
-use crate::table::{Column, Table};
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -34,20 +36,15 @@ impl StageImpl for Split {
         json!({ "params": resolved.section("split") })
     }
     fn run(&self, job: &Job) -> Result<Output, StageError> {
-        let sample = job.input("sample")?.data();
-        let ids = sample.u32("env_id")?;
-        let split = sample.str("split")?;
-        for want in ["train", "validation", "test"] {
-            if !split.iter().any(|s| s == want) {
+        let rows = SplitRow::from_table(job.input("sample")?.data())?;
+        for &want in SplitName::ALL {
+            if !rows.iter().any(|r| r.split == want) {
                 return Err(StageError(format!(
-                    "split: no environment is in `{want}`; every split needs at least one (check sample.n_{want})"
+                    "split: no environment is in `{want}`; every split needs at least one \
+                     (for an imported dataset, check its {want} rows)"
                 )));
             }
         }
-        Ok(Output::table(
-            Table::new()
-                .with("env_id", Column::U32(ids.to_vec()))?
-                .with("split", Column::Str(split.to_vec()))?,
-        ))
+        Ok(Output::table(SplitRow::to_table(&rows)?))
     }
 }

@@ -19,41 +19,22 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::data::{predictions, Features, Problem};
-use crate::domains::Params;
-use crate::learn::{self, Phi, SolverOpts, Surrogate};
+use super::data::{predictions, Features, MethodKey, Problem};
+use super::rows::{FeatureCase, LambdaRow, LevelPredictionRow, WeightRow};
+use crate::learn::{self, Method, Phi, SolverOpts, Split, Surrogate};
+use crate::names::Named;
+use crate::params::{ParamError, Params};
 use crate::pipeline::stage::{Job, Output, Resolved, StageError, StageImpl};
-use crate::table::{Column, Table};
+use crate::table::Table;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SurrogateName {
-    Hinge,
-    Square,
-}
-
-impl SurrogateName {
-    pub fn learn(self) -> Surrogate {
-        match self {
-            SurrogateName::Hinge => Surrogate::Hinge,
-            SurrogateName::Square => Surrogate::Square,
-        }
+crate::named_enum! {
+    /// Which solver fits each level.
+    pub enum SolverName: "solver" {
+        /// Conjugate gradients (square) / Newton-CG then ADMM (hinge), to a certified tolerance.
+        Fast = "fast",
+        /// The paper's primal subgradient method.
+        Subgradient = "subgradient",
     }
-    pub fn name(self) -> &'static str {
-        match self {
-            SurrogateName::Hinge => "hinge",
-            SurrogateName::Square => "square",
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SolverName {
-    /// Conjugate gradients (square) / Newton-CG then ADMM (hinge), to a certified tolerance.
-    Fast,
-    /// The paper's primal subgradient method.
-    Subgradient,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -61,7 +42,7 @@ pub enum SolverName {
 pub struct TrainParams {
     /// List budget B: the number of levels.
     pub budget: usize,
-    pub surrogates: Vec<SurrogateName>,
+    pub surrogates: Vec<Surrogate>,
     /// Candidate regularisation weights; each level picks one on validation.
     pub lambdas: Vec<f64>,
     pub solver: SolverName,
@@ -81,7 +62,7 @@ impl Default for TrainParams {
     fn default() -> Self {
         Self {
             budget: 3,
-            surrogates: vec![SurrogateName::Hinge, SurrogateName::Square],
+            surrogates: vec![Surrogate::Hinge, Surrogate::Square],
             lambdas: vec![1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3],
             solver: SolverName::Fast,
             max_iterations: 2000,
@@ -93,21 +74,30 @@ impl Default for TrainParams {
 }
 
 impl Params for TrainParams {
-    fn validate(&self) -> Result<(), String> {
-        if self.budget == 0 {
-            return Err("train.budget must be at least 1".into());
+    fn validate(&self) -> Result<(), ParamError> {
+        if self.budget == 0 || self.budget > MAX_BUDGET {
+            return Err(ParamError::new(
+                "budget",
+                format!("must be in 1..={MAX_BUDGET}, got {}", self.budget),
+            ));
         }
         if self.surrogates.is_empty() {
-            return Err("train.surrogates must name at least one of hinge, square".into());
+            return Err(ParamError::new(
+                "surrogates",
+                "must name at least one of hinge, square",
+            ));
         }
         if self.lambdas.is_empty() {
-            return Err("train.lambdas must have at least one value".into());
+            return Err(ParamError::new("lambdas", "must have at least one value"));
         }
         if let Some(bad) = self.lambdas.iter().find(|l| !(l.is_finite() && **l > 0.0)) {
-            return Err(format!("train.lambdas: {bad} is not a positive number"));
+            return Err(ParamError::new(
+                "lambdas",
+                format!("{bad} is not a positive number"),
+            ));
         }
         if self.max_iterations == 0 {
-            return Err("train.max_iterations must be at least 1".into());
+            return Err(ParamError::new("max_iterations", "must be at least 1"));
         }
         Ok(())
     }
@@ -125,12 +115,16 @@ impl TrainParams {
     }
 }
 
+/// The longest list lp trains: far beyond any library a case study uses, and a
+/// bound that keeps the DAG of levels (level k reads levels 1..k-1) small.
+pub const MAX_BUDGET: usize = 1000;
+
 pub struct TrainLevel;
 
 /// One learned method's result at a level.
 struct Trained {
-    method: &'static str,
-    surrogate: &'static str,
+    method: Method,
+    surrogate: Option<Surrogate>,
     fit: learn::LevelFit,
 }
 
@@ -165,10 +159,9 @@ impl StageImpl for TrainLevel {
             features = features.with_element_weights(problem.l);
         }
         let phi = features.phi(&problem);
-        let train_rows = problem.rows("train");
-        let val_rows = problem.rows("validation");
-        let mut previous: std::collections::HashMap<(String, String), Vec<Vec<u32>>> =
-            Default::default();
+        let train_rows = problem.rows(Split::Train);
+        let val_rows = problem.rows(Split::Validation);
+        let mut previous: std::collections::HashMap<MethodKey, Vec<Vec<u32>>> = Default::default();
         for input in job.inputs_of("train_level") {
             let t = input.artifact.table("predictions").ok_or_else(|| {
                 StageError(format!("{} has no predictions table", input.instance))
@@ -177,14 +170,12 @@ impl StageImpl for TrainLevel {
                 previous.entry(k).or_default().push(v);
             }
         }
-        let prev = |m: &str, s: &str| -> Result<Vec<Vec<u32>>, StageError> {
-            let v = previous
-                .get(&(m.to_string(), s.to_string()))
-                .cloned()
-                .unwrap_or_default();
+        let prev = |m: Method, s: Option<Surrogate>| -> Result<Vec<Vec<u32>>, StageError> {
+            let v = previous.get(&(m, s)).cloned().unwrap_or_default();
             if v.len() != level - 1 {
                 return Err(StageError(format!(
-                    "level {level} of {m}/{s} needs {} earlier levels, found {}",
+                    "level {level} of {m}/{} needs {} earlier levels, found {}",
+                    s.map_or("none", |s| s.as_str()),
                     level - 1,
                     v.len()
                 )));
@@ -205,15 +196,15 @@ impl StageImpl for TrainLevel {
                 l,
                 &train_rows,
                 &val_rows,
-                &prev("conseqopt", s.name())?,
-                s.learn(),
+                &prev(Method::Conseqopt, Some(s))?,
+                s,
                 &params.lambdas,
                 &opts,
             )
-            .map_err(err("conseqopt"))?;
+            .map_err(err(Method::Conseqopt))?;
             trained.push(Trained {
-                method: "conseqopt",
-                surrogate: s.name(),
+                method: Method::Conseqopt,
+                surrogate: Some(s),
                 fit,
             });
             job.progress.inc(1);
@@ -225,21 +216,22 @@ impl StageImpl for TrainLevel {
                 l,
                 &train_rows,
                 &val_rows,
-                &prev("loss_regression", "none")?,
+                &prev(Method::LossRegression, None)?,
                 &params.lambdas,
             )
-            .map_err(err("loss_regression"))?;
+            .map_err(err(Method::LossRegression))?;
             trained.push(Trained {
-                method: "loss_regression",
-                surrogate: "none",
+                method: Method::LossRegression,
+                surrogate: None,
                 fit,
             });
             job.progress.inc(1);
         }
         if params.appended && features.pair {
             for &s in &params.surrogates {
-                let before = prev("appended", s.name())?;
-                let (x, d) = learn::append_features(&phi, &before).map_err(err("appended"))?;
+                let before = prev(Method::Appended, Some(s))?;
+                let (x, d) =
+                    learn::append_features(&phi, &before).map_err(err(Method::Appended))?;
                 let phi_k = Phi::Pair {
                     n: problem.n(),
                     l,
@@ -253,14 +245,14 @@ impl StageImpl for TrainLevel {
                     &train_rows,
                     &val_rows,
                     &before,
-                    s.learn(),
+                    s,
                     &params.lambdas,
                     &opts,
                 )
-                .map_err(err("appended"))?;
+                .map_err(err(Method::Appended))?;
                 trained.push(Trained {
-                    method: "appended",
-                    surrogate: s.name(),
+                    method: Method::Appended,
+                    surrogate: Some(s),
                     fit,
                 });
                 job.progress.inc(1);
@@ -277,99 +269,72 @@ impl StageImpl for TrainLevel {
     }
 }
 
-fn err(method: &'static str) -> impl Fn(learn::LearnError) -> StageError {
+fn err(method: Method) -> impl Fn(learn::LearnError) -> StageError {
     move |e| StageError(format!("{method}: {e}"))
 }
 
 fn weights_table(trained: &[Trained], pair: bool) -> Result<Table, StageError> {
-    let mut method = Vec::new();
-    let mut sur = Vec::new();
-    let mut case = Vec::new();
-    let mut el = Vec::new();
-    let mut lambda = Vec::new();
-    let mut obj = Vec::new();
-    let mut iters = Vec::new();
-    let mut conv = Vec::new();
-    let mut beta: Vec<Vec<f64>> = Vec::new();
-    let mut mean: Vec<Vec<f64>> = Vec::new();
-    let mut scale: Vec<Vec<f64>> = Vec::new();
+    let mut rows = Vec::new();
     for t in trained {
         let sc = &t.fit.scorer;
-        let rows = if pair { 1 } else { sc.l };
-        let w = sc.weights.len() / rows;
-        for j in 0..rows {
-            method.push(t.method.to_string());
-            sur.push(t.surrogate.to_string());
-            case.push(if pair { "pair" } else { "env" }.to_string());
-            el.push(j as u32);
-            lambda.push(t.fit.lambda);
-            obj.push(t.fit.objective);
-            iters.push(t.fit.iterations as i64);
-            conv.push(t.fit.converged);
-            beta.push(sc.weights[j * w..(j + 1) * w].to_vec());
-            mean.push(sc.standardizer.mean.clone());
-            scale.push(sc.standardizer.scale.clone());
+        let n = if pair { 1 } else { sc.l };
+        let w = sc.weights.len() / n;
+        for j in 0..n {
+            rows.push(WeightRow {
+                method: t.method,
+                surrogate: t.surrogate,
+                feature_case: if pair {
+                    FeatureCase::Pair
+                } else {
+                    FeatureCase::Env
+                },
+                element_id: j as u32,
+                lambda: t.fit.lambda,
+                objective: t.fit.objective,
+                iterations: t.fit.iterations as i64,
+                converged: t.fit.converged,
+                beta: sc.weights[j * w..(j + 1) * w].to_vec(),
+                mean: sc.standardizer.mean.clone(),
+                scale: sc.standardizer.scale.clone(),
+            });
         }
     }
-    Ok(Table::new()
-        .with("method", Column::Str(method))?
-        .with("surrogate", Column::Str(sur))?
-        .with("feature_case", Column::Str(case))?
-        .with("element_id", Column::U32(el))?
-        .with("lambda", Column::F64(lambda))?
-        .with("objective", Column::F64(obj))?
-        .with("iterations", Column::I64(iters))?
-        .with("converged", Column::Bool(conv))?
-        .with("beta", Column::f64_list(beta))?
-        .with("mean", Column::f64_list(mean))?
-        .with("scale", Column::f64_list(scale))?)
+    Ok(WeightRow::to_table(&rows)?)
 }
 
 fn predictions_table(trained: &[Trained], p: &Problem) -> Result<Table, StageError> {
-    let mut env = Vec::new();
-    let mut method = Vec::new();
-    let mut sur = Vec::new();
-    let mut el = Vec::new();
-    for t in trained {
-        for (i, &e) in t.fit.predictions.iter().enumerate() {
-            env.push(p.env_ids[i]);
-            method.push(t.method.to_string());
-            sur.push(t.surrogate.to_string());
-            el.push(e);
-        }
-    }
-    Ok(Table::new()
-        .with("env_id", Column::U32(env))?
-        .with("method", Column::Str(method))?
-        .with("surrogate", Column::Str(sur))?
-        .with("element_id", Column::U32(el))?)
+    let rows: Vec<LevelPredictionRow> = trained
+        .iter()
+        .flat_map(|t| {
+            t.fit
+                .predictions
+                .iter()
+                .enumerate()
+                .map(|(i, &e)| LevelPredictionRow {
+                    env_id: p.env_ids[i],
+                    method: t.method,
+                    surrogate: t.surrogate,
+                    element_id: e,
+                })
+        })
+        .collect();
+    Ok(LevelPredictionRow::to_table(&rows)?)
 }
 
 fn lambdas_table(trained: &[Trained]) -> Result<Table, StageError> {
-    let mut method = Vec::new();
-    let mut sur = Vec::new();
-    let mut lambda = Vec::new();
-    let mut val = Vec::new();
-    let mut obj = Vec::new();
-    let mut iters = Vec::new();
-    let mut conv = Vec::new();
-    for t in trained {
-        for r in &t.fit.per_lambda {
-            method.push(t.method.to_string());
-            sur.push(t.surrogate.to_string());
-            lambda.push(r.lambda);
-            val.push(r.validation_loss);
-            obj.push(r.objective);
-            iters.push(r.iterations as i64);
-            conv.push(r.converged);
-        }
-    }
-    Ok(Table::new()
-        .with("method", Column::Str(method))?
-        .with("surrogate", Column::Str(sur))?
-        .with("lambda", Column::F64(lambda))?
-        .with("validation_loss", Column::F64(val))?
-        .with("objective", Column::F64(obj))?
-        .with("iterations", Column::I64(iters))?
-        .with("converged", Column::Bool(conv))?)
+    let rows: Vec<LambdaRow> = trained
+        .iter()
+        .flat_map(|t| {
+            t.fit.per_lambda.iter().map(|r| LambdaRow {
+                method: t.method,
+                surrogate: t.surrogate,
+                lambda: r.lambda,
+                validation_loss: r.validation_loss,
+                objective: r.objective,
+                iterations: r.iterations as i64,
+                converged: r.converged,
+            })
+        })
+        .collect();
+    Ok(LambdaRow::to_table(&rows)?)
 }

@@ -21,7 +21,7 @@
 
 use std::f64::consts::PI;
 
-use crate::domains::DomainError;
+use crate::domains::{DomainError, ParamError};
 use crate::planning::arm2d::{Lattice, LatticeGraph};
 use crate::planning::mha_star::{MhaParams, MhaStar, SearchResult};
 
@@ -63,8 +63,9 @@ pub struct CostRecord {
 
 impl CostModel {
     pub fn new(p: &CostParams) -> Result<CostModel, DomainError> {
-        let lattice =
-            Lattice::new(p.lattice_resolution).map_err(|e| DomainError::Param(e.to_string()))?;
+        let lattice = Lattice::new(p.lattice_resolution).map_err(|e| {
+            DomainError::Param(ParamError::new("lattice_resolution", e.to_string()))
+        })?;
         let start = lattice.state_of([0.0; 4]);
         let goal = lattice.state_of([PI, 0.0, 0.0, 0.0]);
         let h0 = (0..lattice.n_states())
@@ -142,7 +143,7 @@ impl CostModel {
                 &self.search,
             ),
         }
-        .map_err(|e| DomainError::Param(e.to_string()))?;
+        .map_err(|e| DomainError::Param(ParamError::whole(e.to_string())))?;
         Ok(CostRecord {
             cost: self.price(&search),
             search,

@@ -7,7 +7,7 @@
 //! HoG ([`crate::features::hog`], scikit-image's algorithm) are shared library
 //! code, and this module only fixes the frame and the parameters.
 
-use crate::domains::DomainError;
+use crate::domains::{DomainError, ParamError};
 use crate::features::hog::{hog, hog_layout, HogParams};
 use crate::features::raster::{Frame, Image};
 
@@ -23,7 +23,7 @@ pub fn frame(px_per_unit: f64) -> Result<Frame, DomainError> {
         BOUNDS.y_max,
         px_per_unit,
     )
-    .map_err(|e| DomainError::Param(format!("features.px_per_unit: {e}")))
+    .map_err(|e| DomainError::Param(ParamError::new("px_per_unit", e.to_string())))
 }
 
 impl FeatureParams {
@@ -42,7 +42,7 @@ impl FeatureParams {
         let f = frame(self.px_per_unit)?;
         hog_layout(f.rows, f.cols, &self.hog_params())
             .map(|l| l.len)
-            .map_err(|e| DomainError::Param(format!("features: {e}")))
+            .map_err(|e| DomainError::Param(ParamError::whole(e.to_string())))
     }
 }
 
@@ -60,5 +60,5 @@ pub fn render(env: &ArmEnv, px_per_unit: f64) -> Result<Image, DomainError> {
 pub fn phi(env: &ArmEnv, p: &FeatureParams) -> Result<Vec<f64>, DomainError> {
     let img = render(env, p.px_per_unit)?;
     hog(&img.data, img.rows(), img.cols(), &p.hog_params())
-        .map_err(|e| DomainError::Param(format!("features: {e}")))
+        .map_err(|e| DomainError::Param(ParamError::whole(e.to_string())))
 }

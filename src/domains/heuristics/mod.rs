@@ -38,7 +38,7 @@ pub mod figure;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::domains::{Domain, DomainError, Params, Progress, Sizes};
+use crate::domains::{Domain, DomainError, ParamError, Params, Progress, Sizes};
 use crate::planning::mha_star::MhaStar;
 use crate::rng::Rng;
 use crate::table::{Column, Table};
@@ -50,19 +50,22 @@ pub use env::{elements_from_table, envs_from_table, ArmEnv, Element, BOUNDS};
 /// The domain (config name `heuristics`).
 pub struct Heuristics;
 
-fn finite(key: &str, v: f64) -> Result<(), String> {
+fn finite(key: &str, v: f64) -> Result<(), ParamError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(format!("{key} must be finite, got {v}"))
+        Err(ParamError::new(key, format!("must be finite, got {v}")))
     }
 }
 
-fn positive(key: &str, v: f64) -> Result<(), String> {
+fn positive(key: &str, v: f64) -> Result<(), ParamError> {
     if v > 0.0 && v.is_finite() {
         Ok(())
     } else {
-        Err(format!("{key} must be a finite value > 0, got {v}"))
+        Err(ParamError::new(
+            key,
+            format!("must be a finite value > 0, got {v}"),
+        ))
     }
 }
 
@@ -110,16 +113,17 @@ impl SampleParams {
 }
 
 impl Params for SampleParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         self.sizes().validate()?;
-        positive("sample.block_width", self.block_width)?;
-        positive("sample.block_height", self.block_height)?;
-        finite("sample.y_upper", self.y_upper)?;
-        finite("sample.y_lower", self.y_lower)?;
+        positive("block_width", self.block_width)?;
+        positive("block_height", self.block_height)?;
+        finite("y_upper", self.y_upper)?;
+        finite("y_lower", self.y_lower)?;
         let [lo, hi] = self.x_range;
         if !lo.is_finite() || !hi.is_finite() || lo > hi {
-            return Err(format!(
-                "sample.x_range must be two finite values [lo, hi] with lo <= hi, got [{lo}, {hi}]"
+            return Err(ParamError::new(
+                "x_range",
+                format!("must be two finite values [lo, hi] with lo <= hi, got [{lo}, {hi}]"),
             ));
         }
         Ok(())
@@ -144,17 +148,17 @@ impl Default for LibraryParams {
 }
 
 impl Params for LibraryParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         if self.n_attractors == 0 && !self.include_no_heuristic {
-            return Err(
-                "library.n_attractors must be at least 1 when library.include_no_heuristic is false"
-                    .into(),
-            );
+            return Err(ParamError::new(
+                "n_attractors",
+                "must be at least 1 when library.include_no_heuristic is false",
+            ));
         }
         if self.n_attractors >= u32::MAX as usize {
-            return Err(format!(
-                "library.n_attractors must be below 2^32, got {}",
-                self.n_attractors
+            return Err(ParamError::new(
+                "n_attractors",
+                format!("must be below 2^32, got {}", self.n_attractors),
             ));
         }
         Ok(())
@@ -209,23 +213,27 @@ impl Default for CostParams {
 }
 
 impl Params for CostParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         if self.max_expansions == 0 || self.max_expansions > u32::MAX as u64 {
-            return Err(format!(
-                "costs.max_expansions must be in 1..=4294967295, got {}",
-                self.max_expansions
+            return Err(ParamError::new(
+                "max_expansions",
+                format!("must be in 1..=4294967295, got {}", self.max_expansions),
             ));
         }
-        positive("costs.scale_max", self.scale_max)?;
-        for (key, w) in [("costs.w1", self.w1), ("costs.w2", self.w2)] {
+        positive("scale_max", self.scale_max)?;
+        for (key, w) in [("w1", self.w1), ("w2", self.w2)] {
             if !(1.0..f64::INFINITY).contains(&w) {
-                return Err(format!("{key} must be a finite value >= 1, got {w}"));
+                return Err(ParamError::new(
+                    key,
+                    format!("must be a finite value >= 1, got {w}"),
+                ));
             }
         }
         let n = self.lattice_resolution;
         if !(4..=32).contains(&n) || !n.is_multiple_of(2) {
-            return Err(format!(
-                "costs.lattice_resolution must be an even number in 4..=32, got {n}"
+            return Err(ParamError::new(
+                "lattice_resolution",
+                format!("must be an even number in 4..=32, got {n}"),
             ));
         }
         Ok(())
@@ -261,21 +269,21 @@ impl Default for FeatureParams {
 }
 
 impl Params for FeatureParams {
-    fn validate(&self) -> Result<(), String> {
-        positive("features.px_per_unit", self.px_per_unit)?;
+    fn validate(&self) -> Result<(), ParamError> {
+        positive("px_per_unit", self.px_per_unit)?;
         for (key, v) in [
-            ("features.cell_rows", self.cell_rows),
-            ("features.cell_cols", self.cell_cols),
-            ("features.block", self.block),
-            ("features.bins", self.bins),
+            ("cell_rows", self.cell_rows),
+            ("cell_cols", self.cell_cols),
+            ("block", self.block),
+            ("bins", self.bins),
         ] {
             if v == 0 {
-                return Err(format!("{key} must be at least 1"));
+                return Err(ParamError::new(key, "must be at least 1"));
             }
         }
         self.dim().map(|_| ()).map_err(|e| match e {
             DomainError::Param(m) => m,
-            other => other.to_string(),
+            other => ParamError::whole(other.to_string()),
         })
     }
 }
@@ -292,6 +300,10 @@ impl Domain for Heuristics {
 
     fn name(&self) -> &'static str {
         "heuristics"
+    }
+
+    fn library_size(&self, p: &LibraryParams) -> Option<usize> {
+        Some(p.n_attractors + p.include_no_heuristic as usize)
     }
 
     fn sample(&self, p: &SampleParams, seed: u64) -> Result<Table, DomainError> {

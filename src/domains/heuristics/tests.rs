@@ -49,9 +49,10 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
     for p in [s.validate(), CostParams::default().validate()] {
         assert!(p.is_ok());
     }
-    let bad = |r: Result<(), String>, key: &str| {
+    // Paths are relative to the section; the resolver adds the section.
+    let bad = |r: Result<(), crate::params::ParamError>, key: &str| {
         let e = r.unwrap_err();
-        assert!(e.contains(key), "{e:?} should name {key}");
+        assert_eq!(e.key(), key, "{e} should name {key}");
     };
     bad(
         SampleParams {
@@ -59,7 +60,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..s.clone()
         }
         .validate(),
-        "sample.n_train",
+        "n_train",
     );
     bad(
         SampleParams {
@@ -67,7 +68,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..s.clone()
         }
         .validate(),
-        "sample.block_width",
+        "block_width",
     );
     bad(
         SampleParams {
@@ -75,7 +76,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..s.clone()
         }
         .validate(),
-        "sample.x_range",
+        "x_range",
     );
     bad(
         SampleParams {
@@ -83,7 +84,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..s
         }
         .validate(),
-        "sample.y_upper",
+        "y_upper",
     );
     bad(
         LibraryParams {
@@ -91,7 +92,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             include_no_heuristic: false,
         }
         .validate(),
-        "library.n_attractors",
+        "n_attractors",
     );
     let c = CostParams::default();
     bad(
@@ -100,7 +101,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..c.clone()
         }
         .validate(),
-        "costs.w1",
+        "w1",
     );
     bad(
         CostParams {
@@ -108,7 +109,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..c.clone()
         }
         .validate(),
-        "costs.w2",
+        "w2",
     );
     bad(
         CostParams {
@@ -116,7 +117,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..c.clone()
         }
         .validate(),
-        "costs.max_expansions",
+        "max_expansions",
     );
     bad(
         CostParams {
@@ -124,7 +125,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..c.clone()
         }
         .validate(),
-        "costs.scale_max",
+        "scale_max",
     );
     bad(
         CostParams {
@@ -132,7 +133,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..c
         }
         .validate(),
-        "costs.lattice_resolution",
+        "lattice_resolution",
     );
     let f = FeatureParams::default();
     bad(
@@ -141,7 +142,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..f.clone()
         }
         .validate(),
-        "features.bins",
+        "bins",
     );
     bad(
         FeatureParams {
@@ -149,7 +150,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..f.clone()
         }
         .validate(),
-        "features.px_per_unit",
+        "px_per_unit",
     );
     bad(
         FeatureParams {
@@ -157,7 +158,7 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
             ..f
         }
         .validate(),
-        "features",
+        "",
     );
     // Unknown keys are refused, missing keys defaulted.
     assert!(serde_json::from_str::<CostParams>(r#"{"w3": 1}"#).is_err());

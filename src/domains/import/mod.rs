@@ -17,7 +17,7 @@ mod parse;
 
 use serde::{Deserialize, Serialize};
 
-use crate::domains::{DataFile, Domain, DomainError, Params, Progress};
+use crate::domains::{DataFile, Domain, DomainError, ParamError, Params, Progress};
 use crate::table::{Column, Table};
 
 pub use parse::{parse_long, parse_vw, Dataset};
@@ -49,7 +49,7 @@ pub struct SampleParams {
 }
 
 impl Params for SampleParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         match self.format {
             Format::Vw => {
                 for (k, v) in [
@@ -58,24 +58,30 @@ impl Params for SampleParams {
                     ("test", &self.test),
                 ] {
                     if v.is_none() {
-                        return Err(format!("sample.{k} is required with sample.format: vw"));
+                        return Err(ParamError::new(k, "is required with sample.format: vw"));
                     }
                 }
                 if self.costs.is_some() || self.features.is_some() {
-                    return Err(
-                        "sample.costs and sample.features go with sample.format: long".into(),
-                    );
+                    return Err(ParamError::new(
+                        "format",
+                        "sample.costs and sample.features go with sample.format: long",
+                    ));
                 }
             }
             Format::Long => {
                 if self.costs.is_none() || self.features.is_none() {
-                    return Err(
-                        "sample.costs and sample.features are required with sample.format: long"
-                            .into(),
-                    );
+                    let k = if self.costs.is_none() {
+                        "costs"
+                    } else {
+                        "features"
+                    };
+                    return Err(ParamError::new(k, "is required with sample.format: long"));
                 }
                 if self.train.is_some() || self.validation.is_some() || self.test.is_some() {
-                    return Err("sample.train/validation/test go with sample.format: vw".into());
+                    return Err(ParamError::new(
+                        "format",
+                        "sample.train/validation/test go with sample.format: vw",
+                    ));
                 }
             }
         }
@@ -115,9 +121,9 @@ impl Domain for Import {
     }
 
     fn sample(&self, _p: &SampleParams, _seed: u64) -> Result<Table, DomainError> {
-        Err(DomainError::Param(
-            "the import domain needs data files".into(),
-        ))
+        Err(DomainError::Param(ParamError::whole(
+            "the import domain needs data files",
+        )))
     }
 
     fn sample_files(

@@ -38,7 +38,7 @@ use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
 
-use crate::domains::{DomainError, Progress};
+use crate::domains::{DomainError, ParamError, Progress};
 use crate::planning::chomp::{self, w_obs_at, ChompParams, ChompResult};
 use crate::planning::squares2d::Squares;
 use crate::rng::Rng;
@@ -239,7 +239,7 @@ pub fn generate(
         let mut rng = Rng::derive(seed, "library", &[t as u64]);
         let centres = sample_centres(&p.env, &mut rng);
         let squares = Squares::new(&centres, p.env.side, cp.epsilon)
-            .map_err(|e| DomainError::Param(format!("library.env: {e}")))?;
+            .map_err(|e| DomainError::Param(ParamError::new("env", e.to_string())))?;
         let (global, seeds) = rayon::join(
             || {
                 global_optimise(
@@ -282,12 +282,15 @@ pub fn generate(
             });
         }
     }
-    Err(DomainError::Param(format!(
-        "library.max_iterations ({}) environments gave only {} of library.size ({}) elements; \
+    Err(DomainError::Param(ParamError::new(
+        "max_iterations",
+        format!(
+            "{} environments gave only {} of library.size ({}) elements; \
          raise library.max_iterations or lower library.acceptance_rel",
-        p.max_iterations,
-        elements.len(),
-        size
+            p.max_iterations,
+            elements.len(),
+            size
+        ),
     )))
 }
 

@@ -37,7 +37,7 @@ pub mod params;
 
 use rayon::prelude::*;
 
-use crate::domains::{Domain, DomainError, Progress};
+use crate::domains::{Domain, DomainError, ParamError, Progress};
 use crate::planning::chomp::{self, ChompResult};
 use crate::planning::squares2d::Squares;
 use crate::rng::Rng;
@@ -179,6 +179,10 @@ impl Domain for Seeds2d {
 
     fn name(&self) -> &'static str {
         "seeds2d"
+    }
+
+    fn library_size(&self, p: &LibraryParams) -> Option<usize> {
+        Some(p.size as usize)
     }
 
     fn sample(&self, p: &SampleParams, seed: u64) -> Result<Table, DomainError> {
@@ -342,8 +346,9 @@ impl Domain for Seeds2d {
         let n_wp = seeds.first().map_or(0, |s| s.len());
         let stride = p.stride as usize;
         if !seeds.is_empty() && features::n_samples(n_wp, stride) == 0 {
-            return Err(DomainError::Param(format!(
-                "features.stride ({stride}) exceeds the seeds' {n_wp} waypoints"
+            return Err(DomainError::Param(ParamError::new(
+                "stride",
+                format!("({stride}) exceeds the seeds' {n_wp} waypoints"),
             )));
         }
         let d = features::dim(n_wp, stride);
@@ -516,6 +521,6 @@ mod tests {
         ));
         let p = SampleParams { n_train: 0, ..s };
         let e = Seeds2d.sample(&p, 0).unwrap_err().to_string();
-        assert!(e.contains("sample.n_train"), "{e}");
+        assert!(e.contains("invalid parameter n_train"), "{e}");
     }
 }

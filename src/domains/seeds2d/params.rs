@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::domains::{Params, Sizes};
+use crate::domains::{ParamError, Params, Sizes};
 use crate::planning::chomp::ChompParams;
 
 fn finite_pos(v: f64) -> bool {
@@ -36,24 +36,26 @@ impl Default for EnvParams {
 }
 
 impl EnvParams {
-    /// Checks ranges; `prefix` is the key path of this group (e.g. `sample.`).
-    pub fn check(&self, prefix: &str) -> Result<(), String> {
+    /// Checks ranges; `prefix` is the key path of this group within its section
+    /// (`""` or `env.`).
+    pub fn check(&self, prefix: &str) -> Result<(), ParamError> {
         if !finite_pos(self.side) {
-            return Err(format!(
-                "{prefix}side must be a positive number, got {}",
-                self.side
+            return Err(ParamError::new(
+                &format!("{prefix}side"),
+                format!("must be a positive number, got {}", self.side),
             ));
         }
         let [lo, hi] = self.centre_range;
         if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-            return Err(format!(
-                "{prefix}centre_range must be [lo, hi] with lo <= hi, got [{lo}, {hi}]"
+            return Err(ParamError::new(
+                &format!("{prefix}centre_range"),
+                format!("must be [lo, hi] with lo <= hi, got [{lo}, {hi}]"),
             ));
         }
         if self.n_random_squares > 10_000 {
-            return Err(format!(
-                "{prefix}n_random_squares must be at most 10000, got {}",
-                self.n_random_squares
+            return Err(ParamError::new(
+                &format!("{prefix}n_random_squares"),
+                format!("must be at most 10000, got {}", self.n_random_squares),
             ));
         }
         Ok(())
@@ -105,9 +107,9 @@ impl SampleParams {
 }
 
 impl Params for SampleParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         self.sizes().validate()?;
-        self.env().check("sample.")
+        self.env().check("")
     }
 }
 
@@ -163,41 +165,41 @@ impl CostParams {
         }
     }
 
-    pub fn check(&self, prefix: &str) -> Result<(), String> {
+    pub fn check(&self, prefix: &str) -> Result<(), ParamError> {
         if !(self.lambda_obs.is_finite() && self.lambda_obs >= 0.0) {
-            return Err(format!(
-                "{prefix}lambda_obs must be finite and >= 0, got {}",
-                self.lambda_obs
+            return Err(ParamError::new(
+                &format!("{prefix}lambda_obs"),
+                format!("must be finite and >= 0, got {}", self.lambda_obs),
             ));
         }
         if !finite_pos(self.epsilon) {
-            return Err(format!(
-                "{prefix}epsilon must be a positive number, got {}",
-                self.epsilon
+            return Err(ParamError::new(
+                &format!("{prefix}epsilon"),
+                format!("must be a positive number, got {}", self.epsilon),
             ));
         }
         if !(self.rel_improvement.is_finite() && self.rel_improvement >= 0.0) {
-            return Err(format!(
-                "{prefix}rel_improvement must be finite and >= 0, got {}",
-                self.rel_improvement
+            return Err(ParamError::new(
+                &format!("{prefix}rel_improvement"),
+                format!("must be finite and >= 0, got {}", self.rel_improvement),
             ));
         }
         if !finite_pos(self.step_size) {
-            return Err(format!(
-                "{prefix}step_size must be a positive number, got {}",
-                self.step_size
+            return Err(ParamError::new(
+                &format!("{prefix}step_size"),
+                format!("must be a positive number, got {}", self.step_size),
             ));
         }
         if !(self.armijo > 0.0 && self.armijo < 1.0) {
-            return Err(format!(
-                "{prefix}armijo must be in (0, 1), got {}",
-                self.armijo
+            return Err(ParamError::new(
+                &format!("{prefix}armijo"),
+                format!("must be in (0, 1), got {}", self.armijo),
             ));
         }
         if self.n_waypoints == 0 || self.n_waypoints > 100_000 {
-            return Err(format!(
-                "{prefix}n_waypoints must be in 1..=100000, got {}",
-                self.n_waypoints
+            return Err(ParamError::new(
+                &format!("{prefix}n_waypoints"),
+                format!("must be in 1..=100000, got {}", self.n_waypoints),
             ));
         }
         Ok(())
@@ -205,8 +207,8 @@ impl CostParams {
 }
 
 impl Params for CostParams {
-    fn validate(&self) -> Result<(), String> {
-        self.check("costs.")
+    fn validate(&self) -> Result<(), ParamError> {
+        self.check("")
     }
 }
 
@@ -250,36 +252,39 @@ impl Default for LibraryParams {
 }
 
 impl Params for LibraryParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         if self.size == 0 {
-            return Err("library.size must be at least 1".into());
+            return Err(ParamError::new("size", "must be at least 1"));
         }
         if self.max_iterations < self.size {
-            return Err(format!(
-                "library.max_iterations must be at least library.size ({}), got {}",
-                self.size, self.max_iterations
+            return Err(ParamError::new(
+                "max_iterations",
+                format!(
+                    "must be at least library.size ({}), got {}",
+                    self.size, self.max_iterations
+                ),
             ));
         }
         if !(self.acceptance_rel.is_finite() && self.acceptance_rel >= 0.0) {
-            return Err(format!(
-                "library.acceptance_rel must be finite and >= 0, got {}",
-                self.acceptance_rel
+            return Err(ParamError::new(
+                "acceptance_rel",
+                format!("must be finite and >= 0, got {}", self.acceptance_rel),
             ));
         }
         if !(self.grid_resolution.is_finite()
             && self.grid_resolution >= 1e-3
             && self.grid_resolution <= 0.1)
         {
-            return Err(format!(
-                "library.grid_resolution must be in [0.001, 0.1], got {}",
-                self.grid_resolution
+            return Err(ParamError::new(
+                "grid_resolution",
+                format!("must be in [0.001, 0.1], got {}", self.grid_resolution),
             ));
         }
         if self.global_iterations == 0 {
-            return Err("library.global_iterations must be at least 1".into());
+            return Err(ParamError::new("global_iterations", "must be at least 1"));
         }
-        self.env.check("library.env.")?;
-        self.chomp.check("library.chomp.")
+        self.env.check("env.")?;
+        self.chomp.check("chomp.")
     }
 }
 
@@ -309,26 +314,26 @@ impl Default for FeatureParams {
 }
 
 impl Params for FeatureParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         if !(self.probe_offset.is_finite() && self.probe_offset >= 0.0) {
-            return Err(format!(
-                "features.probe_offset must be finite and >= 0, got {}",
-                self.probe_offset
+            return Err(ParamError::new(
+                "probe_offset",
+                format!("must be finite and >= 0, got {}", self.probe_offset),
             ));
         }
         if self.stride == 0 {
-            return Err("features.stride must be at least 1".into());
+            return Err(ParamError::new("stride", "must be at least 1"));
         }
         if !(self.lambda_obs.is_finite() && self.lambda_obs >= 0.0) {
-            return Err(format!(
-                "features.lambda_obs must be finite and >= 0, got {}",
-                self.lambda_obs
+            return Err(ParamError::new(
+                "lambda_obs",
+                format!("must be finite and >= 0, got {}", self.lambda_obs),
             ));
         }
         if !finite_pos(self.epsilon) {
-            return Err(format!(
-                "features.epsilon must be a positive number, got {}",
-                self.epsilon
+            return Err(ParamError::new(
+                "epsilon",
+                format!("must be a positive number, got {}", self.epsilon),
             ));
         }
         Ok(())
@@ -373,12 +378,12 @@ mod tests {
             n_train: 0,
             ..SampleParams::default()
         };
-        assert!(s.validate().unwrap_err().starts_with("sample.n_train"));
+        assert!(s.validate().unwrap_err().key() == "n_train");
         let s = SampleParams {
             side: -1.0,
             ..SampleParams::default()
         };
-        assert!(s.validate().unwrap_err().starts_with("sample.side"));
+        assert!(s.validate().unwrap_err().key() == "side");
         let l = LibraryParams {
             chomp: CostParams {
                 epsilon: 0.0,
@@ -386,20 +391,17 @@ mod tests {
             },
             ..LibraryParams::default()
         };
-        assert!(l
-            .validate()
-            .unwrap_err()
-            .starts_with("library.chomp.epsilon"));
+        assert!(l.validate().unwrap_err().key() == "chomp.epsilon");
         let c = CostParams {
             step_size: f64::NAN,
             ..CostParams::default()
         };
-        assert!(c.validate().unwrap_err().starts_with("costs.step_size"));
+        assert!(c.validate().unwrap_err().key() == "step_size");
         let f = FeatureParams {
             stride: 0,
             ..FeatureParams::default()
         };
-        assert!(f.validate().unwrap_err().starts_with("features.stride"));
+        assert!(f.validate().unwrap_err().key() == "stride");
     }
 
     #[test]

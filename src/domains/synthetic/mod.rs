@@ -12,7 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::domains::{Domain, DomainError, Params, Progress, Sizes};
+use crate::domains::{Domain, DomainError, ParamError, Params, Progress, Sizes};
 use crate::rng::Rng;
 use crate::table::{Column, Table};
 
@@ -63,16 +63,19 @@ impl SampleParams {
 }
 
 impl Params for SampleParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         self.sizes().validate()?;
         if self.n_groups < 1 {
-            return Err("sample.n_groups must be at least 1".into());
+            return Err(ParamError::new("n_groups", "must be at least 1"));
         }
         if !self.group_weights.is_empty() && self.group_weights.len() != self.n_groups {
-            return Err(format!(
-                "sample.group_weights has {} values, sample.n_groups is {}",
-                self.group_weights.len(),
-                self.n_groups
+            return Err(ParamError::new(
+                "group_weights",
+                format!(
+                    "has {} values, sample.n_groups is {}",
+                    self.group_weights.len(),
+                    self.n_groups
+                ),
             ));
         }
         if self
@@ -81,12 +84,15 @@ impl Params for SampleParams {
             .any(|w| !w.is_finite() || *w < 0.0)
             || (!self.group_weights.is_empty() && self.group_weights.iter().sum::<f64>() <= 0.0)
         {
-            return Err("sample.group_weights must be non-negative with a positive sum".into());
+            return Err(ParamError::new(
+                "group_weights",
+                "must be non-negative with a positive sum",
+            ));
         }
         if !self.obs_noise.is_finite() || self.obs_noise < 0.0 {
-            return Err(format!(
-                "sample.obs_noise must be >= 0, got {}",
-                self.obs_noise
+            return Err(ParamError::new(
+                "obs_noise",
+                format!("must be >= 0, got {}", self.obs_noise),
             ));
         }
         Ok(())
@@ -107,11 +113,11 @@ impl Default for LibraryParams {
 }
 
 impl Params for LibraryParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         if self.n_elements < 2 {
-            return Err(format!(
-                "library.n_elements must be at least 2, got {}",
-                self.n_elements
+            return Err(ParamError::new(
+                "n_elements",
+                format!("must be at least 2, got {}", self.n_elements),
             ));
         }
         Ok(())
@@ -131,6 +137,9 @@ pub struct CostParams {
     /// makes the costs stage slow enough to exercise progress, locking and
     /// interruption like a real planner would.
     pub simulated_ms: u64,
+    /// Fault injection for the engine's tests: the costs stage panics (inside a
+    /// rayon task, as a bug in a planner would) when it reaches this env id.
+    pub panic_at_env: Option<u32>,
 }
 
 impl Default for CostParams {
@@ -142,12 +151,13 @@ impl Default for CostParams {
             generalist: 0.6,
             mismatch: 1.0,
             simulated_ms: 0,
+            panic_at_env: None,
         }
     }
 }
 
 impl Params for CostParams {
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), ParamError> {
         for (k, v) in [
             ("noise", self.noise),
             ("specialist", self.specialist),
@@ -156,7 +166,10 @@ impl Params for CostParams {
             ("mismatch", self.mismatch),
         ] {
             if !v.is_finite() || v < 0.0 {
-                return Err(format!("costs.{k} must be a finite value >= 0, got {v}"));
+                return Err(ParamError::new(
+                    k,
+                    format!("must be a finite value >= 0, got {v}"),
+                ));
             }
         }
         Ok(())
@@ -206,6 +219,10 @@ impl Domain for Synthetic {
 
     fn name(&self) -> &'static str {
         "synthetic"
+    }
+
+    fn library_size(&self, p: &LibraryParams) -> Option<usize> {
+        Some(p.n_elements)
     }
 
     fn sample(&self, p: &SampleParams, seed: u64) -> Result<Table, DomainError> {
@@ -297,6 +314,9 @@ impl Domain for Synthetic {
                 e.push(env_id);
                 el.push(j as u32);
                 cost.push(base + p.noise * rng.uniform());
+            }
+            if p.panic_at_env == Some(env_id) {
+                rayon::join(|| panic!("synthetic fault injected at env {env_id}"), || ());
             }
             if p.simulated_ms > 0 {
                 std::thread::sleep(std::time::Duration::from_millis(p.simulated_ms));
@@ -414,6 +434,6 @@ mod tests {
             group_weights: vec![1.0],
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().contains("sample.group_weights"));
+        assert_eq!(p.validate().unwrap_err().key(), "group_weights");
     }
 }

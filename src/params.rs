@@ -1,0 +1,240 @@
+//! Typed parameters: the contract every config section satisfies, and the error
+//! that says which key is wrong.
+//!
+//! Why it is shaped this way: a config error must point at the offending key's
+//! line in the file, so an error carries the key's *path* as data
+//! (`["sample", "n_train"]`), never only as words to be parsed back. Sections are
+//! plain serde structs (`#[serde(default)]`); three checks run in order, each
+//! producing a [`ParamError`] with a path:
+//! 1. unknown keys, found by comparing the raw mapping with the struct's field
+//!    names (read once from the `Deserialize` impl, see [`field_names`]);
+//! 2. wrong types, located by `serde_path_to_error`;
+//! 3. ranges and consistency, by [`Params::validate`].
+//!
+//! This module is neutral ground: domains, stages and the pipeline all use it,
+//! and it knows none of them.
+
+use std::fmt;
+
+use serde::de::{self, DeserializeOwned, Visitor};
+use serde::Serialize;
+use serde_json::Value;
+
+/// A bad parameter: the path of the key (relative to whoever reports it; the
+/// resolver prefixes the section) and what is wrong with its value.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ParamError {
+    /// Map keys from the outside in, e.g. `["train", "lambdas"]`; empty when the
+    /// error is about the section as a whole.
+    pub path: Vec<String>,
+    pub message: String,
+}
+
+impl ParamError {
+    /// An error about `key` (a dotted path relative to the section, e.g. `x_range`).
+    pub fn new(key: &str, message: impl Into<String>) -> Self {
+        Self {
+            path: key.split('.').map(str::to_string).collect(),
+            message: message.into(),
+        }
+    }
+
+    /// An error about the section (or config) as a whole.
+    pub fn whole(message: impl Into<String>) -> Self {
+        Self {
+            path: Vec::new(),
+            message: message.into(),
+        }
+    }
+
+    /// The same error seen from one level up: `n_train` inside `sample`.
+    pub fn within(mut self, parent: &str) -> Self {
+        self.path.insert(0, parent.to_string());
+        self
+    }
+
+    /// The dotted key, e.g. `sample.n_train` (empty for a whole-section error).
+    pub fn key(&self) -> String {
+        self.path.join(".")
+    }
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.path.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "{}: {}", self.key(), self.message)
+        }
+    }
+}
+
+impl std::error::Error for ParamError {}
+
+/// Params of one section: defaulted (`#[serde(default)]`) and validated once,
+/// before anything runs.
+pub trait Params: Serialize + DeserializeOwned + Default + Clone + Send + Sync {
+    /// Checks what serde cannot (ranges, consistency); the error names the key.
+    fn validate(&self) -> Result<(), ParamError> {
+        Ok(())
+    }
+}
+
+/// Parses, checks and validates a section (see the module docs for the order).
+pub fn parse_params<P: Params>(raw: Value) -> Result<P, ParamError> {
+    check_keys::<P>(&raw)?;
+    let p: P = serde_path_to_error::deserialize(raw).map_err(|e| {
+        let mut path = Vec::new();
+        let mut index = None;
+        for seg in e.path().iter() {
+            match seg {
+                serde_path_to_error::Segment::Map { key } => path.push(key.clone()),
+                serde_path_to_error::Segment::Seq { index: i } => index = Some(*i),
+                _ => {}
+            }
+        }
+        let what = e.into_inner().to_string();
+        let message = match index {
+            Some(i) => format!("item {}: {what}", i + 1),
+            None => what,
+        };
+        ParamError { path, message }
+    })?;
+    p.validate()?;
+    Ok(p)
+}
+
+/// Rejects keys the struct does not have, with the list of those it has.
+fn check_keys<P: DeserializeOwned>(raw: &Value) -> Result<(), ParamError> {
+    let Value::Object(m) = raw else {
+        return match raw {
+            Value::Null => Ok(()),
+            other => Err(ParamError::whole(format!(
+                "must be a mapping of params, found {}",
+                kind(other)
+            ))),
+        };
+    };
+    let Some(fields) = field_names::<P>() else {
+        return Ok(());
+    };
+    for k in m.keys() {
+        if !fields.contains(&k.as_str()) {
+            return Err(ParamError::new(
+                k,
+                if fields.is_empty() {
+                    "unknown key (this section takes no params)".to_string()
+                } else {
+                    format!("unknown key (expected one of: {})", fields.join(", "))
+                },
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A short description of a JSON value's type, for messages.
+pub fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "a list",
+        Value::Object(_) => "a mapping",
+    }
+}
+
+/// The field names of a struct, read from its `Deserialize` impl: a deserializer
+/// that answers `deserialize_struct` by recording the names serde passes it.
+/// `None` for a type that is not a struct.
+pub fn field_names<T: DeserializeOwned>() -> Option<&'static [&'static str]> {
+    struct Probe(Option<&'static [&'static str]>);
+    #[derive(Debug)]
+    struct Stop;
+    impl fmt::Display for Stop {
+        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("field probe")
+        }
+    }
+    impl std::error::Error for Stop {}
+    impl de::Error for Stop {
+        fn custom<M: fmt::Display>(_: M) -> Self {
+            Stop
+        }
+    }
+    impl<'de> de::Deserializer<'de> for &mut Probe {
+        type Error = Stop;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Stop> {
+            Err(Stop)
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Stop> {
+            self.0 = Some(fields);
+            Err(Stop)
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string
+            bytes byte_buf option unit unit_struct newtype_struct seq tuple
+            tuple_struct map enum identifier ignored_any
+        }
+    }
+    let mut probe = Probe(None);
+    let _ = T::deserialize(&mut probe);
+    probe.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+    #[serde(default)]
+    struct P {
+        n: usize,
+        range: [f64; 2],
+        name: String,
+    }
+
+    impl Params for P {
+        fn validate(&self) -> Result<(), ParamError> {
+            if self.n > 10 {
+                return Err(ParamError::new("n", "must be at most 10"));
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn errors_carry_the_key_path() {
+        let e = parse_params::<P>(serde_json::json!({"n": 3, "nn": 1})).unwrap_err();
+        assert_eq!(e.path, vec!["nn"]);
+        assert!(e.message.contains("expected one of: n, range, name"), "{e}");
+        let e = parse_params::<P>(serde_json::json!({"n": "many"})).unwrap_err();
+        assert_eq!(e.path, vec!["n"]);
+        assert!(e.message.contains("invalid type"), "{e}");
+        let e = parse_params::<P>(serde_json::json!({"range": [1.0, "x"]})).unwrap_err();
+        assert_eq!(e.path, vec!["range"]);
+        assert!(e.message.starts_with("item 2:"), "{e}");
+        let e = parse_params::<P>(serde_json::json!({"n": 11})).unwrap_err();
+        assert_eq!(
+            e.within("sample").to_string(),
+            "sample.n: must be at most 10"
+        );
+        let e = parse_params::<P>(serde_json::json!([1])).unwrap_err();
+        assert!(e.path.is_empty() && e.message.contains("a list"), "{e}");
+        let p = parse_params::<P>(serde_json::json!({"n": 2})).unwrap();
+        assert_eq!(p.n, 2);
+    }
+
+    #[test]
+    fn field_names_reads_the_struct() {
+        assert_eq!(field_names::<P>(), Some(&["n", "range", "name"][..]));
+        assert_eq!(field_names::<u32>(), None);
+    }
+}

@@ -1,0 +1,410 @@
+//! Regression tests of the engine issue (#9): a panicking stage, gc against a
+//! running run, a store that repairs itself, and bad input that once hung or
+//! aborted. Each test is named after the defect it pins.
+
+use std::time::{Duration, Instant};
+
+use crate::util::{Project, Run};
+
+const SYNTH: &str = "domain: synthetic\nseed: 3\nsample:\n  n_train: 60\n  n_validation: 20\n  n_test: 20\nlibrary:\n  n_elements: 6\n";
+
+const SLOW: &str = "domain: synthetic\nseed: 5\nsample:\n  n_train: 30\n  n_validation: 10\n  n_test: 10\ncosts:\n  simulated_ms: 40\n";
+
+fn key_of(p: &Project, stage: &str, sets: &[&str]) -> String {
+    p.keys("configs/s.yaml", sets)
+        .into_iter()
+        .find(|s| s.0 == stage)
+        .unwrap_or_else(|| panic!("no stage {stage}"))
+        .1
+}
+
+fn flip_a_byte(path: &std::path::Path) {
+    let mut bytes = std::fs::read(path).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x01;
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn issue9_a_panicking_stage_fails_the_run_instead_of_hanging() {
+    let p = Project::new("panic");
+    p.write(
+        "configs/s.yaml",
+        &format!("{SYNTH}costs:\n  panic_at_env: 7\n  simulated_ms: 5\n"),
+    );
+    let t0 = Instant::now();
+    let child = p.spawn(&["run", "configs/s.yaml"]);
+    let (code, stderr) = child.finish(Duration::from_secs(120));
+    assert_eq!(code, 1, "{stderr}");
+    assert!(
+        stderr.contains("stage costs failed: internal error")
+            && stderr.contains("synthetic fault injected at env 7"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("src/domains/synthetic/mod.rs:"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    // features ran beside costs and finished; nothing downstream, no report.
+    assert!(!p.objects().contains(&key_of(&p, "costs", &[])));
+    assert!(p.objects().contains(&key_of(&p, "features", &[])));
+    assert!(!p.dir.join("reports/s").exists());
+    p.assert_objects_complete();
+    assert!(t0.elapsed() < Duration::from_secs(120));
+}
+
+#[test]
+fn issue9_gc_during_a_run_deletes_nothing_the_run_uses_or_produces() {
+    let p = Project::new("gc-live");
+    p.write("configs/s.yaml", SLOW);
+    // An orphan that gc may delete: an object no record names.
+    p.lp(&["run", "-q", "configs/s.yaml", "--set", "seed=9"])
+        .ok();
+    std::fs::remove_dir_all(p.dir.join("artifacts/runs")).unwrap();
+    let orphans = p.objects();
+    let mut run = p.spawn(&["run", "configs/s.yaml"]);
+    // sample and library are written, costs is under way, no record is final yet.
+    assert!(run.wait_for("run   costs", Duration::from_secs(60)));
+    let before: Vec<String> = p
+        .objects()
+        .into_iter()
+        .filter(|k| !orphans.contains(k))
+        .collect();
+    assert!(before.len() >= 3, "sample, library, split: {before:?}");
+    let gc = p.lp(&["gc"]);
+    gc.ok();
+    let (code, stderr) = run.finish(Duration::from_secs(120));
+    assert_eq!(code, 0, "{stderr}");
+    for k in &before {
+        assert!(
+            p.objects().contains(k),
+            "gc deleted {k}, which the run had written"
+        );
+    }
+    assert!(
+        gc.stdout()
+            .contains(&format!("removed {} artifact", orphans.len())),
+        "{}",
+        gc.stdout()
+    );
+    p.assert_objects_complete();
+    // The run's result is whole: a rerun has nothing to do, and matches a clean run.
+    let again = p.lp(&["run", "configs/s.yaml"]);
+    again.ok();
+    assert!(
+        again.stdout().contains("nothing to do"),
+        "{}",
+        again.stdout()
+    );
+    let q = Project::new("gc-live-ref");
+    q.write("configs/s.yaml", SLOW);
+    q.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    for key in q.objects() {
+        assert_eq!(p.artifact_bytes(&key), q.artifact_bytes(&key), "{key}");
+    }
+}
+
+#[test]
+fn issue9_gc_skips_an_object_whose_lock_another_process_holds() {
+    let p = Project::new("gc-locked");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    std::fs::remove_dir_all(p.dir.join("artifacts/runs")).unwrap();
+    let key = key_of(&p, "costs", &[]);
+    // Hold costs' lock from this process, as a writer would.
+    let lock = std::fs::OpenOptions::new()
+        .write(true)
+        .open(p.dir.join(format!("artifacts/locks/{key}.lock")))
+        .unwrap();
+    lock.lock().unwrap();
+    let gc = p.lp(&["gc"]);
+    gc.ok();
+    assert!(
+        gc.stdout().contains("left 1 unused artifact"),
+        "{}",
+        gc.stdout()
+    );
+    assert_eq!(p.objects(), vec![key]);
+    drop(lock);
+}
+
+#[test]
+fn issue9_a_flipped_byte_in_any_cached_artifact_is_repaired_by_run() {
+    let p = Project::new("flip");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    // evaluate is read by nothing on a no-op run: it must still be checked.
+    let key = key_of(&p, "evaluate", &[]);
+    let file = p.dir.join(format!("artifacts/objects/{key}/data.parquet"));
+    let good = std::fs::read(&file).unwrap();
+    flip_a_byte(&file);
+    let r = p.lp(&["run", "configs/s.yaml"]);
+    r.ok();
+    assert!(
+        r.stderr().contains(&format!(
+            "artifact {} of stage evaluate is corrupt",
+            &key[..12]
+        )),
+        "{}",
+        r.stderr()
+    );
+    assert!(r.stdout().contains("computed 1 stage"), "{}", r.stdout());
+    assert_eq!(std::fs::read(&file).unwrap(), good);
+    p.lp(&["verify"]).ok();
+    let r = p.lp(&["run", "configs/s.yaml"]);
+    assert!(r.stdout().contains("nothing to do"), "{}", r.stdout());
+}
+
+#[test]
+fn issue9_an_incomplete_object_is_quarantined_and_rewritten() {
+    let p = Project::new("incomplete");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let costs = key_of(&p, "costs", &[]);
+    let features = key_of(&p, "features", &[]);
+    let good = p.artifact_bytes(&costs);
+    // A folder without its manifest, and a file where a folder should be.
+    std::fs::remove_file(
+        p.dir
+            .join(format!("artifacts/objects/{costs}/manifest.json")),
+    )
+    .unwrap();
+    let fdir = p.dir.join(format!("artifacts/objects/{features}"));
+    std::fs::remove_dir_all(&fdir).unwrap();
+    std::fs::write(&fdir, b"not an object").unwrap();
+    let v = p.lp(&["verify"]);
+    v.fails(1, "2 of");
+    assert!(v.stdout().contains("no manifest.json"), "{}", v.stdout());
+    assert!(v.stdout().contains("a file stands where"), "{}", v.stdout());
+    let r = p.lp(&["run", "configs/s.yaml"]);
+    r.ok();
+    assert!(
+        r.stderr().contains("of stage costs is corrupt"),
+        "{}",
+        r.stderr()
+    );
+    assert!(
+        r.stderr().contains("of stage features is corrupt"),
+        "{}",
+        r.stderr()
+    );
+    assert_eq!(p.artifact_bytes(&costs), good);
+    p.assert_objects_complete();
+    p.lp(&["verify"]).ok();
+    let r = p.lp(&["run", "configs/s.yaml"]);
+    assert!(r.stdout().contains("nothing to do"), "{}", r.stdout());
+    // Both leftovers are kept for inspection.
+    assert_eq!(
+        std::fs::read_dir(p.dir.join("artifacts/corrupt"))
+            .unwrap()
+            .count(),
+        2
+    );
+}
+
+#[test]
+fn issue9_a_corrupt_report_artifact_is_recomputed_by_run_and_report() {
+    let p = Project::new("bad-report");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let key = key_of(&p, "report", &[]);
+    let md = p
+        .dir
+        .join(format!("artifacts/objects/{key}/files/results.md"));
+    let good = std::fs::read(&md).unwrap();
+    for cmd in ["run", "report"] {
+        flip_a_byte(&md);
+        let r = p.lp(&[cmd, "configs/s.yaml"]);
+        r.ok();
+        assert!(
+            r.stderr().contains("of stage report is corrupt"),
+            "{}",
+            r.stderr()
+        );
+        assert_eq!(std::fs::read(&md).unwrap(), good, "{cmd}");
+        assert_eq!(
+            std::fs::read(p.dir.join("reports/s/results.md")).unwrap(),
+            good
+        );
+    }
+}
+
+#[test]
+fn issue9_an_interrupted_publish_leaves_nothing_behind() {
+    let p = Project::new("publish-leftovers");
+    p.write("configs/s.yaml", SYNTH);
+    // What a publish interrupted by a full disk or a kill leaves.
+    p.write("reports/.tmp-s.99999/results.md", "half");
+    p.write("reports/.old-s.99998/results.md", "old");
+    p.write("reports/.tmp-other.1/keep.md", "another config's");
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let mut names: Vec<String> = std::fs::read_dir(p.dir.join("reports"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, [".tmp-other.1", "s"]);
+}
+
+#[test]
+fn issue9_runs_of_one_name_with_other_params_keep_separate_records() {
+    let p = Project::new("records");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--set",
+        "features.extra_dims=4",
+    ])
+    .ok();
+    // A second config file with the same name.
+    p.write(
+        "configs/t.yaml",
+        &format!("{}name: s\n", SYNTH.replace("seed: 3", "seed: 4")),
+    );
+    p.lp(&["run", "-q", "configs/t.yaml"]).ok();
+    let all = p.objects();
+    let gc = p.lp(&["gc"]);
+    gc.ok();
+    assert!(
+        gc.stdout().contains("removed 0 artifact"),
+        "{}",
+        gc.stdout()
+    );
+    assert_eq!(p.objects(), all);
+    for args in [
+        vec!["run", "configs/s.yaml"],
+        vec!["run", "configs/s.yaml", "--set", "features.extra_dims=4"],
+        vec!["run", "configs/t.yaml"],
+    ] {
+        let r = p.lp(&args);
+        assert!(
+            r.stdout().contains("nothing to do"),
+            "{args:?}: {}",
+            r.stdout()
+        );
+    }
+    // Keeping only the newest run of each name frees the others' artifacts.
+    let latest = p.lp(&["gc", "--keep-runs", "latest"]);
+    latest.ok();
+    assert!(
+        latest.stdout().contains("dropped 2 run record"),
+        "{}",
+        latest.stdout()
+    );
+    let r = p.lp(&["run", "configs/t.yaml"]);
+    assert!(r.stdout().contains("nothing to do"), "{}", r.stdout());
+    p.lp(&["gc", "--keep-runs", "some"])
+        .fails(2, "--keep-runs some: expected `all` or `latest`");
+}
+
+#[test]
+fn issue9_bad_input_is_refused_fast_with_exit_2() {
+    let p = Project::new("bounds");
+    p.write("configs/s.yaml", SYNTH);
+    let quick = |args: &[&str], needle: &str| {
+        let t0 = Instant::now();
+        let r = p.lp(args);
+        r.fails(2, needle);
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "{args:?} took {:?}",
+            t0.elapsed()
+        );
+    };
+    quick(
+        &["dag", "configs/s.yaml", "--set", "train.budget=1000000"],
+        "train.budget: must be in 1..=1000, got 1000000",
+    );
+    quick(
+        &["dag", "configs/s.yaml", "--set", "train.budget=7"],
+        "train.budget: is 7, longer than the library (L = 6)",
+    );
+    quick(
+        &["-j", "100000", "run", "configs/s.yaml"],
+        "-j 100000: at most",
+    );
+    quick(
+        &["run", "configs/s.yaml", "--set", "evaluate.bootstrap=0"],
+        "evaluate.bootstrap: must be at least 1",
+    );
+    quick(
+        &["run", "configs/s.yaml", "--set", "sample.n_test=0"],
+        "--set sample.n_test: must be at least 1",
+    );
+    p.write(
+        "configs/z.yaml",
+        "domain: synthetic\nsample:\n  n_train: 10\n  n_validation: 5\n  n_test: 0\n",
+    );
+    quick(
+        &["run", "configs/z.yaml"],
+        "z.yaml:5:3: sample.n_test: must be at least 1",
+    );
+    p.write(
+        "configs/d.yaml",
+        "domain: synthetic\nsample:\n  n_train: 10\n  n_test: 5\n  n_train: 20\n",
+    );
+    quick(
+        &["run", "configs/d.yaml"],
+        "d.yaml:5:3: duplicate key `n_train`",
+    );
+    p.write(
+        "configs/n.yaml",
+        &format!(
+            "domain: synthetic\ntrain:\n  lambdas: {}1{}\n",
+            "[".repeat(100_000),
+            "]".repeat(100_000)
+        ),
+    );
+    quick(&["run", "configs/n.yaml"], "n.yaml:3:");
+    quick(
+        &[
+            "run",
+            "configs/s.yaml",
+            "--set",
+            &format!("train.lambdas={}", "[".repeat(100_000)),
+        ],
+        "nested deeper than 64 levels",
+    );
+    let missing = p.dir.join("no/such/dir");
+    quick(
+        &[
+            "--root",
+            missing.to_str().unwrap(),
+            "status",
+            "configs/s.yaml",
+        ],
+        "no such directory",
+    );
+    assert!(!missing.exists(), "status created the root");
+    assert!(
+        !p.dir.join("artifacts").exists(),
+        "a failed command created a store"
+    );
+    p.lp(&["status", "configs/s.yaml"]).ok();
+    assert!(!p.dir.join("artifacts").exists(), "status created a store");
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    quick(
+        &[
+            "show",
+            "costs",
+            "--config",
+            "configs/s.yaml",
+            "--table",
+            "nosuch",
+        ],
+        "--table nosuch: costs has no such table (it has: data)",
+    );
+    let ok = Run(p
+        .cmd(&[
+            "show",
+            "costs",
+            "--config",
+            "configs/s.yaml",
+            "--table",
+            "data",
+        ])
+        .output()
+        .unwrap());
+    ok.ok();
+}
