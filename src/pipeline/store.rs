@@ -786,3 +786,85 @@ pub fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
     f.write_all(bytes).map_err(io_err(path))?;
     f.sync_all().map_err(io_err(path))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::table::{Column, Table};
+
+    fn temp_store(name: &str) -> (PathBuf, Store) {
+        let dir = std::env::temp_dir().join(format!("lp-store-{name}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let store = Store::open(&dir).unwrap();
+        (dir, store)
+    }
+
+    fn write(store: &Store, key: &str) -> Manifest {
+        let out = Output::table(Table::new().with("x", Column::U32(vec![1, 2])).unwrap());
+        let params = serde_json::json!({});
+        let prov = Provenance {
+            key,
+            stage: "s",
+            instance: "s",
+            version: 1,
+            params: &params,
+            inputs: Vec::new(),
+        };
+        store.write(&prov, &out, 0.0, 1).unwrap()
+    }
+
+    #[test]
+    fn a_write_replaces_an_incomplete_leftover_and_keeps_it_aside() {
+        let (dir, store) = temp_store("leftover");
+        let key = "a".repeat(64);
+        // A folder without its manifest, as an interrupted copy would leave.
+        fs::create_dir_all(store.object_dir(&key)).unwrap();
+        fs::write(store.object_dir(&key).join("data.parquet"), b"half").unwrap();
+        assert!(matches!(store.state(&key), ObjectState::Incomplete(_)));
+        assert!(matches!(
+            store.verify(&key),
+            Err(StoreError::Corrupt { .. })
+        ));
+        write(&store, &key);
+        assert_eq!(store.state(&key), ObjectState::Complete);
+        store.load(&key).unwrap();
+        assert_eq!(fs::read_dir(dir.join("corrupt")).unwrap().count(), 1);
+        // A file in the folder's place.
+        let key2 = "b".repeat(64);
+        fs::write(store.object_dir(&key2), b"junk").unwrap();
+        write(&store, &key2);
+        assert_eq!(store.state(&key2), ObjectState::Complete);
+        assert_eq!(fs::read_dir(dir.join("corrupt")).unwrap().count(), 2);
+        // A complete object is never replaced.
+        let before = fs::read(store.object_dir(&key).join("manifest.json")).unwrap();
+        write(&store, &key);
+        assert_eq!(
+            fs::read(store.object_dir(&key).join("manifest.json")).unwrap(),
+            before
+        );
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_active_run_protects_its_keys_until_it_ends() {
+        let (dir, store) = temp_store("active");
+        let (k1, k2) = ("c".repeat(64), "d".repeat(64));
+        write(&store, &k1);
+        write(&store, &k2);
+        let rec = RunRecord {
+            name: "n".into(),
+            run_id: "r".repeat(64),
+            stages: vec![("s".into(), k1.clone())],
+            ..RunRecord::default()
+        };
+        let active = store.begin_run(&rec).unwrap();
+        let r = store.gc(KeepRuns::All).unwrap();
+        assert_eq!((r.removed, r.busy), (1, 0));
+        assert!(store.exists(&k1) && !store.exists(&k2));
+        // Ending without a final record leaves the key unprotected.
+        drop(active);
+        assert_eq!(store.gc(KeepRuns::All).unwrap().removed, 1);
+        assert!(!store.exists(&k1));
+        let _ = fs::remove_dir_all(&dir);
+    }
+}
