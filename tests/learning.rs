@@ -25,7 +25,8 @@ fn a_learned_list_beats_the_static_list_and_a_single_prediction() {
                 "{kind}/{s}: list {list} vs static {stat}"
             );
             assert!(list <= single, "{kind}/{s}: list {list} vs single {single}");
-            // On the training data a longer list is never worse (eq. 9 is a min).
+            // Sanity (true by construction: eq. 9 is a min over the list), not a
+            // learned property: a longer list is never worse on train.
             for k in 1..3 {
                 assert!(
                     loss(&m, "conseqopt", s, k + 1, "train")
@@ -34,6 +35,7 @@ fn a_learned_list_beats_the_static_list_and_a_single_prediction() {
                 );
             }
         }
+        // The oracle is 0 by definition (a sanity check of the table).
         assert_eq!(loss(&m, "oracle", "none", 1, "test"), 0.0);
         assert!(loss(&m, "random", "none", 1, "test") > loss(&m, "static", "none", 1, "test"));
     }

@@ -349,6 +349,15 @@ fn corruption_is_detected_and_never_used() {
             .count(),
         1
     );
+    // Nothing downstream was built from the corrupt bytes: every artifact of the
+    // run equals a clean project's.
+    let q = Project::new("corrupt-ref");
+    q.write("configs/s.yaml", SYNTH);
+    q.lp(&["run", "-q", "configs/s.yaml", "--set", "costs.noise=0.07"])
+        .ok();
+    for (stage, key, _) in q.keys("configs/s.yaml", &["costs.noise=0.07"]) {
+        assert_eq!(p.artifact_bytes(&key), q.artifact_bytes(&key), "{stage}");
+    }
 }
 
 #[test]
@@ -424,4 +433,78 @@ fn pandas_and_polars_read_the_artifacts() {
         "python check failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // Every value pandas and polars read equals what lp's own reader reads.
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let ours = |stage: &str| {
+        let dir = p.artifact_dir("configs/s.yaml", stage, &[]);
+        lp::io::read_parquet(std::fs::read(dir.join("data.parquet")).unwrap())
+            .unwrap()
+            .0
+    };
+    let floats = |name: &str| -> Vec<Option<f64>> {
+        v["values"][name]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().map(|s| s.parse::<f64>().unwrap()))
+            .collect()
+    };
+    let some = |xs: &[f64]| {
+        xs.iter()
+            .map(|&x| (!x.is_nan()).then_some(x))
+            .collect::<Vec<_>>()
+    };
+    let (costs, features, level, eval) = (
+        ours("costs"),
+        ours("features"),
+        ours("train_level@1"),
+        ours("evaluate"),
+    );
+    assert_eq!(floats("costs.cost"), some(costs.f64("cost").unwrap()));
+    let env: Vec<u64> = costs
+        .u32("env_id")
+        .unwrap()
+        .iter()
+        .map(|&e| e as u64)
+        .collect();
+    let theirs: Vec<u64> = v["values"]["costs.env_id"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
+    assert_eq!(theirs, env);
+    assert_eq!(
+        floats("features.phi"),
+        some(features.f64_fixed("phi").unwrap().1)
+    );
+    let beta: Vec<f64> = (0..level.n_rows())
+        .flat_map(|r| level.f64_row("beta", r).unwrap().to_vec())
+        .collect();
+    assert_eq!(floats("train_level@1.beta"), some(&beta));
+    let iters: Vec<i64> = v["values"]["train_level@1.iterations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_i64().unwrap())
+        .collect();
+    assert_eq!(iters, level.i64("iterations").unwrap());
+    let conv: Vec<bool> = v["values"]["train_level@1.converged"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_bool().unwrap())
+        .collect();
+    assert_eq!(conv, level.bool("converged").unwrap());
+    assert_eq!(
+        floats("evaluate.gap_remaining"),
+        some(eval.f64("gap_remaining").unwrap())
+    );
+    let methods: Vec<&str> = v["values"]["evaluate.method"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect();
+    assert_eq!(methods, eval.str("method").unwrap());
 }

@@ -546,17 +546,38 @@ fn static_list_matches_brute_force_greedy() {
         assert_eq!(chosen, best.1);
         prefix.push(chosen);
     }
-    // The optimal pair by enumeration is never worse than the greedy pair.
-    let greedy2 = mean(&static_list_losses(&costs, l, &list[..2], &rows).unwrap());
-    let mut opt2 = f64::INFINITY;
-    for a in 0..l as u32 {
-        for b in a + 1..l as u32 {
-            opt2 = opt2.min(mean(
-                &static_list_losses(&costs, l, &[a, b], &rows).unwrap(),
-            ));
-        }
+    // The greedy guarantee (paper 2.2, [6]): with the coverage F(S) =
+    // mean_i (max_j c_ij - min_{j in S} c_ij), monotone submodular with F({}) = 0,
+    // the greedy list of k keeps F >= (1 - 1/e) of the best list of k, found here
+    // by enumerating every pair and triple.
+    let coverage = |s: &[u32]| -> f64 {
+        rows.iter()
+            .map(|&i| {
+                let row = &costs[i * l..(i + 1) * l];
+                let worst = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                worst - s.iter().map(|&j| row[j as usize]).fold(worst, f64::min)
+            })
+            .sum::<f64>()
+            / rows.len() as f64
+    };
+    let subsets = |k: usize| -> Vec<Vec<u32>> {
+        (0u32..1 << l)
+            .filter(|m| m.count_ones() as usize == k)
+            .map(|m| (0..l as u32).filter(|j| m & (1 << j) != 0).collect())
+            .collect()
+    };
+    for k in [2, 3] {
+        let best = subsets(k).iter().map(|s| coverage(s)).fold(0.0, f64::max);
+        let greedy = coverage(&list[..k]);
+        assert!(
+            greedy >= (1.0 - (-1.0f64).exp()) * best - 1e-12,
+            "k={k}: greedy {greedy} vs best {best}"
+        );
+        // And the loss view of the same lists agrees: F(S) = mean(worst - best) - loss(S).
+        let loss = mean(&static_list_losses(&costs, l, &list[..k], &rows).unwrap());
+        let spread = coverage(&(0..l as u32).collect::<Vec<_>>());
+        assert!((greedy - (spread - loss)).abs() < 1e-9);
     }
-    assert!(opt2 <= greedy2 + 1e-12);
 }
 
 #[test]

@@ -430,8 +430,16 @@ mod tests {
                             continue;
                         }
                         let t = ny as usize * w + nx as usize;
+                        // Odd seeds: edge costs in [1, 3], so a search that counted
+                        // edges instead of summing costs would fail the oracle; the
+                        // Chebyshev heuristic stays consistent (every edge costs >= 1).
+                        let cost = if seed % 2 == 1 {
+                            1.0 + 2.0 * rng.uniform()
+                        } else {
+                            1.0
+                        };
                         if free[t] {
-                            adj[s].push((t, 1.0));
+                            adj[s].push((t, cost));
                         }
                     }
                 }

@@ -2,9 +2,14 @@
 
 Usage: read_artifacts.py STATUS_JSON ROOT
 STATUS_JSON is the output of `lp status CONFIG --json`; ROOT the project root.
-Prints one JSON object with what was checked; exits non-zero on any mismatch.
+Prints one JSON object with what was checked, and the values it read so that
+the caller can
+compare them with lp's own reader (floats as their shortest round-trip text,
+repr(), which Rust's parser reads back exactly; NaN as null); exits non-zero on
+any mismatch.
 """
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -52,4 +57,23 @@ costs = pl.read_parquet(paths["costs"] / "data.parquet")
 split = pl.read_parquet(paths["split"] / "data.parquet")
 j = costs.join(split, on="env_id")
 assert set(j["split"].unique()) == {"train", "validation", "test"}
-print(json.dumps({"ok": True, "rows": checked}))
+
+
+def text(xs):
+    return [None if math.isnan(x) else repr(float(x)) for x in xs]
+
+
+# The values, read by the two libraries in turn, for the caller to compare.
+level = pd.read_parquet(paths["train_level@1"] / "data.parquet")
+metrics = pl.read_parquet(paths["evaluate"] / "data.parquet")
+values = {
+    "costs.cost": text(costs["cost"].to_list()),
+    "costs.env_id": [int(x) for x in pd.read_parquet(paths["costs"] / "data.parquet")["env_id"]],
+    "features.phi": text([v for row in pdf["phi"] for v in row]),
+    "train_level@1.beta": text([v for row in level["beta"] for v in row]),
+    "train_level@1.iterations": [int(x) for x in level["iterations"]],
+    "train_level@1.converged": [bool(x) for x in level["converged"]],
+    "evaluate.gap_remaining": text(metrics["gap_remaining"].to_list()),
+    "evaluate.method": metrics["method"].to_list(),
+}
+print(json.dumps({"ok": True, "rows": checked, "values": values}))

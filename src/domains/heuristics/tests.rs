@@ -335,7 +335,9 @@ fn searches_agree_with_a_bfs_oracle_on_random_environments() {
                 "{steps} vs {opt}"
             );
             suboptimal += usize::from(steps > opt as f64);
-            assert_eq!(r.cost, p.scale_max * r.search.expansions as f64 / 10_000.0);
+            // The cost is the expansions on [0, scale_max] (checked at its ends in
+            // `unsolved_and_saturated_searches_cost_scale_max`), and monotone.
+            assert!(r.cost > 0.0 && r.cost < p.scale_max);
         }
         if opt == u32::MAX {
             unreachable += 1;
@@ -461,6 +463,73 @@ fn features_are_the_hog_of_the_rendered_box() {
     assert_eq!(at(envs[0].x_lower, -0.15), 1.0);
     assert_eq!(at(envs[0].x_upper, -0.0), 0.0);
     assert_eq!(at(envs[0].x_upper, 0.27), 0.0);
-    let phi0 = features::phi(&envs[0], &p).unwrap();
-    assert_eq!(&values[..1620], phi0.as_slice());
+    // Exact area coverage: the ink is the two blocks' area in pixels (the blocks
+    // never overlap: one is above y = 0.05, the other below -0.05).
+    let ink: f64 = img.data.iter().sum();
+    let area = 2.0 * 0.075 * 0.2 * 1e6;
+    assert!((ink - area).abs() < 1e-6 * area, "{ink} vs {area}");
+    // The HoG itself is checked against scikit-image in `features::hog`; here,
+    // that the stage puts each environment's HoG in its own row (an indexing check).
+    for (i, env) in envs.iter().enumerate() {
+        let phi = features::phi(env, &p).unwrap();
+        assert_eq!(&values[i * 1620..(i + 1) * 1620], phi.as_slice());
+    }
+    // Axis-aligned block edges: in every block (36 values, 4 cells x 9 bins) the
+    // mass is in the horizontal-gradient bin 0 and the vertical bin 4, up to the
+    // anti-aliased corners.
+    for block in values[..1620].chunks(36) {
+        let total: f64 = block.iter().sum();
+        let axis: f64 = block.chunks(9).map(|cell| cell[0] + cell[4]).sum();
+        assert!(axis >= 0.9 * total - 1e-12, "{axis} of {total}");
+    }
+}
+
+#[test]
+fn unsolved_and_saturated_searches_cost_scale_max() {
+    let env = |xu: f64, xl: f64| ArmEnv {
+        env_id: 0,
+        x_upper: xu,
+        x_lower: xl,
+        y_upper: 0.15,
+        y_lower: -0.15,
+        block_width: 0.075,
+        block_height: 0.2,
+    };
+    let weighted_a_star = Element {
+        element_id: 0,
+        name: "no_heuristic".into(),
+        attractor: None,
+    };
+    let p = CostParams {
+        scale_max: 7.0,
+        ..CostParams::default()
+    };
+    // Both blocks over the base: link 0 (0.075 long) cannot turn past either.
+    let walled = plan(&env(0.0, 0.0), &weighted_a_star, &p).unwrap();
+    assert!(!walled.search.found);
+    assert_eq!(walled.cost, 7.0);
+    // A wide gap is solvable; with a cap of 3 expansions the search saturates.
+    let open = env(-0.2, 0.2);
+    let full = plan(&open, &weighted_a_star, &p).unwrap();
+    assert!(full.search.found && full.search.expansions > 3);
+    assert!(full.cost > 0.0 && full.cost < 7.0);
+    let capped = CostParams {
+        max_expansions: 3,
+        ..p.clone()
+    };
+    let sat = plan(&open, &weighted_a_star, &capped).unwrap();
+    assert!(sat.search.saturated && !sat.search.found);
+    assert_eq!(sat.cost, 7.0);
+    // Costs order the elements as their expansions do.
+    let attractor = Element {
+        element_id: 1,
+        name: "attractor_0".into(),
+        attractor: Some([2.0, -1.0, 0.5]),
+    };
+    let other = plan(&open, &attractor, &p).unwrap();
+    assert!(other.search.found);
+    assert_eq!(
+        other.cost.total_cmp(&full.cost),
+        other.search.expansions.cmp(&full.search.expansions)
+    );
 }

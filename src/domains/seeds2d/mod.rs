@@ -455,8 +455,17 @@ mod tests {
         let lib = Seeds2d.library(&l, 3, &envs, &NoProgress).unwrap();
         assert_eq!(lib.n_rows(), 4);
         assert_eq!(lib.f64_fixed("waypoints").unwrap().0, 200);
-        let costs = Seeds2d.costs(&c, 3, &envs, &lib, &NoProgress).unwrap();
-        let feats = Seeds2d.features(&f, &envs, &lib, &NoProgress).unwrap();
+        // Four threads against one, whatever the machine's core count.
+        let four = rayon::ThreadPoolBuilder::new()
+            .num_threads(4)
+            .build()
+            .unwrap();
+        let (costs, feats) = four.install(|| {
+            (
+                Seeds2d.costs(&c, 3, &envs, &lib, &NoProgress).unwrap(),
+                Seeds2d.features(&f, &envs, &lib, &NoProgress).unwrap(),
+            )
+        });
         assert_eq!(costs.n_rows(), 40);
         assert_eq!(feats.f64_fixed("phi").unwrap().0, 73);
         let one = rayon::ThreadPoolBuilder::new()
@@ -471,7 +480,8 @@ mod tests {
         });
         assert_eq!(costs.content_hash(), costs1.content_hash());
         assert_eq!(feats.content_hash(), feats1.content_hash());
-        // Env-major order, and each cost equals an independent replay.
+        // Env-major order, and each cost equals a replay of CHOMP on its own
+        // (an indexing check: the same optimiser, called per pair).
         let (ids, els) = (
             costs.u32("env_id").unwrap(),
             costs.u32("element_id").unwrap(),
