@@ -19,6 +19,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use super::dag::{Dag, Node};
 use super::key::RunKey;
 use super::stage::{Artifact, Input, Job, Registry, StageError};
@@ -142,24 +144,31 @@ pub fn run(
         ));
         Ok(())
     };
+    // Hashing is the cost of a no-op run: the artifacts are hashed in parallel.
+    let checks: Vec<Result<Option<String>, StoreError>> = dag
+        .nodes
+        .par_iter()
+        .map(|node| match store.state(&node.key) {
+            ObjectState::Absent => Ok(None),
+            ObjectState::Incomplete(why) => Ok(Some(why)),
+            ObjectState::Complete => match store.verify(&node.key) {
+                Ok(_) => Ok(Some(String::new())),
+                Err(StoreError::Corrupt { why, .. }) => Ok(Some(why)),
+                Err(e) => Err(e),
+            },
+        })
+        .collect();
     let mut todo: HashSet<usize> = HashSet::new();
-    for (i, node) in dag.nodes.iter().enumerate() {
-        match store.state(&node.key) {
-            ObjectState::Absent => {
+    for (i, check) in checks.into_iter().enumerate() {
+        match check? {
+            None => {
                 todo.insert(i);
             }
-            ObjectState::Incomplete(why) => {
+            Some(why) if !why.is_empty() => {
                 quarantine(i, &why)?;
                 todo.insert(i);
             }
-            ObjectState::Complete => match store.verify(&node.key) {
-                Ok(_) => {}
-                Err(StoreError::Corrupt { why, .. }) => {
-                    quarantine(i, &why)?;
-                    todo.insert(i);
-                }
-                Err(e) => return Err(e.into()),
-            },
+            Some(_) => {}
         }
     }
     let mut loaded: HashMap<usize, Arc<Artifact>> = HashMap::new();
