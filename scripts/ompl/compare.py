@@ -57,6 +57,10 @@ def load(paths):
                 for k in ("impl", "env_id", "planner", "budget_kind", "budget", "solved", "checks"):
                     if k not in r:
                         sys.exit(f"{p}:{n}: missing field {k!r}")
+                # runs of a variant (T-RRT without an objective) are kept apart from the default
+                obj = (r.get("params") or {}).get("objective")
+                if r["planner"] == "TRRT" and obj == "mechanical":
+                    r["planner"] = "TRRT[mechanical]"
                 runs.append(r)
     return runs
 
@@ -264,6 +268,9 @@ def per_env_tables(runs, full):
         for fam in fams:
             row = [fam]
             for i in impls:
+                if not any(frac[(fam, e, i)][1] for e in envs):
+                    row.append("-")
+                    continue
                 a = s = n = 0
                 for e in envs:
                     k, t = frac[(fam, e, i)]
