@@ -1,15 +1,13 @@
-//! A tiny, dependency-free raster plotting library for lp's reports.
+//! A small raster plotting library for lp's reports.
 //!
 //! Reports need a handful of PNG figures (loss against list size, environments
 //! with coloured trajectories), not a plotting framework, so this module owns the
-//! whole path from shapes to bytes in a few hundred lines instead of pulling in an
-//! image or font stack:
+//! drawing and the layout, and leaves the file format to a library:
 //!
 //! - [`canvas`]: an RGB8 [`Canvas`] with anti-aliased shapes and a world-to-pixel
 //!   [`Viewport`] (y up), enough to draw obstacles and trajectories;
 //! - [`font`]: an embedded 5x7 ASCII bitmap font scaled by an integer factor;
-//! - [`png`]: a PNG encoder with its own CRC-32, Adler-32 and DEFLATE (LZ77 with
-//!   fixed Huffman codes, stored blocks when those are shorter), byte-deterministic;
+//! - [`png`]: PNG encoding through the `png` crate, byte-deterministic;
 //! - [`chart`]: [`line_chart`] (mean loss against list size with confidence
 //!   intervals), [`panel_grid`] and [`with_caption`] for composing figures.
 //!
@@ -22,12 +20,12 @@ pub mod chart;
 pub mod font;
 pub mod png;
 
+pub use self::png::encode_png;
 pub use canvas::{Canvas, PixelRect, Rgb, Viewport};
 pub use chart::{
     level_colour, line_chart, panel_grid, with_caption, CaptionPos, LineChartSpec, Point, Series,
     PALETTE,
 };
-pub use png::encode_png;
 
 /// What can go wrong when building a figure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -50,4 +48,30 @@ pub enum PlotError {
     NoData,
     #[error("panel grid: {0}")]
     BadGrid(&'static str),
+}
+
+/// Runs `tests/python/<script>` with `args` under the interpreter in `LP_PYTHON`
+/// (set by `scripts/test` to a venv with the reference libraries) and returns
+/// its standard output. Without `LP_PYTHON` the calling test fails: a reference
+/// comparison that silently does not run is worse than none.
+#[cfg(test)]
+pub(crate) fn python_reference(script: &str, args: &[String]) -> String {
+    let python = std::env::var_os("LP_PYTHON").unwrap_or_else(|| {
+        panic!(
+            "LP_PYTHON is unset: this test compares with a Python reference \
+             (tests/python/{script}); run the tests through ./scripts/test, which sets it"
+        )
+    });
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/");
+    let out = std::process::Command::new(&python)
+        .arg(format!("{path}{script}"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run LP_PYTHON={python:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{script} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("the reference prints UTF-8")
 }

@@ -6,9 +6,11 @@ checks the signature and every chunk CRC, inflates IDAT with Python's zlib (whic
 checks the Adler-32), undoes the five PNG row filters, and prints
 {"width", "height", "crc32" (of the raw RGB8 pixels), "n_bytes", "pil_agrees"}.
 pil_agrees is null when PIL is not installed, else whether PIL decodes the same
-pixels. Only 8-bit RGB, non-interlaced images (what lp writes) are accepted.
+pixels. With --pixels OUT, also writes the decoded pixels (row-major RGB8, no
+padding) to OUT, so a test can compare them byte for byte. Only 8-bit RGB,
+non-interlaced images (what lp writes) are accepted.
 
-Usage: png_check.py FILE.png
+Usage: png_check.py FILE.png [--pixels OUT]
 """
 import json
 import struct
@@ -65,9 +67,15 @@ def decode(data):
 
 
 def main():
-    path = sys.argv[1]
+    args = sys.argv[1:]
+    if len(args) not in (1, 3) or (len(args) == 3 and args[1] != "--pixels"):
+        sys.exit(__doc__)
+    path = args[0]
     with open(path, "rb") as f:
         width, height, pixels = decode(f.read())
+    if len(args) == 3:
+        with open(args[2], "wb") as f:
+            f.write(pixels)
     try:
         from PIL import Image
 
