@@ -12,7 +12,7 @@
 //! [`with_caption`], over plain canvases, so any drawing can become a panel.
 
 use super::canvas::{Canvas, PixelRect, Rgb, Viewport, MAX_SIDE};
-use super::font::{max_chars, text_height, text_width};
+use super::font::{self, metrics, text_width, LineMetrics};
 use super::PlotError;
 
 /// Series colours in order (Tableau 10: distinct, and legible on white).
@@ -240,6 +240,37 @@ fn axes(spec: &LineChartSpec) -> Result<Axes, PlotError> {
     })
 }
 
+/// Chart text at one size: `fs` pixels per em, its line metrics, the height
+/// of its line box and the padding that goes with it, in pixels.
+struct TextStyle {
+    fs: f64,
+    m: LineMetrics,
+    /// A line box, `ceil(ascent + descent)`.
+    th: i64,
+    pad: i64,
+}
+
+impl TextStyle {
+    fn new(fs: f64) -> TextStyle {
+        let m = metrics(fs);
+        TextStyle {
+            fs,
+            m,
+            th: m.height().ceil() as i64,
+            pad: (0.4 * fs).round() as i64,
+        }
+    }
+
+    fn width(&self, s: &str) -> i64 {
+        text_width(s, self.fs).ceil() as i64
+    }
+
+    /// The baseline of a line whose box has its top at `top`.
+    fn baseline(&self, top: i64) -> f64 {
+        top as f64 + self.m.ascent.round()
+    }
+}
+
 /// Draws the chart with the legend inside the plot (`inside`) or right of it,
 /// the y range raised by `extra` ticks; also returns how many data pixels the
 /// legend hides.
@@ -251,32 +282,41 @@ fn draw(
 ) -> Result<(Canvas, Viewport, usize), PlotError> {
     let mut cv = Canvas::new(spec.width, spec.height, Rgb::WHITE)?;
     let (width, n) = (spec.width as i64, spec.series.len());
-    // Layout in pixels: s is the text scale, th the height of a line of text.
-    let s = 1 + (spec.width.min(spec.height) >= 400) as usize;
-    let (th, pad, tick) = (text_height(s) as i64, 5 * s as i64, 5);
-    let tw = |t: &str, k: usize| text_width(t, k) as i64;
+    // Layout in pixels: text of 14 px per em (11 below 400 px), s the weight of
+    // lines and markers.
+    let big = spec.width.min(spec.height) >= 400;
+    let (s, ty) = if big {
+        (2, TextStyle::new(14.0))
+    } else {
+        (1, TextStyle::new(11.0))
+    };
+    let (th, pad, tick) = (ty.th, ty.pad, 5);
     let (y0, y1) = (ax.y.0, ax.y.1 + extra as f64 * ax.y_step);
     let y_ticks = ticks(y0, y1, ax.y_step);
     let y_labels: Vec<String> = y_ticks.iter().map(|&v| label(v, ax.y_step)).collect();
     // The title is one size up when that fits on a line, and wrapped.
-    let ts = s + (tw(&spec.title, s + 1) + 4 * pad <= width) as usize;
-    let title = wrap(
-        &spec.title,
-        max_chars(spec.width.saturating_sub(2 * pad as usize), ts),
-    );
-    let title_line = th / s as i64 * ts as i64 + ts as i64;
+    let large = TextStyle::new((ty.fs * 1.25).round());
+    let tt = if large.width(&spec.title) + 4 * pad <= width {
+        large
+    } else {
+        TextStyle::new(ty.fs)
+    };
+    let title = wrap(&spec.title, (width - 2 * pad) as f64, |l| {
+        text_width(l, tt.fs)
+    });
+    let title_line = tt.th;
     let top = 3 * pad + (!spec.title.is_empty()) as i64 * title.len() as i64 * title_line;
-    let label_room = |l: &str| if l.is_empty() { 0 } else { th + 2 * pad };
-    let max_label = y_labels.iter().map(|l| tw(l, s)).max().unwrap_or(0);
+    let label_room = |l: &str| if l.is_empty() { 0 } else { th + pad };
+    let max_label = y_labels.iter().map(|l| ty.width(l)).max().unwrap_or(0);
     let left = 2 * pad + label_room(&spec.y_label) + max_label + tick;
-    let bottom = tick + 2 * pad + th + label_room(&spec.x_label);
+    let bottom = tick + pad + th + label_room(&spec.x_label) + pad;
     let names = spec
         .series
         .iter()
-        .map(|x| tw(&x.name, s))
+        .map(|x| ty.width(&x.name))
         .max()
         .unwrap_or(0);
-    let (sample, row) = (14 * s as i64, th + pad);
+    let (sample, row) = (14 * s as i64, th + pad / 2);
     let (bw, bh) = (3 * pad + sample + names, n as i64 * row + pad);
     let right = if inside { 3 * pad } else { bw + 4 * pad };
     let (pw, ph) = (width - left - right, spec.height as i64 - top - bottom);
@@ -384,43 +424,49 @@ fn draw(
     };
     cv.blit(&plot, left - m, top - m);
 
-    // Text: tick labels, axis labels, title, legend.
+    // Text: tick labels (digits centred on their tick by the capital height),
+    // axis labels, title, legend.
+    let fs = ty.fs;
+    let mid = (ty.m.cap_height / 2.0).round();
     for (&v, l) in y_ticks.iter().zip(&y_labels) {
-        cv.text(left - tick - pad - tw(l, s), ypx(v) - th / 2, l, s, INK);
+        let x = left - tick - pad - ty.width(l);
+        cv.text_px(x as f64, ypx(v) as f64 + mid, l, fs, INK);
     }
+    let below = ty.baseline(top + ph + tick + pad);
     for &v in &ax.x_ticks {
         let l = label(v, ax.x_step);
-        cv.text(xpx(v) - tw(&l, s) / 2, top + ph + tick + pad, &l, s, INK);
+        let x = xpx(v) - ty.width(&l) / 2;
+        cv.text_px(x as f64, below, &l, fs, INK);
     }
     let xl = &spec.x_label;
-    cv.text(
-        left + (pw - tw(xl, s)) / 2,
-        top + ph + tick + 3 * pad + th,
-        xl,
-        s,
-        INK,
-    );
+    let x = left + (pw - ty.width(xl)) / 2;
+    cv.text_px(x as f64, below + (th + pad) as f64, xl, fs, INK);
+    // The y label reads upwards, its line box pad from the left edge.
     let yl = &spec.y_label;
-    cv.text_up(pad, top + (ph - tw(yl, s)) / 2, yl, s, INK);
+    let y = top + (ph + ty.width(yl)) / 2;
+    cv.text_up_px(ty.baseline(pad), y as f64, yl, fs, INK);
     for (k, line) in title.iter().enumerate() {
-        let w = tw(line, ts);
+        let w = tt.width(line);
         let x = (left + (pw - w) / 2).min(width - w - pad).max(pad);
-        cv.text(x, 2 * pad + k as i64 * title_line, line, ts, Rgb::BLACK);
+        let y = tt.baseline(2 * pad + k as i64 * title_line);
+        cv.text_px(x as f64, y, line, tt.fs, Rgb::BLACK);
     }
     if n > 0 {
         cv.fill_rect(bx, by, bw, bh, Rgb::WHITE);
         cv.stroke_rect(bx, by, bw, bh, 1, GRID);
     }
     for (i, ser) in spec.series.iter().enumerate() {
-        let (ty, c) = (by + pad + i as i64 * row, spec.color(i));
+        let (row_top, c) = (by + pad + i as i64 * row, spec.color(i));
+        let baseline = ty.baseline(row_top);
+        // The sample line runs through the middle of the lower-case letters.
         let (a, b, cy) = (
             (bx + pad) as f64,
             (bx + pad + sample) as f64,
-            (ty + th / 2) as f64,
+            baseline - (ty.m.x_height / 2.0).round() + 0.5,
         );
         series_stroke(&mut cv, &[(a, cy), (b, cy)], ser.dashed, lw, c);
         cv.fill_circle((a + b) / 2.0, cy, 2.0 * lw, c);
-        cv.text(bx + 2 * pad + sample, ty, &ser.name, s, INK);
+        cv.text_px((bx + 2 * pad + sample) as f64, baseline, &ser.name, fs, INK);
     }
     Ok((cv, vp, hid))
 }
@@ -469,46 +515,55 @@ pub enum CaptionPos {
     Bottom,
 }
 
-/// Greedy word wrap to at most `max` characters a line; `\n` forces a break and
-/// words longer than a line are split.
-fn wrap(text: &str, max: usize) -> Vec<String> {
+/// Greedy word wrap into lines at most `max` wide as measured by `width`; `\n`
+/// forces a break and a word wider than a line is split between characters
+/// (each line holds at least one).
+fn wrap(text: &str, max: f64, width: impl Fn(&str) -> f64) -> Vec<String> {
     let mut lines = Vec::new();
     for para in text.split('\n') {
         let mut line = String::new();
         for word in para.split_whitespace() {
-            let mut word: Vec<char> = word.chars().collect();
-            while word.len() > max {
-                if !line.is_empty() {
-                    lines.push(std::mem::take(&mut line));
-                }
-                lines.push(word.drain(..max).collect());
-            }
-            let n = line.chars().count();
-            if n > 0 && n + 1 + word.len() > max {
-                lines.push(std::mem::take(&mut line));
+            let joined = if line.is_empty() {
+                word.to_string()
+            } else {
+                format!("{line} {word}")
+            };
+            if width(&joined) <= max {
+                line = joined;
+                continue;
             }
             if !line.is_empty() {
-                line.push(' ');
+                lines.push(std::mem::take(&mut line));
             }
-            line.extend(word);
+            for ch in word.chars() {
+                line.push(ch);
+                if width(&line) > max && line.chars().count() > 1 {
+                    line.pop();
+                    lines.push(std::mem::replace(&mut line, ch.to_string()));
+                }
+            }
         }
         lines.push(line);
     }
     lines
 }
 
-/// `canvas` with a strip of centred, word-wrapped `text` above or below it.
+/// `canvas` with a strip of centred, word-wrapped `text` above or below it, at
+/// text scale `scale` (12 px per em per step, see [`font::scale_px`]).
 pub fn with_caption(
     canvas: &Canvas,
     text: &str,
     scale: usize,
     pos: CaptionPos,
 ) -> Result<Canvas, PlotError> {
-    let s = scale.max(1);
-    let pad = 4 * s;
-    let lines = wrap(text, max_chars(canvas.width().saturating_sub(2 * pad), s));
-    let line_h = text_height(s) + 3 * s;
-    let strip = lines.len() * line_h + 2 * pad - 3 * s;
+    let px = font::scale_px(scale);
+    let m = metrics(px);
+    let pad = (0.4 * px).round() as usize;
+    let leading = (0.25 * px).round() as usize;
+    let max = canvas.width().saturating_sub(2 * pad) as f64;
+    let lines = wrap(text, max, |l| text_width(l, px));
+    let line_h = m.height().ceil() as usize + leading;
+    let strip = lines.len() * line_h - leading + 2 * pad;
     let mut out = Canvas::new(canvas.width(), canvas.height() + strip, Rgb::WHITE)?;
     let (img_y, text_y) = match pos {
         CaptionPos::Top => (strip, pad),
@@ -516,8 +571,9 @@ pub fn with_caption(
     };
     out.blit(canvas, 0, img_y as i64);
     for (k, l) in lines.iter().enumerate() {
-        let x = (canvas.width() as i64 - text_width(l, s) as i64) / 2;
-        out.text(x, (text_y + k * line_h) as i64, l, s, Rgb::BLACK);
+        let x = ((canvas.width() as f64 - text_width(l, px)) / 2.0).round();
+        let y = (text_y + k * line_h) as f64 + m.ascent.round();
+        out.text_px(x, y, l, px, Rgb::BLACK);
     }
     Ok(out)
 }
@@ -667,13 +723,15 @@ mod tests {
             pt(3.0, 0.0),
         ];
         let full = LineChartSpec {
-            series: vec![Series::new("zigzag", zigzag)],
+            // A name wide enough that the legend cannot sit between the data and an edge.
+            series: vec![Series::new("a zigzag through every corner", zigzag)],
             y_range: Some((0.0, 1.0)),
             ..spec()
         };
         let (cv, crowded) = render(&full).unwrap();
         // Outside, the legend takes room from the plot; the curve stays complete.
-        assert!(crowded.rect.width + 100.0 < roomy.rect.width);
+        let legend = 28.0 + text_width(&full.series[0].name, 14.0); // sample line and name
+        assert!(crowded.rect.width + legend < roomy.rect.width);
         let right = (crowded.rect.left + crowded.rect.width) as usize;
         let c = full.color(0);
         let legend_ink = (0..cv.height())
@@ -681,6 +739,107 @@ mod tests {
             .filter(|&(x, y)| cv.get(x, y) == Some(c))
             .count();
         assert!(legend_ink > 0, "no legend sample right of the plot");
+    }
+
+    #[test]
+    fn the_same_chart_gives_the_same_png_bytes() {
+        let sp = spec();
+        let (a, b) = (line_chart(&sp).unwrap(), line_chart(&sp.clone()).unwrap());
+        assert_eq!(a, b);
+        assert_eq!(super::super::encode_png(&a), super::super::encode_png(&b));
+    }
+
+    /// Dark text pixels (ink of the title, labels, ticks) in columns x0..x1 and rows y0..y1.
+    fn dark(
+        cv: &Canvas,
+        x: std::ops::Range<usize>,
+        y: std::ops::Range<usize>,
+    ) -> Vec<(usize, usize)> {
+        y.flat_map(|y| x.clone().map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                cv.get(x, y)
+                    .is_some_and(|c| c.0 < 160 && c.0 == c.1 && c.1 == c.2)
+            })
+            .collect()
+    }
+
+    /// Pixels where two canvases of one size differ.
+    fn changed(a: &Canvas, b: &Canvas) -> Vec<(usize, usize)> {
+        let w = a.width();
+        (0..w * a.height())
+            .filter(|&k| a.pixels()[3 * k..3 * k + 3] != b.pixels()[3 * k..3 * k + 3])
+            .map(|k| (k % w, k / w))
+            .collect()
+    }
+
+    #[test]
+    fn title_and_axis_labels_sit_centred_in_their_margins() {
+        for (width, height) in [(800, 500), (380, 260)] {
+            // Blank labels keep the layout (a label's room depends only on it
+            // being non-empty), so the difference to a chart with text is its ink.
+            let blank = LineChartSpec {
+                width,
+                height,
+                title: " ".into(),
+                x_label: " ".into(),
+                y_label: " ".into(),
+                ..spec()
+            };
+            let (base, vp) = render(&blank).unwrap();
+            let r = vp.rect;
+            let (left, top) = (r.left as usize, r.top as usize);
+            let (right, bottom) = ((r.left + r.width) as usize, (r.top + r.height) as usize);
+            let (cx, cy) = (r.left + r.width / 2.0, r.top + r.height / 2.0);
+            let ticks_x = dark(&base, 0..left - 5, 0..height);
+            let ticks_y = dark(&base, 0..width, bottom + 5..height);
+            assert!(!ticks_x.is_empty() && !ticks_y.is_empty());
+            let centre = |ink: &[(usize, usize)], axis: fn(&(usize, usize)) -> usize| {
+                let lo = ink.iter().map(axis).min().unwrap() as f64;
+                let hi = ink.iter().map(axis).max().unwrap() as f64 + 1.0;
+                (lo + hi) / 2.0
+            };
+            let cases = [
+                ("title", "Case A: λ, φ(x, ξ)", 0),
+                ("x", "list size", 1),
+                ("y", "mean test loss", 2),
+            ];
+            for (what, text, k) in cases {
+                let mut sp = blank.clone();
+                *[&mut sp.title, &mut sp.x_label, &mut sp.y_label][k] = text.into();
+                let (cv, vp2) = render(&sp).unwrap();
+                assert_eq!(vp2.rect, r, "{what}: the layout moved");
+                let ink = changed(&base, &cv);
+                assert!(ink.len() > 30, "{what}: {} pixels of ink", ink.len());
+                let (x0, x1) = (
+                    ink.iter().map(|p| p.0).min().unwrap(),
+                    ink.iter().map(|p| p.0).max().unwrap(),
+                );
+                let (y0, y1) = (
+                    ink.iter().map(|p| p.1).min().unwrap(),
+                    ink.iter().map(|p| p.1).max().unwrap(),
+                );
+                let msg = format!(
+                    "{width}x{height} {what}: ink x {x0}..={x1}, y {y0}..={y1}, plot {r:?}"
+                );
+                match what {
+                    "title" => {
+                        assert!(y0 >= 2 && y1 < top, "{msg}");
+                        assert!((centre(&ink, |p| p.0) - cx).abs() <= 2.0, "{msg}");
+                    }
+                    "x" => {
+                        let below_ticks = ticks_y.iter().map(|p| p.1).max().unwrap();
+                        assert!(y0 > below_ticks + 1 && y1 < height - 1, "{msg}");
+                        assert!((centre(&ink, |p| p.0) - cx).abs() <= 2.0, "{msg}");
+                    }
+                    _ => {
+                        let ticks_left = ticks_x.iter().map(|p| p.0).min().unwrap();
+                        assert!(x0 >= 2 && x1 + 1 < ticks_left, "{msg}");
+                        assert!((centre(&ink, |p| p.1) - cy).abs() <= 2.0, "{msg}");
+                    }
+                }
+                assert!(x1 < right || what == "title", "{msg}");
+            }
+        }
     }
 
     #[test]
@@ -700,12 +859,9 @@ mod tests {
         assert!(cap.height() > g.height());
         assert_eq!(cap.crop(0, 0, g.width(), g.height()).unwrap(), g);
         let strip = &cap.pixels()[3 * g.width() * g.height()..];
-        assert!(
-            strip.chunks(3).any(|p| p == [0, 0, 0]),
-            "caption has no ink"
-        );
+        assert!(strip.chunks(3).any(|p| p[0] < 64), "caption has no ink");
         assert_eq!(
-            wrap("aa bb cc\ndddddd", 5),
+            wrap("aa bb cc\ndddddd", 5.0, |l| l.chars().count() as f64),
             vec!["aa bb", "cc", "ddddd", "d"]
         );
     }

@@ -2,11 +2,13 @@
 //!
 //! Reports need a handful of PNG figures (loss against list size, environments
 //! with coloured trajectories), not a plotting framework, so this module owns the
-//! drawing and the layout, and leaves the file format to a library:
+//! drawing and the layout, and leaves the file format and the font to libraries:
 //!
 //! - [`canvas`]: an RGB8 [`Canvas`] with anti-aliased shapes and a world-to-pixel
 //!   [`Viewport`] (y up), enough to draw obstacles and trajectories;
-//! - [`font`]: an embedded 5x7 ASCII bitmap font scaled by an integer factor;
+//! - [`font`]: proportional, anti-aliased text in the bundled DejaVu Sans
+//!   (`assets/fonts/`, embedded), rasterised by `ab_glyph`, with the widths that
+//!   layout needs; it covers Greek, so labels can use the paper's symbols;
 //! - [`png`]: PNG encoding through the `png` crate, byte-deterministic;
 //! - [`chart`]: [`line_chart`] (mean loss against list size with confidence
 //!   intervals), [`panel_grid`] and [`with_caption`] for composing figures.
@@ -26,6 +28,7 @@ pub use chart::{
     level_colour, line_chart, panel_grid, with_caption, CaptionPos, LineChartSpec, Point, Series,
     PALETTE,
 };
+pub use font::{metrics, text_width, LineMetrics};
 
 /// What can go wrong when building a figure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
