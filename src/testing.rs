@@ -14,3 +14,23 @@ pub fn python() -> String {
         ),
     }
 }
+
+/// Runs `tests/python/<script>` with `args` under the interpreter in `LP_PYTHON`
+/// (set by `scripts/test` to a venv with the reference libraries) and returns
+/// its standard output. Without `LP_PYTHON` the calling test fails: a reference
+/// comparison that silently does not run is worse than none.
+pub fn python_reference(script: &str, args: &[String]) -> String {
+    let python = python();
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/");
+    let out = std::process::Command::new(&python)
+        .arg(format!("{path}{script}"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run LP_PYTHON={python:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{script} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("the reference prints UTF-8")
+}

@@ -401,7 +401,7 @@ mod tests {
         for px in [11u32, 12, 14, 16, 24, 40] {
             let mut args = vec![font.to_string(), px.to_string()];
             args.extend(strings.iter().map(|s| s.to_string()));
-            let out = super::super::python_reference("font_metrics.py", &args);
+            let out = crate::testing::python_reference("font_metrics.py", &args);
             let v: serde_json::Value = serde_json::from_str(&out).unwrap();
             for (i, s) in strings.iter().enumerate() {
                 let reference = v["raqm"][i].as_f64().unwrap_or_else(|| {

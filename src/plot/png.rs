@@ -148,7 +148,7 @@ mod tests {
                 "--pixels".into(),
                 raw.display().to_string(),
             ];
-            let out = super::super::python_reference("png_check.py", &args);
+            let out = crate::testing::python_reference("png_check.py", &args);
             let decoded = std::fs::read(&raw).unwrap();
             let _ = (std::fs::remove_file(&png), std::fs::remove_file(&raw));
             let v: serde_json::Value = serde_json::from_str(&out).unwrap();
