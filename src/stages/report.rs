@@ -94,7 +94,8 @@ impl StageImpl for Report {
         "report"
     }
     fn version(&self, _: &Resolved) -> u32 {
-        1
+        // 2: PNGs through the png crate, text in DejaVu Sans.
+        2
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["evaluate", "sample", "library"]
@@ -240,6 +241,8 @@ impl StageImpl for Report {
         if budget >= 1 && !series.is_empty() {
             let spec = LineChartSpec {
                 title: format!("{name}: test loss against list size"),
+                x_label: "list size B".into(),
+                y_label: "mean test loss (eq. 9), 95% interval".into(),
                 series,
                 ..Default::default()
             };
