@@ -75,7 +75,7 @@ impl StageImpl for DomainStageImpl {
             .map(|(name, bytes)| {
                 let table = if name.ends_with(".parquet") {
                     Some(
-                        crate::io::read_parquet(bytes.clone())
+                        crate::io::read_parquet_import(bytes.clone())
                             .map_err(|e| {
                                 StageError(format!("{name}: not a readable Parquet file: {e}"))
                             })?
