@@ -4,15 +4,42 @@
 //! - `vw`: the Vowpal Wabbit text of the ConSeqOpt data (data/conseqopt_manipulator):
 //!   one line per (environment, element), `LABEL IMPORTANCE SIZE ENV_ID|ns i:v ...`,
 //!   environments separated by blank lines, one file per split; cost = 1 - LABEL.
+//!   Feature indices run from 1 to [`MAX_FEATURE_DIM`]; UTF-8, with or without a
+//!   byte-order mark.
 //! - `long`: a costs file with columns `env_id, element_id, cost, split` and a
 //!   features file with `env_id, [element_id], phi` (Parquet, `phi` a list or
-//!   fixed-size list of floats) or `env_id, [element_id], <feature columns...>` (CSV).
+//!   fixed-size list of floats) or `env_id, [element_id], <feature columns...>` (CSV
+//!   or Parquet). Other columns of the costs file are ignored; every other column
+//!   of the features file is a feature (an unnamed one is refused: it is usually
+//!   a pandas index written by `to_csv` without `index=False`).
+//!   - Parquet: as polars, pandas and pyarrow write it by default: any codec
+//!     (snappy, zstd, lz4, gzip), integers of any width, `f32` or `f64`, plain,
+//!     large or dictionary-encoded strings, lists or large lists of any numeric
+//!     type, pandas' `__index_level_N__` index columns ignored
+//!     (`crate::io::read_parquet_import`). Errors name `file: row N`.
+//!   - CSV: a header row, RFC 4180 quoting (a quoted field may hold commas and
+//!     quotes), LF or CRLF line ends, an optional UTF-8 byte-order mark, spaces
+//!     around fields ignored, blank lines skipped. Errors name `file:LINE`, the
+//!     physical line in the file.
+//!   - Ids (`env_id`, `element_id`) are integers from 0 to 2^32 - 1, checked
+//!     exactly (`7`, `7.0` and `7e0` are 7; nothing is rounded). Costs are any
+//!     finite numbers (negative ones too: losses are relative). Duplicate column
+//!     names are refused.
+//!
+//! Limits, so that no file, however small or malformed, makes lp allocate
+//! without bound: a feature vector has at most [`MAX_FEATURE_DIM`] (1,000,000)
+//! dimensions, and a dataset at most [`MAX_VALUES`] (100,000,000) feature values
+//! (n x d, or n x L x d for phi(x, xi); 800 MB as f64). Every parser is linear
+//! in its input apart from sorting ids.
 //!
 //! The whole dataset travels in the sample table (`costs` and `phi` as
 //! fixed-width lists), so the `costs` and `features` stages only reshape it. The
 //! pipeline reads the files and hashes their contents into the key; parsing here
-//! is pure, and every error names the file, the line and what is wrong.
+//! is pure, and every error names the file, the line (or row) and what is wrong,
+//! showing the offending value as it was written.
 
+#[cfg(test)]
+mod fuzz;
 mod parse;
 
 use serde::{Deserialize, Serialize};
@@ -20,7 +47,7 @@ use serde::{Deserialize, Serialize};
 use crate::domains::{DataFile, Domain, DomainError, Params, Progress};
 use crate::table::{Column, Table};
 
-pub use parse::{parse_long, parse_vw, Dataset};
+pub use parse::{parse_long, parse_vw, utf8, Dataset, MAX_FEATURE_DIM, MAX_VALUES};
 
 pub struct Import;
 
@@ -130,9 +157,7 @@ impl Domain for Import {
             Format::Vw => {
                 let mut parts = Vec::new();
                 for (split, f) in ["train", "validation", "test"].iter().zip(files) {
-                    let text = std::str::from_utf8(&f.bytes).map_err(|e| {
-                        DomainError::Data(format!("{}: not UTF-8 text: {e}", f.name))
-                    })?;
+                    let text = utf8(&f.name, &f.bytes)?;
                     parts.push(parse_vw(&f.name, text, split, p.namespace.as_deref())?);
                 }
                 Dataset::concat(parts)?
