@@ -93,3 +93,56 @@ fn seeds2d_ci_shows_the_papers_effect() {
     assert!(loss(&m, "loss_regression", "none", 3, "test") > list);
     assert!(loss(&m, "appended", "hinge", 3, "test") < list);
 }
+
+/// Files as polars, pandas and pyarrow write them by default, and a CSV with a
+/// byte-order mark, CRLF and quoted fields: `lp run` imports each, and all give
+/// the same costs and features tables.
+#[test]
+fn import_reads_what_polars_pandas_pyarrow_and_csv_write() {
+    let Some(py) = crate::util::python() else {
+        return;
+    };
+    let p = Project::new("import-tools");
+    let out = std::process::Command::new(py)
+        .arg(crate::util::repo().join("tests/python/write_import_data.py"))
+        .arg(p.dir.join("d"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "write_import_data.py failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let variants = [
+        ("polars", "parquet", "parquet"),
+        ("pandas", "parquet", "parquet"),
+        ("pyarrow", "parquet", "parquet"),
+        ("csv", "csv", "csv"),
+    ];
+    let mut tables = Vec::new();
+    for (tool, c, f) in variants {
+        let config = format!("configs/{tool}.yaml");
+        p.write(
+            &config,
+            &format!(
+                "domain: import\nseed: 1\nsample:\n  format: long\n  costs: d/{tool}/costs.{c}\n  features: d/{tool}/features.{f}\ntrain:\n  budget: 2\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n"
+            ),
+        );
+        p.lp(&["run", "-q", &config]).ok();
+        let read = |stage: &str| {
+            let dir = p.artifact_dir(&config, stage, &[]);
+            lp::io::read_parquet(std::fs::read(dir.join("data.parquet")).unwrap())
+                .unwrap()
+                .0
+        };
+        tables.push((tool, read("costs"), read("features")));
+    }
+    let (_, costs, features) = &tables[0];
+    assert_eq!(costs.n_rows(), 30 * 4);
+    assert_eq!(features.f64_fixed("phi").unwrap().0, 3);
+    for (tool, c, f) in &tables[1..] {
+        assert_eq!(c, costs, "{tool} costs differ from polars'");
+        assert_eq!(f, features, "{tool} features differ from polars'");
+    }
+}
