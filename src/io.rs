@@ -575,30 +575,14 @@ pub fn read_parquet_import(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String
     quiet_catch(|| import_unguarded(bytes))
 }
 
-thread_local! {
-    /// Set while this thread decodes an imported file (see [`quiet_catch`]).
-    static DECODING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
 /// Runs `f`, turning a panic into an error. The parquet crate still panics on
 /// some corrupt files instead of returning an error (fuzzing found
 /// "Decoder for dict should have been set" in its column reader; upstream has
 /// had others, e.g. apache/arrow-rs#9434); a user's file must get a message,
-/// not a crash. The process's panic hook is wrapped once so that such a panic
-/// prints nothing on this thread; every other panic reaches the previous hook.
+/// not a crash. (What a panic prints is the binary's business: `lp` installs a
+/// hook that prints nothing and reports errors itself.)
 fn quiet_catch<T>(f: impl FnOnce() -> Result<T, IoError>) -> Result<T, IoError> {
-    static HOOK: std::sync::Once = std::sync::Once::new();
-    HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if !DECODING.with(|d| d.get()) {
-                previous(info)
-            }
-        }));
-    });
-    let was = DECODING.with(|d| d.replace(true));
     let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
-    DECODING.with(|d| d.set(was));
     out.unwrap_or_else(|payload| {
         let msg = payload
             .downcast_ref::<&str>()

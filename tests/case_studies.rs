@@ -104,9 +104,7 @@ fn seeds2d_ci_shows_the_papers_effect() {
 /// the same costs and features tables.
 #[test]
 fn import_reads_what_polars_pandas_pyarrow_and_csv_write() {
-    let Some(py) = crate::util::python() else {
-        return;
-    };
+    let py = crate::util::python();
     let p = Project::new("import-tools");
     let out = std::process::Command::new(py)
         .arg(crate::util::repo().join("tests/python/write_import_data.py"))

@@ -73,8 +73,13 @@ impl StageImpl for DomainStageImpl {
                 let table = if name.ends_with(".parquet") {
                     Some(
                         crate::io::read_parquet_import(bytes.clone())
-                            .map_err(|e| {
-                                StageError(format!("{name}: not a readable Parquet file: {e}"))
+                            .map_err(|e| match e {
+                                // The decoder's own errors: the file is not Parquet lp can read.
+                                crate::io::IoError::Parquet(_) | crate::io::IoError::Arrow(_) => {
+                                    StageError(format!("{name}: not a readable Parquet file: {e}"))
+                                }
+                                // A readable file with a bad value: the message names it.
+                                e => StageError(format!("{name}: {e}")),
                             })?
                             .0,
                     )
