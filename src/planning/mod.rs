@@ -4,5 +4,7 @@
 
 pub mod arm2d;
 pub mod chomp;
+pub mod discs2d;
 pub mod mha_star;
+pub mod sbp;
 pub mod squares2d;

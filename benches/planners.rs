@@ -1,0 +1,337 @@
+//! Runs the 100 planners of Table 11 (case study D) on sampled or given environments and
+//! reports, per family, the success rate, mean path length, state checks per second, time to
+//! the first solution, and plans per second overall; optionally writes one JSON line per run
+//! for a comparison with OMPL.
+//!
+//! Run: `cargo bench --bench planners` (plain `fn main`, `harness = false`, one thread, so the
+//! rates are per core). Environment variables:
+//!
+//! - `LP_PLANNERS_N` (default 20): environments drawn from p(x) (`sample_env`, seed
+//!   `LP_PLANNERS_SEED`, default 0), ignored with `LP_PLANNERS_ENVS`.
+//! - `LP_PLANNERS_BUDGET` (default 10000): the budget, or a comma-separated list of budgets
+//!   run one after the other, e.g. `2000,10000,50000`.
+//! - `LP_PLANNERS_BUDGET_KIND`: `checks` (default, state checks) or `time` (seconds of wall
+//!   clock, e.g. `LP_PLANNERS_BUDGET=0.05`).
+//! - `LP_PLANNERS_RESOLUTION` (default 0.001): the motion-validation resolution as a fraction
+//!   of the space's maximum extent (OMPL's convention); an envs file's `resolution` wins.
+//! - `LP_PLANNERS_ENVS=envs.json`: read environments instead of sampling them, in the format
+//!   `{"bounds":[x0,x1,y0,y1],"start":[x,y],"goal":[x,y],"resolution":0.001,
+//!   "envs":[{"env_id":0,"discs":[[x,y,r],...]},...]}`.
+//! - `LP_PLANNERS_WRITE_ENVS=envs.json`: write the environments used in that format (to hand
+//!   the same environments to the OMPL side).
+//! - `LP_PLANNERS_OUT=results.jsonl`: one line per run, `{"impl":"lp","env_id":0,
+//!   "planner":"RRTstar","config":1,"budget_kind":"checks","budget":10000,"solved":true,
+//!   "length":2134.5,"checks":10000,"time_s":0.0012,"first_solution_checks":1234,
+//!   "first_solution_time_s":0.0002,"progress":[[checks,best_length],...]}`.
+//! - `LP_PLANNERS_FAMILIES=RRTstar,BITstar`: only these families (OMPL names).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::time::Instant;
+
+use lp::planning::discs2d::DiscWorld;
+use lp::planning::sbp::{table11, Budget, Family, SolveOptions};
+use lp::rng::Rng;
+use serde_json::{json, Value};
+
+// The domain's environment sampler is library code of the crate (`crate::planning`,
+// `crate::rng`); these aliases let the bench compile the same file.
+mod planning {
+    pub use lp::planning::*;
+}
+mod rng {
+    pub use lp::rng::*;
+}
+#[allow(dead_code, unused_imports)]
+#[path = "../src/domains/planners/env.rs"]
+mod env;
+
+fn var(name: &str) -> Option<String> {
+    std::env::var(name).ok().filter(|v| !v.trim().is_empty())
+}
+
+fn die(msg: String) -> ! {
+    eprintln!("planners bench: {msg}");
+    std::process::exit(2)
+}
+
+struct Envs {
+    resolution: f64,
+    worlds: Vec<(u64, DiscWorld)>,
+}
+
+fn read_envs(path: &str) -> Envs {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| die(format!("{path}: {e}")));
+    let v: Value = serde_json::from_str(&text).unwrap_or_else(|e| die(format!("{path}: {e}")));
+    let nums = |v: &Value, what: &str| -> Vec<f64> {
+        v.as_array()
+            .unwrap_or_else(|| die(format!("{path}: `{what}` must be an array of numbers")))
+            .iter()
+            .map(|x| {
+                x.as_f64()
+                    .unwrap_or_else(|| die(format!("{path}: `{what}` holds a non-number")))
+            })
+            .collect()
+    };
+    let bounds = nums(&v["bounds"], "bounds");
+    let start = nums(&v["start"], "start");
+    let goal = nums(&v["goal"], "goal");
+    if bounds.len() != 4 || start.len() != 2 || goal.len() != 2 {
+        die(format!("{path}: bounds needs 4 numbers, start and goal 2"));
+    }
+    let resolution = v["resolution"].as_f64().unwrap_or(0.001);
+    let list = v["envs"]
+        .as_array()
+        .unwrap_or_else(|| die(format!("{path}: `envs` must be an array")));
+    let mut worlds = Vec::new();
+    for (i, e) in list.iter().enumerate() {
+        let env_id = e["env_id"].as_u64().unwrap_or(i as u64);
+        let discs: Vec<[f64; 3]> = e["discs"]
+            .as_array()
+            .unwrap_or_else(|| die(format!("{path}: env {env_id}: `discs` must be an array")))
+            .iter()
+            .map(|d| {
+                let d = nums(d, "discs");
+                if d.len() != 3 {
+                    die(format!("{path}: env {env_id}: a disc needs [x, y, r]"));
+                }
+                [d[0], d[1], d[2]]
+            })
+            .collect();
+        let w = DiscWorld::new(
+            [bounds[0], bounds[1], bounds[2], bounds[3]],
+            [start[0], start[1]],
+            [goal[0], goal[1]],
+            discs,
+        )
+        .unwrap_or_else(|e| die(format!("{path}: env {env_id}: {e}")));
+        worlds.push((env_id, w));
+    }
+    Envs { resolution, worlds }
+}
+
+fn write_envs(path: &str, envs: &Envs) {
+    let first = envs.worlds.first().map(|(_, w)| w);
+    let (bounds, start, goal) = match first {
+        Some(w) => (w.bounds().to_vec(), w.start().to_vec(), w.goal().to_vec()),
+        None => (
+            vec![0.0, 2000.0, 0.0, 2000.0],
+            vec![0.0, 1000.0],
+            vec![2000.0, 1000.0],
+        ),
+    };
+    let list: Vec<Value> = envs
+        .worlds
+        .iter()
+        .map(|(id, w)| json!({"env_id": id, "discs": w.discs()}))
+        .collect();
+    let doc = json!({
+        "bounds": bounds, "start": start, "goal": goal,
+        "resolution": envs.resolution, "envs": list,
+    });
+    std::fs::write(path, serde_json::to_string(&doc).unwrap_or_default() + "\n")
+        .unwrap_or_else(|e| die(format!("{path}: {e}")));
+}
+
+#[derive(Default)]
+struct Stats {
+    runs: u64,
+    solved: u64,
+    length_sum: f64,
+    checks: u64,
+    time: f64,
+    first_time_sum: f64,
+    first_checks_sum: f64,
+}
+
+fn main() {
+    let seed: u64 = var("LP_PLANNERS_SEED")
+        .map(|v| {
+            v.parse()
+                .unwrap_or_else(|_| die(format!("bad LP_PLANNERS_SEED {v}")))
+        })
+        .unwrap_or(0);
+    let kind = var("LP_PLANNERS_BUDGET_KIND").unwrap_or_else(|| "checks".into());
+    if kind != "checks" && kind != "time" {
+        die(format!(
+            "LP_PLANNERS_BUDGET_KIND must be checks or time, got {kind}"
+        ));
+    }
+    let budgets: Vec<f64> = var("LP_PLANNERS_BUDGET")
+        .unwrap_or_else(|| {
+            if kind == "time" {
+                "0.05".into()
+            } else {
+                "10000".into()
+            }
+        })
+        .split(',')
+        .map(|b| {
+            b.trim()
+                .parse()
+                .unwrap_or_else(|_| die(format!("bad LP_PLANNERS_BUDGET entry {b}")))
+        })
+        .collect();
+    let families: Option<Vec<Family>> = var("LP_PLANNERS_FAMILIES").map(|list| {
+        list.split(',')
+            .map(|f| {
+                Family::from_name(f.trim())
+                    .unwrap_or_else(|| die(format!("unknown family {f} in LP_PLANNERS_FAMILIES")))
+            })
+            .collect()
+    });
+    let mut envs = match var("LP_PLANNERS_ENVS") {
+        Some(path) => read_envs(&path),
+        None => {
+            let n: u64 = var("LP_PLANNERS_N")
+                .map(|v| {
+                    v.parse()
+                        .unwrap_or_else(|_| die(format!("bad LP_PLANNERS_N {v}")))
+                })
+                .unwrap_or(20);
+            let params = env::EnvParams::default();
+            let worlds = (0..n)
+                .map(|id| {
+                    let w = env::sample_env(seed, id, &params)
+                        .unwrap_or_else(|e| die(format!("env {id}: {e}")));
+                    (id, w)
+                })
+                .collect();
+            Envs {
+                resolution: 0.001,
+                worlds,
+            }
+        }
+    };
+    if var("LP_PLANNERS_ENVS").is_none() {
+        if let Some(r) = var("LP_PLANNERS_RESOLUTION") {
+            envs.resolution = r
+                .parse()
+                .unwrap_or_else(|_| die(format!("bad LP_PLANNERS_RESOLUTION {r}")));
+        }
+    }
+    if let Some(path) = var("LP_PLANNERS_WRITE_ENVS") {
+        write_envs(&path, &envs);
+    }
+    let mut out = var("LP_PLANNERS_OUT").map(|path| {
+        let f = std::fs::File::create(&path).unwrap_or_else(|e| die(format!("{path}: {e}")));
+        (path, std::io::BufWriter::new(f))
+    });
+
+    let library: Vec<(usize, lp::planning::sbp::PlannerSpec)> = table11()
+        .into_iter()
+        .enumerate()
+        .filter(|(_, s)| families.as_ref().is_none_or(|f| f.contains(&s.family())))
+        .collect();
+    // The exact shortest paths, for the reader's reference.
+    let optimum: Vec<f64> = envs
+        .worlds
+        .iter()
+        .map(|(_, w)| w.shortest_path().map_or(f64::NAN, |p| p.length))
+        .collect();
+    let reachable = optimum.iter().filter(|l| l.is_finite()).count();
+    println!(
+        "case D planners: {} environments ({} with a path, mean exact length {:.1}), {} planners, resolution {}",
+        envs.worlds.len(),
+        reachable,
+        optimum.iter().filter(|l| l.is_finite()).sum::<f64>() / reachable.max(1) as f64,
+        library.len(),
+        envs.resolution
+    );
+
+    for &budget in &budgets {
+        let opts = SolveOptions {
+            budget: if kind == "time" {
+                Budget::WallClock(budget)
+            } else {
+                Budget::Checks(budget as u64)
+            },
+            resolution: envs.resolution,
+            record_edges: false,
+        };
+        let mut per_family: BTreeMap<Family, Stats> = BTreeMap::new();
+        let started = Instant::now();
+        let mut plans = 0u64;
+        for (wi, (env_id, w)) in envs.worlds.iter().enumerate() {
+            let (space, problem) = (w.space(), w.problem());
+            for (element_id, spec) in &library {
+                let mut rng = Rng::derive(seed, "costs", &[*env_id, *element_id as u64]);
+                let r = spec
+                    .solve(&space, w, &problem, &opts, &mut rng)
+                    .unwrap_or_else(|e| die(format!("{}: {e}", spec.label())));
+                plans += 1;
+                let st = per_family.entry(spec.family()).or_default();
+                st.runs += 1;
+                st.checks += r.checks;
+                st.time += r.time_s;
+                if r.solved {
+                    st.solved += 1;
+                    st.length_sum += r.length;
+                    st.first_time_sum += r.first_solution_time_s.unwrap_or(0.0);
+                    st.first_checks_sum += r.first_solution_checks.unwrap_or(0) as f64;
+                }
+                if let Some((path, f)) = out.as_mut() {
+                    let line = json!({
+                        "impl": "lp",
+                        "env_id": env_id,
+                        "planner": spec.name(),
+                        "config": spec.config(),
+                        "budget_kind": kind,
+                        "budget": if kind == "time" { json!(budget) } else { json!(budget as u64) },
+                        "solved": r.solved,
+                        "length": if r.solved { json!(r.length) } else { Value::Null },
+                        "checks": r.checks,
+                        "time_s": r.time_s,
+                        "first_solution_checks": r.first_solution_checks,
+                        "first_solution_time_s": r.first_solution_time_s,
+                        "progress": r.progress.iter().map(|&(c, l)| json!([c, l])).collect::<Vec<_>>(),
+                        "exact_length": if optimum[wi].is_finite() { json!(optimum[wi]) } else { Value::Null },
+                    });
+                    writeln!(f, "{line}").unwrap_or_else(|e| die(format!("{path}: {e}")));
+                }
+            }
+        }
+        let wall = started.elapsed().as_secs_f64();
+        println!();
+        println!(
+            "budget {budget} {kind}: {plans} plans in {wall:.2} s = {:.0} plans/s ({:.3} ms/plan)",
+            plans as f64 / wall,
+            1e3 * wall / plans.max(1) as f64
+        );
+        println!(
+            "{:<16} {:>8} {:>10} {:>12} {:>10} {:>12} {:>12}",
+            "family", "success", "mean len", "checks/s", "ms/plan", "first ms", "first chk"
+        );
+        let (mut all_checks, mut all_time) = (0u64, 0.0);
+        for (f, st) in &per_family {
+            all_checks += st.checks;
+            all_time += st.time;
+            let solved = st.solved.max(1) as f64;
+            println!(
+                "{:<16} {:>7.1}% {:>10.1} {:>12.3e} {:>10.3} {:>12.3} {:>12.0}",
+                f.name(),
+                100.0 * st.solved as f64 / st.runs as f64,
+                if st.solved > 0 {
+                    st.length_sum / solved
+                } else {
+                    f64::NAN
+                },
+                st.checks as f64 / st.time.max(1e-12),
+                1e3 * st.time / st.runs as f64,
+                1e3 * st.first_time_sum / solved,
+                st.first_checks_sum / solved,
+            );
+        }
+        println!(
+            "{:<16} {:>8} {:>10} {:>12.3e}",
+            "all",
+            "",
+            "",
+            all_checks as f64 / all_time.max(1e-12)
+        );
+    }
+    if let Some((path, mut f)) = out {
+        f.flush().unwrap_or_else(|e| die(format!("{path}: {e}")));
+        println!("wrote {path}");
+    }
+}
