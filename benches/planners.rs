@@ -24,13 +24,15 @@
 //!   "length":2134.5,"checks":10000,"time_s":0.0012,"first_solution_checks":1234,
 //!   "first_solution_time_s":0.0002,"progress":[[checks,best_length],...]}`.
 //! - `LP_PLANNERS_FAMILIES=RRTstar,BITstar`: only these families (OMPL names).
+//! - `LP_PLANNERS_NN`: the nearest-neighbour structure, `kdtree` (default, kiddo) or `linear`
+//!   (both give identical plans; only the speed differs).
 
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::time::Instant;
 
 use lp::planning::discs2d::DiscWorld;
-use lp::planning::sbp::{table11, Budget, Family, SolveOptions};
+use lp::planning::sbp::{nn, table11, Budget, Family, SolveOptions};
 use lp::rng::Rng;
 use serde_json::{json, Value};
 
@@ -180,6 +182,12 @@ fn main() {
             })
             .collect()
     });
+    let nn_kind = var("LP_PLANNERS_NN").unwrap_or_else(|| "kdtree".into());
+    if !["kdtree", "kiddo", "linear"].contains(&nn_kind.as_str()) {
+        die(format!(
+            "LP_PLANNERS_NN must be kdtree, kiddo or linear, got {nn_kind}"
+        ));
+    }
     let mut envs = match var("LP_PLANNERS_ENVS") {
         Some(path) => read_envs(&path),
         None => {
@@ -231,7 +239,7 @@ fn main() {
         .collect();
     let reachable = optimum.iter().filter(|l| l.is_finite()).count();
     println!(
-        "case D planners: {} environments ({} with a path, mean exact length {:.1}), {} planners, resolution {}",
+        "case D planners: {} environments ({} with a path, mean exact length {:.1}), {} planners, resolution {}, nn {nn_kind}",
         envs.worlds.len(),
         reachable,
         optimum.iter().filter(|l| l.is_finite()).sum::<f64>() / reachable.max(1) as f64,
@@ -256,9 +264,13 @@ fn main() {
             let (space, problem) = (w.space(), w.problem());
             for (element_id, spec) in &library {
                 let mut rng = Rng::derive(seed, "costs", &[*env_id, *element_id as u64]);
-                let r = spec
-                    .solve(&space, w, &problem, &opts, &mut rng)
-                    .unwrap_or_else(|e| die(format!("{}: {e}", spec.label())));
+                let r = match nn_kind.as_str() {
+                    "linear" => {
+                        spec.solve_with::<2, _, nn::Linear<2>>(&space, w, &problem, &opts, &mut rng)
+                    }
+                    _ => spec.solve(&space, w, &problem, &opts, &mut rng),
+                }
+                .unwrap_or_else(|e| die(format!("{}: {e}", spec.label())));
                 plans += 1;
                 let st = per_family.entry(spec.family()).or_default();
                 st.runs += 1;

@@ -105,12 +105,37 @@ struct EdgeQueue {
     out_head: Vec<u32>,
     in_head: Vec<u32>,
     heap: BinaryHeap<QEntry>,
+    /// The queued children of `marked_parent`: `mark[c] == generation` and their slots, so
+    /// that enqueueing a vertex's edges finds duplicates in O(1) instead of scanning lists.
+    mark: Vec<u32>,
+    mark_slot: Vec<u32>,
+    generation: u32,
+    marked_parent: u32,
 }
 
 impl EdgeQueue {
     fn grow(&mut self, n: usize) {
         self.out_head.resize(n, NONE);
         self.in_head.resize(n, NONE);
+        self.mark.resize(n, 0);
+        self.mark_slot.resize(n, NONE);
+    }
+
+    /// Marks the children of `p`'s queued edges, before enqueueing `p`'s edges.
+    fn begin_parent(&mut self, p: u32) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.mark.iter_mut().for_each(|m| *m = 0);
+            self.generation = 1;
+        }
+        self.marked_parent = p;
+        let mut s = self.out_head[p as usize];
+        while s != NONE {
+            let c = self.child[s as usize] as usize;
+            self.mark[c] = self.generation;
+            self.mark_slot[c] = s;
+            s = self.next_out[s as usize];
+        }
     }
 
     fn clear(&mut self) {
@@ -126,6 +151,7 @@ impl EdgeQueue {
         self.out_head.iter_mut().for_each(|h| *h = NONE);
         self.in_head.iter_mut().for_each(|h| *h = NONE);
         self.heap.clear();
+        self.marked_parent = NONE;
     }
 
     fn find(&self, p: u32, c: u32) -> u32 {
@@ -141,7 +167,16 @@ impl EdgeQueue {
 
     /// Inserts the edge, or re-keys it when it is already queued.
     fn enqueue(&mut self, p: u32, c: u32, key: [f64; 3]) {
-        let s = self.find(p, c);
+        let marked = self.marked_parent == p && p != NONE;
+        let s = if marked {
+            if self.mark[c as usize] == self.generation {
+                self.mark_slot[c as usize]
+            } else {
+                NONE
+            }
+        } else {
+            self.find(p, c)
+        };
         if s != NONE {
             let si = s as usize;
             self.version[si] = self.version[si].wrapping_add(1);
@@ -191,6 +226,10 @@ impl EdgeQueue {
             slot: s,
             version: self.version[si],
         });
+        if marked {
+            self.mark[c as usize] = self.generation;
+            self.mark_slot[c as usize] = s;
+        }
     }
 
     /// A new key for a queued edge (its parent's cost changed).
@@ -210,6 +249,9 @@ impl EdgeQueue {
             return;
         }
         self.alive[si] = false;
+        if self.parent[si] == self.marked_parent {
+            self.mark[self.child[si] as usize] = 0;
+        }
         let (p, c) = (self.parent[si] as usize, self.child[si] as usize);
         let (po, no) = (self.prev_out[si], self.next_out[si]);
         if po != NONE {
@@ -279,6 +321,27 @@ impl EdgeQueue {
     }
 }
 
+/// A multiplicative hasher for the `(parent, child)` pair keys of the edge lists (SipHash is
+/// several times slower and its DoS resistance is not needed here).
+#[derive(Debug, Default, Clone, Copy)]
+struct PairHasher(u64);
+
+impl std::hash::Hasher for PairHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+type PairSet = HashSet<u64, std::hash::BuildHasherDefault<PairHasher>>;
+
 fn pair(p: u32, c: u32) -> u64 {
     ((p as u64) << 32) | c as u64
 }
@@ -318,8 +381,8 @@ struct Bit<'p, const D: usize, N> {
     queue: EdgeQueue,
     search_id: u32,
     inconsistent: Vec<u32>,
-    blacklist: HashSet<u64>,
-    whitelist: HashSet<u64>,
+    blacklist: PairSet,
+    whitelist: PairSet,
     best_cost: f64,
     has_solution: bool,
     min_cost: f64,
@@ -534,6 +597,7 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
             kids.push(c);
             c = self.next_sib[c as usize];
         }
+        self.queue.begin_parent(v);
         for &c in &kids {
             self.enqueue_conditionally(v, c);
         }
@@ -855,11 +919,14 @@ where
         k_rgg: std::f64::consts::E + std::f64::consts::E / D as f64,
         approximation_measure: si.space.measure(),
         phs: Phs::new(problem.start, problem.goal),
-        queue: EdgeQueue::default(),
+        queue: EdgeQueue {
+            marked_parent: NONE,
+            ..EdgeQueue::default()
+        },
         search_id: 1,
         inconsistent: Vec::new(),
-        blacklist: HashSet::new(),
-        whitelist: HashSet::new(),
+        blacklist: PairSet::default(),
+        whitelist: PairSet::default(),
         best_cost: f64::INFINITY,
         has_solution: false,
         min_cost: 0.0,

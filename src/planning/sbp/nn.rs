@@ -4,7 +4,10 @@
 //! state, the `k` nearest, all within `r`), as OMPL's `NearestNeighbors<T>` does, so they
 //! go through [`NearestNeighbors`] and the planners are generic over it. [`KdTree`] (the
 //! `kiddo` crate's mutable kd-tree, the default) answers them for real; [`Linear`] is the
-//! brute-force scan that tests it. Items are `u32` indices into the planner's own flat state
+//! brute-force scan that tests it. (An incremental one-point-per-node kd-tree written for lp
+//! was measured against kiddo on the Table 11 planners and was slower overall: 4.1 s against
+//! 2.9 s of CPU for BIT* at a 50k-check budget, 0.99 s against 0.92 s for all 100 planners at
+//! 10k; kiddo stayed.) Items are `u32` indices into the planner's own flat state
 //! array; results are `(squared distance, index)` pairs sorted by distance and then by
 //! index, so two implementations that agree on the set return identical vectors, and
 //! results never depend on a kd-tree's internal order. The output vectors are the caller's,
@@ -100,8 +103,11 @@ impl<const D: usize> NearestNeighbors<D> for Linear<D> {
                 .zip(&self.indices)
                 .map(|(p, &i)| (dist2(p, q), i)),
         );
+        if k < out.len() {
+            out.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            out.truncate(k);
+        }
         sort_results(out);
-        out.truncate(k);
     }
 
     fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {
@@ -118,13 +124,15 @@ impl<const D: usize> NearestNeighbors<D> for Linear<D> {
     }
 }
 
-/// The `kiddo` crate's mutable kd-tree (buckets of 32), plus a small linear overflow list
-/// for the points kiddo refuses (a full bucket whose points all share one coordinate on the
-/// split axis cannot be split), so that `add` never fails.
+/// The `kiddo` crate's mutable kd-tree (buckets of 32), plus a flat copy of the points for
+/// the queries that want a large share of them (`4 k >= len`, as RRT*'s neighbourhoods soon
+/// do with a large rewire factor), and a small linear overflow list for the points kiddo refuses (a full
+/// bucket whose points all share one coordinate on the split axis cannot be split), so that
+/// `add` never fails.
 pub struct KdTree<const D: usize> {
     tree: MutableKdTree<f64, D>,
+    all: Linear<D>,
     overflow: Linear<D>,
-    len: usize,
 }
 
 impl<const D: usize> Default for KdTree<D> {
@@ -137,8 +145,8 @@ impl<const D: usize> KdTree<D> {
     pub fn new() -> Self {
         KdTree {
             tree: MutableKdTree::default(),
+            all: Linear::new(),
             overflow: Linear::new(),
-            len: 0,
         }
     }
 }
@@ -146,19 +154,19 @@ impl<const D: usize> KdTree<D> {
 impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
     fn clear(&mut self) {
         self.tree = MutableKdTree::default();
+        self.all.clear();
         self.overflow.clear();
-        self.len = 0;
     }
 
     fn len(&self) -> usize {
-        self.len
+        self.all.len()
     }
 
     fn add(&mut self, p: &[f64; D], index: u32) {
         if self.tree.add(p, index).is_err() {
             self.overflow.add(p, index);
         }
-        self.len += 1;
+        self.all.add(p, index);
     }
 
     fn nearest(&self, q: &[f64; D]) -> Option<(u32, f64)> {
@@ -186,11 +194,17 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         let Some(k) = NonZeroUsize::new(k) else {
             return;
         };
+        // Large neighbourhoods: one pass over the flat copy and a selection beat the tree.
+        if k.get().saturating_mul(4) >= self.all.len() {
+            self.all.nearest_k(q, k.get(), out);
+            return;
+        }
         if self.tree.size() > 0 {
             let found = self
                 .tree
                 .query(q)
                 .nearest_n::<SquaredEuclidean<f64>>(k)
+                .unsorted()
                 .execute();
             out.extend(found.iter().map(|r| (r.distance, r.item)));
         }
@@ -210,6 +224,7 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
                 .tree
                 .query(q)
                 .within::<SquaredEuclidean<f64>>(r * r)
+                .unsorted()
                 .execute();
             out.extend(found.iter().map(|r| (r.distance, r.item)));
         }
@@ -227,9 +242,9 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    fn check_agree<const D: usize>(seed: u64, n: usize) {
+    fn check_agree<const D: usize, T: NearestNeighbors<D> + Default>(seed: u64, n: usize) {
         let mut rng = Rng::derive(seed, "nn-test", &[D as u64]);
-        let mut kd = KdTree::<D>::new();
+        let mut kd = T::default();
         let mut lin = Linear::<D>::new();
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for i in 0..n {
@@ -261,16 +276,50 @@ mod tests {
     }
 
     #[test]
-    fn kd_tree_agrees_with_the_linear_scan_on_random_points() {
-        check_agree::<2>(1, 2000);
-        check_agree::<3>(2, 1000);
-        check_agree::<4>(3, 500);
+    fn kd_trees_agree_with_the_linear_scan_on_random_points() {
+        check_agree::<2, KdTree<2>>(1, 3000);
+        check_agree::<3, KdTree<3>>(2, 1000);
+        check_agree::<7, KdTree<7>>(3, 500);
+    }
+
+    #[test]
+    fn chains_and_mixed_points_stay_exact() {
+        // Points along a line (RRT-Connect's connect steps) make a degenerate insertion order.
+        let mut kd = KdTree::<2>::new();
+        let mut lin = Linear::<2>::new();
+        let mut rng = Rng::derive(9, "nn-chain", &[]);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for i in 0..3000u32 {
+            let t = i as f64;
+            let p = if i % 3 == 0 {
+                [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)]
+            } else {
+                [t * 0.5, 1000.0 + t * 0.25]
+            };
+            kd.add(&p, i);
+            lin.add(&p, i);
+            if i % 97 == 0 {
+                let q = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+                assert_eq!(kd.nearest(&q), lin.nearest(&q));
+                kd.nearest_k(&q, 17, &mut a);
+                lin.nearest_k(&q, 17, &mut b);
+                assert_eq!(a, b);
+                kd.nearest_r(&q, 120.0, &mut a);
+                lin.nearest_r(&q, 120.0, &mut b);
+                assert_eq!(a, b);
+            }
+        }
     }
 
     #[test]
     fn duplicate_points_never_fail() {
+        duplicates::<KdTree<2>>();
+        duplicates::<Linear<2>>();
+    }
+
+    fn duplicates<T: NearestNeighbors<2> + Default>() {
         // Many identical points (an unsplittable bucket for kiddo) and ties on one axis.
-        let mut kd = KdTree::<2>::new();
+        let mut kd = T::default();
         let mut lin = Linear::<2>::new();
         for i in 0..200u32 {
             let p = [5.0, if i % 2 == 0 { 1.0 } else { i as f64 + 0.5 }];

@@ -233,7 +233,7 @@ where
     let mut nbh: Vec<(f64, u32)> = Vec::new();
     let mut costs: Vec<f64> = Vec::new();
     let mut inc_costs: Vec<f64> = Vec::new();
-    let mut order: Vec<usize> = Vec::new();
+    let mut order: Vec<(f64, u32)> = Vec::new();
     let mut valid: Vec<i8> = Vec::new();
     let mut stack: Vec<u32> = Vec::new();
     let mut scratch: Vec<u32> = Vec::new();
@@ -299,11 +299,13 @@ where
         }
         valid.clear();
         valid.resize(len, 0);
+        // Sorted by cost, ties in neighbour order (OMPL sorts indices by cost).
         order.clear();
-        order.extend(0..len);
-        order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
+        order.extend(costs.iter().enumerate().map(|(i, &c)| (c, i as u32)));
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         // Delayed collision checking: the cheapest neighbour with a valid motion is the parent.
-        for &i in &order {
+        for &(_, i) in &order {
+            let i = i as usize;
             let j = nbh[i].1;
             let js = t.states[j as usize];
             if j == n || ((!p.use_k_nearest || inc_costs[i] < range) && si.check_motion(&js, &x)) {

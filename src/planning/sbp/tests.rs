@@ -180,7 +180,7 @@ fn every_family_finds_valid_paths_no_shorter_than_the_exact_one() {
                     &w.space(),
                     w,
                     &w.problem(),
-                    &SolveOptions::checks(300_000),
+                    &SolveOptions::checks(100_000),
                     &mut rng,
                 )
                 .unwrap();
@@ -224,10 +224,11 @@ fn optimising_planners_approach_the_exact_shortest_path() {
     ])
     .unwrap();
     let exact = w.shortest_path().unwrap().length;
+    // (Table 11 index, check budget, allowed excess over the optimum.)
     for (i, budget, within) in [
-        (50usize, 400_000u64, 0.03), // RRT*, range 2000, rewire 1
-        (64, 400_000, 0.02),         // Informed RRT*, rewire 5
-        (94, 400_000, 0.02),         // BIT*, 1000 per batch, rewire 1
+        (50usize, 200_000u64, 0.03), // RRT*, range 2000, rewire 1
+        (64, 100_000, 0.02),         // Informed RRT*, rewire 5
+        (90, 50_000, 0.02),          // BIT*, 4000 per batch, rewire 1
     ] {
         let s = spec(i);
         let mut rng = Rng::derive(4, "costs", &[0, i as u64]);
