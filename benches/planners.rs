@@ -247,6 +247,52 @@ fn main() {
         envs.resolution
     );
 
+    // Raw state-check throughput on these environments: random states, and motions of 200
+    // units through the motion validator (the work a planner's check budget counts).
+    {
+        let mut rng = Rng::derive(seed, "bench-checks", &[]);
+        let (mut n, mut valid) = (0u64, 0u64);
+        let started = Instant::now();
+        for (_, w) in &envs.worlds {
+            for _ in 0..200_000 {
+                let p = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+                valid += w.is_valid(&p) as u64;
+                n += 1;
+            }
+        }
+        let states = started.elapsed().as_secs_f64();
+        let opts = SolveOptions::checks(u64::MAX);
+        let (mut motions, mut checks) = (0u64, 0u64);
+        let started = Instant::now();
+        for (_, w) in &envs.worlds {
+            let mut si = lp::planning::sbp::SpaceInformation::new(
+                w.space(),
+                w,
+                &SolveOptions {
+                    resolution: envs.resolution,
+                    ..opts
+                },
+            )
+            .unwrap_or_else(|e| die(format!("{e}")));
+            for _ in 0..5_000 {
+                let a = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+                let t = rng.range(0.0, std::f64::consts::TAU);
+                let b = [a[0] + 200.0 * t.cos(), a[1] + 200.0 * t.sin()];
+                si.check_motion(&a, &b);
+                motions += 1;
+            }
+            checks += si.checks();
+        }
+        let motion_time = started.elapsed().as_secs_f64();
+        println!(
+            "state checks: {:.3e}/s on random states ({:.0}% valid); {:.3e}/s inside motions of 200 ({:.1} checks per motion)",
+            n as f64 / states,
+            100.0 * valid as f64 / n as f64,
+            checks as f64 / motion_time,
+            checks as f64 / motions as f64
+        );
+    }
+
     for &budget in &budgets {
         let opts = SolveOptions {
             budget: if kind == "time" {

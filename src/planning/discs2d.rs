@@ -69,6 +69,8 @@ pub struct DiscWorld {
     inv_cell: f64,
     cells: Vec<[u32; 2]>,
     cell_discs: Vec<[f64; 3]>,
+    /// The discs grown by the fast path's safety margin: `[x, y, r', r'^2]`.
+    margin_discs: Vec<[f64; 4]>,
 }
 
 impl DiscWorld {
@@ -110,7 +112,16 @@ impl DiscWorld {
             inv_cell: 1.0,
             cells: Vec::new(),
             cell_discs: Vec::new(),
+            margin_discs: Vec::new(),
         };
+        w.margin_discs = w
+            .discs
+            .iter()
+            .map(|d| {
+                let r = d[2] * (1.0 + 1e-9) + 1e-9;
+                [d[0], d[1], r, r * r]
+            })
+            .collect();
         w.build_grid();
         Ok(w)
     }
@@ -253,6 +264,38 @@ impl DiscWorld {
         })
     }
 
+    /// Whether every point of the closed segment `[a, b]` is surely valid: both ends in the box
+    /// (which is convex) and the segment farther than `r (1 + 1e-9) + 1e-9` from every disc
+    /// centre. The margin keeps the answer conservative under rounding, so every state a motion
+    /// validator would interpolate on the segment passes [`DiscWorld::is_valid`]; within the
+    /// margin the answer is `false` and the validator tests states one by one. This is the
+    /// motion validator's fast path: one pass over the discs (a bounding-box test each, the
+    /// exact distance for the few that pass) instead of one grid lookup per state.
+    pub fn segment_surely_valid(&self, a: &[f64; 2], b: &[f64; 2]) -> bool {
+        let [x0, x1, y0, y1] = self.bounds;
+        let inside = |p: &[f64; 2]| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1;
+        if !(inside(a) && inside(b)) {
+            return false;
+        }
+        let (lx, hx) = (a[0].min(b[0]), a[0].max(b[0]));
+        let (ly, hy) = (a[1].min(b[1]), a[1].max(b[1]));
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let inv = if l2 > 0.0 { 1.0 / l2 } else { 0.0 };
+        for d in &self.margin_discs {
+            // d = [x, y, r + margin, (r + margin)^2]
+            if d[0] + d[2] < lx || d[0] - d[2] > hx || d[1] + d[2] < ly || d[1] - d[2] > hy {
+                continue;
+            }
+            let t = (((d[0] - a[0]) * dx + (d[1] - a[1]) * dy) * inv).clamp(0.0, 1.0);
+            let (qx, qy) = (a[0] + t * dx - d[0], a[1] + t * dy - d[1]);
+            if qx * qx + qy * qy <= d[3] {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Signed distance to the nearest disc boundary (negative inside a disc).
     pub fn clearance(&self, p: &[f64; 2]) -> f64 {
         let mut best = f64::INFINITY;
@@ -295,6 +338,11 @@ impl StateValidityChecker<2> for DiscWorld {
 
     fn clearance(&self, s: &[f64; 2]) -> f64 {
         DiscWorld::clearance(self, s)
+    }
+
+    #[inline]
+    fn segment_is_valid(&self, a: &[f64; 2], b: &[f64; 2]) -> bool {
+        self.segment_surely_valid(a, b)
     }
 }
 

@@ -269,3 +269,33 @@ fn the_exact_length_is_bounded_by_a_conservative_grid_search() {
     }
     assert_eq!(compared, 4);
 }
+
+#[test]
+fn surely_valid_segments_are_valid_everywhere() {
+    let w = random_world(7, 40, 10.0, 150.0);
+    let mut rng = Rng::derive(7, "segment-test", &[]);
+    let (mut sure, mut total) = (0, 0);
+    for _ in 0..3000 {
+        let a = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+        let len = rng.range(0.0, 400.0);
+        let t = rng.range(0.0, TAU);
+        let b = [a[0] + len * t.cos(), a[1] + len * t.sin()];
+        total += 1;
+        if w.segment_surely_valid(&a, &b) {
+            sure += 1;
+            for k in 0..=400 {
+                let s = k as f64 / 400.0;
+                let p = [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])];
+                assert!(w.is_valid_brute(&p), "{a:?} -> {b:?} at {p:?}");
+            }
+            assert!(w.segment_is_free(&a, &b));
+        }
+    }
+    // Most short random segments in a 40-disc world are free.
+    assert!(sure > total / 4, "{sure} of {total}");
+    // Touching a disc is not surely valid (its tangent point is invalid).
+    let one = DiscWorld::case_d(vec![[1000.0, 1000.0, 100.0]]).unwrap();
+    assert!(!one.segment_surely_valid(&[800.0, 1100.0], &[1200.0, 1100.0]));
+    assert!(one.segment_surely_valid(&[800.0, 1100.001], &[1200.0, 1100.001]));
+    assert!(!one.segment_surely_valid(&[-1.0, 0.0], &[10.0, 0.0]));
+}

@@ -159,6 +159,14 @@ pub trait StateValidityChecker<const D: usize> {
     /// Signed distance from the state to the nearest obstacle boundary, negative inside an
     /// obstacle, `f64::INFINITY` when there are no obstacles (OMPL's `clearance`).
     fn clearance(&self, s: &[f64; D]) -> f64;
+    /// An optional fast path for the motion validator: `true` only if *every* state of the
+    /// closed segment `[a, b]` is valid (conservative; `false` when unsure). The default,
+    /// `false`, makes the validator test the states one by one. Either way the validator
+    /// counts exactly the checks OMPL's would spend; the fast path only skips evaluating
+    /// states whose validity it has proved.
+    fn segment_is_valid(&self, _a: &[f64; D], _b: &[f64; D]) -> bool {
+        false
+    }
 }
 
 /// A single start and a single goal state (OMPL's `ProblemDefinition` with a `GoalState`
@@ -352,12 +360,18 @@ impl<'a, const D: usize, V: StateValidityChecker<D> + ?Sized> SpaceInformation<'
     }
 
     /// OMPL's `DiscreteMotionValidator::checkMotion(s1, s2)`: `a` is assumed valid; `b` is
-    /// checked first, then the interior states in bisection order.
+    /// checked first, then the interior states in bisection order. A motion the checker proves
+    /// free ([`StateValidityChecker::segment_is_valid`]) is counted as the `max(n, 1)` checks
+    /// OMPL spends on it without evaluating them.
     pub fn check_motion(&mut self, a: &[f64; D], b: &[f64; D]) -> bool {
+        let nd = self.valid_segment_count(a, b);
+        if self.checker.segment_is_valid(a, b) {
+            self.checks = self.checks.saturating_add(nd.max(1));
+            return true;
+        }
         if !self.is_valid(b) {
             return false;
         }
-        let nd = self.valid_segment_count(a, b);
         if nd < 2 {
             return true;
         }

@@ -405,3 +405,35 @@ fn recorded_edges_form_the_tree() {
         assert!(w.is_valid_brute(a) && w.is_valid_brute(b));
     }
 }
+
+/// The disc world without the motion validator's fast path.
+struct StateByState<'a>(&'a DiscWorld);
+
+impl StateValidityChecker<2> for StateByState<'_> {
+    fn is_valid(&self, s: &[f64; 2]) -> bool {
+        self.0.is_valid(s)
+    }
+    fn clearance(&self, s: &[f64; 2]) -> f64 {
+        self.0.clearance(s)
+    }
+}
+
+#[test]
+fn the_fast_path_changes_neither_plans_nor_counts() {
+    let w = world(10, 40, 10.0, 150.0);
+    let slow = StateByState(&w);
+    for &i in &REPRESENTATIVES {
+        let s = spec(i);
+        let opts = SolveOptions::checks(20_000);
+        let rng = Rng::derive(3, "costs", &[10, i as u64]);
+        let a = s
+            .solve(&w.space(), &w, &w.problem(), &opts, &mut rng.clone())
+            .unwrap();
+        let b = s
+            .solve(&w.space(), &slow, &w.problem(), &opts, &mut rng.clone())
+            .unwrap();
+        assert_eq!(a.path, b.path, "{}", s.label());
+        assert_eq!(a.checks, b.checks, "{}", s.label());
+        assert_eq!(a.progress, b.progress, "{}", s.label());
+    }
+}
