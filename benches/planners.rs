@@ -62,38 +62,203 @@ struct Envs {
     worlds: Vec<(u64, DiscWorld)>,
 }
 
+/// A JSON value with numbers parsed by `str::parse::<f64>` (correctly rounded), so that
+/// coordinates written by any tool that prints shortest round-trip decimals (Python's `json`,
+/// serde_json) come back bit for bit; serde_json's own float parser, without its
+/// `float_roundtrip` feature, can be one ulp off.
+#[derive(Debug, Clone)]
+enum Json {
+    Null,
+    Bool,
+    Num(f64),
+    Str(String),
+    Arr(Vec<Json>),
+    Obj(Vec<(String, Json)>),
+}
+
+impl Json {
+    fn get(&self, key: &str) -> Option<&Json> {
+        match self {
+            Json::Obj(fields) => fields.iter().find(|(k, _)| k == key).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+    fn num(&self) -> Option<f64> {
+        match self {
+            Json::Num(x) => Some(*x),
+            _ => None,
+        }
+    }
+    fn arr(&self) -> Option<&[Json]> {
+        match self {
+            Json::Arr(v) => Some(v),
+            _ => None,
+        }
+    }
+}
+
+struct Parser<'a> {
+    s: &'a [u8],
+    i: usize,
+}
+
+impl Parser<'_> {
+    fn ws(&mut self) {
+        while self.i < self.s.len() && self.s[self.i].is_ascii_whitespace() {
+            self.i += 1;
+        }
+    }
+    fn err(&self, what: &str) -> String {
+        format!("{what} at byte {}", self.i)
+    }
+    fn eat(&mut self, c: u8) -> Result<(), String> {
+        self.ws();
+        if self.s.get(self.i) == Some(&c) {
+            self.i += 1;
+            Ok(())
+        } else {
+            Err(self.err(&format!("expected `{}`", c as char)))
+        }
+    }
+    fn value(&mut self) -> Result<Json, String> {
+        self.ws();
+        match self.s.get(self.i) {
+            Some(b'{') => {
+                self.i += 1;
+                let mut fields = Vec::new();
+                self.ws();
+                if self.s.get(self.i) == Some(&b'}') {
+                    self.i += 1;
+                    return Ok(Json::Obj(fields));
+                }
+                loop {
+                    self.ws();
+                    let Json::Str(k) = self.value()? else {
+                        return Err(self.err("expected a key"));
+                    };
+                    self.eat(b':')?;
+                    fields.push((k, self.value()?));
+                    self.ws();
+                    match self.s.get(self.i) {
+                        Some(b',') => self.i += 1,
+                        Some(b'}') => {
+                            self.i += 1;
+                            return Ok(Json::Obj(fields));
+                        }
+                        _ => return Err(self.err("expected `,` or `}`")),
+                    }
+                }
+            }
+            Some(b'[') => {
+                self.i += 1;
+                let mut items = Vec::new();
+                self.ws();
+                if self.s.get(self.i) == Some(&b']') {
+                    self.i += 1;
+                    return Ok(Json::Arr(items));
+                }
+                loop {
+                    items.push(self.value()?);
+                    self.ws();
+                    match self.s.get(self.i) {
+                        Some(b',') => self.i += 1,
+                        Some(b']') => {
+                            self.i += 1;
+                            return Ok(Json::Arr(items));
+                        }
+                        _ => return Err(self.err("expected `,` or `]`")),
+                    }
+                }
+            }
+            Some(b'"') => {
+                self.i += 1;
+                let start = self.i;
+                while self.i < self.s.len() && self.s[self.i] != b'"' {
+                    if self.s[self.i] == b'\\' {
+                        self.i += 1;
+                    }
+                    self.i += 1;
+                }
+                let text = String::from_utf8_lossy(&self.s[start..self.i.min(self.s.len())]);
+                self.i += 1;
+                Ok(Json::Str(text.into_owned()))
+            }
+            Some(b't') if self.s[self.i..].starts_with(b"true") => {
+                self.i += 4;
+                Ok(Json::Bool)
+            }
+            Some(b'f') if self.s[self.i..].starts_with(b"false") => {
+                self.i += 5;
+                Ok(Json::Bool)
+            }
+            Some(b'n') if self.s[self.i..].starts_with(b"null") => {
+                self.i += 4;
+                Ok(Json::Null)
+            }
+            Some(_) => {
+                let start = self.i;
+                while self.i < self.s.len()
+                    && matches!(
+                        self.s[self.i],
+                        b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9'
+                    )
+                {
+                    self.i += 1;
+                }
+                let text = std::str::from_utf8(&self.s[start..self.i]).unwrap_or("");
+                text.parse::<f64>()
+                    .map(Json::Num)
+                    .map_err(|_| self.err(&format!("bad number `{text}`")))
+            }
+            None => Err(self.err("unexpected end")),
+        }
+    }
+}
+
 fn read_envs(path: &str) -> Envs {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| die(format!("{path}: {e}")));
-    let v: Value = serde_json::from_str(&text).unwrap_or_else(|e| die(format!("{path}: {e}")));
-    let nums = |v: &Value, what: &str| -> Vec<f64> {
-        v.as_array()
+    let mut parser = Parser {
+        s: text.as_bytes(),
+        i: 0,
+    };
+    let v = parser
+        .value()
+        .unwrap_or_else(|e| die(format!("{path}: {e}")));
+    let nums = |v: Option<&Json>, what: &str| -> Vec<f64> {
+        v.and_then(Json::arr)
             .unwrap_or_else(|| die(format!("{path}: `{what}` must be an array of numbers")))
             .iter()
             .map(|x| {
-                x.as_f64()
+                x.num()
                     .unwrap_or_else(|| die(format!("{path}: `{what}` holds a non-number")))
             })
             .collect()
     };
-    let bounds = nums(&v["bounds"], "bounds");
-    let start = nums(&v["start"], "start");
-    let goal = nums(&v["goal"], "goal");
+    let bounds = nums(v.get("bounds"), "bounds");
+    let start = nums(v.get("start"), "start");
+    let goal = nums(v.get("goal"), "goal");
     if bounds.len() != 4 || start.len() != 2 || goal.len() != 2 {
         die(format!("{path}: bounds needs 4 numbers, start and goal 2"));
     }
-    let resolution = v["resolution"].as_f64().unwrap_or(0.001);
-    let list = v["envs"]
-        .as_array()
+    let resolution = v.get("resolution").and_then(Json::num).unwrap_or(0.001);
+    let list = v
+        .get("envs")
+        .and_then(Json::arr)
         .unwrap_or_else(|| die(format!("{path}: `envs` must be an array")));
     let mut worlds = Vec::new();
     for (i, e) in list.iter().enumerate() {
-        let env_id = e["env_id"].as_u64().unwrap_or(i as u64);
-        let discs: Vec<[f64; 3]> = e["discs"]
-            .as_array()
+        let env_id = match e.get("env_id").and_then(Json::num) {
+            Some(x) if x >= 0.0 && x.fract() == 0.0 => x as u64,
+            Some(x) => die(format!("{path}: env {i}: bad env_id {x}")),
+            None => i as u64,
+        };
+        let discs: Vec<[f64; 3]> = e
+            .get("discs")
+            .and_then(Json::arr)
             .unwrap_or_else(|| die(format!("{path}: env {env_id}: `discs` must be an array")))
             .iter()
             .map(|d| {
-                let d = nums(d, "discs");
+                let d = nums(Some(d), "discs");
                 if d.len() != 3 {
                     die(format!("{path}: env {env_id}: a disc needs [x, y, r]"));
                 }
