@@ -3,8 +3,11 @@
 //! the first solution, and plans per second overall; optionally writes one JSON line per run
 //! for a comparison with OMPL.
 //!
-//! Run: `cargo bench --bench planners` (plain `fn main`, `harness = false`, one thread, so the
-//! rates are per core). Environment variables:
+//! Run: `cargo bench --bench planners` (plain `fn main`, `harness = false`, one thread). Rates
+//! ("checks/s", "cpu ms") are per core, from the thread's CPU time (`clock_gettime`), so they
+//! hold on a shared machine; "wall ms" and the JSON's `time_s` are wall clock, like OMPL's
+//! time limit. "first ms" and "first chk" are the wall time and checks to the first solution,
+//! averaged over the solved runs. Environment variables:
 //!
 //! - `LP_PLANNERS_N` (default 20): environments drawn from p(x) (`sample_env`, seed
 //!   `LP_PLANNERS_SEED`, default 0), ignored with `LP_PLANNERS_ENVS`.
@@ -300,6 +303,33 @@ fn write_envs(path: &str, envs: &Envs) {
         .unwrap_or_else(|e| die(format!("{path}: {e}")));
 }
 
+#[repr(C)]
+struct Timespec {
+    tv_sec: i64,
+    tv_nsec: i64,
+}
+
+extern "C" {
+    fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+}
+
+/// This thread's CPU time in seconds (POSIX `CLOCK_THREAD_CPUTIME_ID`, 3 on Linux; 0 when
+/// unavailable), so that rates are per core even on a loaded machine, where wall time also
+/// counts waiting for a core.
+fn cpu_s() -> f64 {
+    let mut t = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer; std links libc.
+    let rc = unsafe { clock_gettime(3, &mut t) };
+    if rc == 0 {
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    } else {
+        0.0
+    }
+}
+
 #[derive(Default)]
 struct Stats {
     runs: u64,
@@ -307,6 +337,7 @@ struct Stats {
     length_sum: f64,
     checks: u64,
     time: f64,
+    cpu: f64,
     first_time_sum: f64,
     first_checks_sum: f64,
 }
@@ -475,6 +506,7 @@ fn main() {
             let (space, problem) = (w.space(), w.problem());
             for (element_id, spec) in &library {
                 let mut rng = Rng::derive(seed, "costs", &[*env_id, *element_id as u64]);
+                let cpu0 = cpu_s();
                 let r = match nn_kind.as_str() {
                     "linear" => {
                         spec.solve_with::<2, _, nn::Linear<2>>(&space, w, &problem, &opts, &mut rng)
@@ -482,8 +514,10 @@ fn main() {
                     _ => spec.solve(&space, w, &problem, &opts, &mut rng),
                 }
                 .unwrap_or_else(|e| die(format!("{}: {e}", spec.label())));
+                let cpu = cpu_s() - cpu0;
                 plans += 1;
                 let st = per_family.entry(spec.family()).or_default();
+                st.cpu += cpu;
                 st.runs += 1;
                 st.checks += r.checks;
                 st.time += r.time_s;
@@ -515,23 +549,32 @@ fn main() {
             }
         }
         let wall = started.elapsed().as_secs_f64();
+        let cpu: f64 = per_family.values().map(|st| st.cpu).sum();
         println!();
         println!(
-            "budget {budget} {kind}: {plans} plans in {wall:.2} s = {:.0} plans/s ({:.3} ms/plan)",
+            "budget {budget} {kind}: {plans} plans in {wall:.2} s wall = {:.0} plans/s; {cpu:.2} s CPU = {:.0} plans/s per core ({:.3} ms/plan)",
             plans as f64 / wall,
-            1e3 * wall / plans.max(1) as f64
+            plans as f64 / cpu.max(1e-12),
+            1e3 * cpu / plans.max(1) as f64
         );
         println!(
-            "{:<16} {:>8} {:>10} {:>12} {:>10} {:>12} {:>12}",
-            "family", "success", "mean len", "checks/s", "ms/plan", "first ms", "first chk"
+            "{:<16} {:>8} {:>10} {:>12} {:>10} {:>10} {:>10} {:>10}",
+            "family",
+            "success",
+            "mean len",
+            "checks/s",
+            "cpu ms",
+            "wall ms",
+            "first ms",
+            "first chk"
         );
-        let (mut all_checks, mut all_time) = (0u64, 0.0);
+        let (mut all_checks, mut all_cpu) = (0u64, 0.0);
         for (f, st) in &per_family {
             all_checks += st.checks;
-            all_time += st.time;
+            all_cpu += st.cpu;
             let solved = st.solved.max(1) as f64;
             println!(
-                "{:<16} {:>7.1}% {:>10.1} {:>12.3e} {:>10.3} {:>12.3} {:>12.0}",
+                "{:<16} {:>7.1}% {:>10.1} {:>12.3e} {:>10.3} {:>10.3} {:>10.3} {:>10.0}",
                 f.name(),
                 100.0 * st.solved as f64 / st.runs as f64,
                 if st.solved > 0 {
@@ -539,18 +582,20 @@ fn main() {
                 } else {
                     f64::NAN
                 },
-                st.checks as f64 / st.time.max(1e-12),
+                st.checks as f64 / st.cpu.max(1e-12),
+                1e3 * st.cpu / st.runs as f64,
                 1e3 * st.time / st.runs as f64,
                 1e3 * st.first_time_sum / solved,
                 st.first_checks_sum / solved,
             );
         }
         println!(
-            "{:<16} {:>8} {:>10} {:>12.3e}",
+            "{:<16} {:>8} {:>10} {:>12.3e} {:>10.3}",
             "all",
             "",
             "",
-            all_checks as f64 / all_time.max(1e-12)
+            all_checks as f64 / all_cpu.max(1e-12),
+            1e3 * all_cpu / plans.max(1) as f64
         );
     }
     if let Some((path, mut f)) = out {

@@ -437,3 +437,53 @@ fn the_fast_path_changes_neither_plans_nor_counts() {
         assert_eq!(a.progress, b.progress, "{}", s.label());
     }
 }
+
+#[test]
+fn trrt_under_the_constant_cost_map_is_rrt_with_expansion_control() {
+    // With OMPL's default objective every transition passes: a T-RRT whose expansion control
+    // never refuses makes exactly RRT's plan (same draws, same extensions, same checks).
+    let w = world(11, 40, 10.0, 150.0);
+    let opts = SolveOptions::checks(50_000);
+    for range in [200.0, 1000.0] {
+        let rrt = PlannerSpec::new("RRT", &[("range", range)]).unwrap();
+        let trrt = PlannerSpec::new(
+            "TRRT",
+            &[
+                ("range", range),
+                ("init_temperature", 0.1),
+                ("frontier_node_ratio", 1e9),
+            ],
+        )
+        .unwrap();
+        let rng = Rng::derive(5, "costs", &[11]);
+        let a = rrt
+            .solve(&w.space(), &w, &w.problem(), &opts, &mut rng.clone())
+            .unwrap();
+        let b = trrt
+            .solve(&w.space(), &w, &w.problem(), &opts, &mut rng.clone())
+            .unwrap();
+        assert!(a.solved);
+        assert_eq!(a.path, b.path);
+        assert_eq!(a.checks, b.checks);
+        // Under path-length costs (weight 1) a cold start refuses motions until T has risen.
+        let hot = PlannerSpec::new(
+            "TRRT",
+            &[
+                ("range", range),
+                ("init_temperature", 0.1),
+                ("frontier_node_ratio", 1e9),
+                ("path_length_weight", 1.0),
+            ],
+        )
+        .unwrap();
+        let c = hot
+            .solve(&w.space(), &w, &w.problem(), &opts, &mut rng.clone())
+            .unwrap();
+        assert!(
+            c.iterations > b.iterations,
+            "{} vs {}",
+            c.iterations,
+            b.iterations
+        );
+    }
+}
