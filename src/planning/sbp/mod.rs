@@ -15,7 +15,12 @@
 //!   cost a deterministic function of `(environment, planner, seed)`; a wall-clock budget is the
 //!   option. Non-optimising planners (RRT, RRT-Connect, EST, T-RRT) stop at their first
 //!   solution, as OMPL's do; the optimising ones (LBT-RRT, the RRT* family, BIT*) improve it
-//!   until the budget is spent.
+//!   until the budget is spent. A check budget is not a time budget: the work a planner does
+//!   between checks differs by family (neighbourhoods of RRT* with a large `rewire_factor`,
+//!   LBT-RRT's lower-bound graph, BIT*'s re-expansion of its whole tree at every batch), so one
+//!   budget calibrated on, say, RRT's checks per 0.05 s gives BIT* far more than 0.05 s of
+//!   compute, and its plans get slow (see the bench). A budget per family (the checks OMPL's
+//!   planner of that family spends in 0.05 s) keeps both the fidelity and the run time.
 //! - **Planners are generic** over the dimension `D`, the validity checker and the
 //!   nearest-neighbour structure ([`nn::NearestNeighbors`]; [`nn::KdTree`] by default), and
 //!   touch the world only through [`space::SpaceInformation`]. Trees are flat arrays indexed

@@ -92,7 +92,17 @@ fn check_path(w: &DiscWorld, r: &SolveResult<2>, exact: f64, what: &str) {
         .progress
         .windows(2)
         .all(|p| p[0].0 <= p[1].0 && p[1].1 < p[0].1));
-    assert!((r.progress.last().unwrap().1 - r.length).abs() < 1e-6 * r.length);
+    // The trace records improvements; the final path is the last of them (LBT-RRT's goal
+    // cost can also rise when a repair moves an ancestor, so there it is only bounded).
+    let best = r.progress.last().unwrap().1;
+    assert!(
+        best <= r.length * (1.0 + 1e-9),
+        "{what}: best {best} > final {}",
+        r.length
+    );
+    if !what.contains("LBTRRT") {
+        assert!((best - r.length).abs() < 1e-6 * r.length, "{what}");
+    }
 }
 
 /// One representative configuration per family (Table 11 index), and one more for the
