@@ -257,6 +257,10 @@ fn the_exact_length_is_bounded_by_a_conservative_grid_search() {
         match (exact, grid) {
             (Some(e), Some(g)) => {
                 assert!(e <= g + 1e-9, "seed {seed}: exact {e} > grid {g}");
+                println!(
+                    "seed {seed}: exact {e:.3}, grid {g:.3} (+{:.2}%)",
+                    100.0 * (g / e - 1.0)
+                );
                 assert!(
                     g <= 1.0275 * (e + 10.0 * margin),
                     "seed {seed}: grid {g} vs exact {e}"
