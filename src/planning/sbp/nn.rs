@@ -1,0 +1,342 @@
+//! Nearest-neighbour queries of the planners' trees, behind one small trait.
+//!
+//! Why it is shaped this way: every planner asks the same three questions (the nearest
+//! state, the `k` nearest, all within `r`), as OMPL's `NearestNeighbors<T>` does, so they
+//! go through [`NearestNeighbors`] and the planners are generic over it. [`KdTree`] (the
+//! `kiddo` crate's mutable kd-tree, the default) answers them for real; [`Linear`] is the
+//! brute-force scan that tests it. (An incremental one-point-per-node kd-tree written for lp
+//! was measured against kiddo on the Table 11 planners and was slower overall: 4.1 s against
+//! 2.9 s of CPU for BIT* at a 50k-check budget, 0.99 s against 0.92 s for all 100 planners at
+//! 10k; kiddo stayed.) Items are `u32` indices into the planner's own flat state
+//! array; results are `(squared distance, index)` pairs sorted by distance and then by
+//! index, so two implementations that agree on the set return identical vectors, and
+//! results never depend on a kd-tree's internal order. The output vectors are the caller's,
+//! reused across queries. Removal is by rebuilding (`clear` then `add`), which is how OMPL's
+//! RRT* prunes its tree as well.
+
+use std::num::NonZeroUsize;
+
+use kiddo::{MutableKdTree, SquaredEuclidean};
+
+/// Nearest-neighbour queries over points in R^D, each tagged with a `u32` index.
+pub trait NearestNeighbors<const D: usize> {
+    fn clear(&mut self);
+    fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    fn add(&mut self, p: &[f64; D], index: u32);
+    /// The nearest point as `(index, squared distance)`; `None` when empty.
+    fn nearest(&self, q: &[f64; D]) -> Option<(u32, f64)>;
+    /// The `k` nearest points (all of them when fewer), sorted by `(squared distance, index)`.
+    fn nearest_k(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>);
+    /// Every point within distance `r` (inclusive), sorted by `(squared distance, index)`.
+    fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>);
+}
+
+#[inline]
+fn dist2<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
+    let mut s = 0.0;
+    for i in 0..D {
+        let d = a[i] - b[i];
+        s += d * d;
+    }
+    s
+}
+
+#[inline]
+fn sort_results(out: &mut [(f64, u32)]) {
+    out.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+}
+
+/// Brute force over a flat array of points: the oracle for [`KdTree`].
+#[derive(Debug, Clone, Default)]
+pub struct Linear<const D: usize> {
+    points: Vec<[f64; D]>,
+    indices: Vec<u32>,
+}
+
+impl<const D: usize> Linear<D> {
+    pub fn new() -> Self {
+        Linear {
+            points: Vec::new(),
+            indices: Vec::new(),
+        }
+    }
+}
+
+impl<const D: usize> NearestNeighbors<D> for Linear<D> {
+    fn clear(&mut self) {
+        self.points.clear();
+        self.indices.clear();
+    }
+
+    fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    fn add(&mut self, p: &[f64; D], index: u32) {
+        self.points.push(*p);
+        self.indices.push(index);
+    }
+
+    fn nearest(&self, q: &[f64; D]) -> Option<(u32, f64)> {
+        let mut best: Option<(u32, f64)> = None;
+        for (p, &i) in self.points.iter().zip(&self.indices) {
+            let d = dist2(p, q);
+            match best {
+                Some((bi, bd)) if d > bd || (d == bd && i >= bi) => {}
+                _ => best = Some((i, d)),
+            }
+        }
+        best
+    }
+
+    fn nearest_k(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
+        out.clear();
+        if k == 0 {
+            return;
+        }
+        out.extend(
+            self.points
+                .iter()
+                .zip(&self.indices)
+                .map(|(p, &i)| (dist2(p, q), i)),
+        );
+        if k < out.len() {
+            out.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            out.truncate(k);
+        }
+        sort_results(out);
+    }
+
+    fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {
+        out.clear();
+        let r2 = r * r;
+        out.extend(
+            self.points
+                .iter()
+                .zip(&self.indices)
+                .map(|(p, &i)| (dist2(p, q), i))
+                .filter(|&(d, _)| d <= r2),
+        );
+        sort_results(out);
+    }
+}
+
+/// The `kiddo` crate's mutable kd-tree (buckets of 32), plus a flat copy of the points for
+/// the queries that want a large share of them (`4 k >= len`, as RRT*'s neighbourhoods soon
+/// do with a large rewire factor), and a small linear overflow list for the points kiddo refuses (a full
+/// bucket whose points all share one coordinate on the split axis cannot be split), so that
+/// `add` never fails.
+pub struct KdTree<const D: usize> {
+    tree: MutableKdTree<f64, D>,
+    all: Linear<D>,
+    overflow: Linear<D>,
+}
+
+impl<const D: usize> Default for KdTree<D> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const D: usize> KdTree<D> {
+    pub fn new() -> Self {
+        KdTree {
+            tree: MutableKdTree::default(),
+            all: Linear::new(),
+            overflow: Linear::new(),
+        }
+    }
+}
+
+impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
+    fn clear(&mut self) {
+        self.tree = MutableKdTree::default();
+        self.all.clear();
+        self.overflow.clear();
+    }
+
+    fn len(&self) -> usize {
+        self.all.len()
+    }
+
+    fn add(&mut self, p: &[f64; D], index: u32) {
+        if self.tree.add(p, index).is_err() {
+            self.overflow.add(p, index);
+        }
+        self.all.add(p, index);
+    }
+
+    fn nearest(&self, q: &[f64; D]) -> Option<(u32, f64)> {
+        let mut best = if self.tree.size() > 0 {
+            let r = self
+                .tree
+                .query(q)
+                .nearest_one::<SquaredEuclidean<f64>>()
+                .execute();
+            Some((r.item, r.distance))
+        } else {
+            None
+        };
+        if let Some((i, d)) = self.overflow.nearest(q) {
+            match best {
+                Some((bi, bd)) if d > bd || (d == bd && i >= bi) => {}
+                _ => best = Some((i, d)),
+            }
+        }
+        best
+    }
+
+    fn nearest_k(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
+        out.clear();
+        let Some(k) = NonZeroUsize::new(k) else {
+            return;
+        };
+        // Large neighbourhoods: one pass over the flat copy and a selection beat the tree.
+        if k.get().saturating_mul(4) >= self.all.len() {
+            self.all.nearest_k(q, k.get(), out);
+            return;
+        }
+        if self.tree.size() > 0 {
+            let found = self
+                .tree
+                .query(q)
+                .nearest_n::<SquaredEuclidean<f64>>(k)
+                .unsorted()
+                .execute();
+            out.extend(found.iter().map(|r| (r.distance, r.item)));
+        }
+        if !self.overflow.is_empty() {
+            let mut extra = Vec::new();
+            self.overflow.nearest_k(q, k.get(), &mut extra);
+            out.extend(extra);
+        }
+        sort_results(out);
+        out.truncate(k.get());
+    }
+
+    fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {
+        out.clear();
+        if self.tree.size() > 0 {
+            let found = self
+                .tree
+                .query(q)
+                .within::<SquaredEuclidean<f64>>(r * r)
+                .unsorted()
+                .execute();
+            out.extend(found.iter().map(|r| (r.distance, r.item)));
+        }
+        if !self.overflow.is_empty() {
+            let mut extra = Vec::new();
+            self.overflow.nearest_r(q, r, &mut extra);
+            out.extend(extra);
+        }
+        sort_results(out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn check_agree<const D: usize, T: NearestNeighbors<D> + Default>(seed: u64, n: usize) {
+        let mut rng = Rng::derive(seed, "nn-test", &[D as u64]);
+        let mut kd = T::default();
+        let mut lin = Linear::<D>::new();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            let mut p = [0.0; D];
+            for v in p.iter_mut() {
+                *v = rng.range(0.0, 2000.0);
+            }
+            kd.add(&p, i as u32);
+            lin.add(&p, i as u32);
+            if i % 37 == 0 {
+                let mut q = [0.0; D];
+                for v in q.iter_mut() {
+                    *v = rng.range(-100.0, 2100.0);
+                }
+                assert_eq!(kd.nearest(&q), lin.nearest(&q));
+                for k in [1, 5, 40, n + 3] {
+                    kd.nearest_k(&q, k, &mut a);
+                    lin.nearest_k(&q, k, &mut b);
+                    assert_eq!(a, b, "k = {k}");
+                }
+                for r in [0.0, 50.0, 300.0, 5000.0] {
+                    kd.nearest_r(&q, r, &mut a);
+                    lin.nearest_r(&q, r, &mut b);
+                    assert_eq!(a, b, "r = {r}");
+                }
+            }
+        }
+        assert_eq!(kd.len(), n);
+    }
+
+    #[test]
+    fn kd_trees_agree_with_the_linear_scan_on_random_points() {
+        check_agree::<2, KdTree<2>>(1, 3000);
+        check_agree::<3, KdTree<3>>(2, 1000);
+        check_agree::<7, KdTree<7>>(3, 500);
+    }
+
+    #[test]
+    fn chains_and_mixed_points_stay_exact() {
+        // Points along a line (RRT-Connect's connect steps) make a degenerate insertion order.
+        let mut kd = KdTree::<2>::new();
+        let mut lin = Linear::<2>::new();
+        let mut rng = Rng::derive(9, "nn-chain", &[]);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for i in 0..3000u32 {
+            let t = i as f64;
+            let p = if i % 3 == 0 {
+                [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)]
+            } else {
+                [t * 0.5, 1000.0 + t * 0.25]
+            };
+            kd.add(&p, i);
+            lin.add(&p, i);
+            if i % 97 == 0 {
+                let q = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+                assert_eq!(kd.nearest(&q), lin.nearest(&q));
+                kd.nearest_k(&q, 17, &mut a);
+                lin.nearest_k(&q, 17, &mut b);
+                assert_eq!(a, b);
+                kd.nearest_r(&q, 120.0, &mut a);
+                lin.nearest_r(&q, 120.0, &mut b);
+                assert_eq!(a, b);
+            }
+        }
+    }
+
+    #[test]
+    fn duplicate_points_never_fail() {
+        duplicates::<KdTree<2>>();
+        duplicates::<Linear<2>>();
+    }
+
+    fn duplicates<T: NearestNeighbors<2> + Default>() {
+        // Many identical points (an unsplittable bucket for kiddo) and ties on one axis.
+        let mut kd = T::default();
+        let mut lin = Linear::<2>::new();
+        for i in 0..200u32 {
+            let p = [5.0, if i % 2 == 0 { 1.0 } else { i as f64 + 0.5 }];
+            kd.add(&p, i);
+            lin.add(&p, i);
+        }
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        kd.nearest_r(&[5.0, 1.0], 0.0, &mut a);
+        lin.nearest_r(&[5.0, 1.0], 0.0, &mut b);
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 100);
+        kd.nearest_k(&[5.0, 50.2], 7, &mut a);
+        lin.nearest_k(&[5.0, 50.2], 7, &mut b);
+        assert_eq!(a, b);
+        assert_eq!(kd.nearest(&[5.0, 50.2]), lin.nearest(&[5.0, 50.2]));
+        kd.clear();
+        assert!(kd.is_empty());
+        assert_eq!(kd.nearest(&[0.0, 0.0]), None);
+    }
+}
