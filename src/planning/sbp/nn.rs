@@ -32,6 +32,12 @@ pub trait NearestNeighbors<const D: usize> {
     fn nearest_k(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>);
     /// Every point within distance `r` (inclusive), sorted by `(squared distance, index)`.
     fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>);
+    /// The same set as [`NearestNeighbors::nearest_k`] (the `k` smallest
+    /// `(squared distance, index)`), in no particular order: for callers that order
+    /// it themselves (RRT* orders by cost), saving the sort.
+    fn nearest_k_set(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
+        self.nearest_k(q, k, out);
+    }
 }
 
 #[inline]
@@ -44,9 +50,19 @@ fn dist2<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
     s
 }
 
+/// The order `(squared distance, index)` as one integer: for the non-negative
+/// distances a query returns, the bits of an `f64` order as its value does, so an
+/// integer sort gives exactly the order of `(total_cmp, then index)`, several
+/// times faster (sorting was most of RRT*'s time with a large `rewire_factor`).
+#[inline]
+pub(crate) fn order_key(d: f64, i: u32) -> u128 {
+    debug_assert!(d >= 0.0 || d.is_nan());
+    ((d.to_bits() as u128) << 32) | i as u128
+}
+
 #[inline]
 fn sort_results(out: &mut [(f64, u32)]) {
-    out.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    out.sort_unstable_by_key(|&(d, i)| order_key(d, i));
 }
 
 /// Brute force over a flat array of points: the oracle for [`KdTree`].
@@ -61,6 +77,14 @@ impl<const D: usize> Linear<D> {
         Linear {
             points: Vec::new(),
             indices: Vec::new(),
+        }
+    }
+
+    /// Keeps the `k` smallest `(distance, index)` of `out`, in any order.
+    fn select_k(&self, k: usize, out: &mut Vec<(f64, u32)>) {
+        if k < out.len() {
+            out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
+            out.truncate(k);
         }
     }
 }
@@ -103,11 +127,22 @@ impl<const D: usize> NearestNeighbors<D> for Linear<D> {
                 .zip(&self.indices)
                 .map(|(p, &i)| (dist2(p, q), i)),
         );
-        if k < out.len() {
-            out.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            out.truncate(k);
-        }
+        self.select_k(k, out);
         sort_results(out);
+    }
+
+    fn nearest_k_set(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
+        out.clear();
+        if k == 0 {
+            return;
+        }
+        out.extend(
+            self.points
+                .iter()
+                .zip(&self.indices)
+                .map(|(p, &i)| (dist2(p, q), i)),
+        );
+        self.select_k(k, out);
     }
 
     fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {
@@ -147,6 +182,24 @@ impl<const D: usize> KdTree<D> {
             tree: MutableKdTree::default(),
             all: Linear::new(),
             overflow: Linear::new(),
+        }
+    }
+
+    /// The `k` nearest of the tree plus the overflow's, unsorted (up to 2k items).
+    fn tree_k(&self, q: &[f64; D], k: NonZeroUsize, out: &mut Vec<(f64, u32)>) {
+        if self.tree.size() > 0 {
+            let found = self
+                .tree
+                .query(q)
+                .nearest_n::<SquaredEuclidean<f64>>(k)
+                .unsorted()
+                .execute();
+            out.extend(found.iter().map(|r| (r.distance, r.item)));
+        }
+        if !self.overflow.is_empty() {
+            let mut extra = Vec::new();
+            self.overflow.nearest_k_set(q, k.get(), &mut extra);
+            out.extend(extra);
         }
     }
 }
@@ -199,22 +252,25 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
             self.all.nearest_k(q, k.get(), out);
             return;
         }
-        if self.tree.size() > 0 {
-            let found = self
-                .tree
-                .query(q)
-                .nearest_n::<SquaredEuclidean<f64>>(k)
-                .unsorted()
-                .execute();
-            out.extend(found.iter().map(|r| (r.distance, r.item)));
-        }
-        if !self.overflow.is_empty() {
-            let mut extra = Vec::new();
-            self.overflow.nearest_k(q, k.get(), &mut extra);
-            out.extend(extra);
-        }
+        self.tree_k(q, k, out);
         sort_results(out);
         out.truncate(k.get());
+    }
+
+    fn nearest_k_set(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
+        out.clear();
+        let Some(k) = NonZeroUsize::new(k) else {
+            return;
+        };
+        if k.get().saturating_mul(4) >= self.all.len() {
+            self.all.nearest_k_set(q, k.get(), out);
+            return;
+        }
+        self.tree_k(q, k, out);
+        if out.len() > k.get() {
+            out.select_nth_unstable_by_key(k.get() - 1, |&(d, i)| order_key(d, i));
+            out.truncate(k.get());
+        }
     }
 
     fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {

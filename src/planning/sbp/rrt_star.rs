@@ -27,7 +27,7 @@
 
 use std::collections::VecDeque;
 
-use super::nn::NearestNeighbors;
+use super::nn::{order_key, NearestNeighbors};
 use super::sampling::{sample_informed, sample_near_obstacles, unit_ball_measure, Phs, Tunnel};
 use super::space::{
     distance2, Problem, Progress, SolveResult, SpaceInformation, StateValidityChecker, Status,
@@ -233,7 +233,8 @@ where
     let mut nbh: Vec<(f64, u32)> = Vec::new();
     let mut costs: Vec<f64> = Vec::new();
     let mut inc_costs: Vec<f64> = Vec::new();
-    let mut order: Vec<(f64, u32)> = Vec::new();
+    let mut order: Vec<std::cmp::Reverse<(u128, u32)>> = Vec::new();
+    let mut rewire: Vec<(u128, u32)> = Vec::new();
     let mut valid: Vec<i8> = Vec::new();
     let mut stack: Vec<u32> = Vec::new();
     let mut scratch: Vec<u32> = Vec::new();
@@ -284,7 +285,10 @@ where
         let card = (t.nn.len() + 1) as f64;
         if p.use_k_nearest {
             let k = (k_rrt * card.ln()).ceil().max(0.0) as usize;
-            t.nn.nearest_k(&x, k, &mut nbh);
+            // In no order: the parent is chosen by cost and the rewiring sorts its
+            // (few) candidates by distance below, which is the order OMPL's sorted
+            // neighbourhood would give them.
+            t.nn.nearest_k_set(&x, k, &mut nbh);
         } else {
             let radius = range.min(r_rrt * (card.ln() / card).powf(1.0 / dim));
             t.nn.nearest_r(&x, radius, &mut nbh);
@@ -299,12 +303,19 @@ where
         }
         valid.clear();
         valid.resize(len, 0);
-        // Sorted by cost, ties in neighbour order (OMPL sorts indices by cost).
+        // By cost, ties by node index (OMPL sorts the neighbours by cost). Delayed
+        // collision checking stops at the cheapest neighbour with a valid motion, usually
+        // among the first few, so the order is drawn lazily from a heap of
+        // (cost, position) keys instead of a full sort.
         order.clear();
-        order.extend(costs.iter().enumerate().map(|(i, &c)| (c, i as u32)));
-        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        // Delayed collision checking: the cheapest neighbour with a valid motion is the parent.
-        for &(_, i) in &order {
+        order.extend(
+            costs
+                .iter()
+                .enumerate()
+                .map(|(i, &c)| std::cmp::Reverse((order_key(c, nbh[i].1), i as u32))),
+        );
+        let mut heap = std::collections::BinaryHeap::from(std::mem::take(&mut order));
+        while let Some(std::cmp::Reverse((_, i))) = heap.pop() {
             let i = i as usize;
             let j = nbh[i].1;
             let js = t.states[j as usize];
@@ -317,17 +328,26 @@ where
             }
             valid[i] = -1;
         }
+        order = heap.into_vec();
         let m = t.push(x, NONE, m_inc, m_cost);
         t.link(m, parent);
         t.nn.add(&x, m);
 
-        // Rewiring.
+        // Rewiring, in order of distance (then node index). Rewiring only lowers costs,
+        // so a neighbour that cannot improve now cannot later: only the candidates are
+        // sorted, and each is tested again when its turn comes.
         let mut check_for_solution = false;
+        rewire.clear();
         for i in 0..len {
             let j = nbh[i].1;
-            if j == parent {
-                continue;
+            if j != parent && m_cost + inc_costs[i] < t.cost[j as usize] {
+                rewire.push((order_key(nbh[i].0, j), i as u32));
             }
+        }
+        rewire.sort_unstable();
+        for &(_, i) in &rewire {
+            let i = i as usize;
+            let j = nbh[i].1;
             let new_cost = m_cost + inc_costs[i];
             if new_cost < t.cost[j as usize] {
                 let motion_valid = if valid[i] == 0 {
