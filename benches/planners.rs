@@ -13,8 +13,10 @@
 //!   `LP_PLANNERS_SEED`, default 0), ignored with `LP_PLANNERS_ENVS`.
 //! - `LP_PLANNERS_BUDGET` (default 10000): the budget, or a comma-separated list of budgets
 //!   run one after the other, e.g. `2000,10000,50000`.
-//! - `LP_PLANNERS_BUDGET_KIND`: `checks` (default, state checks) or `time` (seconds of wall
-//!   clock, e.g. `LP_PLANNERS_BUDGET=0.05`).
+//! - `LP_PLANNERS_BUDGET_KIND`: `checks` (default, state checks), `time` (seconds of wall
+//!   clock, e.g. `LP_PLANNERS_BUDGET=0.05`) or `calibrated` (each planner the checks OMPL's
+//!   does in 0.05 s, `src/domains/planners/calibration.rs`, times `LP_PLANNERS_BUDGET`,
+//!   default 1: the budget of `configs/planners.yaml`).
 //! - `LP_PLANNERS_RESOLUTION` (default 0.001): the motion-validation resolution as a fraction
 //!   of the space's maximum extent (OMPL's convention); an envs file's `resolution` wins.
 //! - `LP_PLANNERS_ENVS=envs.json`: read environments instead of sampling them, in the format
@@ -28,12 +30,15 @@
 //!   "first_solution_time_s":0.0002,"progress":[[checks,best_length],...]}`.
 //! - `LP_PLANNERS_FAMILIES=RRTstar,BITstar`: only these families (OMPL names).
 //! - `LP_PLANNERS_NN`: the nearest-neighbour structure, `kdtree` (default, kiddo) or `linear`
-//!   (both give identical plans; only the speed differs).
+//!   (both give identical plans; only the speed differs). (A uniform grid of buckets was
+//!   measured too: faster than kiddo only for LBT-RRT, 73 against 82 ms a plan at 134k
+//!   checks, and far slower for RRT* Tunnel's clustered samples, so it went.)
 
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::time::Instant;
 
+use lp::domains::planners::calibration;
 use lp::planning::discs2d::DiscWorld;
 use lp::planning::sbp::{nn, table11, Budget, Family, SolveOptions};
 use lp::rng::Rng;
@@ -350,18 +355,16 @@ fn main() {
         })
         .unwrap_or(0);
     let kind = var("LP_PLANNERS_BUDGET_KIND").unwrap_or_else(|| "checks".into());
-    if kind != "checks" && kind != "time" {
+    if !["checks", "time", "calibrated"].contains(&kind.as_str()) {
         die(format!(
-            "LP_PLANNERS_BUDGET_KIND must be checks or time, got {kind}"
+            "LP_PLANNERS_BUDGET_KIND must be checks, time or calibrated, got {kind}"
         ));
     }
     let budgets: Vec<f64> = var("LP_PLANNERS_BUDGET")
-        .unwrap_or_else(|| {
-            if kind == "time" {
-                "0.05".into()
-            } else {
-                "10000".into()
-            }
+        .unwrap_or_else(|| match kind.as_str() {
+            "time" => "0.05".into(),
+            "calibrated" => "1".into(),
+            _ => "10000".into(),
         })
         .split(',')
         .map(|b| {
@@ -506,11 +509,17 @@ fn main() {
             let (space, problem) = (w.space(), w.problem());
             for (element_id, spec) in &library {
                 let mut rng = Rng::derive(seed, "costs", &[*env_id, *element_id as u64]);
+                let mut opts = opts;
+                if kind == "calibrated" {
+                    let c = calibration::checks_in_50ms(spec.family(), spec.config().unwrap_or(1));
+                    opts.budget = Budget::Checks(((c as f64 * budget).round() as u64).max(1));
+                }
                 let cpu0 = cpu_s();
                 let r = match nn_kind.as_str() {
                     "linear" => {
                         spec.solve_with::<2, _, nn::Linear<2>>(&space, w, &problem, &opts, &mut rng)
                     }
+
                     _ => spec.solve(&space, w, &problem, &opts, &mut rng),
                 }
                 .unwrap_or_else(|e| die(format!("{}: {e}", spec.label())));

@@ -59,6 +59,9 @@ pub fn show(store: &Store, key: &str, table: Option<&str>, rows: usize) -> Resul
         "params    {}",
         lp::pipeline::spec::canonical_json(&m.params)
     );
+    for (k, v) in &m.notes {
+        println!("note      {k}: {v}");
+    }
     for (inst, k) in &m.inputs {
         println!("input     {inst:<16} {}", &k[..12]);
     }

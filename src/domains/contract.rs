@@ -159,8 +159,9 @@ pub trait Domain: Send + Sync {
     ) -> Result<Table, DomainError>;
 
     /// A picture of environment row `env_row` with what the listed elements do in
-    /// it (level 1 first), for the report's figures (paper Figs. 3-5). `None`:
-    /// this domain draws nothing.
+    /// it (level 1 first), for the report's figures (paper Figs. 3-5, 7); `seed`
+    /// is the config's, for domains whose costs draw random numbers. `None`: this
+    /// domain draws nothing.
     fn figure(
         &self,
         p: &Self::CostParams,
@@ -168,8 +169,17 @@ pub trait Domain: Send + Sync {
         library: &Table,
         env_row: usize,
         elements: &[u32],
+        seed: u64,
     ) -> Option<Result<crate::plot::Canvas, DomainError>> {
-        let _ = (p, envs, library, env_row, elements);
+        let _ = (p, envs, library, env_row, elements, seed);
         None
+    }
+
+    /// Whether the costs these params give are a function of the config alone. A
+    /// domain whose costs depend on wall-clock time says why not; the costs artifact's
+    /// provenance then records it.
+    fn reproducible(&self, p: &Self::CostParams) -> Result<(), String> {
+        let _ = p;
+        Ok(())
     }
 }

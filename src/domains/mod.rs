@@ -9,6 +9,7 @@
 pub mod contract;
 pub mod heuristics;
 pub mod import;
+pub mod planners;
 pub mod seeds2d;
 pub mod synthetic;
 
@@ -65,7 +66,11 @@ pub trait AnyDomain: Send + Sync {
         library: &Table,
         env_row: usize,
         elements: &[u32],
+        seed: u64,
     ) -> Option<Result<crate::plot::Canvas, DomainError>>;
+    /// See [`Domain::reproducible`]; `None` when the stage's output is a function of
+    /// the config, else why not.
+    fn not_reproducible(&self, stage: DomainStage, params: &Value) -> Option<String>;
     /// Files the sample stage reads, from its resolved params.
     fn data_files(&self, sample_params: &Value) -> Result<Vec<String>, DomainError>;
     /// Runs a stage. `inputs` are the tables of [`DomainStage::inputs`], in that
@@ -124,11 +129,21 @@ impl<D: Domain> AnyDomain for D {
         library: &Table,
         env_row: usize,
         elements: &[u32],
+        seed: u64,
     ) -> Option<Result<crate::plot::Canvas, DomainError>> {
         match parse(cost_params) {
-            Ok(p) => Domain::figure(self, &p, envs, library, env_row, elements),
+            Ok(p) => Domain::figure(self, &p, envs, library, env_row, elements, seed),
             Err(e) => Some(Err(e)),
         }
+    }
+
+    fn not_reproducible(&self, stage: DomainStage, params: &Value) -> Option<String> {
+        if stage != DomainStage::Costs {
+            return None;
+        }
+        parse(params)
+            .ok()
+            .and_then(|p| Domain::reproducible(self, &p).err())
     }
 
     fn run(
@@ -172,6 +187,7 @@ const DOMAINS: &[(&str, Constructor)] = &[
     ("import", || Box::new(import::Import)),
     ("heuristics", || Box::new(heuristics::Heuristics)),
     ("seeds2d", || Box::new(seeds2d::Seeds2d)),
+    ("planners", || Box::new(planners::Planners)),
 ];
 
 /// The domain a config names.

@@ -368,6 +368,7 @@ fn compute(
             .iter()
             .map(|&j| (dag.nodes[j].instance.clone(), dag.nodes[j].key.clone()))
             .collect(),
+        notes: imp.notes(&dag.resolved),
     };
     let rows = out.tables.first().map_or(0, |(_, t)| t.n_rows());
     store.write(&prov, &out, secs, threads)?;

@@ -140,6 +140,12 @@ pub trait StageImpl: Send + Sync {
         let _ = resolved;
         Ok(Vec::new())
     }
+    /// Provenance notes for the artifact, e.g. why its content is not reproducible:
+    /// written to the manifest and to the Parquet metadata as `lp.note.<key>`.
+    fn notes(&self, resolved: &Resolved) -> Vec<(String, String)> {
+        let _ = resolved;
+        Vec::new()
+    }
     /// Whether the output is a report to publish under `reports/<name>/`.
     fn publishes(&self) -> bool {
         false

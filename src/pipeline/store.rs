@@ -100,6 +100,9 @@ pub struct Manifest {
     pub wall_time_s: f64,
     pub created_unix: u64,
     pub threads: usize,
+    /// The stage's provenance notes (see `StageImpl::notes`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<(String, String)>,
 }
 
 /// Everything that identifies an artifact, supplied by the scheduler.
@@ -110,6 +113,7 @@ pub struct Provenance<'a> {
     pub version: u32,
     pub params: &'a Value,
     pub inputs: Vec<(String, String)>,
+    pub notes: Vec<(String, String)>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
@@ -451,6 +455,12 @@ impl Store {
                 ("lp.rows".to_string(), table.n_rows().to_string()),
                 ("lp.data_hash".to_string(), data_hash.clone()),
             ];
+            let mut meta = meta;
+            meta.extend(
+                prov.notes
+                    .iter()
+                    .map(|(k, v)| (format!("lp.note.{k}"), v.clone())),
+            );
             let bytes = write_parquet(table, &meta)
                 .map_err(|e| StoreError::Other(format!("writing table `{name}`: {e}")))?;
             let file = format!("{name}.parquet");
@@ -493,6 +503,7 @@ impl Store {
             wall_time_s,
             created_unix: now_unix(),
             threads,
+            notes: prov.notes.clone(),
         };
         let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
         write_synced(&tmp.join("manifest.json"), text.as_bytes())?;
@@ -809,6 +820,7 @@ mod tests {
             version: 1,
             params: &params,
             inputs: Vec::new(),
+            notes: Vec::new(),
         };
         store.write(&prov, &out, 0.0, 1).unwrap()
     }

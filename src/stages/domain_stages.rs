@@ -47,6 +47,14 @@ impl StageImpl for DomainStageImpl {
             .map_err(|e| stage_error(self.0, e).0)
     }
 
+    fn notes(&self, resolved: &Resolved) -> Vec<(String, String)> {
+        Self::domain(resolved)
+            .ok()
+            .and_then(|d| d.not_reproducible(self.0, &resolved.section(self.0.name())))
+            .map(|why| vec![("reproducible".to_string(), format!("false: {why}"))])
+            .unwrap_or_default()
+    }
+
     fn params(&self, resolved: &Resolved, _level: Option<usize>) -> Value {
         let mut p = json!({
             "domain": resolved.domain,

@@ -359,8 +359,14 @@ fn figures(
             .ok_or_else(|| StageError(format!("env {e} not in sample")))?;
         let l = &lists[&e];
         let elements: Vec<u32> = l.iter().map(|x| x.1).collect();
-        let Some(canvas) = domain.figure(&job.params["costs"], sample, library, row, &elements)
-        else {
+        let Some(canvas) = domain.figure(
+            &job.params["costs"],
+            sample,
+            library,
+            row,
+            &elements,
+            job.resolved.seed,
+        ) else {
             return Ok(None);
         };
         let canvas = canvas.map_err(|err| StageError(format!("figure of env {e}: {err}")))?;

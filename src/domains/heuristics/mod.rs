@@ -470,6 +470,7 @@ impl Domain for Heuristics {
         library: &Table,
         env_row: usize,
         elements: &[u32],
+        _seed: u64,
     ) -> Option<Result<crate::plot::Canvas, DomainError>> {
         Some(figure::draw(p, envs, library, env_row, elements))
     }

@@ -100,7 +100,7 @@ mod tests {
         };
         let lib = Seeds2d.library(&l, 5, &envs, &NoProgress).unwrap();
         let c = Seeds2d
-            .figure(&CostParams::default(), &envs, &lib, 1, &[1, 0])
+            .figure(&CostParams::default(), &envs, &lib, 1, &[1, 0], 0)
             .unwrap()
             .unwrap();
         assert_eq!((c.width(), c.height()), (SIZE, SIZE));
@@ -115,7 +115,7 @@ mod tests {
         assert!(count(Rgb::RED) > 100 && count(Rgb::BLUE) > 100);
         assert!(count(Rgb::CYAN) > 50);
         assert!(Seeds2d
-            .figure(&CostParams::default(), &envs, &lib, 0, &[7])
+            .figure(&CostParams::default(), &envs, &lib, 0, &[7], 0)
             .unwrap()
             .is_err());
     }

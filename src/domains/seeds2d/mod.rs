@@ -328,6 +328,7 @@ impl Domain for Seeds2d {
         library: &Table,
         env_row: usize,
         elements: &[u32],
+        _seed: u64,
     ) -> Option<Result<crate::plot::Canvas, DomainError>> {
         Some(figure::draw(p, envs, library, env_row, elements))
     }

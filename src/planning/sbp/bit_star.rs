@@ -57,11 +57,19 @@ pub struct BitStarParams {
 const INFORMED_ATTEMPTS: u64 = 1_000_000;
 
 /// An edge-queue entry: the lexicographic key, the slot, and the slot's version when pushed.
+/// A queued edge's heap entry. The key's three costs are non-negative, so their
+/// bit patterns order as their values do and compare as integers (the heap's
+/// comparisons were a fifth of BIT*'s time with `total_cmp`).
 #[derive(Debug, Clone, Copy)]
 struct QEntry {
-    key: [f64; 3],
+    key: [u64; 3],
     slot: u32,
     version: u32,
+}
+
+fn key_bits(key: [f64; 3]) -> [u64; 3] {
+    debug_assert!(key.iter().all(|k| *k >= 0.0));
+    key.map(f64::to_bits)
 }
 
 impl PartialEq for QEntry {
@@ -78,13 +86,10 @@ impl PartialOrd for QEntry {
 impl Ord for QEntry {
     /// Greater = popped first: the lexicographically smaller key, then the older slot.
     fn cmp(&self, other: &Self) -> Ordering {
-        for i in 0..3 {
-            match other.key[i].total_cmp(&self.key[i]) {
-                Ordering::Equal => continue,
-                o => return o,
-            }
-        }
-        other.slot.cmp(&self.slot)
+        other
+            .key
+            .cmp(&self.key)
+            .then_with(|| other.slot.cmp(&self.slot))
     }
 }
 
@@ -181,7 +186,7 @@ impl EdgeQueue {
             let si = s as usize;
             self.version[si] = self.version[si].wrapping_add(1);
             self.heap.push(QEntry {
-                key,
+                key: key_bits(key),
                 slot: s,
                 version: self.version[si],
             });
@@ -222,7 +227,7 @@ impl EdgeQueue {
         }
         self.in_head[c as usize] = s;
         self.heap.push(QEntry {
-            key,
+            key: key_bits(key),
             slot: s,
             version: self.version[si],
         });
@@ -237,7 +242,7 @@ impl EdgeQueue {
         let si = s as usize;
         self.version[si] = self.version[si].wrapping_add(1);
         self.heap.push(QEntry {
-            key,
+            key: key_bits(key),
             slot: s,
             version: self.version[si],
         });

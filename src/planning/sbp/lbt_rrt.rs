@@ -23,7 +23,7 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use super::nn::NearestNeighbors;
+use super::nn::{order_key, NearestNeighbors};
 use super::space::{
     Problem, Progress, SolveResult, SpaceInformation, StateValidityChecker, Status,
 };
@@ -487,12 +487,13 @@ where
             let mut dummy = Vec::new();
             t.graph.add_edge(n, m, dist_n, false, &mut dummy);
             let k = (k_rrg * ((t.nn.len() + 1) as f64).ln()).ceil() as usize;
-            t.nn.nearest_k(&x, k, &mut nbh);
+            // The set, in no order: it is sorted by lower bound just below.
+            t.nn.nearest_k_set(&x, k, &mut nbh);
             t.nn.add(&x, m);
-            // Sort by c_lb(v) + |v - x| (OMPL's IsLessThan).
+            // Sort by c_lb(v) + |v - x| (OMPL's IsLessThan), ties by node index.
             sorted.clear();
             sorted.extend(nbh.iter().map(|&(d2, j)| (t.lb[j as usize] + d2.sqrt(), j)));
-            sorted.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            sorted.sort_unstable_by_key(|&(c, j)| order_key(c, j));
             if let Some(&(_, front)) = sorted.first() {
                 if t.parent_apx[m as usize] != front {
                     for &(_, j) in &sorted {

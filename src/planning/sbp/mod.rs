@@ -564,10 +564,13 @@ pub fn table11() -> Vec<PlannerSpec> {
         push(
             Family::Trrt,
             c,
+            // The path-length cost map (see `trrt`): Table 11 varies the temperature,
+            // which only matters when motions have a cost; the paper's cost is length.
             &[
                 ("range", trrt_range[c]),
                 ("init_temperature", trrt_t[c]),
                 ("frontier_node_ratio", trrt_rho[c]),
+                ("path_length_weight", 1.0),
             ],
         );
     }

@@ -339,6 +339,29 @@ mod tests {
     }
 
     #[test]
+    fn unordered_sets_are_the_ordered_results() {
+        let mut rng = Rng::derive(8, "nn-set", &[]);
+        let (mut kd, mut lin) = (KdTree::<2>::new(), Linear::<2>::new());
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for i in 0..2000u32 {
+            let p = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+            kd.add(&p, i);
+            lin.add(&p, i);
+            if i % 50 == 0 {
+                let q = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+                for k in [1, 7, 60, 600] {
+                    lin.nearest_k(&q, k, &mut a);
+                    for nn in [&kd as &dyn NearestNeighbors<2>, &lin] {
+                        nn.nearest_k_set(&q, k, &mut b);
+                        sort_results(&mut b);
+                        assert_eq!(a, b, "k = {k}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn chains_and_mixed_points_stay_exact() {
         // Points along a line (RRT-Connect's connect steps) make a degenerate insertion order.
         let mut kd = KdTree::<2>::new();

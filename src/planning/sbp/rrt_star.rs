@@ -233,8 +233,8 @@ where
     let mut nbh: Vec<(f64, u32)> = Vec::new();
     let mut costs: Vec<f64> = Vec::new();
     let mut inc_costs: Vec<f64> = Vec::new();
-    let mut order: Vec<std::cmp::Reverse<(u128, u32)>> = Vec::new();
-    let mut rewire: Vec<(u128, u32)> = Vec::new();
+    let mut order: Vec<std::cmp::Reverse<u128>> = Vec::new();
+    let mut rewire: Vec<u128> = Vec::new();
     let mut valid: Vec<i8> = Vec::new();
     let mut stack: Vec<u32> = Vec::new();
     let mut scratch: Vec<u32> = Vec::new();
@@ -305,18 +305,16 @@ where
         valid.resize(len, 0);
         // By cost, ties by node index (OMPL sorts the neighbours by cost). Delayed
         // collision checking stops at the cheapest neighbour with a valid motion, usually
-        // among the first few, so the order is drawn lazily from a heap of
-        // (cost, position) keys instead of a full sort.
+        // among the first few, so the order is drawn lazily from a heap instead of a full
+        // sort.
         order.clear();
-        order.extend(
-            costs
-                .iter()
-                .enumerate()
-                .map(|(i, &c)| std::cmp::Reverse((order_key(c, nbh[i].1), i as u32))),
-        );
+        order.extend(costs.iter().enumerate().map(|(i, &c)| {
+            // (cost, node index, position) in one integer: one comparison each.
+            std::cmp::Reverse((order_key(c, nbh[i].1) << 32) | i as u128)
+        }));
         let mut heap = std::collections::BinaryHeap::from(std::mem::take(&mut order));
-        while let Some(std::cmp::Reverse((_, i))) = heap.pop() {
-            let i = i as usize;
+        while let Some(std::cmp::Reverse(key)) = heap.pop() {
+            let i = (key & 0xffff_ffff) as usize;
             let j = nbh[i].1;
             let js = t.states[j as usize];
             if j == n || ((!p.use_k_nearest || inc_costs[i] < range) && si.check_motion(&js, &x)) {
@@ -341,12 +339,12 @@ where
         for i in 0..len {
             let j = nbh[i].1;
             if j != parent && m_cost + inc_costs[i] < t.cost[j as usize] {
-                rewire.push((order_key(nbh[i].0, j), i as u32));
+                rewire.push((order_key(nbh[i].0, j) << 32) | i as u128);
             }
         }
         rewire.sort_unstable();
-        for &(_, i) in &rewire {
-            let i = i as usize;
+        for &key in &rewire {
+            let i = (key & 0xffff_ffff) as usize;
             let j = nbh[i].1;
             let new_cost = m_cost + inc_costs[i];
             if new_cost < t.cost[j as usize] {
