@@ -539,6 +539,7 @@ fn main() {
                 if let Some((path, f)) = out.as_mut() {
                     let line = json!({
                         "impl": "lp",
+                        "seed": seed,
                         "env_id": env_id,
                         "planner": spec.name(),
                         "config": spec.config(),

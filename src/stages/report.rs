@@ -94,11 +94,12 @@ impl StageImpl for Report {
         "report"
     }
     fn version(&self, _: &Resolved) -> u32 {
-        // 2: PNGs through the png crate, text in DejaVu Sans.
+        // 2: PNGs through the png crate, text in DejaVu Sans; figures skip
+        // environments where every element costs the same.
         2
     }
     fn inputs(&self) -> &'static [&'static str] {
-        &["evaluate", "sample", "library"]
+        &["evaluate", "sample", "library", "costs"]
     }
     fn params(&self, resolved: &Resolved, _: Option<usize>) -> Value {
         json!({
@@ -259,7 +260,8 @@ impl StageImpl for Report {
 
         // Figures: environments the list solves better than its first level.
         if params.figures > 0 {
-            if let Some(fig) = figures(job, eval, sample, library, params.figures)? {
+            let costs = job.input("costs")?.data();
+            if let Some(fig) = figures(job, eval, sample, library, costs, params.figures)? {
                 files.push(("figures.png".to_string(), fig.0));
                 let _ = writeln!(
                     md,
@@ -291,15 +293,29 @@ impl StageImpl for Report {
 }
 
 /// Draws up to `count` test environments with the CONSEQOPT (hinge, else the
-/// first surrogate) list: first one solved at level 1, then the ones where later
-/// levels helped most. Returns the PNG and a caption.
+/// first surrogate) list: first one solved at level 1 (among those where the
+/// elements' costs differ: where every element costs the same, any list solves
+/// it), then the ones where later levels helped most. Returns the PNG and a caption.
 fn figures(
     job: &Job,
     eval: &crate::pipeline::stage::Artifact,
     sample: &Table,
     library: &Table,
+    costs: &Table,
     count: usize,
 ) -> Result<Option<(Vec<u8>, String)>, StageError> {
+    let mut spread: BTreeMap<u32, (f64, f64)> = BTreeMap::new();
+    for (&e, &c) in costs.u32("env_id")?.iter().zip(costs.f64("cost")?) {
+        let s = spread
+            .entry(e)
+            .or_insert((f64::INFINITY, f64::NEG_INFINITY));
+        *s = (s.0.min(c), s.1.max(c));
+    }
+    let trivial = |e: &u32| {
+        spread
+            .get(e)
+            .is_none_or(|&(lo, hi)| hi - lo <= crate::learn::SOLVED_TOL)
+    };
     let Some(domain) = domains::lookup(&job.resolved.domain) else {
         return Ok(None);
     };
@@ -337,7 +353,7 @@ fn figures(
         let b = best.get(e).copied().unwrap_or(0.0);
         let first = l.first().map_or(f64::INFINITY, |x| x.2) - b;
         let all = l.iter().map(|x| x.2).fold(f64::INFINITY, f64::min) - b;
-        if first <= crate::learn::SOLVED_TOL && solved_first.is_none() {
+        if first <= crate::learn::SOLVED_TOL && solved_first.is_none() && !trivial(e) {
             solved_first = Some(*e);
         } else if all < first {
             helped.push((first - all, *e));

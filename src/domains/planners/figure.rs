@@ -51,19 +51,19 @@ pub fn draw(
         .map_err(plot_err)?;
         let (x0, y0) = vp.to_pixel(0.0, CASE_D_SIDE);
         let (x1, y1) = vp.to_pixel(CASE_D_SIDE, 0.0);
-        cv.stroke_rect(
-            x0 as i64,
-            y0 as i64,
-            (x1 - x0) as i64,
-            (y1 - y0) as i64,
-            1,
-            Rgb::GRAY,
-        );
         let scale = vp.scale().0;
         for d in world.discs() {
             let (cx, cy) = vp.to_pixel(d[0], d[1]);
             cv.fill_circle(cx, cy, (d[2] * scale).max(1.0), Rgb(90, 90, 90));
         }
+        // The square is the world: what lies outside it is cut away.
+        let (x0i, y0i, x1i, y1i) = (x0 as i64, y0 as i64, x1.ceil() as i64, y1.ceil() as i64);
+        let (w, h) = (W as i64, H as i64);
+        cv.fill_rect(0, 0, w, y0i, Rgb::WHITE);
+        cv.fill_rect(0, y1i, w, h - y1i, Rgb::WHITE);
+        cv.fill_rect(0, 0, x0i, h, Rgb::WHITE);
+        cv.fill_rect(x1i, 0, w - x1i, h, Rgb::WHITE);
+        cv.stroke_rect(x0i, y0i, x1i - x0i, y1i - y0i, 1, Rgb::GRAY);
         let colour = level_colour(k);
         let light = colour.mix(Rgb::WHITE, 0.7);
         for (a, b) in &r.edges {
