@@ -432,6 +432,7 @@ pub fn train_level_regression(
             Ok((
                 scorer,
                 LambdaResult {
+                    marginals: super::levels::Marginals::InSample,
                     lambda,
                     validation_loss: list_loss_with(costs, l, &m, &pred, val_rows),
                     objective,
@@ -459,6 +460,8 @@ pub fn train_level_regression(
         converged: true,
         scorer,
         per_lambda: per,
+        oof_predictions: predictions.clone(),
         predictions,
+        marginals: super::levels::Marginals::InSample,
     })
 }

@@ -5,6 +5,17 @@
 //! A level is one call so that each level can be its own cached stage; everything a later
 //! level needs from this one is its predictions. The basis of the training features is built
 //! once per level and shared by all lambdas, which are fitted in parallel.
+//!
+//! Out-of-fold marginal losses ([`Marginals::OutOfFold`], cross-fitting): with many features
+//! and few environments, level 1 nearly fits the training set, so in-sample predictions solve
+//! almost every training environment and level 2 sees almost no unsolved ones, although on
+//! held-out data many remain (paper 4.1). With `folds = F`, the training environments are
+//! split into F folds (by their position in the training rows, modulo F), and each level also
+//! fits F *fold scorers*, each without one fold, at the chosen lambda, and predicts that fold:
+//! every training environment gets an out-of-fold prediction, made by a scorer that never saw
+//! it. A later level's out-of-fold marginals use those predictions for the training rows; its
+//! validation loss, like every stored scorer, still uses the full-data scorers. Which
+//! marginals a level trains on is chosen on validation, like lambda.
 
 use rayon::prelude::*;
 
@@ -32,9 +43,21 @@ pub struct Fit {
     pub converged: bool,
 }
 
-/// The outcome of one candidate lambda at a level.
+crate::named_enum! {
+    /// Which earlier-level predictions a level's training marginal losses use.
+    pub enum Marginals: "marginals" {
+        /// The full-data scorers' predictions (the paper's procedure).
+        InSample = "in_sample",
+        /// The fold scorers' predictions: for each training environment, levels 1..k-1
+        /// as fitted without its fold (see the module docs).
+        OutOfFold = "out_of_fold",
+    }
+}
+
+/// The outcome of one candidate (marginals, lambda) at a level.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LambdaResult {
+    pub marginals: Marginals,
     pub lambda: f64,
     /// Mean over validation rows of the loss of the list `<levels 1..k-1, this level>`.
     pub validation_loss: f64,
@@ -56,6 +79,12 @@ pub struct LevelFit {
     pub per_lambda: Vec<LambdaResult>,
     /// This level's predicted element for every environment (all n rows).
     pub predictions: Vec<u32>,
+    /// The marginals the chosen scorer was trained on.
+    pub marginals: Marginals,
+    /// For the training rows, the out-of-fold prediction (from the fold scorer that did not
+    /// see the row); for every other row, `predictions`. Equal to `predictions` when no
+    /// folds were fitted.
+    pub oof_predictions: Vec<u32>,
 }
 
 /// The reduced problem of either feature case.
@@ -254,13 +283,8 @@ pub(crate) fn check_level_inputs(
     Ok(n)
 }
 
-/// Trains level k = `previous.len() + 1` of the list.
-///
-/// `costs` is `n x l` for all environments; `previous[m]` are the predictions of level m+1
-/// for all n environments. The level's losses are the marginal losses
-/// `l^k_ij = min(c_ij, m_i) - min_j c_ij`; features are standardised on `train_rows`; each
-/// lambda is fitted on `train_rows` and scored on `val_rows` by the mean loss of the list
-/// `<previous levels, this level>`; the best lambda wins (ties: larger lambda).
+/// Trains level k = `previous.len() + 1` of the list on in-sample marginals (the paper's
+/// procedure): [`train_level_cv`] with one candidate, [`Marginals::InSample`], and no folds.
 #[allow(clippy::too_many_arguments)]
 pub fn train_level(
     phi: &Phi,
@@ -273,48 +297,183 @@ pub fn train_level(
     lambdas: &[f64],
     opts: &SolverOpts,
 ) -> Result<LevelFit> {
+    let cv = CrossFit {
+        marginals: &[Marginals::InSample],
+        folds: 0,
+        previous_oof: previous,
+    };
+    train_level_cv(
+        phi, costs, l, train_rows, val_rows, previous, &cv, surrogate, lambdas, opts,
+    )
+}
+
+/// How a level cross-fits (see the module docs).
+#[derive(Debug, Clone, Copy)]
+pub struct CrossFit<'a> {
+    /// The candidate marginals, chosen between on validation.
+    pub marginals: &'a [Marginals],
+    /// Folds for the out-of-fold predictions this level makes for later levels (0: none;
+    /// otherwise at least 2 and at most the number of training rows).
+    pub folds: usize,
+    /// Levels 1..k-1's out-of-fold predictions (`LevelFit::oof_predictions`), used for the
+    /// training rows by [`Marginals::OutOfFold`].
+    pub previous_oof: &'a [Vec<u32>],
+}
+
+/// The fold of each training row: its position in `train_rows` modulo `folds`.
+pub fn fold_of(train_rows: &[usize], folds: usize) -> Vec<usize> {
+    (0..train_rows.len()).map(|p| p % folds.max(1)).collect()
+}
+
+/// Trains level k = `previous.len() + 1` of the list.
+///
+/// `costs` is `n x l` for all environments; `previous[m]` are the predictions of level m+1
+/// for all n environments. The level's losses are the marginal losses
+/// `l^k_ij = min(c_ij, m_i) - min_j c_ij`, with `m_i` from `previous` (in-sample) or, for the
+/// training rows, from `cv.previous_oof` (out-of-fold); features are standardised on
+/// `train_rows`; each (marginals, lambda) is fitted on `train_rows` and scored on `val_rows`
+/// by the mean loss of the list `<previous levels, this level>` (always with the full-data
+/// `previous`); the best wins (ties: in-sample first, then the larger lambda). With
+/// `cv.folds >= 2`, F fold scorers at the chosen candidate give the out-of-fold predictions.
+#[allow(clippy::too_many_arguments)]
+pub fn train_level_cv(
+    phi: &Phi,
+    costs: &[f64],
+    l: usize,
+    train_rows: &[usize],
+    val_rows: &[usize],
+    previous: &[Vec<u32>],
+    cv: &CrossFit,
+    surrogate: Surrogate,
+    lambdas: &[f64],
+    opts: &SolverOpts,
+) -> Result<LevelFit> {
     let n = check_level_inputs(phi, costs, l, train_rows, val_rows, previous, lambdas)?;
-    let m = best_so_far(costs, l, previous)?;
-    let losses = marginal_losses(costs, l, &m)?;
-    let std = Standardizer::fit(phi, train_rows)?;
-    let red = AnyReduced::build(phi, &std, &losses, l, train_rows);
-    let fits: Vec<Result<(Scorer, LambdaResult)>> = lambdas
-        .par_iter()
-        .map(|&lambda| {
-            let (w, objective, iterations, converged) = red.solve(surrogate, lambda, opts);
-            let scorer = Scorer::new(phi.kind(), l, std.clone(), w)?;
-            let pred = scorer.predict(phi, val_rows)?;
-            let validation_loss = list_loss_with(costs, l, &m, &pred, val_rows);
-            Ok((
-                scorer,
-                LambdaResult {
-                    lambda,
-                    validation_loss,
-                    objective,
-                    iterations,
-                    converged,
-                },
-            ))
-        })
-        .collect();
-    let mut scorers = Vec::with_capacity(fits.len());
-    let mut per = Vec::with_capacity(fits.len());
-    for f in fits {
-        let (s, r) = f?;
-        scorers.push(s);
-        per.push(r);
+    if cv.marginals.is_empty() {
+        return Err(LearnError::Empty("marginals"));
     }
+    if cv.folds == 1 || cv.folds > train_rows.len() {
+        return Err(LearnError::Parameter {
+            name: "folds",
+            value: cv.folds.to_string(),
+            why: "must be 0 (none) or between 2 and the number of training rows",
+        });
+    }
+    if cv.marginals.contains(&Marginals::OutOfFold) && cv.previous_oof.len() != previous.len() {
+        return Err(LearnError::Shape {
+            what: "out-of-fold predictions of the earlier levels",
+            expected: previous.len(),
+            got: cv.previous_oof.len(),
+        });
+    }
+    for p in cv.previous_oof {
+        check_predictions("out-of-fold predictions", p, n, l)?;
+    }
+    let m_full = best_so_far(costs, l, previous)?;
+    // Level 1 has no earlier levels: both marginals are the losses themselves.
+    let mut modes: Vec<Marginals> = cv.marginals.to_vec();
+    if previous.is_empty() {
+        modes = vec![Marginals::InSample];
+    }
+    let std = Standardizer::fit(phi, train_rows)?;
+    let mut losses_of = Vec::with_capacity(modes.len());
+    for &mode in &modes {
+        let m = match mode {
+            Marginals::InSample => m_full.clone(),
+            Marginals::OutOfFold => {
+                // Out-of-fold for the training rows; the rest do not enter the fit.
+                let mut m = m_full.clone();
+                let m_oof = best_so_far(costs, l, cv.previous_oof)?;
+                for &i in train_rows {
+                    m[i] = m_oof[i];
+                }
+                m
+            }
+        };
+        losses_of.push(marginal_losses(costs, l, &m)?);
+    }
+    let mut scorers = Vec::new();
+    let mut per = Vec::new();
+    for (mode, losses) in modes.iter().zip(&losses_of) {
+        let red = AnyReduced::build(phi, &std, losses, l, train_rows);
+        let fits: Vec<Result<(Scorer, LambdaResult)>> = lambdas
+            .par_iter()
+            .map(|&lambda| {
+                let (w, objective, iterations, converged) = red.solve(surrogate, lambda, opts);
+                let scorer = Scorer::new(phi.kind(), l, std.clone(), w)?;
+                let pred = scorer.predict(phi, val_rows)?;
+                let validation_loss = list_loss_with(costs, l, &m_full, &pred, val_rows);
+                Ok((
+                    scorer,
+                    LambdaResult {
+                        marginals: *mode,
+                        lambda,
+                        validation_loss,
+                        objective,
+                        iterations,
+                        converged,
+                    },
+                ))
+            })
+            .collect();
+        for f in fits {
+            let (s, r) = f?;
+            scorers.push(s);
+            per.push(r);
+        }
+    }
+    // `choose` prefers the earlier of equal candidates within a lambda and the larger lambda;
+    // listing in-sample first makes it the tie-break between marginals.
     let k = choose(&per);
+    let chosen = per[k].clone();
     let scorer = scorers.swap_remove(k);
     let all: Vec<usize> = (0..n).collect();
     let predictions = argmax_predict(&scorer.scores(phi, &all)?, l);
+    let mut oof_predictions = predictions.clone();
+    if cv.folds >= 2 {
+        let losses = &losses_of[modes
+            .iter()
+            .position(|&m| m == chosen.marginals)
+            .unwrap_or(0)];
+        let fold = fold_of(train_rows, cv.folds);
+        let fold_preds: Vec<Result<Vec<(usize, u32)>>> = (0..cv.folds)
+            .into_par_iter()
+            .map(|f| {
+                let rows_in: Vec<usize> = train_rows
+                    .iter()
+                    .zip(&fold)
+                    .filter(|(_, &g)| g != f)
+                    .map(|(&i, _)| i)
+                    .collect();
+                let held: Vec<usize> = train_rows
+                    .iter()
+                    .zip(&fold)
+                    .filter(|(_, &g)| g == f)
+                    .map(|(&i, _)| i)
+                    .collect();
+                let std_f = Standardizer::fit(phi, &rows_in)?;
+                let red = AnyReduced::build(phi, &std_f, losses, l, &rows_in);
+                let (w, _, _, _) = red.solve(surrogate, chosen.lambda, opts);
+                let s = Scorer::new(phi.kind(), l, std_f, w)?;
+                let pred = s.predict(phi, &held)?;
+                Ok(held.into_iter().zip(pred).collect())
+            })
+            .collect();
+        for f in fold_preds {
+            for (i, e) in f? {
+                oof_predictions[i] = e;
+            }
+        }
+    }
     Ok(LevelFit {
-        lambda: per[k].lambda,
-        objective: per[k].objective,
-        iterations: per[k].iterations,
-        converged: per[k].converged,
+        lambda: chosen.lambda,
+        objective: chosen.objective,
+        iterations: chosen.iterations,
+        converged: chosen.converged,
         scorer,
         per_lambda: per,
         predictions,
+        marginals: chosen.marginals,
+        oof_predictions,
     })
 }

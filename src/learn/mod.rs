@@ -36,7 +36,10 @@ pub use baselines::{
     random_solve_probability, static_list, train_level_regression,
 };
 pub use data::{argmax_predict, best_so_far, marginal_losses, FeatureKind, Phi, Standardizer};
-pub use levels::{fit, fit_standardized, train_level, Fit, LambdaResult, LevelFit};
+pub use levels::{
+    fit, fit_standardized, fold_of, train_level, train_level_cv, CrossFit, Fit, LambdaResult,
+    LevelFit, Marginals,
+};
 pub use metrics::{
     bootstrap_ci, bootstrap_ci_with, gap_remaining, list_losses, mean, solved_fraction,
     static_list_losses, SplitMix64, SOLVED_TOL,

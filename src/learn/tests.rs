@@ -945,3 +945,192 @@ fn oracle_list_picks_the_cheapest_lowest_id() {
     let costs = [3.0, 1.0, 1.0, 0.5, 2.0, 0.5];
     assert_eq!(super::oracle_list(&costs, 3).unwrap(), vec![1, 0]);
 }
+
+/// Out-of-fold marginals, checked against an independent recomputation through the
+/// public `fit`: each training row's out-of-fold prediction is what a scorer fitted
+/// without its fold (at the level's lambda, on the level's losses) predicts.
+#[test]
+fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
+    // d > n: level 1 can fit the training rows, the case cross-fitting is for.
+    let p = Problem::random(21, FeatureKind::Env, 40, 5, 60);
+    let phi = p.phi();
+    let train: Vec<usize> = (0..28).collect();
+    let val: Vec<usize> = (28..40).collect();
+    let opts = SolverOpts::default();
+    let lambdas = [0.1, 10.0];
+    let cv = CrossFit {
+        marginals: &[Marginals::InSample, Marginals::OutOfFold],
+        folds: 4,
+        previous_oof: &[],
+    };
+    let l1 = train_level_cv(
+        &phi,
+        &p.costs,
+        p.l,
+        &train,
+        &val,
+        &[],
+        &cv,
+        Surrogate::Square,
+        &lambdas,
+        &opts,
+    )
+    .unwrap();
+    // Level 1 has no earlier levels: only in-sample candidates.
+    assert!(l1
+        .per_lambda
+        .iter()
+        .all(|r| r.marginals == Marginals::InSample));
+    assert_eq!(l1.per_lambda.len(), lambdas.len());
+    let losses = marginal_losses(&p.costs, p.l, &vec![f64::INFINITY; p.n]).unwrap();
+    let fold = fold_of(&train, 4);
+    for f in 0..4 {
+        let rows_in: Vec<usize> = train
+            .iter()
+            .zip(&fold)
+            .filter(|(_, &g)| g != f)
+            .map(|(&i, _)| i)
+            .collect();
+        let held: Vec<usize> = train
+            .iter()
+            .zip(&fold)
+            .filter(|(_, &g)| g == f)
+            .map(|(&i, _)| i)
+            .collect();
+        let s = fit(
+            &phi,
+            &losses,
+            &rows_in,
+            p.l,
+            Surrogate::Square,
+            l1.lambda,
+            &opts,
+        )
+        .unwrap();
+        let pred = s.scorer.predict(&phi, &held).unwrap();
+        for (&i, &e) in held.iter().zip(&pred) {
+            assert_eq!(l1.oof_predictions[i], e, "row {i} of fold {f}");
+        }
+    }
+    // Rows outside training keep the full-data predictions.
+    for &i in &val {
+        assert_eq!(l1.oof_predictions[i], l1.predictions[i]);
+    }
+    // In-sample, level 1 solves more training rows than out of fold: what level 2 sees.
+    let solved = |pred: &[u32]| {
+        train
+            .iter()
+            .filter(|&&i| {
+                let row = &p.costs[i * p.l..(i + 1) * p.l];
+                let best = row.iter().copied().fold(f64::INFINITY, f64::min);
+                row[pred[i] as usize] - best <= 1e-12
+            })
+            .count()
+    };
+    assert!(solved(&l1.predictions) > solved(&l1.oof_predictions));
+    // Level 2: both marginals are candidates, each scored on validation, the best kept.
+    let prev = [l1.predictions.clone()];
+    let prev_oof = [l1.oof_predictions.clone()];
+    let cv2 = CrossFit {
+        marginals: &[Marginals::InSample, Marginals::OutOfFold],
+        folds: 4,
+        previous_oof: &prev_oof,
+    };
+    let l2 = train_level_cv(
+        &phi,
+        &p.costs,
+        p.l,
+        &train,
+        &val,
+        &prev,
+        &cv2,
+        Surrogate::Square,
+        &lambdas,
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(l2.per_lambda.len(), 2 * lambdas.len());
+    let best = l2
+        .per_lambda
+        .iter()
+        .map(|r| r.validation_loss)
+        .fold(f64::INFINITY, f64::min);
+    let chosen = l2
+        .per_lambda
+        .iter()
+        .find(|r| r.marginals == l2.marginals && r.lambda == l2.lambda)
+        .unwrap();
+    assert_eq!(chosen.validation_loss, best);
+    // The out-of-fold candidates trained on the out-of-fold marginals: check one by `fit`.
+    let m_oof = best_so_far(&p.costs, p.l, &prev_oof).unwrap();
+    let losses_oof = marginal_losses(&p.costs, p.l, &m_oof).unwrap();
+    let direct = fit(
+        &phi,
+        &losses_oof,
+        &train,
+        p.l,
+        Surrogate::Square,
+        10.0,
+        &opts,
+    )
+    .unwrap();
+    let r = l2
+        .per_lambda
+        .iter()
+        .find(|r| r.marginals == Marginals::OutOfFold && r.lambda == 10.0)
+        .unwrap();
+    assert!((r.objective - direct.objective).abs() <= 1e-9 * direct.objective.abs().max(1.0));
+    // Only in-sample, no folds: the paper's procedure, train_level exactly.
+    let plain = train_level(
+        &phi,
+        &p.costs,
+        p.l,
+        &train,
+        &val,
+        &prev,
+        Surrogate::Square,
+        &lambdas,
+        &opts,
+    )
+    .unwrap();
+    let only = train_level_cv(
+        &phi,
+        &p.costs,
+        p.l,
+        &train,
+        &val,
+        &prev,
+        &CrossFit {
+            marginals: &[Marginals::InSample],
+            folds: 0,
+            previous_oof: &prev_oof,
+        },
+        Surrogate::Square,
+        &lambdas,
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(plain.predictions, only.predictions);
+    assert_eq!(plain.oof_predictions, plain.predictions);
+    // Bad folds are errors.
+    for folds in [1, 29] {
+        let bad = CrossFit {
+            marginals: &[Marginals::OutOfFold],
+            folds,
+            previous_oof: &prev_oof,
+        };
+        assert!(train_level_cv(
+            &phi,
+            &p.costs,
+            p.l,
+            &train,
+            &val,
+            &prev,
+            &bad,
+            Surrogate::Square,
+            &lambdas,
+            &opts,
+        )
+        .is_err());
+    }
+}

@@ -184,28 +184,45 @@ impl Features {
     }
 }
 
+/// A level's predictions of one method: the full-data scorer's for every row, and the
+/// out-of-fold ones (see `learn::Marginals`).
+#[derive(Debug, Clone)]
+pub struct LevelPredictions {
+    pub full: Vec<u32>,
+    pub oof: Vec<u32>,
+}
+
 /// Reads a level's `predictions` table into per-method vectors aligned to the
 /// problem's rows.
-pub fn predictions(t: &Table, p: &Problem) -> Result<HashMap<MethodKey, Vec<u32>>, StageError> {
+pub fn predictions(
+    t: &Table,
+    p: &Problem,
+) -> Result<HashMap<MethodKey, LevelPredictions>, StageError> {
     let index: HashMap<u32, usize> = p.env_ids.iter().enumerate().map(|(i, &e)| (e, i)).collect();
-    let mut out: HashMap<MethodKey, Vec<u32>> = HashMap::new();
+    let mut out: HashMap<MethodKey, LevelPredictions> = HashMap::new();
     for r in LevelPredictionRow::from_table(t)? {
         let v = out
             .entry((r.method, r.surrogate))
-            .or_insert_with(|| vec![u32::MAX; p.n()]);
+            .or_insert_with(|| LevelPredictions {
+                full: vec![u32::MAX; p.n()],
+                oof: vec![u32::MAX; p.n()],
+            });
         let i = *index
             .get(&r.env_id)
             .ok_or_else(|| StageError(format!("predictions name unknown env {}", r.env_id)))?;
-        if r.element_id as usize >= p.l {
-            return Err(StageError(format!(
-                "predictions name element {}; the library has {}",
-                r.element_id, p.l
-            )));
+        for e in [r.element_id, r.oof_element_id] {
+            if e as usize >= p.l {
+                return Err(StageError(format!(
+                    "predictions name element {e}; the library has {}",
+                    p.l
+                )));
+            }
         }
-        v[i] = r.element_id;
+        v.full[i] = r.element_id;
+        v.oof[i] = r.oof_element_id;
     }
     for ((m, s), v) in &out {
-        if v.contains(&u32::MAX) {
+        if v.full.contains(&u32::MAX) || v.oof.contains(&u32::MAX) {
             return Err(StageError(format!(
                 "predictions of {m}/{} miss environments",
                 s.map_or("none", |s| s.as_str())

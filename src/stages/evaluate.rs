@@ -97,7 +97,8 @@ impl StageImpl for Evaluate {
     }
     fn version(&self, _: &Resolved) -> u32 {
         // 2: rows in the methods' declaration order (typed rows), same values.
-        2
+        // 3: the levels table says which marginals each level was trained on.
+        3
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "split", "train_level"]
@@ -128,7 +129,7 @@ impl StageImpl for Evaluate {
                 .table("predictions")
                 .ok_or_else(|| StageError(format!("{} has no predictions", input.instance)))?;
             for (key, v) in predictions(preds, &problem)? {
-                learned.entry(key).or_default().push(v);
+                learned.entry(key).or_default().push(v.full);
             }
             let lambdas =
                 LambdaRow::from_table(art.table("lambdas").ok_or_else(|| {
@@ -142,13 +143,17 @@ impl StageImpl for Evaluate {
                 let validation_loss = lambdas
                     .iter()
                     .find(|r| {
-                        r.method == w.method && r.surrogate == w.surrogate && r.lambda == w.lambda
+                        r.method == w.method
+                            && r.surrogate == w.surrogate
+                            && r.marginals == w.marginals
+                            && r.lambda == w.lambda
                     })
                     .map_or(f64::NAN, |r| r.validation_loss);
                 level_rows.push(LevelRow {
                     method: w.method,
                     surrogate: w.surrogate,
                     level: k as u32 + 1,
+                    marginals: w.marginals,
                     lambda: w.lambda,
                     validation_loss,
                     iterations: w.iterations,

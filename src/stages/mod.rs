@@ -115,6 +115,15 @@ impl Registry for Stages {
                 ));
             }
         }
+        let folds = resolved.section("train")["folds"].as_u64().unwrap_or(0);
+        if let Some(n) = sample.get("n_train").and_then(Value::as_u64) {
+            if folds > n {
+                return Err(ParamError::new(
+                    "train.folds",
+                    format!("is {folds}, more than the {n} training environments (sample.n_train)"),
+                ));
+            }
+        }
         let Some(dom) = domains::lookup(&resolved.domain) else {
             return Ok(());
         };

@@ -204,14 +204,15 @@ impl StageImpl for Report {
 
         if let Some(levels) = eval.table("levels") {
             let _ = writeln!(md, "\n## Lambda chosen per level (on validation)\n");
-            let _ = writeln!(md, "| method | surrogate | level | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|");
+            let _ = writeln!(md, "| method | surrogate | level | marginals | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|---|");
             for r in LevelRow::from_table(levels)? {
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {} | {} | {:.4} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {:.4} | {} | {} |",
                     r.method,
                     r.surrogate.map_or("none", |s| s.as_str()),
                     r.level,
+                    r.marginals,
                     r.lambda,
                     r.validation_loss,
                     r.iterations,

@@ -6,7 +6,7 @@
 //! [`Method`], not a string to compare). Baselines have no surrogate: their
 //! `surrogate` column reads `none`.
 
-use crate::learn::{Method, Split, Surrogate};
+use crate::learn::{Marginals, Method, Split, Surrogate};
 
 crate::named_enum! {
     /// The paper's two feature cases (section 3.1).
@@ -34,6 +34,7 @@ crate::table_row! {
     pub struct WeightRow {
         pub method: Method,
         pub surrogate: Option<Surrogate>,
+        pub marginals: Marginals,
         pub feature_case: FeatureCase,
         pub element_id: u32,
         pub lambda: f64,
@@ -47,12 +48,16 @@ crate::table_row! {
 }
 
 crate::table_row! {
-    /// `train_level@k` `predictions`: this level's element for every environment.
+    /// `train_level@k` `predictions`: this level's element for every environment, and for
+    /// the training environments its out-of-fold element (the prediction of the fold
+    /// scorer that did not see the environment; `element_id` elsewhere, and where no folds
+    /// were fitted).
     pub struct LevelPredictionRow {
         pub env_id: u32,
         pub method: Method,
         pub surrogate: Option<Surrogate>,
         pub element_id: u32,
+        pub oof_element_id: u32,
     }
 }
 
@@ -61,6 +66,7 @@ crate::table_row! {
     pub struct LambdaRow {
         pub method: Method,
         pub surrogate: Option<Surrogate>,
+        pub marginals: Marginals,
         pub lambda: f64,
         pub validation_loss: f64,
         pub objective: f64,
@@ -106,6 +112,7 @@ crate::table_row! {
         pub method: Method,
         pub surrogate: Option<Surrogate>,
         pub level: u32,
+        pub marginals: Marginals,
         pub lambda: f64,
         pub validation_loss: f64,
         pub iterations: i64,

@@ -21,7 +21,7 @@ use serde_json::{json, Value};
 
 use super::data::{predictions, Features, MethodKey, Problem};
 use super::rows::{FeatureCase, LambdaRow, LevelPredictionRow, WeightRow};
-use crate::learn::{self, Method, Phi, SolverOpts, Split, Surrogate};
+use crate::learn::{self, CrossFit, Marginals, Method, Phi, SolverOpts, Split, Surrogate};
 use crate::names::Named;
 use crate::params::{ParamError, Params};
 use crate::pipeline::stage::{Job, Output, Resolved, StageError, StageImpl};
@@ -56,6 +56,29 @@ pub struct TrainParams {
     /// features and a per-element bias (the phi(x) model of eq. 16) to the shared
     /// weights of eq. 15; see `Features::with_element_weights`.
     pub element_weights: bool,
+    /// Which earlier-level predictions the training marginal losses use: `in_sample`
+    /// (the paper's), `out_of_fold` (cross-fitting, see `learn::Marginals`), or a list
+    /// of both, chosen per level on validation like lambda. One value or a list.
+    #[serde(deserialize_with = "one_or_many")]
+    pub marginals: Vec<Marginals>,
+    /// Folds of the out-of-fold predictions (at least 2, at most the training
+    /// environments); each level fits this many extra scorers at its chosen lambda.
+    pub folds: usize,
+}
+
+/// A value or a list of values (`marginals: out_of_fold` or `[in_sample, out_of_fold]`).
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Marginals>, D::Error> {
+    use serde::de::Error;
+    let one = |v: &Value| match v {
+        Value::String(s) => Marginals::parse_or_explain(s).map_err(D::Error::custom),
+        other => Err(D::Error::custom(format!(
+            "expected in_sample or out_of_fold, found {other}"
+        ))),
+    };
+    match Value::deserialize(d)? {
+        Value::Array(items) => items.iter().map(one).collect(),
+        v => Ok(vec![one(&v)?]),
+    }
 }
 
 impl Default for TrainParams {
@@ -69,6 +92,8 @@ impl Default for TrainParams {
             loss_regression: true,
             appended: true,
             element_weights: false,
+            marginals: vec![Marginals::InSample, Marginals::OutOfFold],
+            folds: 5,
         }
     }
 }
@@ -98,6 +123,18 @@ impl Params for TrainParams {
         }
         if self.max_iterations == 0 {
             return Err(ParamError::new("max_iterations", "must be at least 1"));
+        }
+        if self.marginals.is_empty() {
+            return Err(ParamError::new(
+                "marginals",
+                "must name at least one of in_sample, out_of_fold",
+            ));
+        }
+        if self.folds < 2 {
+            return Err(ParamError::new(
+                "folds",
+                format!("must be at least 2, got {}", self.folds),
+            ));
         }
         Ok(())
     }
@@ -135,7 +172,8 @@ impl StageImpl for TrainLevel {
     fn version(&self, _: &Resolved) -> u32 {
         // 2: preconditioned CG (square) and smoothed Newton-CG (hinge) solvers.
         // 3: hinge hands over to ADMM after 300 Newton-CG products; cancellation-free gap.
-        3
+        // 4: out-of-fold marginals (train.marginals, train.folds); tables say which.
+        4
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
@@ -161,15 +199,34 @@ impl StageImpl for TrainLevel {
         let phi = features.phi(&problem);
         let train_rows = problem.rows(Split::Train);
         let val_rows = problem.rows(Split::Validation);
+        // Per method: the earlier levels' full-data predictions, and their out-of-fold ones.
         let mut previous: std::collections::HashMap<MethodKey, Vec<Vec<u32>>> = Default::default();
+        let mut previous_oof: std::collections::HashMap<MethodKey, Vec<Vec<u32>>> =
+            Default::default();
         for input in job.inputs_of("train_level") {
             let t = input.artifact.table("predictions").ok_or_else(|| {
                 StageError(format!("{} has no predictions table", input.instance))
             })?;
             for (k, v) in predictions(t, &problem)? {
-                previous.entry(k).or_default().push(v);
+                previous.entry(k).or_default().push(v.full);
+                previous_oof.entry(k).or_default().push(v.oof);
             }
         }
+        let oof = |m: Method, s: Option<Surrogate>| -> Vec<Vec<u32>> {
+            previous_oof.get(&(m, s)).cloned().unwrap_or_default()
+        };
+        if params.folds > train_rows.len() {
+            return Err(StageError(format!(
+                "train.folds is {}, more than the {} training environments",
+                params.folds,
+                train_rows.len()
+            )));
+        }
+        let folds = if params.marginals.contains(&Marginals::OutOfFold) {
+            params.folds
+        } else {
+            0
+        };
         let prev = |m: Method, s: Option<Surrogate>| -> Result<Vec<Vec<u32>>, StageError> {
             let v = previous.get(&(m, s)).cloned().unwrap_or_default();
             if v.len() != level - 1 {
@@ -190,13 +247,19 @@ impl StageImpl for TrainLevel {
                 + params.loss_regression as usize) as u64,
         );
         for &s in &params.surrogates {
-            let fit = learn::train_level(
+            let previous_oof = oof(Method::Conseqopt, Some(s));
+            let fit = learn::train_level_cv(
                 &phi,
                 &problem.costs,
                 l,
                 &train_rows,
                 &val_rows,
                 &prev(Method::Conseqopt, Some(s))?,
+                &CrossFit {
+                    marginals: &params.marginals,
+                    folds,
+                    previous_oof: &previous_oof,
+                },
                 s,
                 &params.lambdas,
                 &opts,
@@ -238,13 +301,19 @@ impl StageImpl for TrainLevel {
                     d,
                     x: &x,
                 };
-                let fit = learn::train_level(
+                let previous_oof = oof(Method::Appended, Some(s));
+                let fit = learn::train_level_cv(
                     &phi_k,
                     &problem.costs,
                     l,
                     &train_rows,
                     &val_rows,
                     &before,
+                    &CrossFit {
+                        marginals: &params.marginals,
+                        folds,
+                        previous_oof: &previous_oof,
+                    },
                     s,
                     &params.lambdas,
                     &opts,
@@ -283,6 +352,7 @@ fn weights_table(trained: &[Trained], pair: bool) -> Result<Table, StageError> {
             rows.push(WeightRow {
                 method: t.method,
                 surrogate: t.surrogate,
+                marginals: t.fit.marginals,
                 feature_case: if pair {
                     FeatureCase::Pair
                 } else {
@@ -315,6 +385,7 @@ fn predictions_table(trained: &[Trained], p: &Problem) -> Result<Table, StageErr
                     method: t.method,
                     surrogate: t.surrogate,
                     element_id: e,
+                    oof_element_id: t.fit.oof_predictions[i],
                 })
         })
         .collect();
@@ -328,6 +399,7 @@ fn lambdas_table(trained: &[Trained]) -> Result<Table, StageError> {
             t.fit.per_lambda.iter().map(|r| LambdaRow {
                 method: t.method,
                 surrogate: t.surrogate,
+                marginals: r.marginals,
                 lambda: r.lambda,
                 validation_loss: r.validation_loss,
                 objective: r.objective,
