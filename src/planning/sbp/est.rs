@@ -1,4 +1,4 @@
-//! EST, expansive space trees (Hsu, Latombe & Motwani 1997), as OMPL's `geometric::EST`.
+//! EST, expansive space trees (Hsu, Latombe & Motwani 1997), as OMPL 1.5.2's `geometric::EST`.
 //!
 //! Every node carries the weight `1 / (1 + neighbours)`, its neighbours being the nodes within
 //! `range / 3` (OMPL's `nbrhoodRadius_`); the node to expand is drawn with probability
@@ -8,7 +8,23 @@
 //! `UniformValidStateSampler::sampleNear` (uniform in the box of half-side `range` around the
 //! node, up to 100 attempts, one check each), rejected with probability `1 - 1/|N|` where `N`
 //! is its neighbourhood. An accepted candidate joins the tree if the motion to it is valid, and
-//! raises its neighbours' neighbour counts. It stops at the first solution.
+//! raises its neighbours' neighbour counts (weight `w -> w / (w + 1)`, i.e. `1/(1+k)` becomes
+//! `1/(2+k)`). It stops at the first solution (the goal state itself joining the tree).
+//!
+//! **The default goal bias is 0.5** ([`OMPL_GOAL_BIAS`]), not the 0.05 of RRT and the other
+//! planners: OMPL 1.5.2's `EST.h` initialises `double goalBias_{0.5};` (its `declareParam`
+//! string `"0.:.05:1."` is the range and step of the parameter, not its default). The harness's
+//! runs of Debian's OMPL 1.5.2 record `goal_bias = 0.5` for every EST configuration. OMPL
+//! changed the default to 0.05 only in 1.7.0 (ompl/ompl#1139, "fix default value for goal bias
+//! fraction in EST planner"); lp follows the version it is compared with. Table 11 does not set
+//! the goal bias, so its EST planners take this default.
+//!
+//! Where lp differs from OMPL, and why: the random numbers (lp's [`Rng`], not OMPL's
+//! Mersenne twister, so runs agree in distribution, not draw by draw); the PDF's tie-breaking
+//! at an exact boundary between two elements' intervals (a measure-zero event); and the
+//! nearest-neighbour structure (a kd-tree instead of GNAT, the same set of neighbours within
+//! the radius). OMPL's EST also returns an approximate solution (the node nearest the goal)
+//! when it times out; lp reports a timeout, as the comparison counts exact solutions only.
 
 use super::nn::NearestNeighbors;
 use super::space::{
@@ -23,8 +39,29 @@ pub struct EstParams {
     /// The longest motion added to the tree (0: 20% of the space's maximum extent); the
     /// neighbourhood radius is a third of it.
     pub range: f64,
-    /// Probability of trying the goal (OMPL default 0.05).
+    /// Probability of trying the goal (OMPL 1.5.2's default is [`OMPL_GOAL_BIAS`], 0.5).
     pub goal_bias: f64,
+}
+
+/// OMPL 1.5.2's default goal bias for EST (`EST.h`: `double goalBias_{0.5};`); see the module
+/// docs.
+pub const OMPL_GOAL_BIAS: f64 = 0.5;
+
+/// OMPL's `nbrhoodRadius_ = maxDistance_ / 3.0`: the radius within which nodes count as
+/// neighbours, a third of the (resolved) range.
+#[inline]
+pub(crate) fn neighbourhood_radius(range: f64) -> f64 {
+    range / 3.0
+}
+
+/// OMPL's `EST::addMotion` on the PDF: each neighbour's weight `w` becomes `w / (w + 1)` (one
+/// more neighbour), and the new motion enters with `1 / (|neighbours| + 1)` (+1 for itself).
+fn add_to_pdf(pdf: &mut Pdf, neighbours: &[(f64, u32)]) {
+    for &(_, j) in neighbours {
+        let w = pdf.weight(j as usize);
+        pdf.update(j as usize, w / (w + 1.0));
+    }
+    pdf.add(1.0 / (neighbours.len() as f64 + 1.0));
 }
 
 /// A discrete distribution with updatable weights (a Fenwick tree of partial sums).
@@ -111,18 +148,14 @@ where
         return progress.finish(si, Status::InvalidStart, Vec::new(), 0, Vec::new());
     }
     let range = resolve_range(p.range, si);
-    let radius = range / 3.0;
+    let radius = neighbourhood_radius(range);
     let mut tree = Tree::<D, N>::new();
     let mut pdf = Pdf::default();
     let mut neighbours: Vec<(f64, u32)> = Vec::new();
 
     let add =
         |tree: &mut Tree<D, N>, pdf: &mut Pdf, x: [f64; D], parent: u32, nb: &[(f64, u32)]| {
-            for &(_, j) in nb {
-                let w = pdf.weight(j as usize);
-                pdf.update(j as usize, w / (w + 1.0));
-            }
-            pdf.add(1.0 / (nb.len() as f64 + 1.0));
+            add_to_pdf(pdf, nb);
             tree.add(x, parent)
         };
 
@@ -182,7 +215,102 @@ where
 
 #[cfg(test)]
 mod tests {
+    use super::super::space::{RealVectorSpace, SolveOptions};
+    use super::super::{table11, Family, PlannerSpec};
     use super::*;
+
+    /// No obstacles.
+    struct Free;
+
+    impl StateValidityChecker<2> for Free {
+        fn is_valid(&self, _: &[f64; 2]) -> bool {
+            true
+        }
+        fn clearance(&self, _: &[f64; 2]) -> f64 {
+            f64::INFINITY
+        }
+    }
+
+    #[test]
+    fn the_default_goal_bias_is_ompl_1_5_2s() {
+        // EST.h in OMPL 1.5.2: `double goalBias_{0.5};` (RRT.h: `goalBias_{.05}`).
+        let est = PlannerSpec::new("EST", &[]).unwrap();
+        assert_eq!(est.get("goal_bias"), Some(0.5));
+        let t = table11();
+        for s in t.iter().filter(|s| s.family() == Family::Est) {
+            assert_eq!(s.get("goal_bias"), Some(OMPL_GOAL_BIAS), "{}", s.label());
+        }
+        assert_eq!(
+            PlannerSpec::new("RRT", &[]).unwrap().get("goal_bias"),
+            Some(0.05)
+        );
+        // The default is used: in free space with a range beyond the goal, the first
+        // iteration reaches the goal exactly when it tries the goal (otherwise the sample is
+        // valid, the start is its only neighbour, so it is never rejected, and it is not the
+        // goal). Over 2000 seeds the share solved at iteration 1 is the goal bias, 0.5
+        // (standard error 0.011), where 0.05 would give about 0.05.
+        let space = RealVectorSpace::new([0.0, 0.0], [100.0, 100.0]).unwrap();
+        let problem = Problem::new([10.0, 10.0], [90.0, 90.0]).unwrap();
+        let spec = PlannerSpec::new("EST", &[("range", 500.0)]).unwrap();
+        let n = 2000;
+        let first = (0..n)
+            .filter(|&k| {
+                let mut rng = Rng::derive(11, "est-goal-bias", &[k]);
+                let r = spec
+                    .solve(
+                        &space,
+                        &Free,
+                        &problem,
+                        &SolveOptions::checks(100_000),
+                        &mut rng,
+                    )
+                    .unwrap();
+                assert!(r.solved);
+                r.iterations == 1
+            })
+            .count();
+        let share = first as f64 / n as f64;
+        assert!(
+            (share - 0.5).abs() < 0.05,
+            "share solved at iteration 1: {share}"
+        );
+    }
+
+    #[test]
+    fn the_neighbourhood_radius_is_a_third_of_the_range() {
+        assert_eq!(neighbourhood_radius(600.0), 200.0);
+        // Case D's 2000 x 2000 square with range 0: OMPL's default range, 20% of the
+        // diagonal (565.69), and a radius of 188.56.
+        let space = RealVectorSpace::new([0.0, 0.0], [2000.0, 2000.0]).unwrap();
+        let si = SpaceInformation::new(space, &Free, &SolveOptions::checks(1)).unwrap();
+        let r = neighbourhood_radius(resolve_range(0.0, &si));
+        assert!((r - 0.2 * 2000.0 * 2f64.sqrt() / 3.0).abs() < 1e-9);
+        assert!((r - 188.5618).abs() < 1e-4);
+    }
+
+    #[test]
+    fn adding_a_motion_updates_weights_as_ompl_add_motion() {
+        // Motions a, b, c, d; b's neighbours {a}, c's {a, b}, d's {a}. Every weight must be
+        // 1 / (1 + neighbours so far), neighbours counted both ways: a has b, c, d (1/4),
+        // b has a, c (1/3), c has a, b (1/3), d has a (1/2).
+        let mut pdf = Pdf::default();
+        add_to_pdf(&mut pdf, &[]);
+        assert_eq!(pdf.weight(0), 1.0);
+        add_to_pdf(&mut pdf, &[(1.0, 0)]);
+        assert_eq!([pdf.weight(0), pdf.weight(1)], [0.5, 0.5]);
+        add_to_pdf(&mut pdf, &[(1.0, 0), (2.0, 1)]);
+        add_to_pdf(&mut pdf, &[(3.0, 0)]);
+        let expected = [0.25, 1.0 / 3.0, 1.0 / 3.0, 0.5];
+        for (i, e) in expected.iter().enumerate() {
+            assert!((pdf.weight(i) - e).abs() < 1e-15, "{i}: {}", pdf.weight(i));
+        }
+        let total: f64 = expected.iter().sum();
+        assert!((pdf.total() - total).abs() < 1e-15);
+        // Cumulative weights 3/12, 7/12, 11/12, 17/12: c holds [7/12, 11/12), d the rest.
+        assert_eq!(pdf.sample((7.0 / 12.0 + 1e-9) / total), 2);
+        assert_eq!(pdf.sample((11.0 / 12.0 - 1e-9) / total), 2);
+        assert_eq!(pdf.sample((11.0 / 12.0 + 1e-9) / total), 3);
+    }
 
     #[test]
     fn pdf_draws_in_proportion_to_the_weights() {

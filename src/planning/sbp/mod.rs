@@ -151,7 +151,7 @@ const KNN: ParamDef = def("use_k_nearest", 1.0, K::Flag);
 
 const RRT_PARAMS: &[ParamDef] = &[RANGE, GOAL_BIAS];
 const RRT_CONNECT_PARAMS: &[ParamDef] = &[RANGE];
-const EST_PARAMS: &[ParamDef] = &[RANGE, GOAL_BIAS];
+const EST_PARAMS: &[ParamDef] = &[RANGE, def("goal_bias", est::OMPL_GOAL_BIAS, K::Probability)];
 const TRRT_PARAMS: &[ParamDef] = &[
     RANGE,
     GOAL_BIAS,
