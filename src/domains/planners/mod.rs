@@ -459,6 +459,7 @@ pub fn planner_name(spec: &PlannerSpec) -> String {
 }
 
 /// Runs one planner on one world as the costs stage does.
+#[allow(clippy::too_many_arguments)]
 pub fn plan(
     world: &DiscWorld,
     spec: &PlannerSpec,
@@ -488,6 +489,14 @@ impl Domain for Planners {
 
     fn name(&self) -> &'static str {
         "planners"
+    }
+
+    fn version(&self, stage: &str) -> u32 {
+        match stage {
+            // 2: EST's goal bias is OMPL 1.5.2's default, 0.5.
+            "costs" => 2,
+            _ => 1,
+        }
     }
 
     fn library_size(&self, p: &LibraryParams) -> Option<usize> {
