@@ -236,30 +236,13 @@ fn from_arrow(name: &str, arr: &ArrayRef) -> Result<Column, IoError> {
     })
 }
 
-fn append(dst: &mut Column, src: Column) {
-    match (dst, src) {
-        (Column::U32(a), Column::U32(b)) => a.extend(b),
-        (Column::I64(a), Column::I64(b)) => a.extend(b),
-        (Column::F64(a), Column::F64(b)) => a.extend(b),
-        (Column::Bool(a), Column::Bool(b)) => a.extend(b),
-        (Column::Str(a), Column::Str(b)) => a.extend(b),
-        (Column::F64Fixed { values: a, .. }, Column::F64Fixed { values: b, .. }) => a.extend(b),
-        (
-            Column::F64List {
-                offsets: ao,
-                values: av,
-            },
-            Column::F64List {
-                offsets: bo,
-                values: bv,
-            },
-        ) => {
-            let base = av.len();
-            ao.extend(bo.iter().skip(1).map(|o| o + base));
-            av.extend(bv);
-        }
-        _ => unreachable!("batches of one file share a schema"),
-    }
+/// Appends a batch's column to the file's so far (batches of one file share a schema).
+fn append(dst: &mut Column, src: Column) -> Result<(), IoError> {
+    let dtype = src.type_name();
+    dst.extend(&src).ok_or(IoError::Unsupported {
+        column: String::new(),
+        dtype: format!("batches of {} and {dtype}", dst.type_name()),
+    })
 }
 
 /// Decodes Parquet bytes into a table and its key-value metadata.
@@ -283,7 +266,7 @@ pub fn read_parquet(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)>), Io
         for (i, field) in schema.fields().iter().enumerate() {
             let c = from_arrow(field.name(), batch.column(i))?;
             match &mut cols[i] {
-                Some(dst) => append(dst, c),
+                Some(dst) => append(dst, c)?,
                 slot => *slot = Some(c),
             }
         }
@@ -637,7 +620,7 @@ fn import_unguarded(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)>), Io
                 return Err(too_large());
             }
             match &mut cols[k] {
-                Some(dst) => append(dst, c),
+                Some(dst) => append(dst, c)?,
                 slot => *slot = Some(c),
             }
         }

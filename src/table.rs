@@ -55,6 +55,64 @@ impl Column {
         self.len() == 0
     }
 
+    /// Rows `range` of the column (clipped to its length).
+    pub fn slice(&self, range: std::ops::Range<usize>) -> Column {
+        let n = self.len();
+        let (a, b) = (range.start.min(n), range.end.min(n).max(range.start.min(n)));
+        match self {
+            Column::U32(v) => Column::U32(v[a..b].to_vec()),
+            Column::I64(v) => Column::I64(v[a..b].to_vec()),
+            Column::F64(v) => Column::F64(v[a..b].to_vec()),
+            Column::Bool(v) => Column::Bool(v[a..b].to_vec()),
+            Column::Str(v) => Column::Str(v[a..b].to_vec()),
+            Column::F64Fixed { width, values } => Column::F64Fixed {
+                width: *width,
+                values: values[a * width..b * width].to_vec(),
+            },
+            Column::F64List { offsets, values } => Column::F64List {
+                offsets: offsets[a..=b].iter().map(|o| o - offsets[a]).collect(),
+                values: values[offsets[a]..offsets[b]].to_vec(),
+            },
+        }
+    }
+
+    /// Appends `other`'s rows; `None` when the two are not the same type (and width).
+    pub fn extend(&mut self, other: &Column) -> Option<()> {
+        match (self, other) {
+            (Column::U32(a), Column::U32(b)) => a.extend_from_slice(b),
+            (Column::I64(a), Column::I64(b)) => a.extend_from_slice(b),
+            (Column::F64(a), Column::F64(b)) => a.extend_from_slice(b),
+            (Column::Bool(a), Column::Bool(b)) => a.extend_from_slice(b),
+            (Column::Str(a), Column::Str(b)) => a.extend_from_slice(b),
+            (
+                Column::F64Fixed {
+                    width: wa,
+                    values: a,
+                },
+                Column::F64Fixed {
+                    width: wb,
+                    values: b,
+                },
+            ) if wa == wb => a.extend_from_slice(b),
+            (
+                Column::F64List {
+                    offsets: ao,
+                    values: av,
+                },
+                Column::F64List {
+                    offsets: bo,
+                    values: bv,
+                },
+            ) => {
+                let base = av.len();
+                ao.extend(bo.iter().skip(1).map(|o| o + base));
+                av.extend_from_slice(bv);
+            }
+            _ => return None,
+        }
+        Some(())
+    }
+
     /// A short type name for error messages and `lp show`.
     pub fn type_name(&self) -> String {
         match self {
@@ -222,6 +280,45 @@ impl Table {
             Column::F64List { offsets, values } => Ok(&values[offsets[r]..offsets[r + 1]]),
             _ => Err(self.wrong(name, "list<f64>")),
         }
+    }
+
+    /// Rows `range` of every column.
+    pub fn slice_rows(&self, range: std::ops::Range<usize>) -> Table {
+        Table {
+            columns: self
+                .columns
+                .iter()
+                .map(|(n, c)| (n.clone(), c.slice(range.clone())))
+                .collect(),
+        }
+    }
+
+    /// The tables' rows one after another; they must have the same columns (names,
+    /// types, order). The inverse of splitting a table by [`Table::slice_rows`].
+    pub fn concat(parts: &[Table]) -> Result<Table, TableError> {
+        let Some(first) = parts.first() else {
+            return Ok(Table::new());
+        };
+        let mut out = first.clone();
+        for t in &parts[1..] {
+            let same = t.columns.len() == out.columns.len()
+                && t.columns.iter().zip(&out.columns).all(|(a, b)| a.0 == b.0);
+            if !same {
+                return Err(TableError::BadValue {
+                    name: t.columns.first().map(|c| c.0.clone()).unwrap_or_default(),
+                    why: "the parts to concatenate have different columns".into(),
+                });
+            }
+            for ((name, dst), (_, src)) in out.columns.iter_mut().zip(&t.columns) {
+                let (found, expected) = (src.type_name(), dst.type_name());
+                dst.extend(src).ok_or(TableError::WrongType {
+                    name: name.clone(),
+                    found,
+                    expected,
+                })?;
+            }
+        }
+        Ok(out)
     }
 
     /// A canonical byte serialisation of the content (names, types, values), used
@@ -477,6 +574,53 @@ mod tests {
             .unwrap();
         let e = Row::from_table(&bad).unwrap_err().to_string();
         assert!(e.contains("unknown side `up`"), "{e}");
+    }
+
+    #[test]
+    fn slicing_and_concatenating_give_back_the_table() {
+        let t = Table::new()
+            .with("id", Column::U32(vec![0, 1, 2, 3, 4]))
+            .unwrap()
+            .with("x", Column::F64(vec![0.5, 1.5, 2.5, 3.5, 4.5]))
+            .unwrap()
+            .with(
+                "name",
+                Column::Str(vec![
+                    "a".into(),
+                    "b".into(),
+                    "c".into(),
+                    "d".into(),
+                    "e".into(),
+                ]),
+            )
+            .unwrap()
+            .with(
+                "phi",
+                Column::F64Fixed {
+                    width: 2,
+                    values: (0..10).map(f64::from).collect(),
+                },
+            )
+            .unwrap()
+            .with(
+                "path",
+                Column::f64_list([vec![1.0], vec![], vec![2.0, 3.0], vec![4.0], vec![]]),
+            )
+            .unwrap();
+        for cuts in [
+            vec![0, 5],
+            vec![0, 2, 5],
+            vec![0, 1, 1, 3, 5],
+            vec![0, 0, 5, 5],
+        ] {
+            let parts: Vec<Table> = cuts.windows(2).map(|w| t.slice_rows(w[0]..w[1])).collect();
+            let back = Table::concat(&parts).unwrap();
+            assert_eq!(back, t, "{cuts:?}");
+            assert_eq!(back.content_hash(), t.content_hash());
+        }
+        assert_eq!(t.slice_rows(2..4).f64_row("path", 0).unwrap(), &[2.0, 3.0]);
+        let other = Table::new().with("id", Column::F64(vec![1.0])).unwrap();
+        assert!(Table::concat(&[t.slice_rows(0..1), other]).is_err());
     }
 
     #[test]

@@ -408,3 +408,71 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         .unwrap());
     ok.ok();
 }
+
+#[test]
+fn issue12_shards_merge_to_the_same_bytes_as_the_whole_stage() {
+    let whole = Project::new("shards-whole");
+    let parts = Project::new("shards-parts");
+    for p in [&whole, &parts] {
+        p.write("configs/s.yaml", SYNTH);
+    }
+    whole.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    parts
+        .lp(&[
+            "run",
+            "-q",
+            "configs/s.yaml",
+            "--executor",
+            "local",
+            "--shards",
+            "7",
+        ])
+        .ok();
+    for (stage, key, _) in whole.keys("configs/s.yaml", &[]) {
+        assert_eq!(
+            whole.artifact_bytes(&key),
+            parts.artifact_bytes(&key),
+            "{stage}"
+        );
+    }
+    // The shards (7 of costs, 7 of features) are objects of their own until gc.
+    assert_eq!(parts.objects().len(), whole.objects().len() + 14);
+    let gc = parts.lp(&["gc"]);
+    gc.ok();
+    assert!(
+        gc.stdout().contains("removed 14 artifact"),
+        "{}",
+        gc.stdout()
+    );
+    assert_eq!(parts.objects(), whole.objects());
+}
+
+#[test]
+fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
+    let p = Project::new("executor-errors");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "configs/s.yaml", "--executor", "kubernetes"])
+        .fails(2, "unknown executor `kubernetes` (expected local or slurm)");
+    p.lp(&[
+        "run",
+        "configs/s.yaml",
+        "--executor",
+        "slurm",
+        "--shards",
+        "0",
+    ])
+    .fails(2, "--shards must be at least 1");
+    let no_slurm = Run(p
+        .cmd(&["run", "configs/s.yaml", "--executor", "slurm"])
+        .env("PATH", "/nonexistent")
+        .output()
+        .unwrap());
+    no_slurm.fails(2, "`sbatch` is not on PATH");
+    let env = Run(p
+        .cmd(&["run", "configs/s.yaml"])
+        .env("LP_EXECUTOR", "nosuch")
+        .output()
+        .unwrap());
+    env.fails(2, "unknown executor `nosuch`");
+    assert!(p.objects().is_empty(), "a refused run computed something");
+}

@@ -4,6 +4,7 @@
 //! artifacts; 2 bad input (config, override, pipeline, usage). Everything here is
 //! glue: the work is in `lp::pipeline` and `lp::stages`.
 
+mod executor;
 mod progress;
 mod show;
 
@@ -51,10 +52,18 @@ struct ConfigArgs {
     set: Vec<String>,
 }
 
+#[derive(clap::Args, Clone)]
+struct RunArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    #[command(flatten)]
+    executor: executor::ExecutorArgs,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a config's pipeline, computing only the stages whose artifacts are missing.
-    Run(ConfigArgs),
+    Run(RunArgs),
     /// Show every stage's state (cached / stale / missing), key and path.
     Status {
         #[command(flatten)]
@@ -83,6 +92,14 @@ enum Command {
     },
     /// Rebuild reports/<name>/ from cached artifacts.
     Report(ConfigArgs),
+    /// Compute one shard of a sharded stage (run by an executor's tasks).
+    #[command(hide = true)]
+    Shard {
+        /// The stage's job file (artifacts/shards/<key>/job.json).
+        job: PathBuf,
+        /// The shard index, 0-based.
+        index: usize,
+    },
     /// Delete artifacts that no recorded run (finished or in progress) uses.
     Gc {
         /// Which run records to keep first: `all` (every config and params ever
@@ -221,8 +238,25 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
     let project = Project { root };
     let registry = Stages::default();
     match cli.command {
-        Command::Run(args) => cmd_run(&project, &registry, &args, cli.jobs, cli.quiet, false),
-        Command::Report(args) => cmd_run(&project, &registry, &args, cli.jobs, cli.quiet, true),
+        Command::Run(args) => cmd_run(
+            &project,
+            &registry,
+            &args.config,
+            &args.executor,
+            cli.jobs,
+            cli.quiet,
+            false,
+        ),
+        Command::Report(args) => cmd_run(
+            &project,
+            &registry,
+            &args,
+            &executor::ExecutorArgs::default(),
+            cli.jobs,
+            cli.quiet,
+            true,
+        ),
+        Command::Shard { job, index } => cmd_shard(&project, &registry, &job, index, cli.jobs),
         Command::Status { args, json } => cmd_status(&project, &registry, &args, json),
         Command::Dag(args) => {
             let (_, dag) = project.resolve(&args, &registry)?;
@@ -285,6 +319,7 @@ fn cmd_run(
     project: &Project,
     registry: &Stages,
     args: &ConfigArgs,
+    exec_args: &executor::ExecutorArgs,
     jobs: Option<u64>,
     quiet: bool,
     report_only: bool,
@@ -292,6 +327,7 @@ fn cmd_run(
     let t0 = Instant::now();
     let (cfg, dag) = project.resolve(args, registry)?;
     let n_threads = threads(jobs)?;
+    let exec = executor::executor(exec_args, &args.config, &args.set, &project.root)?;
     let store = project.store()?;
     if report_only {
         // `lp report` rebuilds from cached artifacts: everything upstream must exist.
@@ -320,6 +356,7 @@ fn cmd_run(
         &cfg.path,
         &project.reports(),
         n_threads,
+        exec.as_ref(),
     )
     .map_err(failed)?;
     let secs = t0.elapsed().as_secs_f64();
@@ -358,17 +395,19 @@ fn cmd_status(
     let (_, dag) = project.resolve(args, registry)?;
     let store = project.store_read();
     let last = store.latest_run(&dag.resolved.name).map_err(failed)?;
-    let rows: Vec<(String, String, String, &str)> = dag
+    let rows: Vec<(String, String, String, String)> = dag
         .nodes
         .iter()
         .map(|n| {
             let path = display_rel(&store.object_dir(&n.key), &project.root);
-            (
-                n.instance.clone(),
-                n.key.clone(),
-                path,
-                run::state(&store, last.as_ref(), n),
-            )
+            let state = match run::state(&store, last.as_ref(), n) {
+                "cached" => "cached".to_string(),
+                other => match store.shards_done(&n.key) {
+                    Some((done, of)) => format!("partial ({done}/{of} shards)"),
+                    None => other.to_string(),
+                },
+            };
+            (n.instance.clone(), n.key.clone(), path, state)
         })
         .collect();
     if json {
@@ -383,6 +422,69 @@ fn cmd_status(
             println!("{s:<16} {st:<8} {}  {p}", &k[..12]);
         }
     }
+    Ok(())
+}
+
+/// `lp shard JOB INDEX`: one shard of a sharded stage, as an executor's task.
+fn cmd_shard(
+    project: &Project,
+    registry: &Stages,
+    job_file: &Path,
+    index: usize,
+    jobs: Option<u64>,
+) -> Result<(), Failure> {
+    let job = lp::pipeline::shard::read_job(job_file).map_err(usage)?;
+    let root = Project {
+        root: job.root.clone(),
+    };
+    let (_, dag) = root.resolve(
+        &ConfigArgs {
+            config: job.config.clone(),
+            set: job.sets.clone(),
+        },
+        registry,
+    )?;
+    let node = dag.find(&job.instance).ok_or_else(|| {
+        usage(format!(
+            "{}: the config has no stage {}",
+            job_file.display(),
+            job.instance
+        ))
+    })?;
+    if node.key != job.stage_key {
+        return Err(usage(format!(
+            "{}: the config or its data changed since the job was submitted ({} is now {}, the job computes {})",
+            job_file.display(),
+            job.instance,
+            &node.key[..12],
+            &job.stage_key[..12.min(job.stage_key.len())]
+        )));
+    }
+    let n_threads = threads(jobs)?;
+    let store = root.store()?;
+    let _ = project;
+    let t0 = Instant::now();
+    let computed = run::compute_shard(
+        &dag,
+        &job.instance,
+        index,
+        job.shards,
+        &store,
+        registry,
+        n_threads,
+    )
+    .map_err(failed)?;
+    println!(
+        "lp shard: {} [{index}/{}] {} ({:.1} s)",
+        job.instance,
+        job.shards,
+        if computed {
+            "computed"
+        } else {
+            "was already there"
+        },
+        t0.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 

@@ -81,6 +81,10 @@ impl Observer for Reporter {
         ));
     }
 
+    fn note(&self, node: &Node, message: &str) {
+        self.line(&format!("  note  {:<16} {message}", node.instance));
+    }
+
     fn waiting(&self, node: &Node) {
         self.line(&format!(
             "  wait  {:<16} another lp process is computing it",

@@ -5,8 +5,11 @@
 //! through the [`stage::Registry`] trait.
 
 pub mod dag;
+pub mod executor;
 pub mod key;
 pub mod run;
+pub mod shard;
+pub mod slurm;
 pub mod spec;
 pub mod stage;
 pub mod store;

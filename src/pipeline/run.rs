@@ -22,10 +22,12 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::dag::{Dag, Node};
+use super::executor::{Executor, ShardRequest};
 use super::key::RunKey;
-use super::stage::{Artifact, Input, Job, Registry, StageError};
+use super::shard::{self, shard_key};
+use super::stage::{Artifact, Input, Job, Output, Registry, StageError};
 use super::store::{
-    check_relative, write_synced, ObjectState, Provenance, RunRecord, Store, StoreError,
+    check_relative, write_synced, ActiveRun, ObjectState, Provenance, RunRecord, Store, StoreError,
 };
 use crate::progress::Progress;
 
@@ -35,6 +37,8 @@ pub trait Observer: Sync {
     fn finished(&self, node: &Node, seconds: f64, rows: usize);
     /// Another process computed it while this one waited for the lock.
     fn computed_elsewhere(&self, node: &Node);
+    /// A line about a stage's progress for the user (an executor's job id).
+    fn note(&self, node: &Node, message: &str);
     fn waiting(&self, node: &Node);
     fn warn(&self, message: &str);
     fn progress<'a>(&'a self, node: &Node) -> Box<dyn Progress + 'a>;
@@ -119,6 +123,7 @@ pub fn state(store: &Store, last: Option<&RunRecord>, node: &Node) -> &'static s
 }
 
 /// Runs the DAG (all nodes, or only those `targets` need, when given).
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     dag: &Dag,
     store: &Store,
@@ -127,10 +132,17 @@ pub fn run(
     config_path: &Path,
     reports_root: &Path,
     threads: usize,
+    executor: &dyn Executor,
 ) -> Result<Summary, RunError> {
     let n = dag.nodes.len();
     let mut record = run_record(dag, config_path);
-    let active = store.begin_run(&record)?;
+    let active = Mutex::new(store.begin_run(&record)?);
+    let ctx = &RunContext {
+        executor,
+        active: Some(&active),
+        registry,
+        threads,
+    };
 
     // Re-hash every cached artifact; a damaged one is quarantined and recomputed.
     let quarantine = |i: usize, why: &str| -> Result<(), RunError> {
@@ -235,7 +247,7 @@ pub fn run(
                             // A panicking stage must still report, or the scheduler
                             // would wait for it forever.
                             let r = catch_unwind(AssertUnwindSafe(|| {
-                                compute(dag, i, store, registry, observer, loaded, threads)
+                                compute(dag, i, store, registry, observer, loaded, threads, ctx)
                             }))
                             .unwrap_or_else(|payload| {
                                 Err(RunError::Panic {
@@ -280,7 +292,10 @@ pub fn run(
         .unwrap_or_default();
     record.finished_unix = now.as_secs();
     record.finished_unix_ms = now.as_millis() as u64;
-    store.finish_run(active, &record)?;
+    store.finish_run(
+        active.into_inner().unwrap_or_else(|p| p.into_inner()),
+        &record,
+    )?;
 
     for (i, node) in dag.nodes.iter().enumerate() {
         if registry.stage(&node.kind).is_some_and(|s| s.publishes()) {
@@ -291,7 +306,149 @@ pub fn run(
     Ok(summary)
 }
 
+/// Computes a sharded stage: the executor makes its missing shards exist (each an
+/// object of the store), then they are merged in order (see `pipeline::shard`).
+#[allow(clippy::too_many_arguments)]
+fn compute_sharded(
+    dag: &Dag,
+    node: &Node,
+    store: &Store,
+    ctx: &RunContext,
+    observer: &dyn Observer,
+    inputs: &[Input],
+    shard_input: &str,
+    progress: &dyn Progress,
+) -> Result<Output, RunError> {
+    let n = ctx.executor.shards();
+    let stage_err = |message: String| RunError::Stage {
+        instance: node.instance.clone(),
+        message,
+    };
+    if !inputs.iter().any(|i| i.kind == shard_input) {
+        return Err(stage_err(format!("no `{shard_input}` input to shard over")));
+    }
+    let keys: Vec<String> = (0..n).map(|s| shard_key(&node.key, s, n)).collect();
+    // The shards are this run's until merged: gc must keep them meanwhile.
+    if let Some(active) = ctx.active {
+        lock(active).add_keys(store, &node.instance, &keys)?;
+    }
+    let missing: Vec<usize> = (0..n).filter(|&s| !store.exists(&keys[s])).collect();
+    progress.set_total(n as u64);
+    progress.inc((n - missing.len()) as u64);
+    if !missing.is_empty() {
+        let note = |m: &str| observer.note(node, m);
+        let here =
+            |s: usize| compute_shard(dag, &node.instance, s, n, store, ctx.registry, ctx.threads);
+        ctx.executor.run_shards(
+            store,
+            &ShardRequest {
+                stage_key: &node.key,
+                instance: &node.instance,
+                shards: n,
+                missing: &missing,
+                progress,
+                note: &note,
+                compute_here: &here,
+            },
+        )?;
+    }
+    let parts = keys
+        .iter()
+        .map(|k| store.load(k))
+        .collect::<Result<Vec<_>, _>>()?;
+    shard::merge(&parts).map_err(stage_err)
+}
+
+/// Computes shard `index` of `n` of the stage `instance` of `dag` into the store (the
+/// work of `lp shard`, wherever an executor runs it); Ok(false) when it was there
+/// already (another task, or an earlier attempt, computed it).
+pub fn compute_shard(
+    dag: &Dag,
+    instance: &str,
+    index: usize,
+    n: usize,
+    store: &Store,
+    registry: &dyn Registry,
+    threads: usize,
+) -> Result<bool, RunError> {
+    let node = dag.find(instance).ok_or_else(|| RunError::Stage {
+        instance: instance.to_string(),
+        message: "no such stage in the config's pipeline".into(),
+    })?;
+    let stage_err = |message: String| RunError::Stage {
+        instance: format!("{instance}[{index}/{n}]"),
+        message,
+    };
+    let imp = registry
+        .stage(&node.kind)
+        .ok_or_else(|| stage_err(format!("unknown stage kind {}", node.kind)))?;
+    let Some(kind) = imp.shard_input() else {
+        return Err(stage_err("this stage cannot be sharded".into()));
+    };
+    if index >= n {
+        return Err(stage_err(format!("shard {index} of {n} does not exist")));
+    }
+    let key = shard_key(&node.key, index, n);
+    let _lock = store.lock(&key, || {})?;
+    if store.exists(&key) {
+        return Ok(false);
+    }
+    let mut inputs = Vec::new();
+    for &j in &node.inputs {
+        let input = &dag.nodes[j];
+        let a = store.load(&input.key)?;
+        let artifact = if input.kind == kind {
+            let rows = a.data().n_rows();
+            shard::slice_input(&a, shard::ranges(rows, n)[index].clone())
+        } else {
+            a
+        };
+        inputs.push(Input {
+            instance: input.instance.clone(),
+            kind: input.kind.clone(),
+            level: input.level,
+            artifact: Arc::new(artifact),
+        });
+    }
+    let t0 = Instant::now();
+    let job = Job {
+        instance: &node.instance,
+        level: node.level,
+        params: &node.params,
+        resolved: &dag.resolved,
+        inputs: &inputs,
+        files: &[],
+        progress: &crate::progress::NoProgress,
+    };
+    let out = imp.run(&job).map_err(|StageError(m)| stage_err(m))?;
+    let shard_instance = format!("{}[{index}/{n}]", node.instance);
+    let prov = Provenance {
+        key: &key,
+        stage: &node.kind,
+        instance: &shard_instance,
+        version: node.version,
+        params: &node.params,
+        inputs: node
+            .inputs
+            .iter()
+            .map(|&j| (dag.nodes[j].instance.clone(), dag.nodes[j].key.clone()))
+            .collect(),
+        notes: imp.notes(&dag.resolved),
+    };
+    store.write(&prov, &out, t0.elapsed().as_secs_f64(), threads)?;
+    Ok(true)
+}
+
+/// What a run needs beyond the DAG: where to compute shards, and the run's record.
+pub struct RunContext<'a> {
+    pub executor: &'a dyn Executor,
+    active: Option<&'a Mutex<ActiveRun>>,
+    registry: &'a dyn Registry,
+    threads: usize,
+}
+
 /// Computes one node; Ok(false) when another process had produced it meanwhile.
+#[allow(clippy::too_many_arguments)]
 fn compute(
     dag: &Dag,
     i: usize,
@@ -300,6 +457,7 @@ fn compute(
     observer: &dyn Observer,
     loaded: &Mutex<HashMap<usize, Arc<Artifact>>>,
     threads: usize,
+    ctx: &RunContext,
 ) -> Result<bool, RunError> {
     let node = &dag.nodes[i];
     let _lock = store.lock(&node.key, || observer.waiting(node))?;
@@ -354,7 +512,19 @@ fn compute(
         files: &files,
         progress: progress.as_ref(),
     };
-    let out = imp.run(&job).map_err(|StageError(m)| stage_err(m))?;
+    let out = match imp.shard_input() {
+        Some(kind) if ctx.executor.shards() > 1 => compute_sharded(
+            dag,
+            node,
+            store,
+            ctx,
+            observer,
+            &inputs,
+            kind,
+            progress.as_ref(),
+        )?,
+        _ => imp.run(&job).map_err(|StageError(m)| stage_err(m))?,
+    };
     drop(progress);
     let secs = t0.elapsed().as_secs_f64();
     let prov = Provenance {

@@ -146,6 +146,12 @@ pub trait StageImpl: Send + Sync {
         let _ = resolved;
         Vec::new()
     }
+    /// The input kind over whose main table's rows this stage can be computed in shards
+    /// (see `pipeline::shard`): its output for a slice of those rows must be exactly
+    /// the same rows of its output for all of them, every table concatenated in order.
+    fn shard_input(&self) -> Option<&'static str> {
+        None
+    }
     /// Whether the output is a report to publish under `reports/<name>/`.
     fn publishes(&self) -> bool {
         false

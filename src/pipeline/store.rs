@@ -145,7 +145,38 @@ pub enum ObjectState {
 /// A run in progress: its record is in `runs/active/` for as long as this lives.
 pub struct ActiveRun {
     path: PathBuf,
-    _file: fs::File,
+    file: fs::File,
+    record: RunRecord,
+}
+
+impl ActiveRun {
+    /// Adds keys the run is producing beyond its DAG's (a sharded stage's shards),
+    /// so that `lp gc` keeps them too. Rewritten under the shared gc lock, like the
+    /// registration.
+    pub fn add_keys(
+        &mut self,
+        store: &Store,
+        instance: &str,
+        keys: &[String],
+    ) -> Result<(), StoreError> {
+        let (gc, gc_path) = store.lock_file("gc")?;
+        gc.lock_shared().map_err(io_err(&gc_path))?;
+        for k in keys {
+            self.record.stages.push((instance.to_string(), k.clone()));
+        }
+        let text = serde_json::to_string_pretty(&self.record).unwrap_or_default();
+        self.file.set_len(0).map_err(io_err(&self.path))?;
+        use std::io::Seek;
+        self.file
+            .seek(std::io::SeekFrom::Start(0))
+            .map_err(io_err(&self.path))?;
+        self.file
+            .write_all(text.as_bytes())
+            .map_err(io_err(&self.path))?;
+        self.file.sync_all().map_err(io_err(&self.path))?;
+        drop(gc);
+        Ok(())
+    }
 }
 
 impl Drop for ActiveRun {
@@ -594,7 +625,11 @@ impl Store {
         file.write_all(text.as_bytes()).map_err(io_err(&path))?;
         file.sync_all().map_err(io_err(&path))?;
         drop(gc);
-        Ok(ActiveRun { path, _file: file })
+        Ok(ActiveRun {
+            path,
+            file,
+            record: rec.clone(),
+        })
     }
 
     /// Writes a finished run's record (replacing an earlier run of the same

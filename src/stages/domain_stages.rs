@@ -37,6 +37,16 @@ impl StageImpl for DomainStageImpl {
         self.0.inputs()
     }
 
+    /// Costs and features are computed per environment (each environment's rows depend
+    /// on it alone, with randomness drawn per (env, element)), so they split over the
+    /// rows of `sample`.
+    fn shard_input(&self) -> Option<&'static str> {
+        match self.0 {
+            DomainStage::Costs | DomainStage::Features => Some("sample"),
+            _ => None,
+        }
+    }
+
     fn files(&self, resolved: &Resolved) -> Result<Vec<String>, String> {
         if self.0 != DomainStage::Sample {
             return Ok(Vec::new());

@@ -1,0 +1,174 @@
+//! Executor settings: where shardable stages run. Never part of an artifact's key.
+//!
+//! Each setting comes from, in order of precedence: the command line (`--executor`,
+//! `--shards`, `--partition`, `--time-limit`, `--mem`, `--cpus-per-task`,
+//! `--sbatch-arg`), the environment (`LP_EXECUTOR`, `LP_SHARDS`, `LP_PARTITION`,
+//! `LP_TIME_LIMIT`, `LP_MEM`, `LP_CPUS_PER_TASK`, `LP_SBATCH_ARGS` split on spaces,
+//! `LP_RETRIES`), then the file `$XDG_CONFIG_HOME/lp/executor.yaml` (default
+//! `~/.config/lp/executor.yaml`), whose keys are `executor`, `shards`, `partition`,
+//! `time_limit`, `mem`, `cpus_per_task`, `sbatch_args` (a list), `retries`, `poll_s`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use serde::Deserialize;
+
+use lp::pipeline::executor::{Executor, Local};
+use lp::pipeline::slurm::{Slurm, SlurmSettings};
+
+use super::{usage, Failure};
+
+/// The executor flags of `lp run` and `lp report`.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ExecutorArgs {
+    /// Where shardable stages (costs, features) run: `local` (here, default) or `slurm`
+    /// (one job array per stage). Also LP_EXECUTOR or ~/.config/lp/executor.yaml.
+    #[arg(long, value_name = "local|slurm")]
+    executor: Option<String>,
+    /// Shards per shardable stage (slurm: default 4; local: default 1, the stage whole).
+    #[arg(long, value_name = "N")]
+    shards: Option<usize>,
+    /// sbatch --partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// sbatch --time, e.g. 30:00.
+    #[arg(long)]
+    time_limit: Option<String>,
+    /// sbatch --mem, e.g. 2G.
+    #[arg(long)]
+    mem: Option<String>,
+    /// sbatch --cpus-per-task (and each task's -j).
+    #[arg(long)]
+    cpus_per_task: Option<usize>,
+    /// A further sbatch flag, e.g. --sbatch-arg=--qos=short (repeatable).
+    #[arg(long = "sbatch-arg", value_name = "FLAG", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
+}
+
+#[derive(Deserialize, Default, Debug)]
+#[serde(deny_unknown_fields)]
+struct FileSettings {
+    executor: Option<String>,
+    shards: Option<usize>,
+    partition: Option<String>,
+    time_limit: Option<String>,
+    mem: Option<String>,
+    cpus_per_task: Option<usize>,
+    sbatch_args: Option<Vec<String>>,
+    retries: Option<usize>,
+    poll_s: Option<f64>,
+}
+
+fn settings_file() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
+    Some(base.join("lp").join("executor.yaml"))
+}
+
+fn env(name: &str) -> Option<String> {
+    std::env::var(name).ok().filter(|v| !v.is_empty())
+}
+
+fn env_num<T: std::str::FromStr>(name: &str) -> Result<Option<T>, Failure> {
+    match env(name) {
+        None => Ok(None),
+        Some(v) => v
+            .parse()
+            .map(Some)
+            .map_err(|_| usage(format!("{name}={v}: not a number"))),
+    }
+}
+
+/// Builds the executor for a run of `config` with `sets` under `root`.
+pub fn executor(
+    args: &ExecutorArgs,
+    config: &std::path::Path,
+    sets: &[String],
+    root: &std::path::Path,
+) -> Result<Box<dyn Executor>, Failure> {
+    let file = match settings_file() {
+        Some(p) if p.is_file() => {
+            let text =
+                std::fs::read_to_string(&p).map_err(|e| usage(format!("{}: {e}", p.display())))?;
+            serde_yaml_ng::from_str::<FileSettings>(&text)
+                .map_err(|e| usage(format!("{}: {e}", p.display())))?
+        }
+        _ => FileSettings::default(),
+    };
+    let kind = args
+        .executor
+        .clone()
+        .or_else(|| env("LP_EXECUTOR"))
+        .or(file.executor)
+        .unwrap_or_else(|| "local".into());
+    let shards = match args.shards {
+        Some(n) => Some(n),
+        None => env_num("LP_SHARDS")?.or(file.shards),
+    };
+    if shards == Some(0) {
+        return Err(usage("--shards must be at least 1"));
+    }
+    match kind.as_str() {
+        "local" => Ok(Box::new(Local {
+            shards: shards.unwrap_or(1),
+        })),
+        "slurm" => {
+            let d = SlurmSettings::default();
+            let cpus = match args.cpus_per_task {
+                Some(c) => Some(c),
+                None => env_num("LP_CPUS_PER_TASK")?.or(file.cpus_per_task),
+            };
+            if cpus == Some(0) {
+                return Err(usage("--cpus-per-task must be at least 1"));
+            }
+            let mut extra = file.sbatch_args.unwrap_or_default();
+            if let Some(v) = env("LP_SBATCH_ARGS") {
+                extra.extend(v.split_whitespace().map(str::to_string));
+            }
+            extra.extend(args.sbatch_args.iter().cloned());
+            let poll = match file.poll_s {
+                Some(s) if s.is_finite() && s > 0.0 => Duration::from_secs_f64(s),
+                Some(s) => return Err(usage(format!("executor.yaml: poll_s {s} must be > 0"))),
+                None => d.poll,
+            };
+            let settings = SlurmSettings {
+                shards: shards.unwrap_or(d.shards),
+                partition: args
+                    .partition
+                    .clone()
+                    .or_else(|| env("LP_PARTITION"))
+                    .or(file.partition),
+                time_limit: args
+                    .time_limit
+                    .clone()
+                    .or_else(|| env("LP_TIME_LIMIT"))
+                    .or(file.time_limit),
+                mem: args.mem.clone().or_else(|| env("LP_MEM")).or(file.mem),
+                cpus_per_task: cpus.unwrap_or(d.cpus_per_task),
+                extra,
+                retries: match env_num("LP_RETRIES")? {
+                    Some(r) => r,
+                    None => file.retries.unwrap_or(d.retries),
+                },
+                poll,
+            };
+            let lp = std::env::current_exe()
+                .map_err(|e| usage(format!("cannot find the lp binary for the tasks: {e}")))?;
+            let abs =
+                |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+            let slurm = Slurm {
+                settings,
+                lp,
+                config: abs(config),
+                sets: sets.to_vec(),
+                root: abs(root),
+            };
+            slurm.check().map_err(usage)?;
+            Ok(Box::new(slurm))
+        }
+        other => Err(usage(format!(
+            "unknown executor `{other}` (expected local or slurm)"
+        ))),
+    }
+}
