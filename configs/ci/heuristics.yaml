@@ -1,5 +1,6 @@
 # Case study C reduced for CI (about a minute on 2 cores): fewer environments,
-# the full library and features, a shorter lambda grid.
+# the full library and features, a shorter lambda grid; the default lattice
+# (connectivity: one_joint), whose costs stage takes most of the time.
 name: ci-heuristics
 domain: heuristics
 seed: 1

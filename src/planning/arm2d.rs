@@ -7,10 +7,12 @@
 //! state) and the search does no geometry at all. The precompute is cheap
 //! because the pose of link `j` depends only on joints `0..=j`: link clearance
 //! is decided once per joint prefix (12 + 144 + 1728 + 20736 prefixes), a
-//! link's sweep along an edge once per (prefix, directions), and an undirected
-//! edge once for both of its directions. Only the start's parity class is
-//! connected (every edge moves every joint by one step), so edges are computed
-//! for that class alone; states outside it keep an empty mask.
+//! link's sweep along an edge once per (prefix, steps of joints `0..=j`), a
+//! link that an edge leaves in place not at all, and an undirected edge once for
+//! both of its directions. The moves are those of a [`Connectivity`]: every
+//! joint one step at once (16 moves; only the start's parity class is
+//! connected, so edges are computed for that class alone and states outside it
+//! keep an empty mask), or one joint one step (8 moves; every state connected).
 //!
 //! Conventions: the base is at the origin, link length [`LINK_LENGTH`]; theta_0
 //! is the absolute angle of link 0 and theta_j (j >= 1) the angle of link j
@@ -26,7 +28,9 @@
 //!     `V_j = L * sum_{i <= j} |D_i|`
 //! (differentiate `p = sum_{k < j} L u(phi_k) + t L u(phi_j)`, `u(phi) =
 //! (cos phi, sin phi)`, `t in [0, 1]`; with the lattice's steps of 2 pi / 12
-//! that is at most 0.039 for link 0 and 0.393 for link 3). If the link's
+//! that is at most 0.039 for link 0 and 0.393 for link 3 when every joint
+//! moves, 0.157 for link 3 when one does). The bound holds for any `delta`, so
+//! the check is the same for every connectivity. If the link's
 //! Euclidean clearance to every obstacle (and to the bounds, when they can
 //! bind: never in the paper's box, whose half-height equals the arm's reach)
 //! at `s` is `d`,
@@ -279,10 +283,14 @@ impl Scene {
             rate += d;
             v += rate.abs() * LINK_LENGTH;
         }
+        let (a, b) = pose(0.0);
+        // A link that does not move sweeps its pose: the exact pose test.
+        if v == 0.0 {
+            return self.link_clear(a, b);
+        }
         let walls = !self.bounds_vacuous();
         // Obstacles farther than V_j at s = 0 cannot be reached in this sweep
         // (the link moves at most V_j in all): only the others are tracked.
-        let (a, b) = pose(0.0);
         let mut near = [0usize; 8];
         let mut n_near = 0;
         let mut d2 = f64::INFINITY;
@@ -346,43 +354,91 @@ impl Scene {
     }
 }
 
-/// Bit `j` of a move's mask set means joint j steps up (+2 pi / n), clear means down.
-pub const N_MOVES: usize = 1 << N_JOINTS;
+crate::named_enum! {
+    /// Which moves a lattice state has: the paper's "each state has a
+    /// connectivity of 2^4" read one of two ways (see [`Lattice`]).
+    pub enum Connectivity: "connectivity" {
+        /// Every joint moves one step, up or down, at once: 2^4 = 16 moves (the
+        /// paper's count taken literally). Every move changes every joint's
+        /// parity, so the 8 parity classes of an even lattice are disconnected
+        /// and a search reaches at most n^4 / 8 states (2592 of 12^4).
+        AllJoints = "all_joints",
+        /// One joint moves one step, up or down: 2 * 4 = 8 moves, as in SBPL's
+        /// planar arm (`EnvironmentROBARM::GetSuccs`). Every state is reachable
+        /// in free space.
+        OneJoint = "one_joint",
+    }
+}
 
-/// The joint lattice: `n` values per joint, `theta = -pi + 2 pi k / n`, wrapping.
-/// State index `((k0 * n + k1) * n + k2) * n + k3`, so the states sharing the
-/// joint prefix `k0..kj` are contiguous.
+/// The most moves a state has under any [`Connectivity`] (the width of a
+/// [`LatticeGraph::edge_mask`]).
+pub const MAX_MOVES: usize = 1 << N_JOINTS;
+
+/// The joint lattice: `n` values per joint, `theta = -pi + 2 pi k / n`, wrapping,
+/// with the moves of a [`Connectivity`]. State index
+/// `((k0 * n + k1) * n + k2) * n + k3`, so the states sharing the joint prefix
+/// `k0..kj` are contiguous.
+///
+/// Moves are numbered as follows. [`Connectivity::AllJoints`]: bit `j` of move
+/// `m` set means joint j steps up (+2 pi / n), clear means down, and the reverse
+/// of `m` is its complement. [`Connectivity::OneJoint`]: move `2 j + 1` steps
+/// joint j up, `2 j` steps it down, and the reverse of `m` is `m ^ 1`. Every
+/// edge costs 1.
 #[derive(Debug, Clone)]
 pub struct Lattice {
     n: usize,
     n_states: usize,
+    connectivity: Connectivity,
+    /// Per move, each joint's step: -1, 0 or +1.
+    moves: Vec<[i8; N_JOINTS]>,
+    /// Per move, its reverse.
+    reverse: Vec<usize>,
     neighbours: Vec<u32>,
 }
 
 impl Lattice {
-    pub fn new(n: usize) -> Result<Lattice, ArmError> {
+    pub fn new(n: usize, connectivity: Connectivity) -> Result<Lattice, ArmError> {
         if !(4..=32).contains(&n) || !n.is_multiple_of(2) {
             return Err(ArmError::Resolution(n));
         }
+        let moves: Vec<[i8; N_JOINTS]> = match connectivity {
+            Connectivity::AllJoints => (0..1usize << N_JOINTS)
+                .map(|m| std::array::from_fn(|j| if m >> j & 1 == 1 { 1 } else { -1 }))
+                .collect(),
+            Connectivity::OneJoint => (0..2 * N_JOINTS)
+                .map(|m| {
+                    std::array::from_fn(|j| match (j == m / 2, m % 2) {
+                        (false, _) => 0,
+                        (true, 1) => 1,
+                        (true, _) => -1,
+                    })
+                })
+                .collect(),
+        };
+        let reverse = (0..moves.len())
+            .map(|m| match connectivity {
+                Connectivity::AllJoints => !m & (MAX_MOVES - 1),
+                Connectivity::OneJoint => m ^ 1,
+            })
+            .collect();
         let n_states = n.pow(N_JOINTS as u32);
-        let mut neighbours = vec![0u32; n_states * N_MOVES];
         let mut lat = Lattice {
             n,
             n_states,
+            connectivity,
+            moves,
+            reverse,
             neighbours: Vec::new(),
         };
+        let n_moves = lat.moves.len();
+        let mut neighbours = vec![0u32; n_states * n_moves];
         for s in 0..n_states {
             let k = lat.digits(s);
-            for m in 0..N_MOVES {
-                let mut kk = k;
-                for (j, kj) in kk.iter_mut().enumerate() {
-                    *kj = if m >> j & 1 == 1 {
-                        (*kj + 1) % n
-                    } else {
-                        (*kj + n - 1) % n
-                    };
-                }
-                neighbours[s * N_MOVES + m] = lat.index(kk) as u32;
+            for (m, d) in lat.moves.iter().enumerate() {
+                let kk: [usize; N_JOINTS] = std::array::from_fn(|j| {
+                    (k[j] as i64 + d[j] as i64).rem_euclid(n as i64) as usize
+                });
+                neighbours[s * n_moves + m] = lat.index(kk) as u32;
             }
         }
         lat.neighbours = neighbours;
@@ -396,6 +452,16 @@ impl Lattice {
 
     pub fn n_states(&self) -> usize {
         self.n_states
+    }
+
+    pub fn connectivity(&self) -> Connectivity {
+        self.connectivity
+    }
+
+    /// Moves per state: 16 for [`Connectivity::AllJoints`], 8 for
+    /// [`Connectivity::OneJoint`].
+    pub fn n_moves(&self) -> usize {
+        self.moves.len()
     }
 
     /// One lattice step in radians, `2 pi / n`.
@@ -432,44 +498,58 @@ impl Lattice {
         self.index(theta.map(|t| self.nearest(t)))
     }
 
-    /// The successor of `s` under move `m` (see [`N_MOVES`]).
+    /// The successor of `s` under move `m` (numbered as in [`Lattice`]).
     #[inline]
     pub fn neighbour(&self, s: usize, m: usize) -> usize {
-        self.neighbours[s * N_MOVES + m] as usize
+        self.neighbours[s * self.moves.len() + m] as usize
+    }
+
+    /// The move that undoes move `m`.
+    pub fn reverse(&self, m: usize) -> usize {
+        self.reverse[m]
+    }
+
+    /// Each joint's step under move `m`: -1, 0 or +1.
+    pub fn move_steps(&self, m: usize) -> [i8; N_JOINTS] {
+        self.moves[m]
     }
 
     /// Joint-space deltas of move `m`.
     pub fn move_delta(&self, m: usize) -> [f64; 4] {
-        std::array::from_fn(|j| {
-            if m >> j & 1 == 1 {
-                self.step()
-            } else {
-                -self.step()
-            }
-        })
+        self.moves[m].map(|d| d as f64 * self.step())
     }
 
-    /// Lattice-step (Chebyshev) distance with wrapping:
-    /// `max_j min(|k_j - k'_j|, n - |k_j - k'_j|)`. With unit edge costs it is
-    /// the obstacle-free distance between states of one parity class, and it
-    /// changes by at most 1 along an edge, so it is a consistent heuristic.
+    /// The obstacle-free distance in edges (each costing 1) between two
+    /// connected states (see [`Lattice::same_class`]). With the wrapped
+    /// per-joint distances `d_j = min(|k_j - k'_j|, n - |k_j - k'_j|)`:
+    /// `max_j d_j` (Chebyshev) for [`Connectivity::AllJoints`], `sum_j d_j`
+    /// (Manhattan) for [`Connectivity::OneJoint`]. An edge changes each `d_j` by
+    /// at most 1 (all of them for all_joints, one for one_joint), so either
+    /// changes by at most 1 along an edge: a consistent heuristic.
     pub fn steps_between(&self, s: usize, t: usize) -> u32 {
         let (a, b) = (self.digits(s), self.digits(t));
-        (0..N_JOINTS)
-            .map(|j| {
-                let d = a[j].abs_diff(b[j]);
-                d.min(self.n - d) as u32
-            })
-            .max()
-            .unwrap_or(0)
+        let d = (0..N_JOINTS).map(|j| {
+            let d = a[j].abs_diff(b[j]);
+            d.min(self.n - d) as u32
+        });
+        match self.connectivity {
+            Connectivity::AllJoints => d.max().unwrap_or(0),
+            Connectivity::OneJoint => d.sum(),
+        }
     }
 
-    /// Whether `t` is in the parity class of `s` (the states reachable from
-    /// `s` when every move changes every joint by one step).
+    /// Whether `t` is reachable from `s` on the obstacle-free lattice: in the
+    /// parity class of `s` for [`Connectivity::AllJoints`] (every move changes
+    /// every joint by one step), always for [`Connectivity::OneJoint`].
     pub fn same_class(&self, s: usize, t: usize) -> bool {
-        let (a, b) = (self.digits(s), self.digits(t));
-        let p0 = (a[0] + b[0]) % 2;
-        (1..N_JOINTS).all(|j| (a[j] + b[j]) % 2 == p0)
+        match self.connectivity {
+            Connectivity::AllJoints => {
+                let (a, b) = (self.digits(s), self.digits(t));
+                let p0 = (a[0] + b[0]) % 2;
+                (1..N_JOINTS).all(|j| (a[j] + b[j]) % 2 == p0)
+            }
+            Connectivity::OneJoint => true,
+        }
     }
 }
 
@@ -497,8 +577,8 @@ const CLEAR: u8 = 1;
 const BLOCKED: u8 = 2;
 
 impl<'a> LatticeGraph<'a> {
-    /// Precomputes the valid states and, within the parity class of `class_of`
-    /// (the start state), the valid edges.
+    /// Precomputes the valid states and, within the class of `class_of` (the
+    /// start state; see [`Lattice::same_class`]), the valid edges.
     pub fn build(lattice: &'a Lattice, scene: &Scene, class_of: usize) -> LatticeGraph<'a> {
         let n = lattice.n;
         let angles: Vec<f64> = (0..n).map(|k| lattice.angle(k)).collect();
@@ -534,14 +614,23 @@ impl<'a> LatticeGraph<'a> {
             ..Default::default()
         };
 
-        // Sweep memo for links 0..N-2: index prefix * 2^(j+1) + direction bits.
+        // Sweep memo for links 0..N-2: link j's sweep depends on the joint
+        // prefix k_0..k_j and the steps of joints 0..=j only, so it is keyed by
+        // `prefix * 3^(j+1) + code`, `code = sum_{i <= j} (step_i + 1) 3^i`.
         let mut memo: Vec<Vec<u8>> = (0..N_JOINTS - 1)
-            .map(|j| vec![UNKNOWN; n.pow(j as u32 + 1) << (j + 1)])
+            .map(|j| vec![UNKNOWN; (3 * n).pow(j as u32 + 1)])
             .collect();
-        let step = lattice.step();
+        let n_moves = lattice.n_moves();
+        // Each undirected edge once: from the end where the first joint that
+        // moves steps up (joint 0 for all_joints, the moving joint for one_joint).
+        let forward: Vec<usize> = (0..n_moves)
+            .filter(|&m| {
+                let d = lattice.move_steps(m);
+                d.iter().find(|&&x| x != 0) == Some(&1)
+            })
+            .collect();
         let mut edges = vec![0u16; lattice.n_states];
         let mut theta = [0.0; 4];
-        let mut delta = [0.0; 4];
         for s in 0..lattice.n_states {
             if !valid[s] || !lattice.same_class(class_of, s) {
                 continue;
@@ -550,20 +639,29 @@ impl<'a> LatticeGraph<'a> {
             for j in 0..N_JOINTS {
                 theta[j] = angles[k[j]];
             }
-            // Each undirected edge once: from the end where joint 0 steps up.
-            for m in (0..N_MOVES).filter(|m| m & 1 == 1) {
+            for &m in &forward {
                 let t = lattice.neighbour(s, m);
                 if !valid[t] {
                     continue;
                 }
-                for (j, d) in delta.iter_mut().enumerate() {
-                    *d = if m >> j & 1 == 1 { step } else { -step };
-                }
+                let steps = lattice.move_steps(m);
+                let delta = lattice.move_delta(m);
                 let mut clear = true;
                 let mut prefix = 0;
+                let mut code = 0;
+                let mut radix = 1;
+                let mut moving = false;
                 for (j, level) in memo.iter_mut().enumerate() {
                     prefix = prefix * n + k[j];
-                    let idx = (prefix << (j + 1)) | (m & ((1 << (j + 1)) - 1));
+                    code += (steps[j] + 1) as usize * radix;
+                    radix *= 3;
+                    moving |= steps[j] != 0;
+                    // A link that does not move stays where the valid pose `s`
+                    // has it: clear, nothing to check.
+                    if !moving {
+                        continue;
+                    }
+                    let idx = prefix * radix + code;
                     if level[idx] == UNKNOWN {
                         level[idx] = if scene.link_sweep_clear(j, &theta, &delta) {
                             CLEAR
@@ -582,7 +680,7 @@ impl<'a> LatticeGraph<'a> {
                 }
                 if clear {
                     edges[s] |= 1 << m;
-                    edges[t] |= 1 << (!m & (N_MOVES - 1));
+                    edges[t] |= 1 << lattice.reverse(m);
                     stats.valid_edges += 1;
                 }
             }
@@ -618,7 +716,7 @@ impl crate::planning::mha_star::Graph for LatticeGraph<'_> {
         self.lattice.n_states
     }
 
-    /// Unit cost per edge: every edge moves every joint by one step.
+    /// Unit cost per edge (one lattice move, whatever the connectivity).
     #[inline]
     fn for_each_successor<F: FnMut(usize, f64)>(&self, s: usize, mut f: F) {
         let mut mask = self.edges[s];
@@ -768,115 +866,183 @@ mod tests {
         assert!(Scene::new(Rect::centered(0.0, 0.0, f64::NAN, 1.0), vec![]).is_err());
     }
 
+    const BOTH: [Connectivity; 2] = [Connectivity::AllJoints, Connectivity::OneJoint];
+
     #[test]
     fn advancement_agrees_with_dense_sampling() {
         // Certified-free edges are free under dense sampling; disagreements in
         // the other direction (a collision the dense samples step over) are rare.
-        let lat = Lattice::new(12).unwrap();
-        let mut rng = Rng::derive(11, "test-sweep", &[]);
-        let (mut free, mut blocked, mut missed) = (0, 0, 0);
-        for _ in 0..4000 {
-            let sc = scene(rng.range(-0.225, 0.225), rng.range(-0.225, 0.225));
-            let s = rng.below(lat.n_states() as u64) as usize;
-            let m = rng.below(N_MOVES as u64) as usize;
-            let a = lat.theta(s);
-            let d = lat.move_delta(m);
-            let b = std::array::from_fn(|j| a[j] + d[j]);
-            if !sc.pose_valid(a) || !sc.pose_valid(b) {
-                continue;
-            }
-            let dense = (0..=1000).all(|i| {
-                let t = i as f64 / 1000.0;
-                sc.pose_valid(std::array::from_fn(|j| a[j] + t * d[j]))
-            });
-            if sc.sweep_valid(a, d) {
-                free += 1;
-                assert!(dense, "certified edge collides under sampling");
-            } else {
-                blocked += 1;
-                if dense {
-                    missed += 1;
+        for c in BOTH {
+            let lat = Lattice::new(12, c).unwrap();
+            let mut rng = Rng::derive(11, "test-sweep", &[c as u64]);
+            let (mut free, mut blocked, mut missed) = (0, 0, 0);
+            // One-joint moves are short and rarely blocked: sample more of them.
+            let samples = match c {
+                Connectivity::AllJoints => 4000,
+                Connectivity::OneJoint => 30000,
+            };
+            for _ in 0..samples {
+                let sc = scene(rng.range(-0.225, 0.225), rng.range(-0.225, 0.225));
+                let s = rng.below(lat.n_states() as u64) as usize;
+                let m = rng.below(lat.n_moves() as u64) as usize;
+                let a = lat.theta(s);
+                let d = lat.move_delta(m);
+                let b = std::array::from_fn(|j| a[j] + d[j]);
+                if !sc.pose_valid(a) || !sc.pose_valid(b) {
+                    continue;
+                }
+                let dense = (0..=1000).all(|i| {
+                    let t = i as f64 / 1000.0;
+                    sc.pose_valid(std::array::from_fn(|j| a[j] + t * d[j]))
+                });
+                if sc.sweep_valid(a, d) {
+                    free += 1;
+                    assert!(dense, "{c}: certified edge collides under sampling");
+                } else {
+                    blocked += 1;
+                    if dense {
+                        missed += 1;
+                    }
                 }
             }
+            assert!(
+                free > 100 && blocked > 100,
+                "{c}: {free} free, {blocked} blocked"
+            );
+            assert!(missed * 100 <= blocked, "{c}: {missed} of {blocked}");
         }
-        assert!(
-            free > 100 && blocked > 100,
-            "{free} free, {blocked} blocked"
-        );
-        assert!(missed * 100 <= blocked, "{missed} of {blocked}");
+        // A motion that leaves a link in place checks that link's pose exactly.
+        let sc = scene(0.0, 0.2);
+        let pose = [0.0, 0.5, -0.5, 0.3];
+        assert!(sc.pose_valid(pose));
+        assert!(sc.sweep_valid(pose, [0.0; 4]));
+        assert!(!sc.sweep_valid([PI / 2.0, 0.0, 0.0, 0.0], [0.0; 4]));
+    }
+
+    #[test]
+    fn moves_are_the_connectivitys() {
+        let all = Lattice::new(12, Connectivity::AllJoints).unwrap();
+        let one = Lattice::new(12, Connectivity::OneJoint).unwrap();
+        assert_eq!((all.n_moves(), one.n_moves()), (16, 8));
+        for m in 0..16 {
+            let d = all.move_steps(m);
+            assert!(d.iter().all(|x| x.abs() == 1));
+            assert_eq!(all.reverse(m), !m & 15);
+            assert_eq!(all.move_steps(all.reverse(m)), d.map(|x| -x));
+        }
+        for m in 0..8 {
+            let d = one.move_steps(m);
+            let moving: Vec<usize> = (0..4).filter(|&j| d[j] != 0).collect();
+            assert_eq!(moving, [m / 2]);
+            assert_eq!(d[m / 2], if m % 2 == 1 { 1 } else { -1 });
+            assert_eq!(one.reverse(m), m ^ 1);
+            assert_eq!(one.move_steps(one.reverse(m)), d.map(|x| -x));
+        }
+        // Wrapping: joint 3 at k = 11 steps up to k = 0.
+        let s = one.index([6, 6, 6, 11]);
+        assert_eq!(one.digits(one.neighbour(s, 7)), [6, 6, 6, 0]);
+        assert_eq!(one.digits(one.neighbour(s, 0)), [5, 6, 6, 11]);
+        assert_eq!(all.digits(all.neighbour(s, 15)), [7, 7, 7, 0]);
+        let start = one.state_of([0.0; 4]);
+        let far = one.index([0, 0, 0, 0]);
+        assert_eq!(one.steps_between(start, far), 24);
+        assert_eq!(all.steps_between(start, far), 6);
+        assert!(one.same_class(start, one.index([6, 6, 6, 7])));
+        assert!(!all.same_class(start, all.index([6, 6, 6, 7])));
     }
 
     #[test]
     fn precomputed_graph_matches_direct_checks() {
-        let lat = Lattice::new(12).unwrap();
-        let start = lat.state_of([0.0; 4]);
-        let mut rng = Rng::derive(2, "test-graph", &[]);
-        for _ in 0..3 {
-            let sc = scene(rng.range(-0.225, 0.225), rng.range(-0.225, 0.225));
-            let g = LatticeGraph::build(&lat, &sc, start);
-            let mut edges = 0;
-            for s in 0..lat.n_states() {
-                assert_eq!(g.state_valid(s), sc.pose_valid(lat.theta(s)));
-                for m in 0..N_MOVES {
-                    let t = lat.neighbour(s, m);
-                    let a = lat.theta(s);
-                    let d = lat.move_delta(m);
-                    let want = lat.same_class(start, s)
-                        && g.state_valid(s)
-                        && g.state_valid(t)
-                        && sc.sweep_valid(a, d);
-                    assert_eq!(g.edge_mask(s) >> m & 1 == 1, want, "s {s} m {m}");
-                    edges += usize::from(want);
+        for c in BOTH {
+            let lat = Lattice::new(12, c).unwrap();
+            let start = lat.state_of([0.0; 4]);
+            let mut rng = Rng::derive(2, "test-graph", &[]);
+            for _ in 0..3 {
+                let sc = scene(rng.range(-0.225, 0.225), rng.range(-0.225, 0.225));
+                let g = LatticeGraph::build(&lat, &sc, start);
+                let mut edges = 0;
+                for s in 0..lat.n_states() {
+                    assert_eq!(g.state_valid(s), sc.pose_valid(lat.theta(s)));
+                    assert_eq!(u32::from(g.edge_mask(s)) >> lat.n_moves(), 0);
+                    for m in 0..lat.n_moves() {
+                        let t = lat.neighbour(s, m);
+                        let a = lat.theta(s);
+                        let d = lat.move_delta(m);
+                        let want = lat.same_class(start, s)
+                            && g.state_valid(s)
+                            && g.state_valid(t)
+                            && sc.sweep_valid(a, d);
+                        assert_eq!(g.edge_mask(s) >> m & 1 == 1, want, "{c}: s {s} m {m}");
+                        edges += usize::from(want);
+                    }
                 }
+                assert_eq!(edges, 2 * g.stats().valid_edges);
             }
-            assert_eq!(edges, 2 * g.stats().valid_edges);
         }
     }
 
-    #[test]
-    fn lattice_indexing_and_heuristic_consistency() {
-        let lat = Lattice::new(12).unwrap();
-        assert!(Lattice::new(7).is_err() && Lattice::new(2).is_err());
-        assert_eq!(lat.n_states(), 20736);
-        let start = lat.state_of([0.0; 4]);
-        let goal = lat.state_of([PI, 0.0, 0.0, 0.0]);
-        assert_eq!(lat.digits(start), [6, 6, 6, 6]);
-        assert_eq!(lat.digits(goal), [0, 6, 6, 6]);
-        assert_eq!(lat.steps_between(start, goal), 6);
-        assert!(lat.same_class(start, goal));
-        for s in 0..lat.n_states() {
-            assert_eq!(lat.index(lat.digits(s)), s);
-            let h = lat.steps_between(s, goal) as i64;
-            for m in 0..N_MOVES {
-                let t = lat.neighbour(s, m);
-                assert_eq!(lat.neighbour(t, !m & (N_MOVES - 1)), s);
-                // Consistency with unit edge costs: h(s) <= 1 + h(t).
-                assert!((h - lat.steps_between(t, goal) as i64).abs() <= 1);
-                assert!(lat.same_class(s, t));
-            }
-        }
-        // Exactness in free space: BFS distances from the goal equal the heuristic
-        // on the goal's class.
-        let empty = Scene::new(BOX, vec![]).unwrap();
-        let g = LatticeGraph::build(&lat, &empty, goal);
-        let mut dist = vec![u32::MAX; lat.n_states()];
-        let mut queue = std::collections::VecDeque::from([goal]);
-        dist[goal] = 0;
+    /// Breadth-first distances from `from` over the graph's edges.
+    fn bfs(g: &LatticeGraph<'_>, from: usize) -> Vec<u32> {
+        use crate::planning::mha_star::Graph;
+        let mut dist = vec![u32::MAX; g.n_states()];
+        let mut queue = std::collections::VecDeque::from([from]);
+        dist[from] = 0;
         while let Some(s) = queue.pop_front() {
-            use crate::planning::mha_star::Graph;
-            g.for_each_successor(s, |t, _| {
+            g.for_each_successor(s, |t, cost| {
+                assert_eq!(cost, 1.0);
                 if dist[t] == u32::MAX {
                     dist[t] = dist[s] + 1;
                     queue.push_back(t);
                 }
             });
         }
-        for (s, &d) in dist.iter().enumerate() {
-            if lat.same_class(goal, s) {
-                assert_eq!(d, lat.steps_between(s, goal));
-            } else {
-                assert_eq!(d, u32::MAX);
+        dist
+    }
+
+    #[test]
+    fn lattice_indexing_and_heuristic_consistency() {
+        assert!(Lattice::new(7, Connectivity::OneJoint).is_err());
+        assert!(Lattice::new(2, Connectivity::AllJoints).is_err());
+        for c in BOTH {
+            let lat = Lattice::new(12, c).unwrap();
+            assert_eq!(lat.n_states(), 20736);
+            let start = lat.state_of([0.0; 4]);
+            let goal = lat.state_of([PI, 0.0, 0.0, 0.0]);
+            assert_eq!(lat.digits(start), [6, 6, 6, 6]);
+            assert_eq!(lat.digits(goal), [0, 6, 6, 6]);
+            assert_eq!(lat.steps_between(start, goal), 6);
+            assert!(lat.same_class(start, goal));
+            for s in 0..lat.n_states() {
+                assert_eq!(lat.index(lat.digits(s)), s);
+                let h = lat.steps_between(s, goal) as i64;
+                for m in 0..lat.n_moves() {
+                    let t = lat.neighbour(s, m);
+                    assert_ne!(t, s);
+                    assert_eq!(lat.neighbour(t, lat.reverse(m)), s);
+                    // Consistency with unit edge costs: h(s) <= 1 + h(t).
+                    assert!((h - lat.steps_between(t, goal) as i64).abs() <= 1);
+                    assert!(lat.same_class(s, t));
+                }
             }
+            // Exactness in free space: BFS distances from the goal equal the
+            // heuristic on the goal's class, and only that class is reached.
+            let empty = Scene::new(BOX, vec![]).unwrap();
+            let g = LatticeGraph::build(&lat, &empty, goal);
+            let dist = bfs(&g, goal);
+            let mut reached = 0;
+            for (s, &d) in dist.iter().enumerate() {
+                if lat.same_class(goal, s) {
+                    assert_eq!(d, lat.steps_between(s, goal), "{c}: state {s}");
+                    reached += 1;
+                } else {
+                    assert_eq!(d, u32::MAX);
+                }
+            }
+            let want = match c {
+                Connectivity::AllJoints => 20736 / 8,
+                Connectivity::OneJoint => 20736,
+            };
+            assert_eq!(reached, want, "{c}");
         }
     }
 }

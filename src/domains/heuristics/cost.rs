@@ -7,11 +7,13 @@
 //! builds it once; per environment it builds one [`LatticeGraph`] and runs every
 //! element's search on it with a reused [`MhaStar`] workspace.
 //!
-//! - Anchor heuristic h_0: the lattice-step (Chebyshev) distance to the goal,
-//!   `max_j min(|k_j - k^g_j|, n - |k_j - k^g_j|)`, with unit edge costs (every
-//!   edge moves every joint one step). It changes by at most 1 per edge, so it
-//!   is consistent (tested over all edges in `planning::arm2d`), and exact in
-//!   free space.
+//! - Anchor heuristic h_0: the obstacle-free lattice distance to the goal
+//!   ([`Lattice::steps_between`]), with unit edge costs. With the wrapped
+//!   per-joint distances `d_j = min(|k_j - k^g_j|, n - |k_j - k^g_j|)` it is
+//!   `max_j d_j` when every edge moves every joint one step (`all_joints`) and
+//!   `sum_j d_j` when an edge moves one joint one step (`one_joint`). Either
+//!   changes by at most 1 per edge, so it is consistent (tested over all edges
+//!   in `planning::arm2d`), and it is exact in free space.
 //! - Inadmissible heuristic (equation 26):
 //!   `h(theta) = 0.5 * exp(sum_{j=1..3} wrap(theta_j - theta^d_j)^2)`, `wrap` to
 //!   `[-pi, pi)`; invariant to the base joint theta_0.
@@ -63,7 +65,7 @@ pub struct CostRecord {
 
 impl CostModel {
     pub fn new(p: &CostParams) -> Result<CostModel, DomainError> {
-        let lattice = Lattice::new(p.lattice_resolution).map_err(|e| {
+        let lattice = Lattice::new(p.lattice_resolution, p.connectivity).map_err(|e| {
             DomainError::Param(ParamError::new("lattice_resolution", e.to_string()))
         })?;
         let start = lattice.state_of([0.0; 4]);

@@ -29,6 +29,9 @@
 //! Search parameters (`costs.w1`, `costs.w2`): the paper does not give them.
 //! The defaults are w1 = 2 and w2 = 2, values of the range the MHA* papers
 //! use; see [`CostParams`] for why the cost matrix they give is not degenerate.
+//! The lattice's moves (`costs.connectivity`): one joint one step at a time by
+//! default, every joint at once as an option; see [`CostParams`] for why.
+//! The costs stage is at version 2 since that default changed its output.
 
 pub mod cost;
 pub mod env;
@@ -43,7 +46,7 @@ use crate::planning::mha_star::MhaStar;
 use crate::rng::Rng;
 use crate::table::{Column, Table};
 
-pub use crate::planning::arm2d::{link_points, Rect};
+pub use crate::planning::arm2d::{link_points, Connectivity, Rect};
 pub use cost::{attractor_heuristic, plan, CostModel, CostRecord, Plan};
 pub use env::{elements_from_table, envs_from_table, ArmEnv, Element, BOUNDS};
 
@@ -166,25 +169,48 @@ impl Params for LibraryParams {
 }
 
 /// Costs: MHA* (anchor key `g + w1 h_0`, inadmissible key `g + w1 h_i`,
-/// inadmissible queue used while its min key <= `w2` times the anchor's).
+/// inadmissible queue used while its min key <= `w2` times the anchor's) on
+/// the joint lattice, with the moves of `connectivity`.
+///
+/// Why `connectivity: one_joint` (*decision*, issue 11): the paper says each
+/// state "has a connectivity of 2^4". Read literally, that is 16 moves, every
+/// joint one step up or down at once (`all_joints`); but every such move flips
+/// every joint's parity, so only the start's parity class, 2592 of the 12^4
+/// states, is reachable. The other reading is one joint one step up or down
+/// (`one_joint`: 2 x 4 = 8 moves, "2^4" for "2 x 4"), which reaches every
+/// state and is how SBPL's planar arm (`EnvironmentROBARM::GetSuccs`, the
+/// library the authors' MHA* comes from) generates successors. The sets of 16
+/// moves that do reach every state are not natural readings of "2^4" (one
+/// joint by 1 or 2 steps either way; every subset of the joints stepping up,
+/// which is directed and counts the null move), and every joint moving by -1,
+/// 0 or +1 reaches every state with 3^4 - 1 = 80 moves, not 16; so lp offers
+/// the two readings above.
+/// Measured at the paper's size (configs/heuristics.yaml, seed 1, 964
+/// environments x 100 elements): with `all_joints` no search reaches the
+/// 10,000-expansion cap (solved costs at most 1.71 of 10, median 0.16; 266
+/// environments have no path for any element) and the learned single
+/// element's test loss is 0.030 / 0.019 (hinge / square), a third to a fifth
+/// of the paper's 0.0976 / 0.0933 (Table 10), outside its bootstrap
+/// intervals; with `one_joint` 1.2% of the searches stop at the cap, solved
+/// costs span 0.04 to 9.99 (median 1.96), 163 environments have no path for
+/// any element, and the single element's test loss is 0.135 / 0.178, whose
+/// bootstrap intervals contain the paper's values (list of 3: 0.091 / 0.098
+/// against the paper's 0.0325 / 0.0360, intervals containing them too). So
+/// `one_joint` reproduces the paper's cost scale and is the default;
+/// `all_joints` keeps the earlier behaviour (its costs are unchanged).
 ///
 /// Why w1 = w2 = 2: the paper gives no values; these are in the range the
 /// MHA* papers use, and with them the elements really differ. The attractor
 /// heuristic is `0.5 e^S` with S up to 3 pi^2, while anchor keys are a few tens
-/// (h_0 <= 6 lattice steps), so an inadmissible queue only runs while its best
-/// states are close to the attractor in joints 1..3, and w2 sets how close.
-/// Attractors near a good tuck are then used early and cut the expansions,
-/// attractors far from every reachable tuck rarely pass the test (they cost
-/// what weighted A* costs), and misleading ones cost more. Measured on 100
-/// environments and the default library (seed 1): 20 environments have no
-/// path at all (link 0 cannot pass either block); in the other 80 an attractor
-/// beats weighted A* in 51 and the best element is unique in 47; the
-/// lowest-id best element takes 15 distinct values; mean loss of the best
-/// single element 0.091 (weighted A*: 0.107), of the greedy list of 3: 0.023.
-/// Expansions stay far below the paper's cap (observed at most 2316; SMHA*
-/// expands a state at most twice and the start's parity class has 2592
-/// states), so on the 12-value lattice the cap never binds; it would on a
-/// finer `lattice_resolution`.
+/// (h_0 <= 24 lattice steps with one_joint, 6 with all_joints), so an
+/// inadmissible queue only runs while its best states are close to the
+/// attractor in joints 1..3, and w2 sets how close. Attractors near a good
+/// tuck are then used early and cut the expansions, attractors far from every
+/// reachable tuck rarely pass the test (they cost what weighted A* costs), and
+/// misleading ones cost more. At the paper's size with `one_joint`: an
+/// attractor strictly beats weighted A* in 401 of the 801 solvable
+/// environments, the best element is unique in 400, the lowest-id best
+/// element takes 17 distinct values; weighted A*'s mean loss is 0.64.
 #[derive(Serialize, Deserialize, Clone, Debug)]
 #[serde(default, deny_unknown_fields)]
 pub struct CostParams {
@@ -198,6 +224,9 @@ pub struct CostParams {
     pub w2: f64,
     /// Lattice values per joint (even, 4..=32); the paper uses 12.
     pub lattice_resolution: usize,
+    /// The lattice's moves: `all_joints` (every joint one step at once, 16
+    /// moves) or `one_joint` (one joint one step, 8 moves).
+    pub connectivity: Connectivity,
 }
 
 impl Default for CostParams {
@@ -208,6 +237,7 @@ impl Default for CostParams {
             w1: 2.0,
             w2: 2.0,
             lattice_resolution: 12,
+            connectivity: Connectivity::OneJoint,
         }
     }
 }
@@ -300,6 +330,14 @@ impl Domain for Heuristics {
 
     fn name(&self) -> &'static str {
         "heuristics"
+    }
+
+    /// Costs: 2 since the default `costs.connectivity` became `one_joint`.
+    fn version(&self, stage: &str) -> u32 {
+        match stage {
+            "costs" => 2,
+            _ => 1,
+        }
     }
 
     fn library_size(&self, p: &LibraryParams) -> Option<usize> {

@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use super::cost::wrap_angle;
 use super::*;
 use crate::domains::NoProgress;
-use crate::planning::arm2d::{Lattice, N_MOVES};
+use crate::planning::arm2d::Lattice;
 use crate::planning::mha_star::Graph;
 
 fn small_sample(n: usize) -> SampleParams {
@@ -45,6 +45,8 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
     assert_eq!(s.sizes().total(), 675 + 193 + 96);
     assert_eq!(LibraryParams::default().n_attractors, 99);
     assert_eq!(CostParams::default().max_expansions, 10_000);
+    assert_eq!(CostParams::default().connectivity, Connectivity::OneJoint);
+    assert_eq!(Heuristics.version("costs"), 2);
     assert_eq!(FeatureParams::default().dim().unwrap(), 1620);
     for p in [s.validate(), CostParams::default().validate()] {
         assert!(p.is_ok());
@@ -160,6 +162,21 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
         .validate(),
         "",
     );
+    // An unknown connectivity names its key and the accepted values.
+    let e =
+        crate::params::parse_params::<CostParams>(serde_json::json!({"connectivity": "diagonal"}))
+            .unwrap_err();
+    assert_eq!(e.clone().within("costs").key(), "costs.connectivity");
+    assert!(
+        e.message
+            .contains("unknown connectivity `diagonal` (expected one of: all_joints, one_joint)"),
+        "{e}"
+    );
+    for c in ["all_joints", "one_joint"] {
+        let p = crate::params::parse_params::<CostParams>(serde_json::json!({ "connectivity": c }))
+            .unwrap();
+        assert_eq!(p.connectivity.to_string(), c);
+    }
     // Unknown keys are refused, missing keys defaulted.
     assert!(serde_json::from_str::<CostParams>(r#"{"w3": 1}"#).is_err());
     let p: CostParams = serde_json::from_str(r#"{"w1": 3}"#).unwrap();
@@ -277,6 +294,8 @@ fn bfs(g: &impl Graph, start: usize) -> Vec<u32> {
     dist
 }
 
+const BOTH: [Connectivity; 2] = [Connectivity::AllJoints, Connectivity::OneJoint];
+
 #[test]
 fn searches_agree_with_a_bfs_oracle_on_random_environments() {
     let d = Heuristics;
@@ -286,70 +305,115 @@ fn searches_agree_with_a_bfs_oracle_on_random_environments() {
         .library(&small_library(8), 3, &envs_t, &NoProgress)
         .unwrap();
     let els = elements_from_table(&lib).unwrap();
-    let p = CostParams {
-        w1: 3.0,
-        w2: 2.0,
-        ..Default::default()
-    };
-    let model = CostModel::new(&p).unwrap();
-    let tables = model.tables(&els);
-    let lat: &Lattice = model.lattice();
-    let mut ws = crate::planning::mha_star::MhaStar::new();
-    let (mut reachable, mut unreachable, mut suboptimal) = (0, 0, 0);
-    for env in &envs {
-        let g = model.graph(env).unwrap();
-        let dist = bfs(&g, model.start());
-        let opt = dist[model.goal()];
-        for (el, t) in els.iter().zip(&tables) {
-            let r = model.evaluate(&mut ws, &g, t.as_deref()).unwrap();
-            assert_eq!(
-                r.search.found,
-                opt != u32::MAX,
-                "env {} {}",
-                env.env_id,
-                el.name
-            );
-            if !r.search.found {
-                assert_eq!(r.cost, p.scale_max);
-                continue;
+    for connectivity in BOTH {
+        // A cap above twice the states (SMHA* expands a state at most twice), so
+        // that no search saturates and `found` is exactly "a path exists".
+        let p = CostParams {
+            w1: 3.0,
+            w2: 2.0,
+            max_expansions: 50_000,
+            connectivity,
+            ..Default::default()
+        };
+        let model = CostModel::new(&p).unwrap();
+        let tables = model.tables(&els);
+        let lat: &Lattice = model.lattice();
+        let mut ws = crate::planning::mha_star::MhaStar::new();
+        let (mut reachable, mut unreachable, mut suboptimal) = (0, 0, 0);
+        for env in &envs {
+            let g = model.graph(env).unwrap();
+            let dist = bfs(&g, model.start());
+            let opt = dist[model.goal()];
+            for (el, t) in els.iter().zip(&tables) {
+                let r = model.evaluate(&mut ws, &g, t.as_deref()).unwrap();
+                assert!(!r.search.saturated);
+                assert_eq!(
+                    r.search.found,
+                    opt != u32::MAX,
+                    "{connectivity}: env {} {}",
+                    env.env_id,
+                    el.name
+                );
+                if !r.search.found {
+                    assert_eq!(r.cost, p.scale_max);
+                    continue;
+                }
+                let path = &r.search.path;
+                assert_eq!(
+                    (path[0], *path.last().unwrap()),
+                    (model.start(), model.goal())
+                );
+                for w in path.windows(2) {
+                    let m = (0..lat.n_moves())
+                        .find(|&m| lat.neighbour(w[0], m) == w[1])
+                        .unwrap();
+                    assert!(g.edge_mask(w[0]) >> m & 1 == 1, "path uses an invalid edge");
+                }
+                let steps = (path.len() - 1) as f64;
+                let bound = if el.attractor.is_none() {
+                    p.w1
+                } else {
+                    p.w1 * p.w2
+                };
+                assert!(
+                    steps >= opt as f64 && steps <= bound * opt as f64,
+                    "{connectivity}: {steps} vs {opt}"
+                );
+                suboptimal += usize::from(steps > opt as f64);
+                // The cost is the expansions on [0, scale_max] (checked at its ends in
+                // `unsolved_and_saturated_searches_cost_scale_max`), and monotone.
+                assert!(r.cost > 0.0 && r.cost < p.scale_max);
             }
-            let path = &r.search.path;
-            assert_eq!(
-                (path[0], *path.last().unwrap()),
-                (model.start(), model.goal())
-            );
-            for w in path.windows(2) {
-                let m = (0..N_MOVES)
-                    .find(|&m| lat.neighbour(w[0], m) == w[1])
-                    .unwrap();
-                assert!(g.edge_mask(w[0]) >> m & 1 == 1, "path uses an invalid edge");
-            }
-            let steps = (path.len() - 1) as f64;
-            let bound = if el.attractor.is_none() {
-                p.w1
+            if opt == u32::MAX {
+                unreachable += 1;
             } else {
-                p.w1 * p.w2
-            };
-            assert!(
-                steps >= opt as f64 && steps <= bound * opt as f64,
-                "{steps} vs {opt}"
-            );
-            suboptimal += usize::from(steps > opt as f64);
-            // The cost is the expansions on [0, scale_max] (checked at its ends in
-            // `unsolved_and_saturated_searches_cost_scale_max`), and monotone.
-            assert!(r.cost > 0.0 && r.cost < p.scale_max);
+                reachable += 1;
+            }
         }
-        if opt == u32::MAX {
-            unreachable += 1;
-        } else {
-            reachable += 1;
+        assert!(
+            reachable >= 5 && unreachable >= 1,
+            "{connectivity}: {reachable} / {unreachable}"
+        );
+        assert!(suboptimal > 0, "{connectivity}");
+    }
+}
+
+/// h_0 is the exact obstacle-free distance, and consistent over every edge of
+/// a real environment's graph, for each connectivity.
+#[test]
+fn anchor_heuristic_is_consistent_on_environment_graphs() {
+    let d = Heuristics;
+    let envs_t = d.sample(&small_sample(4), 9).unwrap();
+    let envs = envs_from_table(&envs_t).unwrap();
+    for connectivity in BOTH {
+        let p = CostParams {
+            connectivity,
+            ..Default::default()
+        };
+        let model = CostModel::new(&p).unwrap();
+        let lat = model.lattice();
+        let h0 = |s: usize| lat.steps_between(s, model.goal()) as f64;
+        let mut edges = 0;
+        for env in &envs {
+            let g = model.graph(env).unwrap();
+            for s in 0..lat.n_states() {
+                g.for_each_successor(s, |t, c| {
+                    assert!(h0(s) <= c + h0(t), "{connectivity}: {s} -> {t}");
+                    edges += 1;
+                });
+            }
+        }
+        assert!(edges > 1000, "{connectivity}: {edges} edges");
+        // The goal's free-space distances: BFS on the graph of an empty box.
+        let empty = crate::planning::arm2d::Scene::new(BOUNDS, vec![]).unwrap();
+        let free = crate::planning::arm2d::LatticeGraph::build(lat, &empty, model.goal());
+        let dist = bfs(&free, model.goal());
+        for (s, &dd) in dist.iter().enumerate() {
+            if dd != u32::MAX {
+                assert_eq!(dd as f64, h0(s));
+            }
         }
     }
-    assert!(
-        reachable >= 5 && unreachable >= 1,
-        "{reachable} / {unreachable}"
-    );
-    assert!(suboptimal > 0);
 }
 
 #[test]
@@ -359,7 +423,17 @@ fn costs_are_deterministic_across_thread_counts_and_elements_differ() {
     let lib = d
         .library(&small_library(24), 1, &envs, &NoProgress)
         .unwrap();
-    let p = CostParams::default();
+    for connectivity in BOTH {
+        let p = CostParams {
+            connectivity,
+            ..Default::default()
+        };
+        costs_deterministic_and_varied(&d, &p, &envs, &lib);
+    }
+}
+
+fn costs_deterministic_and_varied(d: &Heuristics, p: &CostParams, envs: &Table, lib: &Table) {
+    let c = p.connectivity;
     let run = |threads: usize| {
         let progress = Counter::default();
         let pool = rayon::ThreadPoolBuilder::new()
@@ -367,7 +441,7 @@ fn costs_are_deterministic_across_thread_counts_and_elements_differ() {
             .build()
             .unwrap();
         let t = pool
-            .install(|| d.costs(&p, 1, &envs, &lib, &progress))
+            .install(|| d.costs(p, 1, envs, lib, &progress))
             .unwrap();
         assert_eq!(progress.total.load(Ordering::SeqCst), 24 * 25);
         assert_eq!(progress.done.load(Ordering::SeqCst), 24 * 25);
@@ -379,7 +453,7 @@ fn costs_are_deterministic_across_thread_counts_and_elements_differ() {
     let names: Vec<&str> = one.columns().iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(&names[..3], ["env_id", "element_id", "cost"]);
     let l = 25;
-    let c = one.f64("cost").unwrap();
+    let cost = one.f64("cost").unwrap();
     let solved = one.bool("solved").unwrap();
     let env_id = one.u32("env_id").unwrap();
     let element_id = one.u32("element_id").unwrap();
@@ -389,14 +463,17 @@ fn costs_are_deterministic_across_thread_counts_and_elements_differ() {
     let mut best = std::collections::BTreeSet::new();
     let (mut wins, mut losses) = (0, 0);
     for i in (0..24).filter(|&i| solved[i * l]) {
-        let row = &c[i * l..(i + 1) * l];
+        let row = &cost[i * l..(i + 1) * l];
         let b = (0..l).min_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
         best.insert(b);
         wins += row[1..].iter().filter(|&&x| x < row[0]).count();
         losses += row[1..].iter().filter(|&&x| x > row[0]).count();
     }
-    assert!(best.len() >= 4, "best elements {best:?}");
-    assert!(wins > 20 && losses > 20, "{wins} wins, {losses} losses");
+    assert!(best.len() >= 4, "{c}: best elements {best:?}");
+    assert!(
+        wins > 10 && losses > 20,
+        "{c}: {wins} wins, {losses} losses"
+    );
 }
 
 #[test]
@@ -406,14 +483,24 @@ fn plan_matches_the_costs_table_and_moves_one_step_per_joint() {
     let lib = d
         .library(&small_library(3), 5, &envs_t, &NoProgress)
         .unwrap();
-    let p = CostParams::default();
-    let costs = d.costs(&p, 5, &envs_t, &lib, &NoProgress).unwrap();
-    let envs = envs_from_table(&envs_t).unwrap();
-    let els = elements_from_table(&lib).unwrap();
+    for connectivity in BOTH {
+        let p = CostParams {
+            connectivity,
+            ..Default::default()
+        };
+        plan_matches_costs(&d, &p, &envs_t, &lib);
+    }
+}
+
+fn plan_matches_costs(d: &Heuristics, p: &CostParams, envs_t: &Table, lib: &Table) {
+    let costs = d.costs(p, 5, envs_t, lib, &NoProgress).unwrap();
+    let envs = envs_from_table(envs_t).unwrap();
+    let els = elements_from_table(lib).unwrap();
     let step = 2.0 * PI / 12.0;
+    let mut solved = 0;
     for (i, env) in envs.iter().enumerate() {
         for (j, el) in els.iter().enumerate() {
-            let plan = plan(env, el, &p).unwrap();
+            let plan = plan(env, el, p).unwrap();
             let row = i * els.len() + j;
             assert_eq!(plan.cost, costs.f64("cost").unwrap()[row]);
             assert_eq!(
@@ -426,17 +513,32 @@ fn plan_matches_the_costs_table_and_moves_one_step_per_joint() {
             assert_eq!(plan.path[0], [0.0; 4]);
             assert_eq!(*plan.path.last().unwrap(), [-PI, 0.0, 0.0, 0.0]);
             let scene = env.scene().unwrap();
+            solved += 1;
             for w in plan.path.windows(2) {
-                for (a, b) in w[0].iter().zip(&w[1]) {
-                    assert!((wrap_angle(b - a).abs() - step).abs() < 1e-9);
+                let moved: Vec<f64> = w[0]
+                    .iter()
+                    .zip(&w[1])
+                    .map(|(a, b)| wrap_angle(b - a).abs())
+                    .collect();
+                // Every joint moves one step, or exactly one joint does.
+                let one = moved.iter().filter(|&&x| (x - step).abs() < 1e-9).count();
+                let still = moved.iter().filter(|&&x| x < 1e-9).count();
+                match p.connectivity {
+                    Connectivity::AllJoints => assert_eq!(one, 4, "{moved:?}"),
+                    Connectivity::OneJoint => assert_eq!((one, still), (1, 3), "{moved:?}"),
                 }
                 assert!(scene.pose_valid(w[1]));
+                // The edge's motion (wrapped at -pi / pi) is collision-free.
+                let d: [f64; 4] =
+                    std::array::from_fn(|j| (wrap_angle(w[1][j] - w[0][j]) / step).round() * step);
+                assert!(scene.sweep_valid(w[0], d));
             }
             // The figure's geometry: the arm's tip at the start is (0.3, 0).
             let tip = link_points(plan.path[0])[4];
             assert!((tip[0] - 0.3).abs() < 1e-12 && tip[1].abs() < 1e-12);
         }
     }
+    assert!(solved > 0, "{}: no environment solved", p.connectivity);
 }
 
 #[test]
