@@ -71,10 +71,10 @@ descendants() {
 }
 
 # Stop this checkout's daemons: slurmd, slurmctld, munged; remove their pid
-# files and the munge socket. Running jobs' slurmstepd processes are left
-# alone (a restarted slurmd takes them up again) unless $1 is "jobs", which
-# first cancels every job (while slurmctld still answers) and then kills
-# whatever is left of the steps and their processes.
+# files and the munge socket. With $1 "daemons", running jobs' slurmstepd
+# processes are left alone (a restarted slurmd takes them up again); with
+# "jobs", every job is cancelled first (while slurmctld still answers) and
+# whatever is left of the steps and their processes is killed.
 stop_all() {
   local i stepds
   if [ "${1:-}" = jobs ] && [ -n "$(ctld_pids)" ]; then
@@ -96,7 +96,7 @@ stop_all() {
   if [ "${1:-}" = jobs ]; then
     stepds=$(our_stepds)
     if [ -n "$stepds" ]; then
-      # shellcheck disable=SC2086
+      # shellcheck disable=SC2046,SC2086
       stop_pids $(descendants $stepds) $stepds
     fi
   fi
