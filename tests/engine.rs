@@ -61,14 +61,18 @@ fn issue9_gc_during_a_run_deletes_nothing_the_run_uses_or_produces() {
     std::fs::remove_dir_all(p.dir.join("artifacts/runs")).unwrap();
     let orphans = p.objects();
     let mut run = p.spawn(&["run", "configs/s.yaml"]);
-    // sample and library are written, costs is under way, no record is final yet.
+    // sample and library are written (costs reads them), costs is under way, no
+    // record is final yet.
     assert!(run.wait_for("run   costs", Duration::from_secs(60)));
     let before: Vec<String> = p
         .objects()
         .into_iter()
         .filter(|k| !orphans.contains(k))
         .collect();
-    assert!(before.len() >= 3, "sample, library, split: {before:?}");
+    for stage in ["sample", "library"] {
+        let key = key_of(&p, stage, &[]);
+        assert!(before.contains(&key), "{stage} {key} not in {before:?}");
+    }
     let gc = p.lp(&["gc"]);
     gc.ok();
     let (code, stderr) = run.finish(Duration::from_secs(120));

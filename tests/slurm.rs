@@ -1,6 +1,7 @@
 //! The Slurm executor against a real (single-node) Slurm: scripts/slurm-up starts it,
-//! `.ci/run` always does and sets `LP_SLURM=1`, so CI never skips these. Without
-//! `LP_SLURM` and without a Slurm that answers, each test says loudly that it skipped.
+//! `.ci/run` always does and sets `LP_SLURM=1`, so CI never skips these (with
+//! `LP_SLURM=1` a Slurm that does not answer fails them). Otherwise, without a Slurm
+//! that answers, each test says loudly that it skipped.
 
 use std::process::Command;
 use std::time::Duration;
@@ -16,10 +17,11 @@ fn slurm() -> bool {
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
-    match (std::env::var_os("LP_SLURM").is_some(), answers) {
+    let required = std::env::var("LP_SLURM").is_ok_and(|v| v == "1");
+    match (required, answers) {
         (_, true) => true,
         (true, false) => panic!(
-            "LP_SLURM is set but sinfo does not answer: start Slurm with scripts/slurm-up \
+            "LP_SLURM=1 but sinfo does not answer: start Slurm with scripts/slurm-up \
              and `source target/slurm/env`"
         ),
         (false, false) => {
@@ -80,10 +82,19 @@ fn issue12_slurm_shards_are_byte_identical_to_local_and_a_rerun_submits_nothing(
     assert!(r.stderr().contains("submitted Slurm job"), "{}", r.stderr());
     same_bytes(&local, &cluster, "configs/ci/heuristics.yaml");
     // Each shard of costs and features computed exactly once.
-    assert_eq!(computed_lines(&cluster).len(), 8, "{:?}", computed_lines(&cluster));
+    assert_eq!(
+        computed_lines(&cluster).len(),
+        8,
+        "{:?}",
+        computed_lines(&cluster)
+    );
     let again = cluster.lp(&args);
     again.ok();
-    assert!(again.stdout().contains("nothing to do"), "{}", again.stdout());
+    assert!(
+        again.stdout().contains("nothing to do"),
+        "{}",
+        again.stdout()
+    );
     assert!(!again.stderr().contains("Slurm job"), "{}", again.stderr());
 }
 
@@ -110,7 +121,10 @@ fn issue12_a_cancelled_shard_is_resubmitted() {
         .unwrap()
         .to_string();
     // Cancel shard 1 of the array, whatever state it is in.
-    let c = Command::new("scancel").arg(format!("{job}_1")).output().unwrap();
+    let c = Command::new("scancel")
+        .arg(format!("{job}_1"))
+        .output()
+        .unwrap();
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
     let (code, stderr) = run.finish(Duration::from_secs(300));
     assert_eq!(code, 0, "{stderr}");
@@ -182,7 +196,62 @@ fn issue12_a_shard_that_keeps_failing_is_named_with_its_job_and_log() {
         .trim()
         .to_string();
     let text = std::fs::read_to_string(&log).unwrap();
-    assert!(text.contains("synthetic fault injected at env 33"), "{text}");
+    assert!(
+        text.contains("synthetic fault injected at env 33"),
+        "{text}"
+    );
     // The other shards are in the store: a fixed config resubmits only what is missing.
-    assert_eq!(p.lp(&["status", "configs/s.yaml"]).stdout().matches("partial (3/4 shards)").count(), 1);
+    assert_eq!(
+        p.lp(&["status", "configs/s.yaml"])
+            .stdout()
+            .matches("partial (3/4 shards)")
+            .count(),
+        1
+    );
+}
+
+#[test]
+fn issue12_an_array_whose_id_was_never_written_down_is_still_adopted() {
+    if !slurm() {
+        return;
+    }
+    // lp killed between sbatch's answer and writing the id into the job file: the
+    // array's job name (instance and stage key) still leads a rerun to it.
+    let p = Project::new("slurm-unwritten");
+    p.write(
+        "configs/s.yaml",
+        "domain: synthetic\nseed: 5\nsample:\n  n_train: 30\n  n_validation: 10\n  n_test: 10\ncosts:\n  simulated_ms: 300\n",
+    );
+    let mut args = vec!["run", "configs/s.yaml"];
+    args.extend(slurm_args("4"));
+    let mut run = p.spawn(&args);
+    assert!(run.wait_for("submitted Slurm job", Duration::from_secs(120)));
+    run.child.kill().unwrap();
+    run.child.wait().unwrap();
+    for d in std::fs::read_dir(p.dir.join("artifacts/shards"))
+        .unwrap()
+        .flatten()
+    {
+        let file = d.path().join("job.json");
+        let mut job: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+        job["submitted"] = serde_json::json!([]);
+        std::fs::write(&file, serde_json::to_string(&job).unwrap()).unwrap();
+    }
+    let again = Run(p.cmd(&args).output().unwrap());
+    again.ok();
+    assert!(
+        again.stderr().contains("submitted by an earlier run"),
+        "{}",
+        again.stderr()
+    );
+    let computed = computed_lines(&p);
+    let mut shards: Vec<&str> = computed
+        .iter()
+        .map(|l| l.split(" computed").next().unwrap_or(l))
+        .collect();
+    let n = shards.len();
+    shards.dedup();
+    assert_eq!(shards.len(), n, "a shard was computed twice: {computed:?}");
+    p.assert_objects_complete();
 }

@@ -19,7 +19,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use super::executor::{Executor, ShardRequest};
 use super::run::RunError;
@@ -69,6 +69,12 @@ pub struct Slurm {
     pub config: PathBuf,
     pub sets: Vec<String>,
     pub root: PathBuf,
+}
+
+/// The Slurm job name of a stage's arrays: the instance for people reading squeue,
+/// a prefix of the stage key so that a later run can find them.
+fn job_name(instance: &str, stage_key: &str) -> String {
+    format!("lp-{instance}-{}", &stage_key[..stage_key.len().min(12)])
 }
 
 fn quote(s: &str) -> String {
@@ -138,6 +144,7 @@ impl Slurm {
         job_file: &Path,
         log_dir: &Path,
         instance: &str,
+        stage_key: &str,
         shards: &[usize],
     ) -> Result<String, String> {
         let array: Vec<String> = shards.iter().map(|s| s.to_string()).collect();
@@ -151,7 +158,7 @@ impl Slurm {
         let out = run_cmd(
             Command::new("sbatch")
                 .arg("--parsable")
-                .arg(format!("--job-name=lp-{instance}"))
+                .arg(format!("--job-name={}", job_name(instance, stage_key)))
                 .arg(format!("--array={}", array.join(",")))
                 .arg(format!("--output={}/slurm-%A_%a.log", log_dir.display()))
                 .args(self.options())
@@ -164,6 +171,29 @@ impl Slurm {
             return Err(format!("sbatch printed no job id: {out:?}"));
         }
         Ok(id)
+    }
+
+    /// The arrays still queued or running under this stage's job name: they find work
+    /// an earlier lp submitted even when it was killed before it wrote the job's id down.
+    fn queued_by_name(&self, name: &str) -> Result<Vec<String>, String> {
+        let out = Command::new("squeue")
+            .args(["-h", "-o", "%F", "-n", name])
+            .output()
+            .map_err(|e| format!("cannot run squeue: {e}"))?;
+        if !out.status.success() {
+            return Err(format!(
+                "squeue -n {name} failed: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ));
+        }
+        let mut ids: Vec<String> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| l.trim().to_string())
+            .filter(|l| !l.is_empty() && l.chars().all(|c| c.is_ascii_digit()))
+            .collect();
+        ids.sort();
+        ids.dedup();
+        Ok(ids)
     }
 
     /// The array tasks of `job` still queued or running (none once it is over).
@@ -247,19 +277,33 @@ impl Executor for Slurm {
         };
         let mut seen = req.shards - req.missing.len();
         // Tasks still queued from an earlier run of this stage (its lp was killed): let
-        // them finish before deciding what is missing.
-        if let Some(old) = store.read_shard_job(req.stage_key) {
-            if old.shards == req.shards {
-                for id in &old.submitted {
-                    if self.queued(id).map(|q| !q.is_empty()).unwrap_or(false) {
-                        (req.note)(&format!(
-                            "waiting for Slurm job {id}, submitted by an earlier run"
-                        ));
-                        self.wait(store, req, id, &mut seen).map_err(fail)?;
-                    }
-                }
-                job.submitted = old.submitted;
+        // them finish before deciding what is missing. The job file names the arrays
+        // that run wrote down; the job name finds one it submitted but had no time to.
+        let old = store
+            .read_shard_job(req.stage_key)
+            .filter(|old| old.shards == req.shards);
+        let mut earlier: Vec<String> = old
+            .as_ref()
+            .map(|o| o.submitted.clone())
+            .unwrap_or_default();
+        for id in self
+            .queued_by_name(&job_name(req.instance, req.stage_key))
+            .unwrap_or_default()
+        {
+            if !earlier.contains(&id) {
+                earlier.push(id);
             }
+        }
+        for id in &earlier {
+            if self.queued(id).map(|q| !q.is_empty()).unwrap_or(false) {
+                (req.note)(&format!(
+                    "waiting for Slurm job {id}, submitted by an earlier run"
+                ));
+                self.wait(store, req, id, &mut seen).map_err(fail)?;
+            }
+        }
+        if old.is_some() {
+            job.submitted = earlier;
         }
         let job_file = store.write_shard_job(&job).map_err(RunError::from)?;
         let mut attempts = vec![0usize; req.shards];
@@ -284,8 +328,11 @@ impl Executor for Slurm {
                 )));
             }
             let id = self
-                .submit(&job_file, &log_dir, req.instance, &missing)
+                .submit(&job_file, &log_dir, req.instance, req.stage_key, &missing)
                 .map_err(fail)?;
+            // Written down before it is announced: a kill after the note finds it.
+            job.submitted.push(id.clone());
+            store.write_shard_job(&job).map_err(RunError::from)?;
             let again = if missing.iter().any(|&s| attempts[s] > 0) {
                 "resubmitted"
             } else {
@@ -297,15 +344,11 @@ impl Executor for Slurm {
                 req.shards,
                 log_dir.display()
             ));
-            job.submitted.push(id.clone());
-            store.write_shard_job(&job).map_err(RunError::from)?;
             for &s in &missing {
                 attempts[s] += 1;
                 last_job[s] = Some(id.clone());
             }
-            let t0 = Instant::now();
             self.wait(store, req, &id, &mut seen).map_err(fail)?;
-            let _ = t0;
         }
     }
 }
