@@ -99,6 +99,24 @@ fn seeds2d_ci_shows_the_papers_effect() {
     assert!(loss(&m, "appended", "hinge", 3, "test") < list);
 }
 
+#[test]
+fn planners_ci_shows_the_papers_effect() {
+    // Case D reduced (a fifth of each planner's calibrated budget, 200 training
+    // environments): a list of 3 planners against one, per surrogate, and the
+    // better surrogate's list against the static list (the paper's Table 12).
+    let m = ci_case("configs/ci/planners.yaml", "planners");
+    for s in ["hinge", "square"] {
+        let single = loss(&m, "conseqopt", s, 1, "test");
+        let list = loss(&m, "conseqopt", s, 3, "test");
+        assert!(list < 0.7 * single, "{s}: list {list} vs single {single}");
+    }
+    let best3 = ["hinge", "square"]
+        .iter()
+        .map(|s| loss(&m, "conseqopt", s, 3, "test"))
+        .fold(f64::INFINITY, f64::min);
+    assert!(best3 < loss(&m, "static", "none", 3, "test"));
+}
+
 /// Files as polars, pandas and pyarrow write them by default, and a CSV with a
 /// byte-order mark, CRLF and quoted fields: `lp run` imports each, and all give
 /// the same costs and features tables.
