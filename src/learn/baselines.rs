@@ -433,6 +433,7 @@ pub fn train_level_regression(
                 scorer,
                 LambdaResult {
                     marginals: super::levels::Marginals::InSample,
+                    bias: 1.0,
                     lambda,
                     validation_loss: list_loss_with(costs, l, &m, &pred, val_rows),
                     objective,
@@ -463,5 +464,6 @@ pub fn train_level_regression(
         oof_predictions: predictions.clone(),
         predictions,
         marginals: super::levels::Marginals::InSample,
+        bias: 1.0,
     })
 }

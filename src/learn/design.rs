@@ -126,6 +126,14 @@ pub(crate) fn env_rows(phi: &Phi, std: &Standardizer, rows: &[usize]) -> Vec<f64
     x
 }
 
+/// Maps full Env weights (`l x (d + 1)`) of a design built with bias feature `bias` to
+/// the weights of the plain design (bias feature 1) that give the same scores.
+pub(crate) fn scale_bias(w: &mut [f64], dp: usize, bias: f64) {
+    for row in w.chunks_exact_mut(dp) {
+        row[dp - 1] *= bias;
+    }
+}
+
 /// Standardised Pair features centred over the library: `rows * l x d`.
 pub(crate) fn pair_rows(phi: &Phi, l: usize, std: &Standardizer, rows: &[usize]) -> Vec<f64> {
     let d = phi.d();
@@ -150,10 +158,32 @@ pub(crate) fn pair_rows(phi: &Phi, l: usize, std: &Standardizer, rows: &[usize])
 
 impl Reduced<EnvDesign> {
     /// Builds the Env design from all-row losses (`n x l`) and training rows.
+    #[cfg(test)]
     pub fn env(phi: &Phi, std: &Standardizer, losses: &[f64], l: usize, rows: &[usize]) -> Self {
+        Self::env_biased(phi, std, losses, l, rows, 1.0)
+    }
+
+    /// [`Reduced::env`] with the bias feature set to `bias` instead of 1 (LIBLINEAR's `-B`):
+    /// the larger it is, the less the regulariser holds back each element's bias, since
+    /// the bias weight `b` costs `lambda b^2 / 2` for a score of `b * bias`. A weight
+    /// vector of this design scores like one of the plain design whose bias weight is
+    /// multiplied by `bias` ([`scale_bias`]).
+    pub fn env_biased(
+        phi: &Phi,
+        std: &Standardizer,
+        losses: &[f64],
+        l: usize,
+        rows: &[usize],
+        bias: f64,
+    ) -> Self {
         let (act, act_losses) = active(losses, l, rows);
         let dp = phi.d() + 1;
-        let x = env_rows(phi, std, &act);
+        let mut x = env_rows(phi, std, &act);
+        if bias != 1.0 {
+            for row in x.chunks_exact_mut(dp) {
+                row[dp - 1] = bias;
+            }
+        }
         let b = basis(&x, act.len(), dp);
         let n = act.len();
         let zt = transpose(&b.z, n, b.r);

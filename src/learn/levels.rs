@@ -23,7 +23,7 @@ use super::data::{
     argmax_predict, best_so_far, check_costs, check_predictions, check_rows, marginal_losses,
     FeatureKind, Phi, Standardizer,
 };
-use super::design::{centre, Design, EnvDesign, PairDesign, Reduced};
+use super::design::{centre, scale_bias, Design, EnvDesign, PairDesign, Reduced};
 use super::scorer::Scorer;
 use super::solvers::{solve, SolverOpts, Surrogate};
 use super::{LearnError, Result};
@@ -58,6 +58,8 @@ crate::named_enum! {
 #[derive(Clone, Debug, PartialEq)]
 pub struct LambdaResult {
     pub marginals: Marginals,
+    /// The bias feature's value (phi(x) only; 1 for phi(x, xi)).
+    pub bias: f64,
     pub lambda: f64,
     /// Mean over validation rows of the loss of the list `<levels 1..k-1, this level>`.
     pub validation_loss: f64,
@@ -81,6 +83,9 @@ pub struct LevelFit {
     pub predictions: Vec<u32>,
     /// The marginals the chosen scorer was trained on.
     pub marginals: Marginals,
+    /// The bias feature's value the chosen scorer was trained with (its stored bias weight
+    /// already includes it, so scoring always uses the constant 1).
+    pub bias: f64,
     /// For the training rows, the out-of-fold prediction (from the fold scorer that did not
     /// see the row); for every other row, `predictions`. Equal to `predictions` when no
     /// folds were fitted.
@@ -101,10 +106,42 @@ impl AnyReduced {
         l: usize,
         rows: &[usize],
     ) -> Self {
+        Self::build_biased(phi, std, losses, l, rows, 1.0)
+    }
+
+    /// [`AnyReduced::build`] with the Env bias feature at `bias` (ignored for Pair).
+    pub(crate) fn build_biased(
+        phi: &Phi,
+        std: &Standardizer,
+        losses: &[f64],
+        l: usize,
+        rows: &[usize],
+        bias: f64,
+    ) -> Self {
         match phi.kind() {
-            FeatureKind::Env => AnyReduced::Env(Reduced::env(phi, std, losses, l, rows)),
+            FeatureKind::Env => {
+                AnyReduced::Env(Reduced::env_biased(phi, std, losses, l, rows, bias))
+            }
             FeatureKind::Pair => AnyReduced::Pair(Reduced::pair(phi, std, losses, l, rows)),
         }
+    }
+
+    /// [`AnyReduced::solve`] for a design built with bias feature `bias`: the weights
+    /// returned score with the constant 1, as [`Scorer`] does.
+    fn solve_unbiased(
+        &self,
+        sur: Surrogate,
+        lambda: f64,
+        opts: &SolverOpts,
+        bias: f64,
+    ) -> (Vec<f64>, f64, usize, bool) {
+        let (mut w, objective, iterations, converged) = self.solve(sur, lambda, opts);
+        if let AnyReduced::Env(r) = self {
+            if bias != 1.0 {
+                scale_bias(&mut w, r.full_dim, bias);
+            }
+        }
+        (w, objective, iterations, converged)
     }
 
     /// Solves and returns full-space weights (Env weights centred exactly).
@@ -299,6 +336,7 @@ pub fn train_level(
 ) -> Result<LevelFit> {
     let cv = CrossFit {
         marginals: &[Marginals::InSample],
+        bias: &[1.0],
         folds: 0,
         previous_oof: previous,
     };
@@ -312,6 +350,9 @@ pub fn train_level(
 pub struct CrossFit<'a> {
     /// The candidate marginals, chosen between on validation.
     pub marginals: &'a [Marginals],
+    /// The candidate values of the bias feature (phi(x) only; see
+    /// `Reduced::env_biased`), chosen between on validation.
+    pub bias: &'a [f64],
     /// Folds for the out-of-fold predictions this level makes for later levels (0: none;
     /// otherwise at least 2 and at most the number of training rows).
     pub folds: usize,
@@ -352,6 +393,21 @@ pub fn train_level_cv(
     if cv.marginals.is_empty() {
         return Err(LearnError::Empty("marginals"));
     }
+    if cv.bias.is_empty() {
+        return Err(LearnError::Empty("bias"));
+    }
+    if let Some(b) = cv.bias.iter().find(|b| !(b.is_finite() && **b > 0.0)) {
+        return Err(LearnError::Parameter {
+            name: "bias",
+            value: b.to_string(),
+            why: "must be a positive number",
+        });
+    }
+    // phi(x, xi) has no bias feature: one candidate.
+    let biases: Vec<f64> = match phi.kind() {
+        FeatureKind::Env => cv.bias.to_vec(),
+        FeatureKind::Pair => vec![1.0],
+    };
     if cv.folds == 1 || cv.folds > train_rows.len() {
         return Err(LearnError::Parameter {
             name: "folds",
@@ -394,19 +450,26 @@ pub fn train_level_cv(
     }
     let mut scorers = Vec::new();
     let mut per = Vec::new();
-    for (mode, losses) in modes.iter().zip(&losses_of) {
-        let red = AnyReduced::build(phi, &std, losses, l, train_rows);
+    let candidates: Vec<(Marginals, &Vec<f64>, f64)> = modes
+        .iter()
+        .zip(&losses_of)
+        .flat_map(|(&mode, losses)| biases.iter().map(move |&b| (mode, losses, b)))
+        .collect();
+    for &(mode, losses, bias) in &candidates {
+        let red = AnyReduced::build_biased(phi, &std, losses, l, train_rows, bias);
         let fits: Vec<Result<(Scorer, LambdaResult)>> = lambdas
             .par_iter()
             .map(|&lambda| {
-                let (w, objective, iterations, converged) = red.solve(surrogate, lambda, opts);
+                let (w, objective, iterations, converged) =
+                    red.solve_unbiased(surrogate, lambda, opts, bias);
                 let scorer = Scorer::new(phi.kind(), l, std.clone(), w)?;
                 let pred = scorer.predict(phi, val_rows)?;
                 let validation_loss = list_loss_with(costs, l, &m_full, &pred, val_rows);
                 Ok((
                     scorer,
                     LambdaResult {
-                        marginals: *mode,
+                        marginals: mode,
+                        bias,
                         lambda,
                         validation_loss,
                         objective,
@@ -423,7 +486,8 @@ pub fn train_level_cv(
         }
     }
     // `choose` prefers the earlier of equal candidates within a lambda and the larger lambda;
-    // listing in-sample first makes it the tie-break between marginals.
+    // listing in-sample first (and the bias candidates in the order given) makes it the
+    // tie-break between marginals and biases.
     let k = choose(&per);
     let chosen = per[k].clone();
     let scorer = scorers.swap_remove(k);
@@ -452,8 +516,9 @@ pub fn train_level_cv(
                     .map(|(&i, _)| i)
                     .collect();
                 let std_f = Standardizer::fit(phi, &rows_in)?;
-                let red = AnyReduced::build(phi, &std_f, losses, l, &rows_in);
-                let (w, _, _, _) = red.solve(surrogate, chosen.lambda, opts);
+                let red =
+                    AnyReduced::build_biased(phi, &std_f, losses, l, &rows_in, chosen.bias);
+                let (w, _, _, _) = red.solve_unbiased(surrogate, chosen.lambda, opts, chosen.bias);
                 let s = Scorer::new(phi.kind(), l, std_f, w)?;
                 let pred = s.predict(phi, &held)?;
                 Ok(held.into_iter().zip(pred).collect())
@@ -474,6 +539,7 @@ pub fn train_level_cv(
         per_lambda: per,
         predictions,
         marginals: chosen.marginals,
+        bias: chosen.bias,
         oof_predictions,
     })
 }

@@ -960,6 +960,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
     let lambdas = [0.1, 10.0];
     let cv = CrossFit {
         marginals: &[Marginals::InSample, Marginals::OutOfFold],
+        bias: &[1.0],
         folds: 4,
         previous_oof: &[],
     };
@@ -1033,6 +1034,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
     let prev_oof = [l1.oof_predictions.clone()];
     let cv2 = CrossFit {
         marginals: &[Marginals::InSample, Marginals::OutOfFold],
+        bias: &[1.0],
         folds: 4,
         previous_oof: &prev_oof,
     };
@@ -1102,6 +1104,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
         &prev,
         &CrossFit {
             marginals: &[Marginals::InSample],
+            bias: &[1.0],
             folds: 0,
             previous_oof: &prev_oof,
         },
@@ -1116,6 +1119,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
     for folds in [1, 29] {
         let bad = CrossFit {
             marginals: &[Marginals::OutOfFold],
+            bias: &[1.0],
             folds,
             previous_oof: &prev_oof,
         };
@@ -1133,4 +1137,139 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
         )
         .is_err());
     }
+}
+
+#[test]
+fn a_bias_feature_of_b_matches_the_dense_optimum_with_b_in_the_rows() {
+    // The square optimum of the design whose bias column is B, solved densely here; lp
+    // stores the bias weight times B, so its scorer scores plain rows (bias 1) the same.
+    let p = Problem::random(31, FeatureKind::Env, 18, 4, 3);
+    let phi = p.phi();
+    let losses = p.losses();
+    let train: Vec<usize> = (0..13).collect();
+    let val: Vec<usize> = (13..18).collect();
+    let (xr, dp) = design_rows(&phi, p.l, &train);
+    let lr = row_losses(&losses, p.l, &train);
+    let opts = SolverOpts {
+        tol: 1e-12,
+        ..Default::default()
+    };
+    for bias in [0.5, 7.0, 40.0] {
+        let xb: Vec<Vec<f64>> = xr
+            .iter()
+            .map(|x| {
+                let mut x = x.clone();
+                x[dp - 1] = bias;
+                x
+            })
+            .collect();
+        let lambda = 0.3;
+        let w_opt = square_optimum(FeatureKind::Env, &xb, &lr, p.l, dp, lambda);
+        let want = indep_scores(FeatureKind::Env, &xb, p.l, &w_opt, dp);
+        let cv = CrossFit {
+            marginals: &[Marginals::InSample],
+            bias: &[bias],
+            folds: 0,
+            previous_oof: &[],
+        };
+        let f = train_level_cv(
+            &phi,
+            &p.costs,
+            p.l,
+            &train,
+            &val,
+            &[],
+            &cv,
+            Surrogate::Square,
+            &[lambda],
+            &opts,
+        )
+        .unwrap();
+        assert_eq!(f.bias, bias);
+        assert_eq!(f.per_lambda[0].bias, bias);
+        let got = indep_scores(FeatureKind::Env, &xr, p.l, &f.scorer.weights, dp);
+        let scale = want.iter().map(|v| v.abs()).fold(1.0, f64::max);
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() <= 1e-7 * scale, "bias {bias}: {g} vs {w}");
+        }
+        // The objective reported is the biased problem's: J at the dense optimum.
+        let j = indep_objective(&want, &lr, &w_opt, Surrogate::Square, lambda);
+        assert!((f.objective - j).abs() <= 1e-7 * j, "{} vs {j}", f.objective);
+    }
+}
+
+#[test]
+fn bias_candidates_are_chosen_on_validation_and_ignored_for_pair_features() {
+    let p = Problem::random(32, FeatureKind::Env, 30, 5, 4);
+    let phi = p.phi();
+    let train: Vec<usize> = (0..20).collect();
+    let val: Vec<usize> = (20..30).collect();
+    let cv = CrossFit {
+        marginals: &[Marginals::InSample],
+        bias: &[1.0, 30.0],
+        folds: 0,
+        previous_oof: &[],
+    };
+    let lambdas = [0.1, 10.0];
+    let f = train_level_cv(
+        &phi,
+        &p.costs,
+        p.l,
+        &train,
+        &val,
+        &[],
+        &cv,
+        Surrogate::Hinge,
+        &lambdas,
+        &SolverOpts::default(),
+    )
+    .unwrap();
+    assert_eq!(f.per_lambda.len(), 4);
+    let best = f
+        .per_lambda
+        .iter()
+        .map(|r| r.validation_loss)
+        .fold(f64::INFINITY, f64::min);
+    let chosen = f
+        .per_lambda
+        .iter()
+        .find(|r| r.bias == f.bias && r.lambda == f.lambda)
+        .unwrap();
+    assert_eq!(chosen.validation_loss, best);
+    let q = Problem::random(33, FeatureKind::Pair, 12, 4, 3);
+    let phi = q.phi();
+    let train: Vec<usize> = (0..8).collect();
+    let val: Vec<usize> = (8..12).collect();
+    let f = train_level_cv(
+        &phi,
+        &q.costs,
+        q.l,
+        &train,
+        &val,
+        &[],
+        &cv,
+        Surrogate::Square,
+        &lambdas,
+        &SolverOpts::default(),
+    )
+    .unwrap();
+    assert!(f.per_lambda.iter().all(|r| r.bias == 1.0));
+    assert_eq!(f.per_lambda.len(), lambdas.len());
+    let bad = CrossFit {
+        bias: &[0.0],
+        ..cv
+    };
+    assert!(train_level_cv(
+        &p.phi(),
+        &p.costs,
+        p.l,
+        &(0..20).collect::<Vec<_>>(),
+        &(20..30).collect::<Vec<_>>(),
+        &[],
+        &bad,
+        Surrogate::Square,
+        &lambdas,
+        &SolverOpts::default(),
+    )
+    .is_err());
 }

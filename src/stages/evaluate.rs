@@ -98,7 +98,8 @@ impl StageImpl for Evaluate {
     fn version(&self, _: &Resolved) -> u32 {
         // 2: rows in the methods' declaration order (typed rows), same values.
         // 3: the levels table says which marginals each level was trained on.
-        3
+        // 4: ... and with which bias feature (train.bias).
+        4
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "split", "train_level"]
@@ -146,6 +147,7 @@ impl StageImpl for Evaluate {
                         r.method == w.method
                             && r.surrogate == w.surrogate
                             && r.marginals == w.marginals
+                            && r.bias == w.bias
                             && r.lambda == w.lambda
                     })
                     .map_or(f64::NAN, |r| r.validation_loss);
@@ -154,6 +156,7 @@ impl StageImpl for Evaluate {
                     surrogate: w.surrogate,
                     level: k as u32 + 1,
                     marginals: w.marginals,
+                    bias: w.bias,
                     lambda: w.lambda,
                     validation_loss,
                     iterations: w.iterations,

@@ -96,7 +96,8 @@ impl StageImpl for Report {
     fn version(&self, _: &Resolved) -> u32 {
         // 2: PNGs through the png crate, text in DejaVu Sans; figures skip
         // environments where every element costs the same.
-        2
+        // 3: the lambdas table shows the bias feature (train.bias).
+        3
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["evaluate", "sample", "library", "costs"]
@@ -204,15 +205,16 @@ impl StageImpl for Report {
 
         if let Some(levels) = eval.table("levels") {
             let _ = writeln!(md, "\n## Lambda chosen per level (on validation)\n");
-            let _ = writeln!(md, "| method | surrogate | level | marginals | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|---|");
+            let _ = writeln!(md, "| method | surrogate | level | marginals | bias | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|---|---|");
             for r in LevelRow::from_table(levels)? {
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {} | {} | {} | {:.4} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {:.4} | {} | {} |",
                     r.method,
                     r.surrogate.map_or("none", |s| s.as_str()),
                     r.level,
                     r.marginals,
+                    r.bias,
                     r.lambda,
                     r.validation_loss,
                     r.iterations,

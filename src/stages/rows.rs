@@ -30,11 +30,14 @@ crate::table_row! {
     /// `train_level@k` `data`: the stored scorer. phi(x): one row per element with
     /// the centred beta_j for the standardised features followed by the bias;
     /// phi(x, xi): one row (element_id 0) with the shared beta. `mean`/`scale` are
-    /// the training-split standardisation.
+    /// the training-split standardisation. `bias` is the bias feature's value the
+    /// level was trained with (`train.bias`); the stored bias weight already
+    /// includes it, so a score is always `beta . (std(phi), 1)`.
     pub struct WeightRow {
         pub method: Method,
         pub surrogate: Option<Surrogate>,
         pub marginals: Marginals,
+        pub bias: f64,
         pub feature_case: FeatureCase,
         pub element_id: u32,
         pub lambda: f64,
@@ -67,6 +70,7 @@ crate::table_row! {
         pub method: Method,
         pub surrogate: Option<Surrogate>,
         pub marginals: Marginals,
+        pub bias: f64,
         pub lambda: f64,
         pub validation_loss: f64,
         pub objective: f64,
@@ -113,6 +117,7 @@ crate::table_row! {
         pub surrogate: Option<Surrogate>,
         pub level: u32,
         pub marginals: Marginals,
+        pub bias: f64,
         pub lambda: f64,
         pub validation_loss: f64,
         pub iterations: i64,

@@ -64,6 +64,26 @@ pub struct TrainParams {
     /// Folds of the out-of-fold predictions (at least 2, at most the training
     /// environments); each level fits this many extra scorers at its chosen lambda.
     pub folds: usize,
+    /// phi(x) only: the value of the constant bias feature appended to the
+    /// standardised features (LIBLINEAR's `-B`; 1 by default). With d standardised
+    /// features a bias of 1 is one feature's worth and the regulariser all but
+    /// removes per-element preferences; a larger value frees them. One value or a
+    /// list, chosen per level on validation like lambda.
+    #[serde(deserialize_with = "one_or_many_f64")]
+    pub bias: Vec<f64>,
+}
+
+/// A number or a list of numbers (`bias: 40` or `bias: [1, 40]`).
+fn one_or_many_f64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    use serde::de::Error;
+    let one = |v: &Value| {
+        v.as_f64()
+            .ok_or_else(|| D::Error::custom(format!("expected a number, found {v}")))
+    };
+    match Value::deserialize(d)? {
+        Value::Array(items) => items.iter().map(one).collect(),
+        v => Ok(vec![one(&v)?]),
+    }
 }
 
 /// A value or a list of values (`marginals: out_of_fold` or `[in_sample, out_of_fold]`).
@@ -94,6 +114,7 @@ impl Default for TrainParams {
             element_weights: false,
             marginals: vec![Marginals::InSample, Marginals::OutOfFold],
             folds: 5,
+            bias: vec![1.0],
         }
     }
 }
@@ -128,6 +149,15 @@ impl Params for TrainParams {
             return Err(ParamError::new(
                 "marginals",
                 "must name at least one of in_sample, out_of_fold",
+            ));
+        }
+        if self.bias.is_empty() {
+            return Err(ParamError::new("bias", "must have at least one value"));
+        }
+        if let Some(bad) = self.bias.iter().find(|b| !(b.is_finite() && **b > 0.0)) {
+            return Err(ParamError::new(
+                "bias",
+                format!("{bad} is not a positive number"),
             ));
         }
         if self.folds < 2 {
@@ -173,7 +203,8 @@ impl StageImpl for TrainLevel {
         // 2: preconditioned CG (square) and smoothed Newton-CG (hinge) solvers.
         // 3: hinge hands over to ADMM after 300 Newton-CG products; cancellation-free gap.
         // 4: out-of-fold marginals (train.marginals, train.folds); tables say which.
-        4
+        // 5: the bias feature's value (train.bias), chosen on validation; tables say which.
+        5
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
@@ -257,6 +288,7 @@ impl StageImpl for TrainLevel {
                 &prev(Method::Conseqopt, Some(s))?,
                 &CrossFit {
                     marginals: &params.marginals,
+                    bias: &params.bias,
                     folds,
                     previous_oof: &previous_oof,
                 },
@@ -311,6 +343,7 @@ impl StageImpl for TrainLevel {
                     &before,
                     &CrossFit {
                         marginals: &params.marginals,
+                        bias: &params.bias,
                         folds,
                         previous_oof: &previous_oof,
                     },
@@ -353,6 +386,7 @@ fn weights_table(trained: &[Trained], pair: bool) -> Result<Table, StageError> {
                 method: t.method,
                 surrogate: t.surrogate,
                 marginals: t.fit.marginals,
+                bias: t.fit.bias,
                 feature_case: if pair {
                     FeatureCase::Pair
                 } else {
@@ -400,6 +434,7 @@ fn lambdas_table(trained: &[Trained]) -> Result<Table, StageError> {
                 method: t.method,
                 surrogate: t.surrogate,
                 marginals: r.marginals,
+                bias: r.bias,
                 lambda: r.lambda,
                 validation_loss: r.validation_loss,
                 objective: r.objective,
