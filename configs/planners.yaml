@@ -15,3 +15,7 @@ train:
   budget: 3
   surrogates: [hinge, square]
   lambdas: [0.001, 0.01, 0.1, 1, 10, 100, 1000]
+  # The bias feature's value, chosen per level on validation: 1, or about sqrt(d)
+  # (42 for d = 1764), which lets each planner keep a prior preference against the
+  # regulariser (see README, case D).
+  bias: [1, 42]

@@ -14,6 +14,7 @@ costs:
 train:
   budget: 3
   lambdas: [0.01, 1, 100]
+  bias: [1, 42]
 evaluate:
   bootstrap: 200
 report:
