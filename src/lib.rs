@@ -4,6 +4,7 @@
 //! - [`pipeline`]: YAML spec -> resolved DAG, cache keys, artifact store, scheduling.
 //! - [`stages`]: the shared stages, generic over a domain.
 //! - [`domains`]: one folder per case study.
+//! - [`predict`]: a trained list's predictions for new environments (`lp predict`).
 //! - plain libraries with no IO: `learn`, `planning`, `features`, `plot`.
 
 pub mod domains;
@@ -15,6 +16,7 @@ pub mod params;
 pub mod pipeline;
 pub mod planning;
 pub mod plot;
+pub mod predict;
 pub mod progress;
 pub mod rng;
 pub mod stages;

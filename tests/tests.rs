@@ -5,6 +5,7 @@ mod case_studies;
 mod engine;
 mod fuzz;
 mod learning;
+mod predict;
 mod slurm;
 mod util;
 

@@ -5,6 +5,7 @@
 //! glue: the work is in `lp::pipeline` and `lp::stages`.
 
 mod executor;
+mod predict;
 mod progress;
 mod show;
 
@@ -92,6 +93,9 @@ enum Command {
     },
     /// Rebuild reports/<name>/ from cached artifacts.
     Report(ConfigArgs),
+    /// The trained list for new environments, from the cache (nothing is computed
+    /// but their features).
+    Predict(predict::PredictArgs),
     /// Compute one shard of a sharded stage (run by an executor's tasks).
     #[command(hide = true)]
     Shard {
@@ -256,6 +260,10 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
             cli.quiet,
             true,
         ),
+        Command::Predict(args) => {
+            threads(cli.jobs)?;
+            predict::cmd_predict(&project, &registry, &args)
+        }
         Command::Shard { job, index } => cmd_shard(&project, &registry, &job, index, cli.jobs),
         Command::Status { args, json } => cmd_status(&project, &registry, &args, json),
         Command::Dag(args) => {

@@ -175,6 +175,25 @@ pub trait Domain: Send + Sync {
         None
     }
 
+    /// The rows of this domain's `sample` table (`env_id` and the domain columns; no
+    /// `split`) for environments a user describes (`lp predict --env FILE`), so the
+    /// `features` code computes their features as it computed the trained ones. Each
+    /// record is one environment in the domain's own terms, with defaults from the
+    /// config's sample params; the sample table's own columns are always accepted as
+    /// well. `library` is the trained library. Errors name the record and the field.
+    fn env_table(
+        &self,
+        p: &Self::SampleParams,
+        library: &Table,
+        envs: &[crate::domains::EnvRecord],
+    ) -> Result<Table, DomainError> {
+        let _ = (p, library, envs);
+        Err(DomainError::Data(format!(
+            "the {} domain does not read environment files",
+            self.name()
+        )))
+    }
+
     /// Whether the costs these params give are a function of the config alone. A
     /// domain whose costs depend on wall-clock time says why not; the costs artifact's
     /// provenance then records it.

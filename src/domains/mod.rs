@@ -7,6 +7,7 @@
 //! already-resolved params.
 
 pub mod contract;
+pub mod envs;
 pub mod heuristics;
 pub mod import;
 pub mod planners;
@@ -14,6 +15,7 @@ pub mod seeds2d;
 pub mod synthetic;
 
 pub use contract::*;
+pub use envs::EnvRecord;
 
 use serde::de::DeserializeOwned;
 use serde_json::Value;
@@ -73,6 +75,14 @@ pub trait AnyDomain: Send + Sync {
     fn not_reproducible(&self, stage: DomainStage, params: &Value) -> Option<String>;
     /// Files the sample stage reads, from its resolved params.
     fn data_files(&self, sample_params: &Value) -> Result<Vec<String>, DomainError>;
+    /// See [`Domain::env_table`]; `sample_params` are the resolved `sample` section.
+    /// Checks that the env ids are distinct.
+    fn env_table(
+        &self,
+        sample_params: &Value,
+        library: &Table,
+        envs: &[EnvRecord],
+    ) -> Result<Table, DomainError>;
     /// Runs a stage. `inputs` are the tables of [`DomainStage::inputs`], in that
     /// order; `files` go to the sample stage.
     fn run(
@@ -135,6 +145,27 @@ impl<D: Domain> AnyDomain for D {
             Ok(p) => Domain::figure(self, &p, envs, library, env_row, elements, seed),
             Err(e) => Some(Err(e)),
         }
+    }
+
+    fn env_table(
+        &self,
+        sample_params: &Value,
+        library: &Table,
+        envs: &[EnvRecord],
+    ) -> Result<Table, DomainError> {
+        let t = Domain::env_table(self, &parse(sample_params)?, library, envs)?;
+        let ids = t.u32("env_id")?;
+        let mut seen = std::collections::HashMap::new();
+        for (r, &id) in ids.iter().enumerate() {
+            if let Some(first) = seen.insert(id, r) {
+                return Err(DomainError::Data(format!(
+                    "env_id {id} is given twice (environments {} and {})",
+                    first + 1,
+                    r + 1
+                )));
+            }
+        }
+        Ok(t)
     }
 
     fn not_reproducible(&self, stage: DomainStage, params: &Value) -> Option<String> {

@@ -2,11 +2,17 @@
 //!
 //! It holds nothing else (no basis, no training data), so it can be stored as a few columns
 //! and rebuilt from them with [`Scorer::new`]; `scores` then reproduces the trained scores.
+//!
+//! A score is a function of its environment alone, to the last bit: every `s_ij` is one
+//! [`dot`] of fixed summation order, whatever the batch it is computed in (a blocked matrix
+//! product rounds a row differently depending on its position in the block). So the
+//! element `lp predict` gives a new environment is the element training gave it, ties
+//! included (they go to the lowest id).
 
 use super::data::{argmax_predict, check_rows, FeatureKind, Phi, Standardizer};
 use super::design::{env_rows, pair_rows};
-use super::linalg::gemm_nt;
 use super::{LearnError, Result};
+use rayon::prelude::*;
 
 /// A linear scorer `s_ij` for one level.
 ///
@@ -97,15 +103,37 @@ impl Scorer {
         check_rows("Scorer::scores rows", rows, phi.n())?;
         let (l, dw) = (self.l, self.weight_dim());
         let mut out = vec![0.0; rows.len() * l];
-        match self.kind {
-            FeatureKind::Env => {
-                let x = env_rows(phi, &self.standardizer, rows);
-                gemm_nt(&x, rows.len(), &self.weights, l, dw, &mut out);
+        if rows.is_empty() {
+            return Ok(out);
+        }
+        // Environments in chunks (parallel when the product is large), each score one dot.
+        let chunk = 16;
+        let parallel = rows.len() * l * dw >= 2_000_000;
+        let score_chunk = |(c, o): (usize, &mut [f64])| {
+            let rs = &rows[c * chunk..(c * chunk + chunk).min(rows.len())];
+            match self.kind {
+                FeatureKind::Env => {
+                    let x = env_rows(phi, &self.standardizer, rs);
+                    for (k, xi) in x.chunks_exact(dw).enumerate() {
+                        for (j, w) in self.weights.chunks_exact(dw).enumerate() {
+                            o[k * l + j] = dot(xi, w);
+                        }
+                    }
+                }
+                FeatureKind::Pair => {
+                    let x = pair_rows(phi, l, &self.standardizer, rs);
+                    for (s, xij) in o.iter_mut().zip(x.chunks_exact(dw.max(1))) {
+                        *s = dot(xij, &self.weights);
+                    }
+                }
             }
-            FeatureKind::Pair => {
-                let x = pair_rows(phi, l, &self.standardizer, rows);
-                gemm_nt(&x, rows.len() * l, &self.weights, 1, dw, &mut out);
-            }
+        };
+        if parallel {
+            out.par_chunks_mut(chunk * l)
+                .enumerate()
+                .for_each(score_chunk);
+        } else {
+            out.chunks_mut(chunk * l).enumerate().for_each(score_chunk);
         }
         Ok(out)
     }
@@ -114,6 +142,30 @@ impl Scorer {
     pub fn predict(&self, phi: &Phi, rows: &[usize]) -> Result<Vec<u32>> {
         Ok(argmax_predict(&self.scores(phi, rows)?, self.l))
     }
+}
+
+/// `sum_t a_t b_t` in a fixed order (four running sums, combined as `(s0 + s2) + (s1 + s3)`,
+/// then the tail): the one summation every score uses, written here so that no change to
+/// the solvers' kernels can change a stored prediction. `numpy`'s `@` sums in another order,
+/// so its scores agree to rounding (about 1e-15 relative), not bit for bit.
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 /// Free-function form of [`Scorer::scores`].

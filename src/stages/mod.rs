@@ -5,7 +5,7 @@
 //! domain. Each stage states the params that enter its cache key, so changing a
 //! learner param never invalidates the (expensive) costs.
 
-mod data;
+pub(crate) mod data;
 mod domain_stages;
 mod evaluate;
 mod report;

@@ -173,7 +173,9 @@ impl StageImpl for TrainLevel {
         // 2: preconditioned CG (square) and smoothed Newton-CG (hinge) solvers.
         // 3: hinge hands over to ADMM after 300 Newton-CG products; cancellation-free gap.
         // 4: out-of-fold marginals (train.marginals, train.folds); tables say which.
-        4
+        // 5: every score one fixed-order dot (`learn::scorer`), so a prediction is a
+        //    function of its environment alone (`lp predict` gives the stored elements).
+        5
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]

@@ -367,6 +367,53 @@ impl Domain for Heuristics {
             .with("block_height", Column::F64(vec![p.block_height; n]))?)
     }
 
+    /// The two blocks: `x_upper`, `x_lower` (their centres' x), and optionally
+    /// `y_upper`, `y_lower`, `block_width`, `block_height` (default the config's).
+    fn env_table(
+        &self,
+        p: &SampleParams,
+        _library: &Table,
+        envs: &[crate::domains::EnvRecord],
+    ) -> Result<Table, DomainError> {
+        let names = [
+            "x_upper",
+            "x_lower",
+            "y_upper",
+            "y_lower",
+            "block_width",
+            "block_height",
+        ];
+        let defaults = [
+            None,
+            None,
+            Some(p.y_upper),
+            Some(p.y_lower),
+            Some(p.block_width),
+            Some(p.block_height),
+        ];
+        let mut cols: [Vec<f64>; 6] = Default::default();
+        let mut ids = Vec::with_capacity(envs.len());
+        for r in envs {
+            r.check_fields(&names)?;
+            for ((name, default), col) in names.iter().zip(defaults).zip(cols.iter_mut()) {
+                let v = match (r.opt_f64(name)?, default) {
+                    (Some(v), _) | (None, Some(v)) => v,
+                    (None, None) => return Err(r.error(name, "is required")),
+                };
+                if name.starts_with("block_") && v <= 0.0 {
+                    return Err(r.error(name, format!("must be > 0, got {v}")));
+                }
+                col.push(v);
+            }
+            ids.push(r.id());
+        }
+        let mut t = Table::new().with("env_id", Column::U32(ids))?;
+        for (name, col) in names.iter().zip(cols) {
+            t.push(*name, Column::F64(col))?;
+        }
+        Ok(t)
+    }
+
     fn library(
         &self,
         p: &LibraryParams,

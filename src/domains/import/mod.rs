@@ -173,6 +173,166 @@ impl Domain for Import {
         ds.to_table()
     }
 
+    /// Feature rows, as the `long` format's features file has them: phi(x) one record per
+    /// environment, phi(x, xi) one per (environment, element) with `element_id` (and
+    /// `env_id`), the features either as a list `phi` or as one field per feature (every
+    /// other field, in the file's column order). The sample table's own rows (`costs`,
+    /// `phi`, `pair_features`, ...) are accepted too. The library gives L.
+    fn env_table(
+        &self,
+        _p: &SampleParams,
+        library: &Table,
+        envs: &[crate::domains::EnvRecord],
+    ) -> Result<Table, DomainError> {
+        let l = library.n_rows();
+        let sample_form = envs.iter().any(|r| r.fields.contains_key("pair_features"));
+        let pair_rows = !sample_form && envs.iter().any(|r| r.fields.contains_key("element_id"));
+        // Each record's features: `phi`, or the other fields in order.
+        let features = |r: &crate::domains::EnvRecord,
+                        skip: &[&str],
+                        names: &mut Option<Vec<String>>|
+         -> Result<Vec<f64>, DomainError> {
+            if r.fields.contains_key("phi") {
+                if let Some(k) = r
+                    .fields
+                    .keys()
+                    .find(|k| !skip.contains(&k.as_str()) && *k != "phi")
+                {
+                    return Err(DomainError::Data(format!(
+                        "{}: unknown field `{k}` (with a `phi` list, the other fields are env_id, split{})",
+                        r.at,
+                        if pair_rows { ", element_id" } else { "" }
+                    )));
+                }
+                return Ok(r.opt_f64_list("phi")?.unwrap_or_default());
+            }
+            let cols: Vec<String> = r
+                .fields
+                .keys()
+                .filter(|k| !skip.contains(&k.as_str()))
+                .cloned()
+                .collect();
+            match names {
+                None => *names = Some(cols.clone()),
+                Some(first) if *first != cols => {
+                    return Err(DomainError::Data(format!(
+                        "{}: the feature fields are [{}], the first record's [{}]",
+                        r.at,
+                        cols.join(", "),
+                        first.join(", ")
+                    )))
+                }
+                _ => {}
+            }
+            cols.iter().map(|c| r.f64(c)).collect()
+        };
+        let mut names = None;
+        let (mut ids, mut phi, mut width) = (Vec::new(), Vec::new(), None);
+        let mut check_width = |r: &crate::domains::EnvRecord, w: usize| match width {
+            None if w == 0 => Err(r.error("phi", "has no features")),
+            None => {
+                width = Some(w);
+                Ok(())
+            }
+            Some(first) if first != w => {
+                Err(r.error("phi", format!("has {w} features, the first record {first}")))
+            }
+            _ => Ok(()),
+        };
+        let mut pair = pair_rows;
+        if sample_form {
+            for r in envs {
+                r.check_fields(&["costs", "phi", "pair_features", "source_file", "source_env"])?;
+                pair = r.opt_bool("pair_features")?.unwrap_or(false);
+                let v = r
+                    .opt_f64_list("phi")?
+                    .ok_or_else(|| r.error("phi", "is required"))?;
+                if pair && v.len() % l != 0 {
+                    return Err(r.error(
+                        "phi",
+                        format!("has {} values, not L = {l} feature vectors", v.len()),
+                    ));
+                }
+                check_width(r, v.len())?;
+                ids.push(r.id());
+                phi.extend(v);
+            }
+        } else if pair_rows {
+            // Rows grouped by env_id, in order of first appearance; every element once.
+            let mut order: Vec<u32> = Vec::new();
+            let mut rows: std::collections::HashMap<u32, Vec<Option<Vec<f64>>>> =
+                Default::default();
+            for r in envs {
+                let env = r.env_id.ok_or_else(|| {
+                    r.error(
+                        "env_id",
+                        "is required with element_id (one row per environment and element)",
+                    )
+                })?;
+                let j = r
+                    .opt_u32("element_id")?
+                    .ok_or_else(|| r.error("element_id", "is required"))?;
+                if j as usize >= l {
+                    return Err(r.error(
+                        "element_id",
+                        format!("is {j}; the library has elements 0..{l}"),
+                    ));
+                }
+                let v = features(r, &["element_id"], &mut names)?;
+                check_width(r, v.len())?;
+                let slots = rows.entry(env).or_insert_with(|| {
+                    order.push(env);
+                    vec![None; l]
+                });
+                if slots[j as usize].replace(v).is_some() {
+                    return Err(r.error("element_id", format!("env {env} has element {j} twice")));
+                }
+            }
+            for env in order {
+                let slots = rows.remove(&env).unwrap_or_default();
+                if let Some(j) = slots.iter().position(Option::is_none) {
+                    return Err(DomainError::Data(format!(
+                        "env {env} has no feature row for element {j} (phi(x, xi) needs all {l})"
+                    )));
+                }
+                ids.push(env);
+                phi.extend(slots.into_iter().flatten().flatten());
+            }
+            width = width.map(|d| d * l);
+        } else {
+            for r in envs {
+                let v = features(r, &[], &mut names)?;
+                check_width(r, v.len())?;
+                ids.push(r.id());
+                phi.extend(v);
+            }
+        }
+        let n = ids.len();
+        Ok(Table::new()
+            .with("env_id", Column::U32(ids.clone()))?
+            .with("source_file", Column::Str(vec![String::new(); n]))?
+            .with(
+                "source_env",
+                Column::I64(ids.iter().map(|&e| e as i64).collect()),
+            )?
+            // The costs of a new environment are unknown; the features read only L.
+            .with(
+                "costs",
+                Column::F64Fixed {
+                    width: l,
+                    values: vec![f64::NAN; n * l],
+                },
+            )?
+            .with(
+                "phi",
+                Column::F64Fixed {
+                    width: width.unwrap_or(1),
+                    values: phi,
+                },
+            )?
+            .with("pair_features", Column::Bool(vec![pair; n]))?)
+    }
+
     fn library(
         &self,
         _p: &Empty,

@@ -543,6 +543,39 @@ impl Domain for Planners {
             .with("discs", discs)?)
     }
 
+    /// `discs`: every disc of the environment as `[x, y, r]` (or the sample table's flat
+    /// `[x0, y0, r0, ...]`; the fixed disc at the centre is one of them, as in the sample
+    /// table), in the 2000 x 2000 square of case D. `radius` and `n_discs` (the sample
+    /// table's summary columns) are accepted and recomputed from `discs`.
+    fn env_table(
+        &self,
+        _p: &SampleParams,
+        _library: &Table,
+        envs: &[crate::domains::EnvRecord],
+    ) -> Result<Table, DomainError> {
+        let (mut ids, mut radius, mut counts, mut lists) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for r in envs {
+            r.check_fields(&["discs", "radius", "n_discs"])?;
+            r.opt_f64("radius")?;
+            r.opt_u32("n_discs")?;
+            let discs = r.tuples::<3>("discs", "x, y, r")?;
+            if let Some(d) = discs.iter().find(|d| d[2] <= 0.0) {
+                return Err(r.error("discs", format!("disc {d:?} has a radius <= 0")));
+            }
+            DiscWorld::case_d(discs.clone()).map_err(|e| r.error("discs", e))?;
+            ids.push(r.id());
+            radius.push(discs.first().map_or(0.0, |d| d[2]));
+            counts.push(discs.len() as u32);
+            lists.push(discs.into_iter().flatten().collect::<Vec<f64>>());
+        }
+        Ok(Table::new()
+            .with("env_id", Column::U32(ids))?
+            .with("radius", Column::F64(radius))?
+            .with("n_discs", Column::U32(counts))?
+            .with("discs", Column::f64_list(lists))?)
+    }
+
     fn library(
         &self,
         p: &LibraryParams,

@@ -212,6 +212,59 @@ impl Domain for Seeds2d {
     }
 
     /// Iterative library addition on the library's own environments; `envs` is not used.
+    /// `centers`: the centres of every square of the environment (`[[x, y], ...]`, or the
+    /// sample table's flat `[x0, y0, x1, y1, ...]`; the fixed square at the centre is one
+    /// of them, as in the sample table), and optionally `side` (default the config's).
+    fn env_table(
+        &self,
+        p: &SampleParams,
+        _library: &Table,
+        envs: &[crate::domains::EnvRecord],
+    ) -> Result<Table, DomainError> {
+        let default_side = p.env().side;
+        let (mut ids, mut sides, mut centers) = (Vec::new(), Vec::new(), Vec::new());
+        let mut width = None;
+        for r in envs {
+            r.check_fields(&["centers", "side"])?;
+            let c = r.tuples::<2>("centers", "x, y")?;
+            if c.is_empty() {
+                return Err(r.error("centers", "needs at least one square"));
+            }
+            // One table holds one width: every environment has the same number of squares.
+            match width {
+                None => width = Some(c.len()),
+                Some(w) if w != c.len() => {
+                    return Err(r.error(
+                        "centers",
+                        format!(
+                            "has {} squares, the first environment {w}: every environment \
+                             of a file has the same number of squares",
+                            c.len()
+                        ),
+                    ))
+                }
+                _ => {}
+            }
+            let side = r.opt_f64("side")?.unwrap_or(default_side);
+            if side <= 0.0 {
+                return Err(r.error("side", format!("must be > 0, got {side}")));
+            }
+            ids.push(r.id());
+            sides.push(side);
+            centers.extend(c.into_iter().flatten());
+        }
+        Ok(Table::new()
+            .with("env_id", Column::U32(ids))?
+            .with("side", Column::F64(sides))?
+            .with(
+                "centers",
+                Column::F64Fixed {
+                    width: 2 * width.unwrap_or(1),
+                    values: centers,
+                },
+            )?)
+    }
+
     fn library(
         &self,
         p: &LibraryParams,

@@ -261,6 +261,56 @@ impl Domain for Synthetic {
             )?)
     }
 
+    /// `obs` (the `n_groups` noisy group observations the features read) and,
+    /// optionally, `group` (the latent group, if known: the features do not read it;
+    /// default the largest observation's).
+    fn env_table(
+        &self,
+        p: &SampleParams,
+        _library: &Table,
+        envs: &[crate::domains::EnvRecord],
+    ) -> Result<Table, DomainError> {
+        let (mut ids, mut groups, mut obs) = (Vec::new(), Vec::new(), Vec::new());
+        for r in envs {
+            r.check_fields(&["obs", "group"])?;
+            let o = r
+                .opt_f64_list("obs")?
+                .ok_or_else(|| r.error("obs", "is required"))?;
+            if o.len() != p.n_groups {
+                return Err(r.error(
+                    "obs",
+                    format!(
+                        "has {} values; the config's sample.n_groups is {}",
+                        o.len(),
+                        p.n_groups
+                    ),
+                ));
+            }
+            let g = match r.opt_u32("group")? {
+                Some(g) if g as usize >= p.n_groups => {
+                    return Err(
+                        r.error("group", format!("is {g}; the groups are 0..{}", p.n_groups))
+                    )
+                }
+                Some(g) => g,
+                None => crate::learn::argmax_predict(&o, p.n_groups)[0],
+            };
+            ids.push(r.id());
+            groups.push(g);
+            obs.extend(o);
+        }
+        Ok(Table::new()
+            .with("env_id", Column::U32(ids))?
+            .with("group", Column::U32(groups))?
+            .with(
+                "obs",
+                Column::F64Fixed {
+                    width: p.n_groups,
+                    values: obs,
+                },
+            )?)
+    }
+
     fn library(
         &self,
         p: &LibraryParams,

@@ -1,0 +1,174 @@
+//! `lp predict CONFIG --env FILE [--json | --out FILE.parquet]`: glue over `lp::predict`.
+
+use std::path::PathBuf;
+
+use lp::learn::{Method, Surrogate};
+use lp::names::Named;
+use lp::predict::{PredictError, Predictor};
+use lp::stages::Stages;
+
+use super::{failed, usage, ConfigArgs, Failure, Project};
+
+#[derive(clap::Args, Clone)]
+pub struct PredictArgs {
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// The environments: YAML or JSON (one mapping, or a list), CSV or Parquet (one row
+    /// each); the sample stage's own Parquet table, or any subset of its rows, works too.
+    #[arg(long, value_name = "FILE")]
+    pub env: PathBuf,
+    /// Machine-readable output: {"rows": [{env_id, method, surrogate, level, element_id,
+    /// score, name, <element columns>}]}.
+    #[arg(long, conflicts_with = "out")]
+    pub json: bool,
+    /// Write the rows to a Parquet file instead of printing them.
+    #[arg(long, value_name = "FILE.parquet")]
+    pub out: Option<PathBuf>,
+    /// The learned method whose list to give: conseqopt, loss_regression, appended, or all.
+    #[arg(long, default_value = "conseqopt")]
+    pub method: String,
+    /// Only this surrogate's list (hinge or square; default: every surrogate trained).
+    #[arg(long)]
+    pub surrogate: Option<String>,
+}
+
+/// The command line that computes what is missing, for the message.
+fn run_command(args: &ConfigArgs) -> String {
+    let mut s = format!("lp run {}", args.config.display());
+    for o in &args.set {
+        s.push_str(&format!(" --set {o}"));
+    }
+    s
+}
+
+pub fn cmd_predict(
+    project: &Project,
+    registry: &Stages,
+    args: &PredictArgs,
+) -> Result<(), Failure> {
+    let (_, dag) = project.resolve(&args.config, registry)?;
+    let method = match args.method.as_str() {
+        "all" => None,
+        m => Some(Method::parse_or_explain(m).map_err(|e| usage(format!("--method: {e}")))?),
+    };
+    let surrogate = args
+        .surrogate
+        .as_deref()
+        .map(|s| Surrogate::parse_or_explain(s).map_err(|e| usage(format!("--surrogate: {e}"))))
+        .transpose()?;
+    if let Some(out) = &args.out {
+        if out.extension().and_then(|e| e.to_str()) != Some("parquet") {
+            return Err(usage(format!(
+                "--out {}: the file must end in .parquet",
+                out.display()
+            )));
+        }
+    }
+    let env_name = args.env.display().to_string();
+    let bytes = std::fs::read(&args.env)
+        .map_err(|e| usage(format!("--env {env_name}: cannot read the file: {e}")))?;
+    let store = project.store_read();
+    let predictor = Predictor::load(&store, &dag).map_err(|e| match e {
+        PredictError::Missing(which) => usage(format!(
+            "{}: {} {} not in the cache; `{}` computes {}",
+            args.config.config.display(),
+            which.join(", "),
+            if which.len() == 1 { "is" } else { "are" },
+            run_command(&args.config),
+            if which.len() == 1 { "it" } else { "them" },
+        )),
+        e => failed(e),
+    })?;
+    let learned: Vec<String> = predictor
+        .list
+        .methods
+        .iter()
+        .map(|m| {
+            format!(
+                "{}/{}",
+                m.method,
+                m.surrogate.map_or("none", |s| s.as_str())
+            )
+        })
+        .collect();
+    let records = lp::predict::decode(&env_name, bytes).map_err(usage)?;
+    let envs = predictor.env_table(&records).map_err(usage)?;
+    let mut rows = predictor
+        .predict(&envs)
+        .map_err(|e| usage(format!("{env_name}: {e}")))?;
+    rows.retain(|r| {
+        method.is_none_or(|m| r.method == m) && surrogate.is_none_or(|s| r.surrogate == Some(s))
+    });
+    if rows.is_empty() {
+        return Err(usage(format!(
+            "no trained list is {}{} (trained: {})",
+            args.method,
+            args.surrogate
+                .as_deref()
+                .map_or(String::new(), |s| format!("/{s}")),
+            learned.join(", ")
+        )));
+    }
+    let table = predictor.output_table(&rows).map_err(failed)?;
+    if let Some(out) = &args.out {
+        let meta = vec![
+            ("lp.stage".to_string(), "predict".to_string()),
+            (
+                "lp.inputs".to_string(),
+                serde_json::to_string(&predictor.keys).unwrap_or_default(),
+            ),
+            ("lp.env_file".to_string(), env_name.clone()),
+            (
+                "lp.lp_version".to_string(),
+                env!("CARGO_PKG_VERSION").to_string(),
+            ),
+            ("lp.rows".to_string(), table.n_rows().to_string()),
+        ];
+        let bytes = lp::io::write_parquet(&table, &meta).map_err(failed)?;
+        let tmp = out.with_extension(format!("parquet.tmp-{}", std::process::id()));
+        std::fs::write(&tmp, &bytes)
+            .and_then(|_| std::fs::rename(&tmp, out))
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&tmp);
+                failed(format!("--out {}: {e}", out.display()))
+            })?;
+        eprintln!(
+            "lp predict: {} rows ({} environments) -> {}",
+            table.n_rows(),
+            envs.n_rows(),
+            out.display()
+        );
+    } else {
+        // Printed through one handle; a closed pipe (`| head`) ends the output quietly.
+        let mut text = String::new();
+        if args.json {
+            let v = serde_json::json!({ "rows": lp::predict::table_records(&table) });
+            text = serde_json::to_string_pretty(&v).map_err(failed)? + "\n";
+        } else {
+            let names = table.str("name").ok();
+            text.push_str(&format!(
+                "{:>8}  {:<16} {:<9} {:>5}  {:>10}  {:<24} {:>12}\n",
+                "env_id", "method", "surrogate", "level", "element_id", "name", "score"
+            ));
+            for (i, r) in rows.iter().enumerate() {
+                text.push_str(&format!(
+                    "{:>8}  {:<16} {:<9} {:>5}  {:>10}  {:<24} {:>12.6}\n",
+                    r.env_id,
+                    r.method.as_str(),
+                    r.surrogate.map_or("none", |s| s.as_str()),
+                    r.level,
+                    r.element_id,
+                    names.map_or("", |n| n[i].as_str()),
+                    r.score
+                ));
+            }
+        }
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => return Err(failed(e)),
+            _ => {}
+        }
+    }
+    Ok(())
+}

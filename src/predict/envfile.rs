@@ -1,0 +1,256 @@
+//! Decoding an environment file into records (`lp predict --env FILE`).
+//!
+//! By extension: `.yaml`/`.yml`/`.json`, one environment (a mapping) or several (a list
+//! of mappings); `.csv`, a header and one record per row (a cell is a number, `true` or
+//! `false`, a JSON list such as `"[[0.2, 0.3], [0.5, 0.5]]"`, or else a string);
+//! `.parquet`, one record per row, read as polars, pandas and pyarrow write it (lists
+//! become JSON lists), so a `sample` artifact, or any subset of its rows with or without
+//! `split`, is a file of environments. `env_id` (an integer) and `split` are taken out
+//! of every record; the domain checks the rest.
+
+use serde_json::{Map, Value};
+
+use crate::domains::envs::as_u32;
+use crate::domains::EnvRecord;
+use crate::table::{Column, Table};
+
+/// A record before `env_id` and `split` are taken out: where it is, and its fields.
+type Raw = (String, Map<String, Value>);
+
+/// A YAML or JSON file of environments larger than this is refused before parsing
+/// (use Parquet or CSV for many environments).
+pub const MAX_TEXT_BYTES: usize = 64 << 20;
+
+/// The records of an environment file; `name` is the file as the user wrote it.
+pub fn decode(name: &str, bytes: Vec<u8>) -> Result<Vec<EnvRecord>, String> {
+    let lower = name.to_ascii_lowercase();
+    let ext = lower.rsplit('.').next().unwrap_or("");
+    let raw: Vec<Raw> = match ext {
+        "yaml" | "yml" | "json" => text_records(name, &bytes, ext == "json")?,
+        "csv" => csv_records(name, &bytes)?,
+        "parquet" => {
+            let (t, _) = crate::io::read_parquet_import(bytes)
+                .map_err(|e| format!("{name}: not an environment table lp can read: {e}"))?;
+            table_records(&t)
+                .into_iter()
+                .enumerate()
+                .map(|(i, m)| (format!("{name}: row {}", i + 1), m))
+                .collect()
+        }
+        _ => {
+            return Err(format!(
+                "{name}: unknown file type (expected .yaml, .yml, .json, .csv or .parquet)"
+            ))
+        }
+    };
+    if raw.is_empty() {
+        return Err(format!("{name}: no environments"));
+    }
+    raw.into_iter()
+        .enumerate()
+        .map(|(index, (at, mut fields))| {
+            let env_id = match fields.shift_remove("env_id") {
+                None | Some(Value::Null) => None,
+                Some(v) => Some(as_u32(&v).ok_or_else(|| {
+                    format!(
+                        "{at}: field `env_id`: expected an integer in 0..=4294967295, found {v}"
+                    )
+                })?),
+            };
+            if let Some(s) = fields.shift_remove("split") {
+                if !(s.is_string() || s.is_null()) {
+                    return Err(format!("{at}: field `split`: expected a string, found {s}"));
+                }
+            }
+            Ok(EnvRecord {
+                at,
+                env_id,
+                index,
+                fields,
+            })
+        })
+        .collect()
+}
+
+fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String> {
+    if bytes.len() > MAX_TEXT_BYTES {
+        return Err(format!(
+            "{name}: {} bytes, over the {MAX_TEXT_BYTES}-byte limit of a YAML or JSON \
+             environment file (use Parquet or CSV for many environments)",
+            bytes.len()
+        ));
+    }
+    let text = std::str::from_utf8(bytes).map_err(|e| format!("{name}: not UTF-8: {e}"))?;
+    let v: Value = if json {
+        serde_json::from_str(text).map_err(|e| format!("{name}: {e}"))?
+    } else {
+        serde_yaml_ng::from_str(text).map_err(|e| format!("{name}: {e}"))?
+    };
+    let one = |v: Value, at: String| match v {
+        Value::Object(m) => Ok((at, m)),
+        other => Err(format!(
+            "{at}: expected a mapping of fields (an environment), found {}",
+            kind(&other)
+        )),
+    };
+    match v {
+        Value::Array(items) => items
+            .into_iter()
+            .enumerate()
+            .map(|(i, v)| one(v, format!("{name}: environment {}", i + 1)))
+            .collect(),
+        v => Ok(vec![one(v, name.to_string())?]),
+    }
+}
+
+fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "nothing",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "a list",
+        Value::Object(_) => "a mapping",
+    }
+}
+
+fn csv_records(name: &str, bytes: &[u8]) -> Result<Vec<Raw>, String> {
+    let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .flexible(false)
+        .from_reader(bytes);
+    let header: Vec<String> = rdr
+        .headers()
+        .map_err(|e| format!("{name}: {e}"))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    if let Some(i) = header.iter().position(|h| h.is_empty()) {
+        return Err(format!(
+            "{name}:1: column {} has no name (a pandas index written without index=False?)",
+            i + 1
+        ));
+    }
+    let mut seen = std::collections::HashSet::new();
+    if let Some(d) = header.iter().find(|h| !seen.insert(h.as_str())) {
+        return Err(format!("{name}:1: column `{d}` appears twice"));
+    }
+    let mut out = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| format!("{name}: {e}"))?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let at = format!("{name}:{line}");
+        let mut m = Map::new();
+        for (h, cell) in header.iter().zip(rec.iter()) {
+            m.insert(
+                h.clone(),
+                cell_value(cell).map_err(|e| format!("{at}: column `{h}`: {e}"))?,
+            );
+        }
+        out.push((at, m));
+    }
+    Ok(out)
+}
+
+/// A CSV cell: a number, a boolean, a JSON list, nothing (empty) or a string.
+fn cell_value(cell: &str) -> Result<Value, String> {
+    if cell.is_empty() {
+        return Ok(Value::Null);
+    }
+    if cell.starts_with('[') {
+        return serde_json::from_str(cell).map_err(|e| format!("not a JSON list: {e}"));
+    }
+    if let Ok(i) = cell.parse::<i64>() {
+        return Ok(Value::from(i));
+    }
+    if let Ok(f) = cell.parse::<f64>() {
+        if let Some(n) = serde_json::Number::from_f64(f) {
+            return Ok(Value::Number(n));
+        }
+    }
+    Ok(match cell {
+        "true" => Value::Bool(true),
+        "false" => Value::Bool(false),
+        s => Value::String(s.to_string()),
+    })
+}
+
+/// One JSON object per row of a table (lists as lists, non-finite floats as null).
+pub fn table_records(t: &Table) -> Vec<Map<String, Value>> {
+    let num = |x: f64| serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number);
+    let mut rows = vec![Map::new(); t.n_rows()];
+    for (name, col) in t.columns() {
+        for (r, row) in rows.iter_mut().enumerate() {
+            let v = match col {
+                Column::U32(v) => Value::from(v[r]),
+                Column::I64(v) => Value::from(v[r]),
+                Column::F64(v) => num(v[r]),
+                Column::Bool(v) => Value::Bool(v[r]),
+                Column::Str(v) => Value::String(v[r].clone()),
+                Column::F64Fixed { width, values } => Value::Array(
+                    values[r * width..(r + 1) * width]
+                        .iter()
+                        .map(|&x| num(x))
+                        .collect(),
+                ),
+                Column::F64List { offsets, values } => Value::Array(
+                    values[offsets[r]..offsets[r + 1]]
+                        .iter()
+                        .map(|&x| num(x))
+                        .collect(),
+                ),
+            };
+            row.insert(name.clone(), v);
+        }
+    }
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaml_csv_and_bad_files() {
+        let r = decode(
+            "e.yaml",
+            b"x_upper: 0.1\nx_lower: -0.1\nenv_id: 4\n".to_vec(),
+        )
+        .unwrap();
+        assert_eq!(r.len(), 1);
+        assert_eq!(r[0].env_id, Some(4));
+        assert_eq!(r[0].at, "e.yaml");
+        assert!(!r[0].fields.contains_key("env_id"));
+        let r = decode(
+            "e.json",
+            br#"[{"a": 1}, {"a": 2, "split": "test"}]"#.to_vec(),
+        )
+        .unwrap();
+        assert_eq!(r[1].at, "e.json: environment 2");
+        assert!(r[1].fields.get("split").is_none());
+        let r = decode(
+            "e.csv",
+            b"env_id,x,c\n1,0.5,\"[[1, 2], [3, 4]]\"\n2,abc,[]\n".to_vec(),
+        )
+        .unwrap();
+        assert_eq!(r[0].at, "e.csv:2");
+        assert_eq!(r[0].fields["c"], serde_json::json!([[1, 2], [3, 4]]));
+        assert_eq!(r[1].fields["x"], serde_json::json!("abc"));
+        let e = decode("e.csv", b"env_id,x\n-1,2\n".to_vec()).unwrap_err();
+        assert!(e.contains("e.csv:2: field `env_id`"), "{e}");
+        let e = decode("e.yaml", b"- 3\n".to_vec()).unwrap_err();
+        assert!(
+            e.contains("e.yaml: environment 1: expected a mapping"),
+            "{e}"
+        );
+        let e = decode("e.txt", b"".to_vec()).unwrap_err();
+        assert!(e.contains("unknown file type"), "{e}");
+        let e = decode("e.csv", b"a,b\n1,2,3\n".to_vec()).unwrap_err();
+        assert!(e.starts_with("e.csv"), "{e}");
+        let e = decode("e.parquet", b"not parquet".to_vec()).unwrap_err();
+        assert!(e.starts_with("e.parquet: not an environment table"), "{e}");
+        let e = decode("e.json", b"[]".to_vec()).unwrap_err();
+        assert!(e.contains("no environments"), "{e}");
+    }
+}
