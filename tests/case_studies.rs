@@ -1,6 +1,9 @@
 //! The reduced case-study pipelines (configs/ci/*.yaml) end to end, checked for
 //! the paper's qualitative result.
 
+use crate::predict::{
+    assert_numpy_agrees, assert_predict_matches_evaluate, of_env, predict, test_envs,
+};
 use crate::util::{loss, Project};
 
 #[test]
@@ -8,8 +11,37 @@ fn manipulator_real_data_beats_the_static_list() {
     let p = Project::new("manipulator");
     p.link_repo("data");
     p.copy_config("configs/ci/manipulator.yaml");
-    p.lp(&["run", "-q", "configs/ci/manipulator.yaml"]).ok();
-    let m = p.metrics("configs/ci/manipulator.yaml", &[]);
+    let config = "configs/ci/manipulator.yaml";
+    p.lp(&["run", "-q", config]).ok();
+    let m = p.metrics(config, &[]);
+    // lp predict (issue 13): the stored test predictions (per-element weights), and the
+    // feature rows phi(x, xi) of one environment in CSV, one row per element.
+    let got = assert_predict_matches_evaluate(&p, config);
+    let t = test_envs(&p, config, false);
+    let (l, d) = (30, 17);
+    let (w, phi) = t.f64_fixed("phi").unwrap();
+    assert_eq!(w, l * d);
+    let id = t.u32("env_id").unwrap()[0];
+    let names: Vec<String> = (1..=d).map(|c| format!("f{c}")).collect();
+    let mut csv = format!("env_id,element_id,{}\n", names.join(","));
+    for j in 0..l {
+        let v: Vec<String> = phi[j * d..(j + 1) * d]
+            .iter()
+            .map(|x| format!("{x:?}"))
+            .collect();
+        csv.push_str(&format!("{id},{j},{}\n", v.join(",")));
+    }
+    p.write("rows.csv", &csv);
+    assert_eq!(
+        of_env(&predict(&p, config, "rows.csv", &[]), id),
+        of_env(&got, id)
+    );
+    let short: String = csv.lines().take(l).map(|s| format!("{s}\n")).collect();
+    p.write("short.csv", &short);
+    p.lp(&["predict", config, "--env", "short.csv"]).fails(
+        2,
+        &format!("env {id} has no feature row for element {}", l - 1),
+    );
     // The data README's static-list reference, 0.222 / 0.099 / 0.075 failures:
     // the greedy list [27, 19, 17] fails 47, 21 and 16 of the 212 test
     // environments (recomputed from data/ with a separate Python script).
@@ -58,7 +90,7 @@ fn a_malformed_dataset_is_named_with_its_line() {
     p.assert_objects_complete();
 }
 
-fn ci_case(config: &str, stem: &str) -> Vec<crate::util::MetricRow> {
+fn ci_case(config: &str, stem: &str) -> (Project, Vec<crate::util::MetricRow>) {
     let p = Project::new(stem);
     p.copy_config(config);
     p.lp(&["run", "-q", config]).ok();
@@ -69,12 +101,35 @@ fn ci_case(config: &str, stem: &str) -> Vec<crate::util::MetricRow> {
         "no figures in {}",
         report.display()
     );
-    p.metrics(config, &[])
+    let m = p.metrics(config, &[]);
+    (p, m)
 }
 
 #[test]
 fn heuristics_ci_shows_the_papers_effect() {
-    let m = ci_case("configs/ci/heuristics.yaml", "heuristics");
+    let config = "configs/ci/heuristics.yaml";
+    let (p, m) = ci_case(config, "heuristics");
+    // lp predict (issue 13): the stored test predictions, numpy's, and the two blocks
+    // of one environment in YAML.
+    let got = assert_predict_matches_evaluate(&p, config);
+    assert_numpy_agrees(&p, config, &got);
+    let t = test_envs(&p, config, false);
+    let (id, xu, xl) = (
+        t.u32("env_id").unwrap()[0],
+        t.f64("x_upper").unwrap()[0],
+        t.f64("x_lower").unwrap()[0],
+    );
+    p.write(
+        "one.yaml",
+        &format!("env_id: {id}\nx_upper: {xu:?}\nx_lower: {xl:?}\n"),
+    );
+    assert_eq!(
+        of_env(&predict(&p, config, "one.yaml", &[]), id),
+        of_env(&got, id)
+    );
+    p.write("bad.yaml", "x_upper: 0.1\n");
+    p.lp(&["predict", config, "--env", "bad.yaml"])
+        .fails(2, "bad.yaml: field `x_lower`: is required");
     for s in ["hinge", "square"] {
         let single = loss(&m, "conseqopt", s, 1, "test");
         let list = loss(&m, "conseqopt", s, 3, "test");
@@ -89,7 +144,33 @@ fn heuristics_ci_shows_the_papers_effect() {
 
 #[test]
 fn seeds2d_ci_shows_the_papers_effect() {
-    let m = ci_case("configs/ci/seeds2d.yaml", "seeds2d");
+    let config = "configs/ci/seeds2d.yaml";
+    let (p, m) = ci_case(config, "seeds2d");
+    // lp predict (issue 13): the stored test predictions (appended lists too), numpy's,
+    // and the squares of two environments in CSV.
+    let got = assert_predict_matches_evaluate(&p, config);
+    assert_numpy_agrees(&p, config, &got);
+    let t = test_envs(&p, config, false);
+    let (w, c) = t.f64_fixed("centers").unwrap();
+    let ids = t.u32("env_id").unwrap();
+    let mut csv = "env_id,centers\n".to_string();
+    for (r, id) in ids.iter().enumerate().take(2) {
+        let pairs: Vec<String> = c[r * w..(r + 1) * w]
+            .chunks(2)
+            .map(|xy| format!("[{:?}, {:?}]", xy[0], xy[1]))
+            .collect();
+        csv.push_str(&format!("{id},\"[{}]\"\n", pairs.join(", ")));
+    }
+    p.write("two.csv", &csv);
+    let two = predict(&p, config, "two.csv", &[]);
+    for &id in &ids[..2] {
+        assert_eq!(of_env(&two, id), of_env(&got, id));
+    }
+    p.write("bad.csv", "env_id,centers\n1,\"[[0.5, 0.5, 0.1]]\"\n");
+    p.lp(&["predict", config, "--env", "bad.csv"]).fails(
+        2,
+        "bad.csv:2: field `centers`: item 1 is [0.5,0.5,0.1], expected [x, y]",
+    );
     let single = loss(&m, "conseqopt", "hinge", 1, "test");
     let list = loss(&m, "conseqopt", "hinge", 3, "test");
     assert!(list < 0.7 * single, "list {list} vs single {single}");
@@ -104,7 +185,36 @@ fn planners_ci_shows_the_papers_effect() {
     // Case D reduced (a fifth of each planner's calibrated budget, 200 training
     // environments): a list of 3 planners against one, per surrogate, and the
     // better surrogate's list against the static list (the paper's Table 12).
-    let m = ci_case("configs/ci/planners.yaml", "planners");
+    let config = "configs/ci/planners.yaml";
+    let (p, m) = ci_case(config, "planners");
+    // lp predict (issue 13): the stored test predictions, and the discs of two
+    // environments in JSON.
+    let got = assert_predict_matches_evaluate(&p, config);
+    let t = test_envs(&p, config, false);
+    let ids = t.u32("env_id").unwrap();
+    let mut envs = Vec::new();
+    for (r, id) in ids.iter().enumerate().take(2) {
+        let discs: Vec<String> = t
+            .f64_row("discs", r)
+            .unwrap()
+            .chunks(3)
+            .map(|d| format!("[{:?}, {:?}, {:?}]", d[0], d[1], d[2]))
+            .collect();
+        envs.push(format!(
+            "{{\"env_id\": {id}, \"discs\": [{}]}}",
+            discs.join(", ")
+        ));
+    }
+    p.write("two.json", &format!("[{}]", envs.join(",\n")));
+    let two = predict(&p, config, "two.json", &[]);
+    for &id in &ids[..2] {
+        assert_eq!(of_env(&two, id), of_env(&got, id));
+    }
+    p.write("bad.json", "{\"discs\": [[1000, 1000, \"big\"]]}");
+    p.lp(&["predict", config, "--env", "bad.json"]).fails(
+        2,
+        "bad.json: field `discs`: item 1.3: expected a number, found \"big\"",
+    );
     for s in ["hinge", "square"] {
         let single = loss(&m, "conseqopt", s, 1, "test");
         let list = loss(&m, "conseqopt", s, 3, "test");

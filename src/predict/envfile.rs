@@ -236,6 +236,19 @@ mod tests {
         .unwrap();
         assert_eq!(r[0].at, "e.csv:2");
         assert_eq!(r[0].fields["c"], serde_json::json!([[1, 2], [3, 4]]));
+        // Numbers are read to the f64 they name, in JSON as in YAML (float_roundtrip).
+        let x = "0.10000000000000002776";
+        for (f, text) in [
+            ("e.json", format!("{{\"x\": {x}}}")),
+            ("e.yaml", format!("x: {x}")),
+        ] {
+            let r = decode(f, text.into_bytes()).unwrap();
+            assert_eq!(
+                r[0].fields["x"].as_f64(),
+                Some(x.parse::<f64>().unwrap()),
+                "{f}"
+            );
+        }
         assert_eq!(r[1].fields["x"], serde_json::json!("abc"));
         let e = decode("e.csv", b"env_id,x\n-1,2\n".to_vec()).unwrap_err();
         assert!(e.contains("e.csv:2: field `env_id`"), "{e}");

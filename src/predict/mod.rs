@@ -161,7 +161,8 @@ impl Predictor {
     }
 
     /// The predictions with each element's library row: `env_id, method, surrogate,
-    /// level, element_id, score`, then `name` and the library's domain columns.
+    /// level, element_id, score`, then `name` and the library's domain columns (one
+    /// named like a prediction column as `element_<name>`).
     pub fn output_table(&self, rows: &[PredictionRow]) -> Result<Table, PredictError> {
         let mut t =
             PredictionRow::to_table(rows).map_err(|e| PredictError::Artifact(e.to_string()))?;
@@ -170,7 +171,14 @@ impl Predictor {
             if name == "element_id" {
                 continue;
             }
-            t.push(name.clone(), take(col, &ids))
+            // A library column named like a prediction column (seeds2d's `method`, how
+            // the seed was made) is `element_<name>`.
+            let name = if t.has(name) {
+                format!("element_{name}")
+            } else {
+                name.clone()
+            };
+            t.push(name, take(col, &ids))
                 .map_err(|e| PredictError::Artifact(e.to_string()))?;
         }
         Ok(t)
