@@ -20,6 +20,7 @@ pub mod predict;
 pub mod progress;
 pub mod rng;
 pub mod stages;
+pub mod sweep;
 pub mod table;
 #[cfg(test)]
 mod testing;

@@ -171,6 +171,22 @@ fn seeds2d_ci_shows_the_papers_effect() {
         2,
         "bad.csv:2: field `centers`: item 1 is [0.5,0.5,0.1], expected [x, y]",
     );
+    // Sweeps (issue 13, item 2): the CI config over 3 seeds; seed 1 is the run above.
+    let r = p.lp(&["run", "-q", config, "--sweep", "seed=1,2,3"]);
+    r.ok();
+    assert!(r.stdout().contains("sweep of 3 points"), "{}", r.stdout());
+    let v = crate::sweep::sweep_data(&p, "ci-seeds2d");
+    let (mean, sd, vals) = crate::sweep::sweep_values(&v, "conseqopt", "hinge", 3);
+    assert_eq!(vals.len(), 3);
+    assert_eq!(
+        vals[0],
+        loss(&m, "conseqopt", "hinge", 3, "test"),
+        "seed 1 is the base run"
+    );
+    assert!(
+        sd > 0.0 && (mean - vals.iter().sum::<f64>() / 3.0).abs() < 1e-12,
+        "{vals:?}"
+    );
     let single = loss(&m, "conseqopt", "hinge", 1, "test");
     let list = loss(&m, "conseqopt", "hinge", 3, "test");
     assert!(list < 0.7 * single, "list {list} vs single {single}");

@@ -7,6 +7,7 @@ mod fuzz;
 mod learning;
 mod predict;
 mod slurm;
+mod sweep;
 mod util;
 
 use std::time::Duration;

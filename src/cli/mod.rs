@@ -8,6 +8,7 @@ mod executor;
 mod predict;
 mod progress;
 mod show;
+mod sweep;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -57,6 +58,10 @@ struct ConfigArgs {
 struct RunArgs {
     #[command(flatten)]
     config: ConfigArgs,
+    /// Run one point per value (several --sweep: their product), each a normal run
+    /// named CONFIG_NAME.KEY-VALUE, then a sweep report: --sweep seed=1,2,3.
+    #[arg(long = "sweep", value_name = "KEY=V1,V2,...")]
+    sweep: Vec<String>,
     #[command(flatten)]
     executor: executor::ExecutorArgs,
 }
@@ -242,6 +247,15 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
     let project = Project { root };
     let registry = Stages::default();
     match cli.command {
+        Command::Run(args) if !args.sweep.is_empty() => sweep::cmd_sweep(
+            &project,
+            &registry,
+            &args.config,
+            &args.sweep,
+            &args.executor,
+            cli.jobs,
+            cli.quiet,
+        ),
         Command::Run(args) => cmd_run(
             &project,
             &registry,

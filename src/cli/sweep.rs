@@ -1,0 +1,136 @@
+//! `lp run CONFIG --sweep KEY=V1,V2,...`: one normal run per point, then the sweep report.
+
+use lp::learn::Split;
+use lp::stages::rows::MetricRow;
+use lp::stages::Stages;
+use lp::sweep;
+
+use super::{cmd_run, executor, failed, usage, ConfigArgs, Failure, Project};
+
+#[allow(clippy::too_many_arguments)]
+pub fn cmd_sweep(
+    project: &Project,
+    registry: &Stages,
+    args: &ConfigArgs,
+    sweeps: &[String],
+    exec_args: &executor::ExecutorArgs,
+    jobs: Option<u64>,
+    quiet: bool,
+) -> Result<(), Failure> {
+    let axes = sweeps
+        .iter()
+        .map(|s| sweep::parse_axis(s))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(usage)?;
+    for (i, a) in axes.iter().enumerate() {
+        if axes[..i].iter().any(|b| b.key == a.key) {
+            return Err(usage(format!("--sweep {}: the key is swept twice", a.key)));
+        }
+        if a.key == "name" {
+            return Err(usage(
+                "--sweep name: each point is named after the config and its values; sweep another key",
+            ));
+        }
+        if let Some(s) = args
+            .set
+            .iter()
+            .find(|s| s.split_once('=').map(|(k, _)| k.trim()) == Some(a.key.as_str()))
+        {
+            return Err(usage(format!(
+                "--sweep {}: the key is also given as --set {s}",
+                a.key
+            )));
+        }
+    }
+    let (base, _) = project.resolve(args, registry)?;
+    let points = sweep::points(&axes);
+    // Every point is resolved (and so checked) before anything runs.
+    let mut runs = Vec::new();
+    for p in &points {
+        let label = sweep::label(p);
+        let shown: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let mut set = args.set.clone();
+        set.extend(shown.iter().cloned());
+        set.push(format!("name={}.{label}", base.name));
+        let point = ConfigArgs {
+            config: args.config.clone(),
+            set,
+        };
+        let (_, dag) = project.resolve(&point, registry).map_err(|f| Failure {
+            code: f.code,
+            message: format!("--sweep point {}: {}", shown.join(" "), f.message),
+        })?;
+        runs.push((label, point, dag));
+    }
+    for (i, (label, point, _)) in runs.iter().enumerate() {
+        if !quiet {
+            println!("lp: sweep point {}/{}: {label}", i + 1, runs.len());
+        }
+        cmd_run(project, registry, point, exec_args, jobs, quiet, false)?;
+    }
+    // The points' test metrics, from their evaluate artifacts.
+    let store = project.store_read();
+    let mut metrics = Vec::new();
+    for (label, _, dag) in &runs {
+        let node = dag
+            .nodes
+            .iter()
+            .find(|n| n.kind == "evaluate")
+            .ok_or_else(|| {
+                failed(format!(
+                    "sweep point {label}: the pipeline has no evaluate stage"
+                ))
+            })?;
+        let art = store.load(&node.key).map_err(failed)?;
+        metrics.push(MetricRow::from_table(art.data()).map_err(failed)?);
+    }
+    let labels: Vec<String> = runs.iter().map(|r| r.0.clone()).collect();
+    let tables: Vec<(&str, Vec<sweep::SummaryRow>)> = sweep::METRICS
+        .iter()
+        .map(|&m| (m, sweep::summarise(&metrics, Split::Test, m)))
+        .collect();
+    let name = format!("{}.sweep", base.name);
+    let md = sweep::markdown(&base.name, &labels, &tables);
+    let finite = |x: f64| x.is_finite().then_some(x);
+    let json = serde_json::json!({
+        "points": runs.iter().map(|(label, point, _)| serde_json::json!({
+            "label": label,
+            "name": format!("{}.{label}", base.name),
+            "set": point.set,
+        })).collect::<Vec<_>>(),
+        "metrics": tables.iter().map(|(m, rows)| (m.to_string(), rows.iter().map(|r| serde_json::json!({
+            "method": r.method.to_string(),
+            "surrogate": r.surrogate.map(|s| s.to_string()),
+            "list_size": r.list_size,
+            "split": "test",
+            "mean": finite(r.mean),
+            "sd": finite(r.sd),
+            "values": r.values.iter().map(|&v| finite(v)).collect::<Vec<_>>(),
+        })).collect::<serde_json::Value>())).collect::<serde_json::Map<String, serde_json::Value>>(),
+    });
+    let reports = project.reports();
+    let dir = reports.join(&name);
+    let tmp = reports.join(format!(".tmp-{name}.{}", std::process::id()));
+    let write = || -> std::io::Result<()> {
+        std::fs::create_dir_all(&tmp)?;
+        std::fs::write(tmp.join("results.md"), &md)?;
+        std::fs::write(
+            tmp.join("data.json"),
+            serde_json::to_string_pretty(&json).unwrap_or_default(),
+        )?;
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir)?;
+        }
+        std::fs::rename(&tmp, &dir)
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_dir_all(&tmp);
+        failed(format!("writing {}: {e}", dir.display()))
+    })?;
+    println!(
+        "lp: sweep of {} points; report in {}",
+        runs.len(),
+        super::display_rel(&dir, &project.root)
+    );
+    Ok(())
+}

@@ -1,0 +1,165 @@
+//! `lp run CONFIG --sweep KEY=V1,V2,...` (issue 13, item 2): each point a normal run with
+//! its own run record and report, sharing every artifact its key does not change, and a
+//! sweep report of mean ± sd over the points; bad sweeps are refused before anything runs.
+
+use crate::util::Project;
+
+const SYNTH: &str = "name: sw\ndomain: synthetic\nseed: 3\nsample:\n  n_train: 60\n  n_validation: 20\n  n_test: 20\nlibrary:\n  n_elements: 6\ntrain:\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n";
+
+/// The sweep report's data.json.
+pub fn sweep_data(p: &Project, name: &str) -> serde_json::Value {
+    let dir = p.dir.join(format!("reports/{name}.sweep"));
+    assert!(
+        dir.join("results.md").is_file(),
+        "no sweep report in {}",
+        dir.display()
+    );
+    serde_json::from_str(&std::fs::read_to_string(dir.join("data.json")).unwrap()).unwrap()
+}
+
+/// The test mean loss of (method, surrogate, k) in each point of a sweep report.
+pub fn sweep_values(
+    v: &serde_json::Value,
+    method: &str,
+    surrogate: &str,
+    k: u64,
+) -> (f64, f64, Vec<f64>) {
+    let r = v["metrics"]["mean_loss"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["method"] == method && r["surrogate"] == surrogate && r["list_size"] == k)
+        .unwrap_or_else(|| panic!("no {method}/{surrogate}/{k} in the sweep report"));
+    let vals = r["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    (
+        r["mean"].as_f64().unwrap(),
+        r["sd"].as_f64().unwrap_or(f64::NAN),
+        vals,
+    )
+}
+
+#[test]
+fn a_sweep_runs_each_point_shares_artifacts_and_reports_mean_and_sd() {
+    let p = Project::new("sweep");
+    p.write("configs/s.yaml", SYNTH);
+    // Two keys: their product, the first varying slowest; lambdas share the costs.
+    let r = p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--sweep",
+        "seed=1,2",
+        "--sweep",
+        "train.lambdas=[1],[0.1, 10]",
+    ]);
+    r.ok();
+    let out = r.stdout();
+    let lines: Vec<&str> = out.lines().filter(|l| l.contains("stage(s)")).collect();
+    assert_eq!(lines.len(), 4, "{out}");
+    assert!(
+        lines[0].contains("computed 10 stage(s), 0 cached (sw.seed-1.train.lambdas-1,"),
+        "{out}"
+    );
+    // The second point changes only the learner: sample, library, costs, features and split are reused.
+    assert!(
+        lines[1].contains("computed 5 stage(s), 5 cached (sw.seed-1.train.lambdas-0.1_10,"),
+        "{out}"
+    );
+    assert!(lines[3].contains("computed 5 stage(s), 5 cached"), "{out}");
+    // Each point has its own report and run record.
+    for name in [
+        "sw.seed-1.train.lambdas-1",
+        "sw.seed-2.train.lambdas-0.1_10",
+    ] {
+        assert!(
+            p.dir
+                .join("reports")
+                .join(name)
+                .join("results.md")
+                .is_file(),
+            "{name}"
+        );
+        assert!(p.dir.join("artifacts/runs").join(name).is_dir(), "{name}");
+    }
+    let v = sweep_data(&p, "sw");
+    assert_eq!(v["points"].as_array().unwrap().len(), 4);
+    // The values are the points' own metrics, and the summary their mean and sd.
+    let (mean, sd, vals) = sweep_values(&v, "conseqopt", "square", 3);
+    let sets = [
+        ["seed=1", "train.lambdas=[1]"],
+        ["seed=1", "train.lambdas=[0.1, 10]"],
+        ["seed=2", "train.lambdas=[1]"],
+        ["seed=2", "train.lambdas=[0.1, 10]"],
+    ];
+    for (set, got) in sets.iter().zip(&vals) {
+        let m = p.metrics("configs/s.yaml", set);
+        assert_eq!(
+            *got,
+            crate::util::loss(&m, "conseqopt", "square", 3, "test"),
+            "{set:?}"
+        );
+    }
+    let want = vals.iter().sum::<f64>() / 4.0;
+    let want_sd = (vals.iter().map(|x| (x - want).powi(2)).sum::<f64>() / 3.0).sqrt();
+    assert!(
+        (mean - want).abs() < 1e-12 && (sd - want_sd).abs() < 1e-12,
+        "{mean} {sd} {vals:?}"
+    );
+    let md = std::fs::read_to_string(p.dir.join("reports/sw.sweep/results.md")).unwrap();
+    assert!(md.contains("## mean_loss") && md.contains("## solved_fraction") && md.contains(" ± "));
+    // A rerun computes nothing.
+    let r = p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--sweep",
+        "seed=1,2",
+        "--sweep",
+        "train.lambdas=[1],[0.1, 10]",
+    ]);
+    assert_eq!(
+        r.stdout().matches("nothing to do").count(),
+        4,
+        "{}",
+        r.stdout()
+    );
+}
+
+#[test]
+fn a_bad_sweep_is_refused_before_anything_runs() {
+    let p = Project::new("sweep-bad");
+    p.write("configs/s.yaml", SYNTH);
+    let cases: &[(&[&str], &str)] = &[
+        (&["--sweep", "train.nope=1,2"], "--sweep point train.nope=1"),
+        (&["--sweep", "seed=1,abc"], "--sweep point seed=abc"),
+        (
+            &["--sweep", "train.lambdas=[1],oops"],
+            "--sweep point train.lambdas=oops",
+        ),
+        (
+            &["--sweep", "seed=1,,2"],
+            "--sweep seed=1,,2: value 2 of `seed` is empty",
+        ),
+        (&["--sweep", "seed"], "--sweep seed: expected KEY=V1,V2,..."),
+        (
+            &["--sweep", "seed=1", "--sweep", "seed=2"],
+            "--sweep seed: the key is swept twice",
+        ),
+        (
+            &["--sweep", "seed=1,2", "--set", "seed=3"],
+            "--sweep seed: the key is also given as --set seed=3",
+        ),
+        (&["--sweep", "name=a,b"], "--sweep name:"),
+    ];
+    for (args, needle) in cases {
+        let mut a = vec!["run", "configs/s.yaml"];
+        a.extend_from_slice(args);
+        p.lp(&a).fails(2, needle);
+    }
+    assert!(p.objects().is_empty(), "nothing ran");
+}
