@@ -7,6 +7,7 @@
 //! - [`predict`]: a trained list's predictions for new environments (`lp predict`).
 //! - plain libraries with no IO: `learn`, `planning`, `features`, `plot`.
 
+pub mod compare;
 pub mod domains;
 pub mod features;
 pub mod io;

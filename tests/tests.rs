@@ -2,6 +2,7 @@
 //! (`util.rs`). Each test works in its own temporary project directory.
 
 mod case_studies;
+mod compare;
 mod engine;
 mod fuzz;
 mod learning;

@@ -4,6 +4,7 @@
 //! artifacts; 2 bad input (config, override, pipeline, usage). Everything here is
 //! glue: the work is in `lp::pipeline` and `lp::stages`.
 
+mod compare;
 mod executor;
 mod predict;
 mod progress;
@@ -101,6 +102,9 @@ enum Command {
     /// The trained list for new environments, from the cache (nothing is computed
     /// but their features).
     Predict(predict::PredictArgs),
+    /// Test metrics of runs side by side, with paired bootstrap intervals of the
+    /// differences to the first (Markdown; --json for scripts).
+    Compare(compare::CompareArgs),
     /// Compute one shard of a sharded stage (run by an executor's tasks).
     #[command(hide = true)]
     Shard {
@@ -274,6 +278,7 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
             cli.quiet,
             true,
         ),
+        Command::Compare(args) => compare::cmd_compare(&project, &registry, &args),
         Command::Predict(args) => {
             threads(cli.jobs)?;
             predict::cmd_predict(&project, &registry, &args)

@@ -1,0 +1,254 @@
+//! `lp compare CONFIG_OR_RUN...`: test metrics side by side, with paired bootstrap
+//! intervals of the differences to the first. Glue over `lp::compare`.
+
+use std::path::Path;
+
+use lp::compare;
+use lp::names::Named;
+use lp::pipeline::store::Store;
+use lp::stages::Stages;
+use lp::table::Table;
+
+use super::{failed, usage, ConfigArgs, Failure, Project};
+
+#[derive(clap::Args, Clone)]
+pub struct CompareArgs {
+    /// Config files, names of recorded runs (the latest run of that name), or
+    /// `NAME.sweep` (every point of a sweep); at least two columns in all.
+    #[arg(required = true)]
+    pub targets: Vec<String>,
+    /// Machine-readable output.
+    #[arg(long)]
+    pub json: bool,
+    /// Compare runs whose test environments differ (means only, no paired interval).
+    #[arg(long)]
+    pub unpaired: bool,
+    /// Bootstrap resamples of the paired intervals.
+    #[arg(long, default_value_t = 1000)]
+    pub bootstrap: usize,
+    /// Confidence of the intervals.
+    #[arg(long, default_value_t = 0.95)]
+    pub confidence: f64,
+}
+
+/// One column: a label and the keys of its evaluate, sample and split artifacts.
+struct Col {
+    label: String,
+    what: String,
+    evaluate: String,
+    sample: String,
+    split: String,
+}
+
+fn key_of(stages: &[(String, String)], instance: &str) -> Option<String> {
+    stages
+        .iter()
+        .find(|(i, _)| i == instance)
+        .map(|(_, k)| k.clone())
+}
+
+fn columns(
+    project: &Project,
+    registry: &Stages,
+    store: &Store,
+    target: &str,
+) -> Result<Vec<Col>, Failure> {
+    let path = Path::new(target);
+    if path.is_file() {
+        let (cfg, dag) = project.resolve(
+            &ConfigArgs {
+                config: path.to_path_buf(),
+                set: Vec::new(),
+            },
+            registry,
+        )?;
+        let stages: Vec<(String, String)> = dag
+            .nodes
+            .iter()
+            .map(|n| (n.instance.clone(), n.key.clone()))
+            .collect();
+        let get = |i: &str| {
+            key_of(&stages, i)
+                .ok_or_else(|| usage(format!("{target}: the pipeline has no {i} stage")))
+        };
+        return Ok(vec![Col {
+            label: cfg.name.clone(),
+            what: format!("`lp run {target}`"),
+            evaluate: get("evaluate")?,
+            sample: get("sample")?,
+            split: get("split")?,
+        }]);
+    }
+    if target.ends_with(".sweep") {
+        let data = project.reports().join(target).join("data.json");
+        if let Ok(text) = std::fs::read_to_string(&data) {
+            let v: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| usage(format!("{}: {e}", data.display())))?;
+            let names: Vec<String> = v["points"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .filter_map(|p| p["name"].as_str().map(str::to_string))
+                        .collect()
+                })
+                .unwrap_or_default();
+            if names.is_empty() {
+                return Err(usage(format!("{}: no sweep points", data.display())));
+            }
+            let mut out = Vec::new();
+            for n in names {
+                out.extend(columns(project, registry, store, &n)?);
+            }
+            return Ok(out);
+        }
+    }
+    let rec = store.latest_run(target).map_err(failed)?.ok_or_else(|| {
+        usage(format!(
+            "{target}: neither a config file nor the name of a recorded run (artifacts/runs/), \
+             nor a sweep with a report (reports/NAME.sweep/)"
+        ))
+    })?;
+    let get = |i: &str| {
+        key_of(&rec.stages, i)
+            .ok_or_else(|| usage(format!("{target}: the run record has no {i} stage")))
+    };
+    Ok(vec![Col {
+        label: target.to_string(),
+        what: format!("`lp run {}`", rec.config),
+        evaluate: get("evaluate")?,
+        sample: get("sample")?,
+        split: get("split")?,
+    }])
+}
+
+/// The sample rows of the test environments, without `split`.
+fn test_envs(store: &Store, col: &Col) -> Result<Table, Failure> {
+    let sample = store.load(&col.sample).map_err(failed)?;
+    let split = store.load(&col.split).map_err(failed)?;
+    let s = split.data();
+    let (ids, labels) = (
+        s.u32("env_id").map_err(failed)?,
+        s.str("split").map_err(failed)?,
+    );
+    let test: std::collections::HashSet<u32> = ids
+        .iter()
+        .zip(labels)
+        .filter(|(_, l)| l.as_str() == "test")
+        .map(|(&i, _)| i)
+        .collect();
+    let t = sample.data();
+    let env = t.u32("env_id").map_err(failed)?;
+    let parts: Vec<Table> = (0..t.n_rows())
+        .filter(|&r| test.contains(&env[r]))
+        .map(|r| t.slice_rows(r..r + 1))
+        .collect();
+    let all = Table::concat(&parts).map_err(failed)?;
+    let mut out = Table::new();
+    for (name, c) in all.columns() {
+        if name != "split" {
+            out.push(name.clone(), c.clone()).map_err(failed)?;
+        }
+    }
+    Ok(out)
+}
+
+pub fn cmd_compare(
+    project: &Project,
+    registry: &Stages,
+    args: &CompareArgs,
+) -> Result<(), Failure> {
+    if !(args.confidence > 0.0 && args.confidence < 1.0) {
+        return Err(usage(format!(
+            "--confidence must be in (0, 1), got {}",
+            args.confidence
+        )));
+    }
+    if args.bootstrap == 0 {
+        return Err(usage("--bootstrap must be at least 1"));
+    }
+    let store = project.store_read();
+    let mut cols = Vec::new();
+    for t in &args.targets {
+        cols.extend(columns(project, registry, &store, t)?);
+    }
+    if cols.len() < 2 {
+        return Err(usage("lp compare needs at least two runs to compare"));
+    }
+    for c in &cols {
+        for k in [&c.evaluate, &c.sample, &c.split] {
+            if !store.exists(k) {
+                return Err(usage(format!(
+                    "{}: its artifacts are not in the cache; {} computes them",
+                    c.label, c.what
+                )));
+            }
+        }
+    }
+    let first_envs = test_envs(&store, &cols[0])?;
+    let mut paired = true;
+    for c in &cols[1..] {
+        if c.sample == cols[0].sample && c.split == cols[0].split {
+            continue;
+        }
+        if test_envs(&store, c)? != first_envs {
+            if !args.unpaired {
+                return Err(usage(format!(
+                    "{} and {} have different test environments (another seed, size or sample): \
+                     a paired comparison needs the same ones; pass --unpaired to compare the means \
+                     without pairing",
+                    cols[0].label, c.label
+                )));
+            }
+            paired = false;
+        }
+    }
+    let mut runs = Vec::new();
+    for c in &cols {
+        let art = store.load(&c.evaluate).map_err(failed)?;
+        let preds = art
+            .table("predictions")
+            .ok_or_else(|| failed(format!("{}: evaluate has no predictions table", c.label)))?;
+        runs.push(compare::run_losses(preds).map_err(|e| failed(format!("{}: {e}", c.label)))?);
+    }
+    let rows = compare::compare(&runs, paired, args.bootstrap, args.confidence);
+    let labels: Vec<String> = cols.iter().map(|c| c.label.clone()).collect();
+    let text = if args.json {
+        let finite = |x: f64| x.is_finite().then_some(x);
+        let v = serde_json::json!({
+            "runs": labels,
+            "paired": paired,
+            "split": "test",
+            "metric": "mean_loss",
+            "confidence": args.confidence,
+            "rows": rows.iter().map(|r| serde_json::json!({
+                "method": r.key.0.as_str(),
+                "surrogate": r.key.1.map(|s| s.as_str()),
+                "list_size": r.key.2,
+                "mean_loss": r.means.iter().map(|&m| finite(m)).collect::<Vec<_>>(),
+                "diff": r.diffs.iter().map(|d| serde_json::json!({
+                    "diff": finite(d.diff),
+                    "ci_low": d.ci.map(|c| c.0),
+                    "ci_high": d.ci.map(|c| c.1),
+                })).collect::<Vec<_>>(),
+            })).collect::<Vec<_>>(),
+        });
+        serde_json::to_string_pretty(&v).map_err(failed)? + "\n"
+    } else {
+        format!(
+            "Test mean loss ({} environments{}).\n\n{}",
+            first_envs.n_rows(),
+            if paired {
+                ", shared"
+            } else {
+                "; test sets differ: unpaired"
+            },
+            compare::markdown(&labels, &rows, paired, args.confidence)
+        )
+    };
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(failed(e)),
+        _ => Ok(()),
+    }
+}

@@ -1,0 +1,238 @@
+//! Comparing runs (`lp compare`): test metrics side by side with a paired bootstrap
+//! interval of each difference to the first run. No IO.
+//!
+//! Why it is shaped this way: a difference between two configs means something only
+//! beside its noise, and on the same test environments the noise that matters is the
+//! per-environment difference, so the interval is a percentile bootstrap of the mean of
+//! `loss_b(x) - loss_a(x)` over the shared test environments (paired). Per-environment
+//! losses come from `evaluate`'s `predictions` table: the loss of a list of size k is
+//! `min_{level <= k} cost - min_j c_ij` (eq. 9), with `min_j c_ij` the oracle's cost.
+
+use std::collections::{BTreeMap, HashMap};
+
+use crate::learn::{self, Method, Split, Surrogate};
+use crate::stages::rows::ListPredictionRow;
+use crate::table::Table;
+
+/// (method, surrogate, list size).
+pub type RowKey = (Method, Option<Surrogate>, u32);
+
+/// One run's test losses: per (method, surrogate, list size), env_id -> loss.
+#[derive(Debug, Clone, Default)]
+pub struct RunLosses {
+    pub losses: BTreeMap<RowKey, HashMap<u32, f64>>,
+    /// The test env ids, in the table's order.
+    pub env_ids: Vec<u32>,
+}
+
+/// Per environment, the (level, cost) of each level of one method's list.
+type LevelCosts = HashMap<u32, Vec<(u32, f64)>>;
+
+/// The test losses of every method in an `evaluate` predictions table (the methods it
+/// lists: learned, static, oracle; `random` is an expectation and has no predictions).
+pub fn run_losses(predictions: &Table) -> Result<RunLosses, String> {
+    let rows = ListPredictionRow::from_table(predictions).map_err(|e| e.to_string())?;
+    let mut best: HashMap<u32, f64> = HashMap::new();
+    let mut env_ids = Vec::new();
+    // Per method: env -> cost of each level, in level order.
+    let mut levels: BTreeMap<(Method, Option<Surrogate>), LevelCosts> = BTreeMap::new();
+    for r in rows.iter().filter(|r| r.split == Split::Test) {
+        if r.method == Method::Oracle {
+            if best.insert(r.env_id, r.cost).is_none() {
+                env_ids.push(r.env_id);
+            }
+            continue;
+        }
+        levels
+            .entry((r.method, r.surrogate))
+            .or_default()
+            .entry(r.env_id)
+            .or_default()
+            .push((r.level, r.cost));
+    }
+    if best.is_empty() {
+        return Err("the predictions table has no oracle rows on test".into());
+    }
+    let mut out = RunLosses {
+        losses: BTreeMap::new(),
+        env_ids,
+    };
+    for ((m, s), per_env) in levels {
+        for (env, mut costs) in per_env {
+            let Some(&b) = best.get(&env) else {
+                return Err(format!("env {env} has predictions but no oracle row"));
+            };
+            costs.sort_by_key(|c| c.0);
+            let mut run_min = f64::INFINITY;
+            for &(k, c) in &costs {
+                run_min = run_min.min(c);
+                out.losses
+                    .entry((m, s, k))
+                    .or_default()
+                    .insert(env, run_min - b);
+            }
+        }
+    }
+    for (env, _) in best {
+        out.losses
+            .entry((Method::Oracle, None, 1))
+            .or_default()
+            .insert(env, 0.0);
+    }
+    Ok(out)
+}
+
+/// One cell after the first column: the difference of the means to the first run and,
+/// when paired, the percentile bootstrap interval of the mean per-environment difference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diff {
+    pub diff: f64,
+    pub ci: Option<(f64, f64)>,
+}
+
+/// One row of the comparison.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompareRow {
+    pub key: RowKey,
+    /// Each run's mean test loss (NaN where a run lacks the row).
+    pub means: Vec<f64>,
+    /// Runs 2..: the difference to run 1.
+    pub diffs: Vec<Diff>,
+}
+
+/// Compares runs on their test losses; `paired`: the runs share the test environments
+/// (by env id), and the intervals are paired bootstrap intervals.
+pub fn compare(
+    runs: &[RunLosses],
+    paired: bool,
+    resamples: usize,
+    confidence: f64,
+) -> Vec<CompareRow> {
+    let Some(first) = runs.first() else {
+        return Vec::new();
+    };
+    // Summed in the run's environment order (as `evaluate` sums), so the result is stable.
+    let mean_of = |r: &RunLosses, m: &HashMap<u32, f64>| {
+        learn::mean(
+            &r.env_ids
+                .iter()
+                .filter_map(|e| m.get(e).copied())
+                .collect::<Vec<_>>(),
+        )
+    };
+    let mut keys: Vec<RowKey> = first.losses.keys().copied().collect();
+    keys.sort();
+    keys.into_iter()
+        .enumerate()
+        .map(|(row, key)| {
+            let a = &first.losses[&key];
+            let means: Vec<f64> = runs
+                .iter()
+                .map(|r| r.losses.get(&key).map_or(f64::NAN, |m| mean_of(r, m)))
+                .collect();
+            let diffs = runs[1..]
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let diff = means[i + 1] - means[0];
+                    let ci = if paired {
+                        r.losses.get(&key).and_then(|b| {
+                            let d: Vec<f64> = first
+                                .env_ids
+                                .iter()
+                                .filter_map(|e| Some(b.get(e)? - a.get(e)?))
+                                .collect();
+                            learn::bootstrap_ci(
+                                &d,
+                                resamples,
+                                confidence,
+                                row as u64 * 1000 + i as u64,
+                            )
+                        })
+                    } else {
+                        None
+                    };
+                    Diff { diff, ci }
+                })
+                .collect();
+            CompareRow { key, means, diffs }
+        })
+        .collect()
+}
+
+/// The comparison as one Markdown table.
+pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence: f64) -> String {
+    use crate::names::Named;
+    let mut s = String::from("| method | surrogate | list size |");
+    for l in labels {
+        s.push_str(&format!(" {l} |"));
+    }
+    for l in &labels[1..] {
+        if paired {
+            s.push_str(&format!(
+                " {l} - {} [{:.0}% paired CI] |",
+                labels[0],
+                confidence * 100.0
+            ));
+        } else {
+            s.push_str(&format!(" {l} - {} (unpaired) |", labels[0]));
+        }
+    }
+    s.push_str("\n|---|---|---|");
+    s.push_str(&"---|".repeat(labels.len() * 2 - 1));
+    s.push('\n');
+    for r in rows {
+        let (m, sur, k) = r.key;
+        s.push_str(&format!(
+            "| {m} | {} | {k} |",
+            sur.map_or("none", |s| s.as_str())
+        ));
+        for v in &r.means {
+            s.push_str(&format!(" {v:.4} |"));
+        }
+        for d in &r.diffs {
+            match d.ci {
+                Some((lo, hi)) => s.push_str(&format!(" {:+.4} [{lo:+.4}, {hi:+.4}] |", d.diff)),
+                None => s.push_str(&format!(" {:+.4} |", d.diff)),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(losses: &[f64]) -> RunLosses {
+        let env_ids: Vec<u32> = (0..losses.len() as u32).collect();
+        let mut m = BTreeMap::new();
+        m.insert(
+            (Method::Static, None, 1),
+            env_ids
+                .iter()
+                .copied()
+                .zip(losses.iter().copied())
+                .collect(),
+        );
+        RunLosses { losses: m, env_ids }
+    }
+
+    #[test]
+    fn a_constant_paired_difference_has_a_point_interval() {
+        // b is a + 0.5 on every environment: the paired interval is exactly 0.5, however
+        // spread the losses are (an unpaired interval would be wide).
+        let a = run(&[0.0, 1.0, 5.0, 2.0]);
+        let b = run(&[0.5, 1.5, 5.5, 2.5]);
+        let rows = compare(&[a.clone(), b.clone()], true, 200, 0.95);
+        assert_eq!(rows.len(), 1);
+        assert!((rows[0].diffs[0].diff - 0.5).abs() < 1e-12);
+        let (lo, hi) = rows[0].diffs[0].ci.unwrap();
+        assert!(
+            (lo - 0.5).abs() < 1e-12 && (hi - 0.5).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+        assert_eq!(compare(&[a, b], false, 200, 0.95)[0].diffs[0].ci, None);
+    }
+}

@@ -1,0 +1,129 @@
+//! `lp compare` (issue 13, item 3): test metrics of runs side by side, the difference to
+//! the first and a paired bootstrap interval over the shared test environments; runs over
+//! different test sets are refused unless --unpaired.
+
+use crate::util::{loss, Project};
+
+const A: &str = "name: a\ndomain: synthetic\nseed: 3\nsample:\n  n_train: 60\n  n_validation: 20\n  n_test: 30\nlibrary:\n  n_elements: 6\ntrain:\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n";
+
+fn json(p: &Project, args: &[&str]) -> serde_json::Value {
+    let mut a = vec!["compare", "--json"];
+    a.extend_from_slice(args);
+    let r = p.lp(&a);
+    r.ok();
+    serde_json::from_str(&r.stdout()).unwrap()
+}
+
+#[test]
+fn compare_pairs_runs_on_their_shared_test_environments() {
+    let p = Project::new("compare");
+    p.write("configs/a.yaml", A);
+    p.write(
+        "configs/b.yaml",
+        &A.replace("name: a", "name: b")
+            .replace("[1]", "[0.01, 100]"),
+    );
+    p.lp(&["compare", "configs/a.yaml", "configs/b.yaml"])
+        .fails(
+            2,
+            "a: its artifacts are not in the cache; `lp run configs/a.yaml` computes them",
+        );
+    for c in ["configs/a.yaml", "configs/b.yaml"] {
+        p.lp(&["run", "-q", c]).ok();
+    }
+    let v = json(&p, &["configs/a.yaml", "configs/b.yaml"]);
+    assert_eq!(v["runs"], serde_json::json!(["a", "b"]));
+    assert_eq!(v["paired"], true);
+    let (ma, mb) = (
+        p.metrics("configs/a.yaml", &[]),
+        p.metrics("configs/b.yaml", &[]),
+    );
+    let rows = v["rows"].as_array().unwrap();
+    assert!(rows.len() >= 13, "learned, static and oracle rows");
+    for r in rows {
+        let (m, s, k) = (
+            r["method"].as_str().unwrap(),
+            r["surrogate"].as_str().unwrap_or("none"),
+            r["list_size"].as_u64().unwrap() as u32,
+        );
+        // The per-environment losses average to evaluate's mean loss.
+        let means: Vec<f64> = r["mean_loss"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert!(
+            (means[0] - loss(&ma, m, s, k, "test")).abs() < 1e-12,
+            "{m}/{s}/{k}"
+        );
+        assert!(
+            (means[1] - loss(&mb, m, s, k, "test")).abs() < 1e-12,
+            "{m}/{s}/{k}"
+        );
+        let d = &r["diff"][0];
+        let diff = d["diff"].as_f64().unwrap();
+        assert!((diff - (means[1] - means[0])).abs() < 1e-12);
+        let (lo, hi) = (
+            d["ci_low"].as_f64().unwrap(),
+            d["ci_high"].as_f64().unwrap(),
+        );
+        assert!(
+            lo <= diff + 1e-12 && diff <= hi + 1e-12,
+            "{m}/{s}/{k}: {diff} not in [{lo}, {hi}]"
+        );
+    }
+    // Recorded runs by name give the same; Markdown by default.
+    assert_eq!(json(&p, &["a", "b"]), v);
+    let md = p.lp(&["compare", "a", "b"]);
+    md.ok();
+    assert!(
+        md.stdout().contains("| b - a [95% paired CI] |"),
+        "{}",
+        md.stdout()
+    );
+    assert!(
+        md.stdout().contains("(30 environments, shared)"),
+        "{}",
+        md.stdout()
+    );
+    // A sweep's points.
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/a.yaml",
+        "--sweep",
+        "train.lambdas=[1],[10]",
+    ])
+    .ok();
+    let s = json(&p, &["a.sweep"]);
+    assert_eq!(
+        s["runs"],
+        serde_json::json!(["a.train.lambdas-1", "a.train.lambdas-10"])
+    );
+    assert_eq!(s["paired"], true);
+    // Other test environments: refused, unless --unpaired (no intervals then).
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/a.yaml",
+        "--set",
+        "seed=9",
+        "--set",
+        "name=a9",
+    ])
+    .ok();
+    p.lp(&["compare", "a", "a9"])
+        .fails(2, "a and a9 have different test environments");
+    let u = json(&p, &["a", "a9", "--unpaired"]);
+    assert_eq!(u["paired"], false);
+    assert!(u["rows"][0]["diff"][0]["ci_low"].is_null());
+    // Bad input.
+    p.lp(&["compare", "a"]).fails(2, "at least two runs");
+    p.lp(&["compare", "a", "nope"]).fails(
+        2,
+        "nope: neither a config file nor the name of a recorded run",
+    );
+    p.lp(&["compare", "a", "b", "--confidence", "2"])
+        .fails(2, "--confidence must be in (0, 1)");
+}
