@@ -2,10 +2,13 @@
 //! (`util.rs`). Each test works in its own temporary project directory.
 
 mod case_studies;
+mod compare;
 mod engine;
 mod fuzz;
 mod learning;
+mod predict;
 mod slurm;
+mod sweep;
 mod util;
 
 use std::time::Duration;

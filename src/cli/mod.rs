@@ -4,9 +4,12 @@
 //! artifacts; 2 bad input (config, override, pipeline, usage). Everything here is
 //! glue: the work is in `lp::pipeline` and `lp::stages`.
 
+mod compare;
 mod executor;
+mod predict;
 mod progress;
 mod show;
+mod sweep;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -56,6 +59,10 @@ struct ConfigArgs {
 struct RunArgs {
     #[command(flatten)]
     config: ConfigArgs,
+    /// Run one point per value (several --sweep: their product), each a normal run
+    /// named CONFIG_NAME.KEY-VALUE, then a sweep report: --sweep seed=1,2,3.
+    #[arg(long = "sweep", value_name = "KEY=V1,V2,...")]
+    sweep: Vec<String>,
     #[command(flatten)]
     executor: executor::ExecutorArgs,
 }
@@ -92,6 +99,12 @@ enum Command {
     },
     /// Rebuild reports/<name>/ from cached artifacts.
     Report(ConfigArgs),
+    /// The trained list for new environments, from the cache (nothing is computed
+    /// but their features).
+    Predict(predict::PredictArgs),
+    /// Test metrics of runs side by side, with paired bootstrap intervals of the
+    /// differences to the first (Markdown; --json for scripts).
+    Compare(compare::CompareArgs),
     /// Compute one shard of a sharded stage (run by an executor's tasks).
     #[command(hide = true)]
     Shard {
@@ -238,6 +251,15 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
     let project = Project { root };
     let registry = Stages::default();
     match cli.command {
+        Command::Run(args) if !args.sweep.is_empty() => sweep::cmd_sweep(
+            &project,
+            &registry,
+            &args.config,
+            &args.sweep,
+            &args.executor,
+            cli.jobs,
+            cli.quiet,
+        ),
         Command::Run(args) => cmd_run(
             &project,
             &registry,
@@ -256,6 +278,11 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
             cli.quiet,
             true,
         ),
+        Command::Compare(args) => compare::cmd_compare(&project, &registry, &args),
+        Command::Predict(args) => {
+            threads(cli.jobs)?;
+            predict::cmd_predict(&project, &registry, &args)
+        }
         Command::Shard { job, index } => cmd_shard(&project, &registry, &job, index, cli.jobs),
         Command::Status { args, json } => cmd_status(&project, &registry, &args, json),
         Command::Dag(args) => {
