@@ -8,12 +8,23 @@
 //! Run: `cargo bench --bench train_levels` (plain `fn main`, `harness = false`). Prints wall
 //! time per level and in total, and the peak resident set size (VmHWM). For a quick look at
 //! a few lambdas only, set `LP_BENCH_LAMBDAS`, e.g. `LP_BENCH_LAMBDAS=100,1000`.
+//!
+//! Other settings (environment variables):
+//! - `LP_BENCH_DATA=COSTS,FEATURES,SPLIT`: train on a real problem instead, given the three
+//!   artifact folders (`lp status CONFIG --json` names them) whose `data.parquet` the
+//!   train stage reads; `LP_BENCH_ELEMENT_WEIGHTS=1` adds the per-element weights of
+//!   `train.element_weights` (phi(x, xi) only, as case B's config does).
+//! - `LP_BENCH_SURROGATES=hinge` (or `square`), `LP_BENCH_LEVELS=2`: fewer fits.
+//! - `LP_BENCH_MAX_ITER`: the product cap (default: the pipeline's 2000).
+//! - `LP_BENCH_PER_LAMBDA=1`: also refit every lambda of every level alone, one after the
+//!   other, and print its products, seconds, objective and certificate (the level fits run
+//!   the lambdas in parallel, so their wall time is not per lambda).
 
 use std::time::Instant;
 
 use lp::learn::{
-    list_losses, mean, static_list, static_list_losses, train_level, Phi, SolverOpts, SplitMix64,
-    Surrogate,
+    best_so_far, fit, list_losses, marginal_losses, mean, static_list, static_list_losses,
+    train_level, Phi, SolverOpts, Split, SplitMix64, Surrogate,
 };
 
 const N_TRAIN: usize = 675;
@@ -30,7 +41,148 @@ fn peak_rss_kib() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// A problem to train on: features (row-major), costs `n x l`, the three splits.
+struct Bench {
+    pair: bool,
+    d: usize,
+    l: usize,
+    x: Vec<f64>,
+    costs: Vec<f64>,
+    train: Vec<usize>,
+    val: Vec<usize>,
+    test: Vec<usize>,
+}
+
+impl Bench {
+    fn phi(&self) -> Phi<'_> {
+        let n = self.costs.len() / self.l;
+        if self.pair {
+            Phi::Pair {
+                n,
+                l: self.l,
+                d: self.d,
+                x: &self.x,
+            }
+        } else {
+            Phi::Env {
+                n,
+                d: self.d,
+                x: &self.x,
+            }
+        }
+    }
+}
+
+fn read_table(dir: &str) -> lp::table::Table {
+    let path = format!("{dir}/data.parquet");
+    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    lp::io::read_parquet(bytes)
+        .unwrap_or_else(|e| panic!("{path}: {e}"))
+        .0
+}
+
+/// Loads a real problem as the train stage does (`src/stages/data.rs`).
+fn load(spec: &str) -> Bench {
+    let dirs: Vec<&str> = spec.split(',').map(str::trim).collect();
+    assert_eq!(dirs.len(), 3, "LP_BENCH_DATA=COSTS,FEATURES,SPLIT");
+    let (ct, ft, st) = (
+        read_table(dirs[0]),
+        read_table(dirs[1]),
+        read_table(dirs[2]),
+    );
+    let rows = lp::stages::rows::SplitRow::from_table(&st).expect("split table");
+    let n = rows.len();
+    let index: std::collections::HashMap<u32, usize> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.env_id, i))
+        .collect();
+    let (ce, cj, cc) = (
+        ct.u32("env_id").unwrap(),
+        ct.u32("element_id").unwrap(),
+        ct.f64("cost").unwrap(),
+    );
+    let l = cj.iter().map(|&j| j as usize + 1).max().unwrap();
+    let mut costs = vec![f64::NAN; n * l];
+    for ((&e, &j), &c) in ce.iter().zip(cj).zip(cc) {
+        costs[index[&e] * l + j as usize] = c;
+    }
+    assert!(costs.iter().all(|c| c.is_finite()), "costs: missing pairs");
+    let (d, phi) = ft.f64_fixed("phi").unwrap();
+    let env = ft.u32("env_id").unwrap();
+    let pair = ft.has("element_id");
+    let mut x = vec![0.0; if pair { n * l * d } else { n * d }];
+    for r in 0..env.len() {
+        let slot = if pair {
+            index[&env[r]] * l + ft.u32("element_id").unwrap()[r] as usize
+        } else {
+            index[&env[r]]
+        };
+        x[slot * d..(slot + 1) * d].copy_from_slice(&phi[r * d..(r + 1) * d]);
+    }
+    let mut b = Bench {
+        pair,
+        d,
+        l,
+        x,
+        costs,
+        train: Vec::new(),
+        val: Vec::new(),
+        test: Vec::new(),
+    };
+    for (i, r) in rows.iter().enumerate() {
+        match r.split {
+            Split::Train => b.train.push(i),
+            Split::Validation => b.val.push(i),
+            Split::Test => b.test.push(i),
+        }
+    }
+    if pair && std::env::var("LP_BENCH_ELEMENT_WEIGHTS").is_ok_and(|v| v == "1") {
+        // As `Features::with_element_weights`: e_j (x) (1, mean_l phi_il) appended.
+        let w = d + l * (d + 1);
+        let mut xe = vec![0.0; n * l * w];
+        for i in 0..n {
+            let mut mean = vec![0.0; d];
+            for j in 0..l {
+                for (m, v) in mean
+                    .iter_mut()
+                    .zip(&b.x[(i * l + j) * d..(i * l + j + 1) * d])
+                {
+                    *m += v / l as f64;
+                }
+            }
+            for j in 0..l {
+                let row = &mut xe[(i * l + j) * w..(i * l + j + 1) * w];
+                row[..d].copy_from_slice(&b.x[(i * l + j) * d..(i * l + j + 1) * d]);
+                let block = &mut row[d + j * (d + 1)..d + (j + 1) * (d + 1)];
+                block[0] = 1.0;
+                block[1..].copy_from_slice(&mean);
+            }
+        }
+        b.x = xe;
+        b.d = w;
+    }
+    b
+}
+
+fn env_usize(name: &str) -> Option<usize> {
+    std::env::var(name).ok().map(|v| {
+        v.trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("{name}: {v:?} is not a number"))
+    })
+}
+
 fn main() {
+    let bench = match std::env::var("LP_BENCH_DATA") {
+        Ok(spec) => load(&spec),
+        Err(_) => generated(),
+    };
+    run(&bench);
+}
+
+/// Case C's sizes with planted structure (see the module doc).
+fn generated() -> Bench {
     let n = N_TRAIN + N_VAL + N_TEST;
     let mut rng = SplitMix64::new(2024);
     // Group patterns over the features and each group's solving elements.
@@ -68,10 +220,35 @@ fn main() {
         // A generally decent element (a static list can use it).
         costs[i * L + 7] = costs[i * L + 7].min(2.0 + 2.0 * rng.next_f64());
     }
-    let train: Vec<usize> = (0..N_TRAIN).collect();
-    let val: Vec<usize> = (N_TRAIN..N_TRAIN + N_VAL).collect();
-    let test: Vec<usize> = (N_TRAIN + N_VAL..n).collect();
-    let phi = Phi::Env { n, d: D, x: &x };
+    Bench {
+        pair: false,
+        d: D,
+        l: L,
+        x,
+        costs,
+        train: (0..N_TRAIN).collect(),
+        val: (N_TRAIN..N_TRAIN + N_VAL).collect(),
+        test: (N_TRAIN + N_VAL..n).collect(),
+    }
+}
+
+fn run(bench: &Bench) {
+    let (l, costs, train, val, test) =
+        (bench.l, &bench.costs, &bench.train, &bench.val, &bench.test);
+    let phi = bench.phi();
+    let levels = env_usize("LP_BENCH_LEVELS").unwrap_or(B);
+    let surrogates: Vec<Surrogate> = match std::env::var("LP_BENCH_SURROGATES") {
+        Ok(v) => v
+            .split(',')
+            .map(|s| match s.trim() {
+                "hinge" => Surrogate::Hinge,
+                "square" => Surrogate::Square,
+                other => panic!("LP_BENCH_SURROGATES: unknown {other:?}"),
+            })
+            .collect(),
+        Err(_) => vec![Surrogate::Hinge, Surrogate::Square],
+    };
+    let per_lambda = std::env::var("LP_BENCH_PER_LAMBDA").is_ok_and(|v| v == "1");
     let lambdas: Vec<f64> = match std::env::var("LP_BENCH_LAMBDAS") {
         Ok(list) => list
             .split(',')
@@ -83,29 +260,64 @@ fn main() {
             .collect(),
         Err(_) => (-3..=3).map(|e| 10f64.powi(e)).collect(),
     };
-    let opts = SolverOpts::default();
+    let opts = SolverOpts {
+        max_iter: env_usize("LP_BENCH_MAX_ITER").unwrap_or(2000),
+        ..SolverOpts::default()
+    };
     println!(
-        "train_levels: N = {N_TRAIN}/{N_VAL}/{N_TEST}, d = {D} (+1 bias), L = {L}, B = {B}, \
-         lambdas = {lambdas:?}, cores = {}",
+        "train_levels: N = {}/{}/{}, {} d = {}, L = {l}, levels = {levels}, \
+         lambdas = {lambdas:?}, cap {} products, cores = {}",
+        train.len(),
+        val.len(),
+        test.len(),
+        if bench.pair { "phi(x, xi)" } else { "phi(x)" },
+        bench.d,
+        opts.max_iter,
         std::thread::available_parallelism().map_or(1, |p| p.get())
     );
-    let stat = static_list(&costs, L, &train, B).unwrap();
-    for b in 1..=B {
-        let v = static_list_losses(&costs, L, &stat[..b], &test).unwrap();
+    let stat = static_list(costs, l, train, levels).unwrap();
+    for b in 1..=levels {
+        let v = static_list_losses(costs, l, &stat[..b], test).unwrap();
         println!("static list of {b}: test loss {:.4}", mean(&v));
     }
     let t_all = Instant::now();
-    for sur in [Surrogate::Hinge, Surrogate::Square] {
+    for &sur in &surrogates {
         let mut previous: Vec<Vec<u32>> = Vec::new();
-        for k in 1..=B {
+        for k in 1..=levels {
+            if per_lambda {
+                let m = best_so_far(costs, l, &previous).unwrap();
+                let losses = marginal_losses(costs, l, &m).unwrap();
+                for &lambda in &lambdas {
+                    let t = Instant::now();
+                    let f = fit(&phi, &losses, train, l, sur, lambda, &opts).unwrap();
+                    let secs = t.elapsed().as_secs_f64();
+                    // Pairs with a positive loss whose score sits at the hinge's kink.
+                    let s = f.scorer.scores(&phi, train).unwrap();
+                    let kink = train
+                        .iter()
+                        .flat_map(|&i| (0..l).map(move |j| (i, j)))
+                        .zip(&s)
+                        .filter(|&((i, j), &v)| losses[i * l + j] > 0.0 && (1.0 + v).abs() < 1e-6)
+                        .count();
+                    println!(
+                        "  {sur:6} level {k} lambda {lambda:.0e}: {secs:6.2} s, {:5} products, \
+                         objective {:.6}, {}, {kink} pairs at the kink",
+                        f.iterations,
+                        f.objective,
+                        if f.converged {
+                            "certified"
+                        } else {
+                            "NOT certified"
+                        }
+                    );
+                }
+            }
             let t = Instant::now();
-            let fit = train_level(
-                &phi, &costs, L, &train, &val, &previous, sur, &lambdas, &opts,
-            )
-            .unwrap();
+            let fit =
+                train_level(&phi, costs, l, train, val, &previous, sur, &lambdas, &opts).unwrap();
             let secs = t.elapsed().as_secs_f64();
             previous.push(fit.predictions.clone());
-            let test_loss = mean(&list_losses(&costs, L, &previous, &test).unwrap());
+            let test_loss = mean(&list_losses(costs, l, &previous, test).unwrap());
             let per: Vec<String> = fit
                 .per_lambda
                 .iter()

@@ -26,7 +26,9 @@
 //! weight space is used instead.
 
 use super::data::{Phi, Standardizer};
-use super::linalg::{axpy, basis, dot, gemm_nt, transpose};
+use super::linalg::{
+    axpy, basis, cholesky, cholesky_solve, dot, gemm_nt, matvec, spd_inverse, transpose,
+};
 
 /// What a solver needs from a feature case.
 pub(crate) trait Design: Sync {
@@ -56,6 +58,17 @@ pub(crate) trait Design: Sync {
     /// whole of `A^T A`: [`super::linalg::basis`] makes the columns of Z orthogonal, so
     /// `A^T A w` is this diagonal times `w` for feasible `w` (up to rounding).
     fn gram_diag(&self) -> Vec<f64>;
+    /// A factorisation of the dual Newton matrix `N = A A^T / lambda + diag(dg)` on the pairs
+    /// with a positive loss (the others are fixed at 0 and never enter), for the interior-point
+    /// method and the direct square solve (see `solvers.rs`). `dg` (`rows x l`) must be positive
+    /// on those pairs. None when the matrix is not numerically positive definite.
+    type Kkt: Sync;
+    fn kkt(&self, dg: &[f64], lambda: f64) -> Option<Self::Kkt>;
+    /// `x = N^-1 b` (`rows x l`; entries of zero-loss pairs are ignored in b and 0 in x).
+    fn kkt_solve(&self, k: &Self::Kkt, b: &[f64], x: &mut [f64]);
+    /// Multiply-adds of one [`Design::kkt`] and of one [`Design::kkt_solve`], and of one
+    /// product with A and one with `A^T` (the unit in which solvers count their work).
+    fn kkt_work(&self) -> (f64, f64, f64);
 }
 
 /// phi(x): per-element weights `U` (`l x r`).
@@ -77,6 +90,8 @@ pub(crate) struct EnvDesign {
     pub kappa: Vec<f64>,
     /// `Lambda = diag(Z^T Z)` (`r`), the eigenvalues of K.
     pub colsq: Vec<f64>,
+    /// The Gram matrix `K = Z Z^T` (`n x n`), for the dual Newton systems.
+    pub gram: Vec<f64>,
     pub losses: Vec<f64>,
 }
 
@@ -171,6 +186,8 @@ impl Reduced<EnvDesign> {
         let kappa = (0..n)
             .map(|i| (0..r).map(|k| (b.z[i * r + k] / colsq[k]).powi(2)).sum())
             .collect();
+        let mut gram = vec![0.0; n * n];
+        gemm_nt(&b.z, n, &b.z, n, r, &mut gram);
         Reduced {
             design: EnvDesign {
                 n,
@@ -182,6 +199,7 @@ impl Reduced<EnvDesign> {
                 zl,
                 kappa,
                 colsq,
+                gram,
                 losses: act_losses,
             },
             q: b.q,
@@ -328,6 +346,126 @@ impl Design for EnvDesign {
         // Block j of A^T A w is centre(Z^T Z u_j) = Lambda u_j for centred u.
         self.colsq.repeat(self.l)
     }
+    type Kkt = EnvKkt;
+    fn kkt(&self, dg: &[f64], lambda: f64) -> Option<EnvKkt> {
+        // In block form, with x_j the duals of element j on its rows with a positive loss
+        // (Z_j those rows of Z) and Y = mean_j Z_j^T x_j (the centring):
+        //   B_j x_j - Z_j Y / lambda = b_j,  B_j = diag(dg_j) + Z_j Z_j^T / lambda,
+        // so x_j = B_j^-1 (b_j + Z_j Y / lambda), and Y solves the r x r system
+        //   S Y = lambda sum_j Z_j^T B_j^-1 b_j,  S = l lambda I - Z^T R Z,
+        //   R = sum_j (B_j^-1 scattered to the rows of element j),
+        // S being positive definite (Z_j^T B_j^-1 Z_j < lambda I).
+        let (n, l, r) = (self.n, self.l, self.r);
+        let mut vars = Vec::with_capacity(l);
+        let mut binv = Vec::with_capacity(l);
+        let mut big_r = vec![0.0; n * n];
+        for j in 0..l {
+            let v: Vec<usize> = (0..n).filter(|&i| self.losses[i * l + j] > 0.0).collect();
+            let nj = v.len();
+            let mut b = vec![0.0; nj * nj];
+            for (p, &i) in v.iter().enumerate() {
+                for (q, &k) in v.iter().enumerate() {
+                    b[p * nj + q] = self.gram[i * n + k] / lambda;
+                }
+                let d = dg[i * l + j];
+                if !(d > 0.0 && d.is_finite()) {
+                    return None;
+                }
+                b[p * nj + p] += d;
+            }
+            let inv = spd_inverse(&b, nj)?;
+            for (p, &i) in v.iter().enumerate() {
+                for (q, &k) in v.iter().enumerate() {
+                    big_r[i * n + k] += inv[p * nj + q];
+                }
+            }
+            vars.push(v);
+            binv.push(inv);
+        }
+        // Z^T R Z via R Z (n x r) and Z^T (R Z).
+        let mut rz = vec![0.0; n * r];
+        gemm_nt(&big_r, n, &self.zt, r, n, &mut rz);
+        let rzt = transpose(&rz, n, r);
+        let mut schur = vec![0.0; r * r];
+        gemm_nt(&self.zt, r, &rzt, r, n, &mut schur);
+        for (k, v) in schur.iter_mut().enumerate() {
+            *v = -*v;
+            if k % (r + 1) == 0 {
+                *v += l as f64 * lambda;
+            }
+        }
+        if r > 0 && !cholesky(&mut schur, r) {
+            return None;
+        }
+        Some(EnvKkt {
+            vars,
+            binv,
+            schur,
+            lambda,
+        })
+    }
+    fn kkt_solve(&self, k: &EnvKkt, b: &[f64], x: &mut [f64]) {
+        let (l, r) = (self.l, self.r);
+        x.fill(0.0);
+        let mut c = vec![0.0; r];
+        let mut bj = Vec::new();
+        let mut tj = Vec::new();
+        for j in 0..l {
+            let v = &k.vars[j];
+            let nj = v.len();
+            bj.clear();
+            bj.extend(v.iter().map(|&i| b[i * l + j]));
+            tj.resize(nj, 0.0);
+            matvec(&k.binv[j], nj, nj, &bj, &mut tj);
+            for (&i, &t) in v.iter().zip(&tj) {
+                axpy(t, &self.z[i * r..(i + 1) * r], &mut c);
+            }
+        }
+        c.iter_mut().for_each(|v| *v *= k.lambda);
+        if r > 0 {
+            cholesky_solve(&k.schur, r, &mut c);
+        }
+        // c is now Y; x_j = B_j^-1 (b_j + Z_j Y / lambda).
+        for j in 0..l {
+            let v = &k.vars[j];
+            let nj = v.len();
+            bj.clear();
+            bj.extend(
+                v.iter()
+                    .map(|&i| b[i * l + j] + dot(&self.z[i * r..(i + 1) * r], &c) / k.lambda),
+            );
+            tj.resize(nj, 0.0);
+            matvec(&k.binv[j], nj, nj, &bj, &mut tj);
+            for (&i, &t) in v.iter().zip(&tj) {
+                x[i * l + j] = t;
+            }
+        }
+    }
+    fn kkt_work(&self) -> (f64, f64, f64) {
+        let (n, l, r) = (self.n as f64, self.l, self.r as f64);
+        let (mut cube, mut sq, mut lin) = (0.0, 0.0, 0.0);
+        for j in 0..l {
+            let nj = (0..self.n)
+                .filter(|&i| self.losses[i * l + j] > 0.0)
+                .count() as f64;
+            cube += nj * nj * nj * 1.5 + nj * nj;
+            sq += 2.0 * nj * nj;
+            lin += 2.0 * nj * r;
+        }
+        let factor = cube + 2.0 * n * n * r + r * r * r / 3.0;
+        (factor, sq + lin + r * r, 2.0 * n * l as f64 * r)
+    }
+}
+
+/// The dual Newton factorisation of the Env design (see its [`Design::kkt`]).
+pub(crate) struct EnvKkt {
+    /// Per element, the rows with a positive loss.
+    vars: Vec<Vec<usize>>,
+    /// Per element, `B_j^-1` on those rows.
+    binv: Vec<Vec<f64>>,
+    /// Cholesky factor of the centring system S (`r x r`).
+    schur: Vec<f64>,
+    lambda: f64,
 }
 
 /// Preconditioner of the Env design.
@@ -417,4 +555,74 @@ impl Design for PairDesign {
         }
         out
     }
+    type Kkt = PairKkt;
+    fn kkt(&self, dg: &[f64], lambda: f64) -> Option<PairKkt> {
+        // Woodbury in weight space: N^-1 = E - E Z (lambda I + Z^T E Z)^-1 Z^T E, E = diag(dg)^-1,
+        // over the pairs with a positive loss.
+        let r = self.r;
+        let vars: Vec<usize> = (0..self.losses.len())
+            .filter(|&k| self.losses[k] > 0.0)
+            .collect();
+        let mut einv = vec![0.0; self.losses.len()];
+        let mut scaled_t = vec![0.0; r * vars.len()];
+        for (p, &k) in vars.iter().enumerate() {
+            let d = dg[k];
+            if !(d > 0.0 && d.is_finite()) {
+                return None;
+            }
+            einv[k] = 1.0 / d;
+            let s = einv[k].sqrt();
+            for c in 0..r {
+                scaled_t[c * vars.len() + p] = s * self.z[k * r + c];
+            }
+        }
+        let mut h = vec![0.0; r * r];
+        gemm_nt(&scaled_t, r, &scaled_t, r, vars.len(), &mut h);
+        for c in 0..r {
+            h[c * r + c] += lambda;
+        }
+        if r > 0 && !cholesky(&mut h, r) {
+            return None;
+        }
+        Some(PairKkt { vars, einv, h })
+    }
+    fn kkt_solve(&self, k: &PairKkt, b: &[f64], x: &mut [f64]) {
+        let r = self.r;
+        x.fill(0.0);
+        let mut t = vec![0.0; r];
+        for &p in &k.vars {
+            if r > 0 {
+                axpy(k.einv[p] * b[p], &self.z[p * r..(p + 1) * r], &mut t);
+            }
+        }
+        if r > 0 {
+            cholesky_solve(&k.h, r, &mut t);
+        }
+        for &p in &k.vars {
+            let zt = if r > 0 {
+                dot(&self.z[p * r..(p + 1) * r], &t)
+            } else {
+                0.0
+            };
+            x[p] = k.einv[p] * (b[p] - zt);
+        }
+    }
+    fn kkt_work(&self) -> (f64, f64, f64) {
+        let r = self.r as f64;
+        let mv = self.losses.iter().filter(|&&v| v > 0.0).count() as f64;
+        (
+            mv * r * r + r * r * r / 3.0,
+            2.0 * mv * r + r * r,
+            2.0 * (self.n * self.l) as f64 * r,
+        )
+    }
+}
+
+/// The dual Newton factorisation of the Pair design (see its [`Design::kkt`]).
+pub(crate) struct PairKkt {
+    vars: Vec<usize>,
+    /// `1 / dg` on the pairs with a positive loss, 0 elsewhere.
+    einv: Vec<f64>,
+    /// Cholesky factor of `lambda I + Z^T E Z` (`r x r`).
+    h: Vec<f64>,
 }

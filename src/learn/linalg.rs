@@ -581,6 +581,43 @@ pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
+/// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
+/// factor: `A^-1 = L^-T L^-1`, with `L^-1` by forward substitution over rows and the product
+/// by [`gemm_nt`]. Returns None when [`cholesky`] finds a non-positive pivot. About
+/// `n^3 / 3 + n^3 / 6 + n^3` multiply-adds, most of them in the fast product.
+pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut low = a.to_vec();
+    if !cholesky(&mut low, n) {
+        return None;
+    }
+    // X = L^-1 (lower), row by row: X_i = (e_i - sum_{k<i} L_ik X_k) / L_ii.
+    let mut x = vec![0.0; n * n];
+    for i in 0..n {
+        let (done, rest) = x.split_at_mut(i * n);
+        let row = &mut rest[..n];
+        row[i] = 1.0;
+        for k in 0..i {
+            let lik = low[i * n + k];
+            if lik != 0.0 {
+                axpy(-lik, &done[k * n..k * n + k + 1], &mut row[..k + 1]);
+            }
+        }
+        let d = 1.0 / low[i * n + i];
+        row[..=i].iter_mut().for_each(|v| *v *= d);
+    }
+    let xt = transpose(&x, n, n);
+    let mut out = vec![0.0; n * n];
+    gemm_nt(&xt, n, &xt, n, n, &mut out);
+    Some(out)
+}
+
+/// `y = A x` for a row-major `m x n` matrix.
+pub(crate) fn matvec(a: &[f64], m: usize, n: usize, x: &[f64], y: &mut [f64]) {
+    for (yi, row) in y.iter_mut().zip(a.chunks_exact(n.max(1))).take(m) {
+        *yi = if n == 0 { 0.0 } else { dot(row, x) };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -590,6 +627,30 @@ mod tests {
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+    }
+
+    #[test]
+    fn spd_inverse_is_an_inverse() {
+        let mut s = 11;
+        for &n in &[1usize, 2, 7, 40] {
+            let g: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
+            let mut a = vec![0.0; n * n];
+            gemm_nt(&g, n, &g, n, n, &mut a);
+            for i in 0..n {
+                a[i * n + i] += 0.1;
+            }
+            let inv = spd_inverse(&a, n).unwrap();
+            let mut prod = vec![0.0; n * n];
+            let inv_t = transpose(&inv, n, n);
+            gemm_nt(&a, n, &inv_t, n, n, &mut prod);
+            for i in 0..n {
+                for j in 0..n {
+                    let want = if i == j { 1.0 } else { 0.0 };
+                    assert!((prod[i * n + j] - want).abs() < 1e-8, "n {n}: {i},{j}");
+                }
+            }
+        }
+        assert!(spd_inverse(&[-1.0], 1).is_none());
     }
 
     #[test]

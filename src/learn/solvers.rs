@@ -294,10 +294,111 @@ fn pcg_square<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     });
     let mut s = vec![0.0; m];
     let objective = objective(d, Surrogate::Square, lambda, &w, &mut s);
-    Solution {
+    let cg = Solution {
         w,
         objective,
         iterations,
+        converged,
+    };
+    if cg.converged {
+        return cg;
+    }
+    let mut direct = kkt_square(d, lambda, tol);
+    direct.iterations += cg.iterations;
+    if direct.converged || direct.objective < cg.objective {
+        direct
+    } else {
+        Solution {
+            iterations: direct.iterations,
+            ..cg
+        }
+    }
+}
+
+/// Refinement steps [`kkt_square`] may take against the exact operator.
+const SQUARE_REFINE: usize = 5;
+
+/// The square objective's optimum from its dual, in one factorisation: with
+/// `l (1 + s)^2 = max_a a (1 + s) - a^2 / (4 l)`, the dual optimum solves
+/// `(A A^T / lambda + diag(1 / (2 l))) a = 1` on the pairs with a positive loss, and
+/// `w = -A^T a / lambda`. [`Design::kkt`] factors that matrix directly (its cost does not
+/// depend on the conditioning that slows conjugate gradients at small lambda); iterative
+/// refinement against the exact operator then polishes `a`, and the stop is the same
+/// certificate as CG's, `||grad J(w)||^2 / (2 lambda) <= tol J(w)`, evaluated at `w`.
+pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64) -> Solution {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    let losses = d.losses();
+    let (factor_work, solve_work, unit) = d.kkt_work();
+    let dg: Vec<f64> = losses
+        .iter()
+        .map(|&l| if l > 0.0 { 0.5 / l } else { 1.0 })
+        .collect();
+    let ones: Vec<f64> = losses
+        .iter()
+        .map(|&l| if l > 0.0 { 1.0 } else { 0.0 })
+        .collect();
+    let mut w = vec![0.0; p];
+    let mut s = vec![0.0; m];
+    let Some(kkt) = d.kkt(&dg, lambda) else {
+        let objective = objective(d, Surrogate::Square, lambda, &w, &mut s);
+        return Solution {
+            w,
+            objective,
+            iterations: products(factor_work, unit),
+            converged: false,
+        };
+    };
+    let mut work = factor_work;
+    let mut a = vec![0.0; m];
+    d.kkt_solve(&kkt, &ones, &mut a);
+    work += solve_work;
+    let (mut ga, mut res, mut da, mut g, mut gs) = (
+        vec![0.0; p],
+        vec![0.0; m],
+        vec![0.0; m],
+        vec![0.0; p],
+        vec![0.0; m],
+    );
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    let mut converged = false;
+    for step in 0..=SQUARE_REFINE {
+        // w(a), J(w), and the gradient certificate.
+        d.adjoint(&a, &mut ga);
+        for k in 0..p {
+            w[k] = -ga[k] / lambda;
+        }
+        let j = objective_grad(d, Surrogate::Square, lambda, &w, &mut s, &mut gs, &mut g);
+        work += 2.0 * unit;
+        if best.as_ref().is_none_or(|(bj, _)| j < *bj) {
+            best = Some((j, w.clone()));
+        }
+        if dot(&g, &g) / (2.0 * lambda) <= tol * j {
+            best = Some((j, w.clone()));
+            converged = true;
+            break;
+        }
+        if step == SQUARE_REFINE {
+            break;
+        }
+        // Refinement: res = 1 - N a, where A A^T a / lambda = -s.
+        for k in 0..m {
+            res[k] = if losses[k] > 0.0 {
+                1.0 + s[k] - dg[k] * a[k]
+            } else {
+                0.0
+            };
+        }
+        d.kkt_solve(&kkt, &res, &mut da);
+        work += solve_work;
+        for (ak, dk) in a.iter_mut().zip(&da) {
+            *ak += dk;
+        }
+    }
+    let (objective, w) = best.unwrap_or((f64::INFINITY, w));
+    Solution {
+        w,
+        objective,
+        iterations: products(work, unit),
         converged,
     }
 }
@@ -454,21 +555,39 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             ..*opts
         },
     );
-    // Newton also stops early when rounding puts a floor under the gap (tiny lambda); ADMM
-    // cannot do better there, so it takes over only from a Newton run that used its budget.
-    if newton.converged || newton.iterations < NEWTON_BUDGET || newton.iterations >= opts.max_iter {
+    if newton.converged {
         return newton;
     }
+    let mut best = newton;
     // ADMM keeps the best point it has seen, starting from Newton's, so it is never worse.
-    let mut sol = admm_hinge(
-        d,
-        lambda,
-        opts.tol,
-        opts.max_iter - newton.iterations,
-        &newton.w,
-    );
-    sol.iterations += newton.iterations;
-    sol
+    // Newton also stops early when rounding puts a floor under its gap (tiny lambda); ADMM
+    // cannot do better there, so it takes over only from a Newton run that used its budget.
+    if best.iterations >= NEWTON_BUDGET && best.iterations < opts.max_iter {
+        let mut admm = admm_hinge(
+            d,
+            lambda,
+            opts.tol,
+            opts.max_iter - best.iterations,
+            &best.w,
+        );
+        admm.iterations += best.iterations;
+        best = admm;
+        if best.converged {
+            return best;
+        }
+    }
+    // The interior-point method certifies where both first-order methods ran out; it has
+    // its own cap (IPM_MAX_ITERS iterations), and its work is added to the count.
+    let mut ipm = ipm_hinge(d, lambda, opts.tol, usize::MAX);
+    ipm.iterations += best.iterations;
+    if ipm.converged || ipm.objective < best.objective {
+        ipm
+    } else {
+        Solution {
+            iterations: ipm.iterations,
+            ..best
+        }
+    }
 }
 
 /// ADMM's initial penalty is `rho = ADMM_RHO sqrt(lambda lbar)`, `lbar` the mean positive
@@ -610,6 +729,237 @@ pub(crate) fn admm_hinge<D: Design>(
         w: best_w,
         objective: best,
         iterations: used,
+        converged,
+    }
+}
+
+/// Interior-point iterations [`ipm_hinge`] may take (it needs 20-40 on every problem seen).
+pub(crate) const IPM_MAX_ITERS: usize = 80;
+
+/// The interior-point start's scale (see [`ipm_hinge`]): on case C's features, scores of
+/// 1, 10, 100 and 1000 at the start took 28, 27, 26 and 25 iterations at lambda = 0.01.
+const IPM_START_SCORE: f64 = 100.0;
+
+/// Work in units of one product with A and one with `A^T` (how `iterations` counts).
+fn products(work: f64, unit: f64) -> usize {
+    (work / unit.max(1.0)).ceil() as usize
+}
+
+/// `x -> N x = A A^T x / lambda + dg x` on the pairs with a positive loss (the exact
+/// operator whose inverse [`Design::kkt`] factors; used for iterative refinement).
+fn kkt_apply<D: Design>(
+    d: &D,
+    dg: &[f64],
+    lambda: f64,
+    x: &[f64],
+    ga: &mut [f64],
+    out: &mut [f64],
+) {
+    d.adjoint(x, ga);
+    d.scores(ga, out);
+    let losses = d.losses();
+    for k in 0..out.len() {
+        out[k] = if losses[k] > 0.0 {
+            out[k] / lambda + dg[k] * x[k]
+        } else {
+            0.0
+        };
+    }
+}
+
+/// `N^-1 b` from the factorisation, with `refine` steps of iterative refinement against the
+/// exact operator (each one product pair and one more solve).
+#[allow(clippy::too_many_arguments)]
+fn kkt_solve_refined<D: Design>(
+    d: &D,
+    k: &D::Kkt,
+    dg: &[f64],
+    lambda: f64,
+    b: &[f64],
+    x: &mut [f64],
+    refine: usize,
+) {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    d.kkt_solve(k, b, x);
+    let (mut res, mut ga, mut dx) = (vec![0.0; m], vec![0.0; p], vec![0.0; m]);
+    for _ in 0..refine {
+        kkt_apply(d, dg, lambda, x, &mut ga, &mut res);
+        for (rk, bk) in res.iter_mut().zip(b) {
+            *rk = bk - *rk;
+        }
+        d.kkt_solve(k, &res, &mut dx);
+        for (xk, dk) in x.iter_mut().zip(&dx) {
+            *xk += dk;
+        }
+    }
+}
+
+/// A primal-dual interior-point method (Mehrotra's predictor-corrector) on the hinge dual,
+/// the box-constrained QP
+///   `max_a D(a) = sum a - ||A^T a||^2 / (2 lambda)`  subject to `0 <= a <= l`
+/// (pairs with `l = 0` have `a = 0` and are left out). Each iteration factors the dual Newton
+/// matrix `A A^T / lambda + diag(z_lo / a + z_hi / (l - a))` once ([`Design::kkt`]: per element
+/// on its rows plus an `r x r` centring system for Env, `r x r` in weight space for Pair)
+/// and solves with it twice, so its cost does not depend on the conditioning of the features
+/// or on lambda; it needs 20-40 iterations where first-order methods need thousands of
+/// products. Every iterate is strictly inside the box, so `w(a) = -A^T a / lambda` and `a`
+/// give the certified gap of [`hinge_gap`], which here is exactly
+/// `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)]` (`lambda w + A^T a = 0`); the method stops when it
+/// is below `tol * J(w)`. Work is reported in products: the factorisation and solves are
+/// converted by their multiply-add counts ([`Design::kkt_work`]).
+pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) -> Solution {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    let losses = d.losses();
+    let vars: Vec<usize> = (0..m).filter(|&k| losses[k] > 0.0).collect();
+    let nv = vars.len().max(1) as f64;
+    let (factor_work, solve_work, unit) = d.kkt_work();
+    let mut work = 0.0;
+    let (mut ga, mut w, mut s) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
+    // Start: a = theta l, theta scaled so the largest score of w(a) is IPM_START_SCORE.
+    let mut a = vec![0.0; m];
+    for &k in &vars {
+        a[k] = losses[k];
+    }
+    d.adjoint(&a, &mut ga);
+    d.scores(&ga, &mut s);
+    work += unit;
+    let smax = vars
+        .iter()
+        .map(|&k| (s[k] / lambda).abs())
+        .fold(0.0, f64::max);
+    let theta = if smax > 0.0 {
+        (IPM_START_SCORE / smax).clamp(1e-6, 0.5)
+    } else {
+        0.5
+    };
+    for &k in &vars {
+        a[k] = theta * losses[k];
+    }
+    let (mut zl, mut zh) = (vec![0.0; m], vec![0.0; m]);
+    let mut best_w = vec![0.0; p];
+    let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut s);
+    let mut converged = false;
+    let mut first = true;
+    let (mut dg, mut rhs) = (vec![0.0; m], vec![0.0; m]);
+    let (mut da, mut dzl, mut dzh) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    let (mut rl, mut rh) = (vec![0.0; m], vec![0.0; m]);
+    for _ in 0..IPM_MAX_ITERS {
+        // w(a), its scores, the primal objective and the certified gap.
+        d.adjoint(&a, &mut ga);
+        for k in 0..p {
+            w[k] = -ga[k] / lambda;
+        }
+        d.scores(&w, &mut s);
+        work += unit;
+        let (mut hinge, mut gap) = (0.0, 0.0);
+        for &k in &vars {
+            let u = 1.0 + s[k];
+            hinge += losses[k] * u.max(0.0);
+            gap += losses[k] * u.max(0.0) - a[k] * u;
+        }
+        let primal = hinge + 0.5 * lambda * dot(&w, &w);
+        if primal < best {
+            best = primal;
+            best_w.copy_from_slice(&w);
+        }
+        if gap <= tol * primal.abs().max(f64::MIN_POSITIVE) {
+            best = primal;
+            best_w.copy_from_slice(&w);
+            converged = true;
+            break;
+        }
+        if products(work + factor_work + 2.0 * solve_work, unit) > budget {
+            break;
+        }
+        // Gradient of the minimised -D: grad_k = -(1 + s_k).
+        if first {
+            // Dual slacks that make the stationarity residual zero, shifted to be positive.
+            for &k in &vars {
+                let g = -(1.0 + s[k]);
+                zl[k] = g.max(0.0) + 1.0;
+                zh[k] = (-g).max(0.0) + 1.0;
+            }
+            first = false;
+        }
+        let mut mu = 0.0;
+        for &k in &vars {
+            let ub = losses[k] - a[k];
+            mu += a[k] * zl[k] + ub * zh[k];
+            dg[k] = zl[k] / a[k] + zh[k] / ub;
+        }
+        mu /= 2.0 * nv;
+        let Some(kkt) = d.kkt(&dg, lambda) else {
+            break;
+        };
+        work += factor_work;
+        // Predictor (sigma = 0), then Mehrotra's corrector.
+        let mut sigma_mu = 0.0;
+        let mut corrector = false;
+        let mut step = 0.0;
+        for _pass in 0..2 {
+            for &k in &vars {
+                let ub = losses[k] - a[k];
+                let g = -(1.0 + s[k]);
+                let rd = g - zl[k] + zh[k];
+                let (cl, ch) = if corrector {
+                    (da[k] * dzl[k], -da[k] * dzh[k])
+                } else {
+                    (0.0, 0.0)
+                };
+                rl[k] = sigma_mu - a[k] * zl[k] - cl;
+                rh[k] = sigma_mu - ub * zh[k] - ch;
+                rhs[k] = -rd + rl[k] / a[k] - rh[k] / ub;
+            }
+            kkt_solve_refined(d, &kkt, &dg, lambda, &rhs, &mut da, 1);
+            work += 2.0 * solve_work + unit;
+            let mut tmax: f64 = 1.0;
+            for &k in &vars {
+                let ub = losses[k] - a[k];
+                dzl[k] = (rl[k] - zl[k] * da[k]) / a[k];
+                dzh[k] = (rh[k] + zh[k] * da[k]) / ub;
+                for (v, dv) in [
+                    (a[k], da[k]),
+                    (ub, -da[k]),
+                    (zl[k], dzl[k]),
+                    (zh[k], dzh[k]),
+                ] {
+                    if dv < 0.0 {
+                        tmax = tmax.min(-v / dv);
+                    }
+                }
+            }
+            if corrector {
+                step = (0.99 * tmax).min(1.0);
+                break;
+            }
+            let mut mu_aff = 0.0;
+            for &k in &vars {
+                let ub = losses[k] - a[k];
+                mu_aff += (a[k] + tmax * da[k]) * (zl[k] + tmax * dzl[k])
+                    + (ub - tmax * da[k]) * (zh[k] + tmax * dzh[k]);
+            }
+            mu_aff /= 2.0 * nv;
+            sigma_mu = (mu_aff / mu).powi(3).min(1.0) * mu;
+            corrector = true;
+        }
+        if !(step > 0.0) {
+            break;
+        }
+        for &k in &vars {
+            a[k] += step * da[k];
+            zl[k] += step * dzl[k];
+            zh[k] += step * dzh[k];
+            // Stay strictly inside the box despite rounding.
+            let lo = 1e-300_f64.max(1e-15 * losses[k]);
+            a[k] = a[k].clamp(lo, losses[k] - lo);
+            zl[k] = zl[k].max(f64::MIN_POSITIVE);
+            zh[k] = zh[k].max(f64::MIN_POSITIVE);
+        }
+    }
+    Solution {
+        w: best_w,
+        objective: best,
+        iterations: products(work, unit),
         converged,
     }
 }

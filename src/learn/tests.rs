@@ -477,6 +477,139 @@ fn hinge_solvers_match_dual_lower_bound() {
     }
 }
 
+/// The interior-point hinge solver and the direct square solve on their own, at the small
+/// lambdas where the first-order methods stall on ill-conditioned features: against the
+/// dense normal equations (square) and against the independent accelerated dual run, whose
+/// dual value is a certified lower bound and whose primal point an upper bound (hinge).
+#[test]
+fn interior_point_and_direct_square_match_independent_optima() {
+    use super::levels::AnyReduced;
+    use super::solvers::{ipm_hinge, kkt_square, Solution};
+    fn both(red: &AnyReduced, lambda: f64) -> (Solution, Solution) {
+        match red {
+            AnyReduced::Env(r) => (
+                ipm_hinge(&r.design, lambda, 1e-9, usize::MAX),
+                kkt_square(&r.design, lambda, 1e-10),
+            ),
+            AnyReduced::Pair(r) => (
+                ipm_hinge(&r.design, lambda, 1e-9, usize::MAX),
+                kkt_square(&r.design, lambda, 1e-10),
+            ),
+        }
+    }
+    for p in cases() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let (xr, dp) = design_rows(&phi, p.l, &rows);
+        let lr = row_losses(&losses, p.l, &rows);
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        let red = AnyReduced::build(&phi, &std, &losses, p.l, &rows);
+        for &lambda in &[0.001, 0.01, 0.1, 1.0, 10.0, 100.0] {
+            let (hinge, square) = both(&red, lambda);
+            // Hinge: certified, reported objective = independent objective of its weights.
+            assert!(
+                hinge.converged,
+                "{:?} lambda {lambda}: IPM not certified",
+                p.kind
+            );
+            let w = red.full_weights(&hinge.w);
+            let s = indep_scores(p.kind, &xr, p.l, &w, dp);
+            let j = indep_objective(&s, &lr, &w, Surrogate::Hinge, lambda);
+            assert!((j - hinge.objective).abs() <= 1e-8 * j);
+            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
+            assert!(
+                j >= dual - 1e-9 * dual.abs() && j <= primal * (1.0 + 1e-9),
+                "{:?} lambda {lambda}: {j} outside the independent [{dual}, {primal}]",
+                p.kind
+            );
+            if primal - dual <= 1e-6 * primal {
+                assert_within_bound("IPM", p.kind, lambda, j, dual);
+            }
+            // Square: the dense KKT optimum.
+            assert!(
+                square.converged,
+                "{:?} lambda {lambda}: direct square",
+                p.kind
+            );
+            let w_opt = square_optimum(p.kind, &xr, &lr, p.l, dp, lambda);
+            let j_opt = indep_objective(
+                &indep_scores(p.kind, &xr, p.l, &w_opt, dp),
+                &lr,
+                &w_opt,
+                Surrogate::Square,
+                lambda,
+            );
+            let w = red.full_weights(&square.w);
+            let s = indep_scores(p.kind, &xr, p.l, &w, dp);
+            let j = indep_objective(&s, &lr, &w, Surrogate::Square, lambda);
+            assert!(
+                (j - j_opt).abs() <= 1e-8 * j_opt,
+                "{:?} lambda {lambda}: square {j} vs {j_opt}",
+                p.kind
+            );
+        }
+    }
+}
+
+/// An ill-conditioned phi(x) problem: environments come in near-duplicate pairs and the
+/// features have a wide spread of scales, so the Gram matrix's condition number is large
+/// (as on case C's HoG features), and d > n.
+fn ill_conditioned(seed: u64, n: usize, l: usize, d: usize) -> Problem {
+    let mut g = rng(seed);
+    let mut x = vec![0.0; n * d];
+    for i in 0..n {
+        for c in 0..d {
+            x[i * d + c] = if i % 2 == 1 {
+                x[(i - 1) * d + c] + 1e-4 * (g.next_f64() - 0.5)
+            } else {
+                (g.next_f64() - 0.5) * 10f64.powf(-3.0 * c as f64 / d as f64)
+            };
+        }
+    }
+    Problem {
+        n,
+        l,
+        d,
+        x,
+        costs: random_costs(&mut g, n, l),
+        kind: FeatureKind::Env,
+    }
+}
+
+/// Every lambda of the grid certified at the pipeline's cap, and the objectives rise with
+/// lambda, as optima must (`J*(lambda)` is non-decreasing): the check that exposed the
+/// uncertified fits of issue 11 (case B's stored objectives fell from 1401 to 654).
+#[test]
+fn objectives_are_certified_and_rise_with_lambda() {
+    let p = ill_conditioned(21, 40, 6, 60);
+    let phi = p.phi();
+    let train: Vec<usize> = (0..30).collect();
+    let val: Vec<usize> = (30..40).collect();
+    let lambdas: Vec<f64> = (-3..=3).map(|e| 10f64.powi(e)).collect();
+    let opts = SolverOpts {
+        max_iter: 2000,
+        ..Default::default()
+    };
+    for sur in [Surrogate::Hinge, Surrogate::Square] {
+        let fit =
+            train_level(&phi, &p.costs, p.l, &train, &val, &[], sur, &lambdas, &opts).unwrap();
+        for pair in fit.per_lambda.windows(2) {
+            assert!(
+                pair[0].objective <= pair[1].objective * (1.0 + 1e-5),
+                "{sur:?}: J({}) = {} > J({}) = {}",
+                pair[0].lambda,
+                pair[0].objective,
+                pair[1].lambda,
+                pair[1].objective
+            );
+        }
+        for r in &fit.per_lambda {
+            assert!(r.converged, "{sur:?} lambda {}: not certified", r.lambda);
+        }
+    }
+}
+
 #[test]
 fn subgradient_approaches_the_optimum() {
     // The paper's method has no stopping test; after 50000 steps on these small problems
