@@ -61,14 +61,18 @@ fn issue9_gc_during_a_run_deletes_nothing_the_run_uses_or_produces() {
     std::fs::remove_dir_all(p.dir.join("artifacts/runs")).unwrap();
     let orphans = p.objects();
     let mut run = p.spawn(&["run", "configs/s.yaml"]);
-    // sample and library are written, costs is under way, no record is final yet.
+    // sample and library are written (costs reads them), costs is under way, no
+    // record is final yet.
     assert!(run.wait_for("run   costs", Duration::from_secs(60)));
     let before: Vec<String> = p
         .objects()
         .into_iter()
         .filter(|k| !orphans.contains(k))
         .collect();
-    assert!(before.len() >= 3, "sample, library, split: {before:?}");
+    for stage in ["sample", "library"] {
+        let key = key_of(&p, stage, &[]);
+        assert!(before.contains(&key), "{stage} {key} not in {before:?}");
+    }
     let gc = p.lp(&["gc"]);
     gc.ok();
     let (code, stderr) = run.finish(Duration::from_secs(120));
@@ -407,4 +411,72 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         .output()
         .unwrap());
     ok.ok();
+}
+
+#[test]
+fn issue12_shards_merge_to_the_same_bytes_as_the_whole_stage() {
+    let whole = Project::new("shards-whole");
+    let parts = Project::new("shards-parts");
+    for p in [&whole, &parts] {
+        p.write("configs/s.yaml", SYNTH);
+    }
+    whole.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    parts
+        .lp(&[
+            "run",
+            "-q",
+            "configs/s.yaml",
+            "--executor",
+            "local",
+            "--shards",
+            "7",
+        ])
+        .ok();
+    for (stage, key, _) in whole.keys("configs/s.yaml", &[]) {
+        assert_eq!(
+            whole.artifact_bytes(&key),
+            parts.artifact_bytes(&key),
+            "{stage}"
+        );
+    }
+    // The shards (7 of costs, 7 of features) are objects of their own until gc.
+    assert_eq!(parts.objects().len(), whole.objects().len() + 14);
+    let gc = parts.lp(&["gc"]);
+    gc.ok();
+    assert!(
+        gc.stdout().contains("removed 14 artifact"),
+        "{}",
+        gc.stdout()
+    );
+    assert_eq!(parts.objects(), whole.objects());
+}
+
+#[test]
+fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
+    let p = Project::new("executor-errors");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "configs/s.yaml", "--executor", "kubernetes"])
+        .fails(2, "unknown executor `kubernetes` (expected local or slurm)");
+    p.lp(&[
+        "run",
+        "configs/s.yaml",
+        "--executor",
+        "slurm",
+        "--shards",
+        "0",
+    ])
+    .fails(2, "--shards must be at least 1");
+    let no_slurm = Run(p
+        .cmd(&["run", "configs/s.yaml", "--executor", "slurm"])
+        .env("PATH", "/nonexistent")
+        .output()
+        .unwrap());
+    no_slurm.fails(2, "`sbatch` is not on PATH");
+    let env = Run(p
+        .cmd(&["run", "configs/s.yaml"])
+        .env("LP_EXECUTOR", "nosuch")
+        .output()
+        .unwrap());
+    env.fails(2, "unknown executor `nosuch`");
+    assert!(p.objects().is_empty(), "a refused run computed something");
 }
