@@ -25,9 +25,11 @@
 //! iterations. When `lambda K^+` dominates (large lambda) a projected Jacobi preconditioner in
 //! weight space is used instead.
 
+use rayon::prelude::*;
+
 use super::data::{Phi, Standardizer};
 use super::linalg::{
-    axpy, basis, cholesky, cholesky_solve, dot, gemm_nt, matvec, spd_inverse, transpose,
+    axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, matvec, spd_inverse, transpose,
 };
 
 /// What a solver needs from a feature case.
@@ -356,24 +358,33 @@ impl Design for EnvDesign {
         //   R = sum_j (B_j^-1 scattered to the rows of element j),
         // S being positive definite (Z_j^T B_j^-1 Z_j < lambda I).
         let (n, l, r) = (self.n, self.l, self.r);
+        // The per-element inverses are independent: computed in parallel.
+        let blocks: Vec<Option<(Vec<usize>, Vec<f64>)>> = (0..l)
+            .into_par_iter()
+            .map(|j| {
+                let v: Vec<usize> = (0..n).filter(|&i| self.losses[i * l + j] > 0.0).collect();
+                let nj = v.len();
+                let mut b = vec![0.0; nj * nj];
+                for (p, &i) in v.iter().enumerate() {
+                    for (q, &k) in v.iter().enumerate() {
+                        b[p * nj + q] = self.gram[i * n + k] / lambda;
+                    }
+                    let d = dg[i * l + j];
+                    if !(d > 0.0 && d.is_finite()) {
+                        return None;
+                    }
+                    b[p * nj + p] += d;
+                }
+                let inv = spd_inverse(&b, nj)?;
+                Some((v, inv))
+            })
+            .collect();
         let mut vars = Vec::with_capacity(l);
         let mut binv = Vec::with_capacity(l);
         let mut big_r = vec![0.0; n * n];
-        for j in 0..l {
-            let v: Vec<usize> = (0..n).filter(|&i| self.losses[i * l + j] > 0.0).collect();
+        for blk in blocks {
+            let (v, inv) = blk?;
             let nj = v.len();
-            let mut b = vec![0.0; nj * nj];
-            for (p, &i) in v.iter().enumerate() {
-                for (q, &k) in v.iter().enumerate() {
-                    b[p * nj + q] = self.gram[i * n + k] / lambda;
-                }
-                let d = dg[i * l + j];
-                if !(d > 0.0 && d.is_finite()) {
-                    return None;
-                }
-                b[p * nj + p] += d;
-            }
-            let inv = spd_inverse(&b, nj)?;
             for (p, &i) in v.iter().enumerate() {
                 for (q, &k) in v.iter().enumerate() {
                     big_r[i * n + k] += inv[p * nj + q];
@@ -394,7 +405,7 @@ impl Design for EnvDesign {
                 *v += l as f64 * lambda;
             }
         }
-        if r > 0 && !cholesky(&mut schur, r) {
+        if r > 0 && !cholesky_blocked(&mut schur, r) {
             return None;
         }
         Some(EnvKkt {
@@ -581,7 +592,7 @@ impl Design for PairDesign {
         for c in 0..r {
             h[c * r + c] += lambda;
         }
-        if r > 0 && !cholesky(&mut h, r) {
+        if r > 0 && !cholesky_blocked(&mut h, r) {
             return None;
         }
         Some(PairKkt { vars, einv, h })

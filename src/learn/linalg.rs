@@ -566,6 +566,81 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
     true
 }
 
+/// Block size of [`cholesky_blocked`].
+const CHOL_BLOCK: usize = 64;
+
+/// [`cholesky`] by blocks of [`CHOL_BLOCK`] columns (right-looking): each block column is
+/// factored by the row method, its rows below the diagonal block by forward substitution,
+/// and the trailing lower triangle is updated by [`gemm_nt`] one block row at a time, so
+/// nearly all of the `n^3 / 3` multiply-adds run in the fast product. Same result as
+/// [`cholesky`] up to rounding; false on a non-positive pivot.
+pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
+    if n <= 2 * CHOL_BLOCK {
+        return cholesky(a, n);
+    }
+    let mut panel = Vec::new();
+    let mut upd = Vec::new();
+    let mut k0 = 0;
+    while k0 < n {
+        let nb = CHOL_BLOCK.min(n - k0);
+        // The diagonal block (already updated by the earlier blocks).
+        for j in k0..k0 + nb {
+            for k in k0..j {
+                let s = a[j * n + k] - dot(&a[j * n + k0..j * n + k], &a[k * n + k0..k * n + k]);
+                a[j * n + k] = s / a[k * n + k];
+            }
+            let s = a[j * n + j] - dot(&a[j * n + k0..j * n + j], &a[j * n + k0..j * n + j]);
+            if s.is_nan() || s <= 0.0 {
+                return false;
+            }
+            a[j * n + j] = s.sqrt();
+        }
+        let start = k0 + nb;
+        if start == n {
+            break;
+        }
+        // The panel below it, row by row: L_ic = (A_ic - L_i,<c . L_c,<c) / L_cc.
+        let m = n - start;
+        panel.clear();
+        panel.resize(m * nb, 0.0);
+        for (p, i) in (start..n).enumerate() {
+            for c in 0..nb {
+                let kc = k0 + c;
+                let s =
+                    a[i * n + kc] - dot(&panel[p * nb..p * nb + c], &a[kc * n + k0..kc * n + kc]);
+                panel[p * nb + c] = s / a[kc * n + kc];
+            }
+            a[i * n + k0..i * n + k0 + nb].copy_from_slice(&panel[p * nb..(p + 1) * nb]);
+        }
+        // Trailing lower triangle: A_ij -= L_i . L_j over the panel, by block rows.
+        let mut b0 = 0;
+        while b0 < m {
+            let rows = CHOL_BLOCK.min(m - b0);
+            let cols = b0 + rows;
+            upd.clear();
+            upd.resize(rows * cols, 0.0);
+            gemm_nt(
+                &panel[b0 * nb..cols * nb],
+                rows,
+                &panel[..cols * nb],
+                cols,
+                nb,
+                &mut upd,
+            );
+            for q in 0..rows {
+                let i = start + b0 + q;
+                let row = &mut a[i * n + start..i * n + start + b0 + q + 1];
+                for (v, u) in row.iter_mut().zip(&upd[q * cols..q * cols + b0 + q + 1]) {
+                    *v -= u;
+                }
+            }
+            b0 += rows;
+        }
+        k0 += nb;
+    }
+    true
+}
+
 /// Solves `L L^T x = b` in place for a factor from [`cholesky`].
 pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
     for i in 0..n {
@@ -581,33 +656,83 @@ pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
-/// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
-/// factor: `A^-1 = L^-T L^-1`, with `L^-1` by forward substitution over rows and the product
-/// by [`gemm_nt`]. Returns None when [`cholesky`] finds a non-positive pivot. About
-/// `n^3 / 3 + n^3 / 6 + n^3` multiply-adds, most of them in the fast product.
-pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mut low = a.to_vec();
-    if !cholesky(&mut low, n) {
-        return None;
-    }
-    // X = L^-1 (lower), row by row: X_i = (e_i - sum_{k<i} L_ik X_k) / L_ii.
+/// `X^T` for `X = L^-1`, L lower triangular (row-major, as [`cholesky_blocked`] leaves it;
+/// the strict upper triangle is ignored). By block rows of [`CHOL_BLOCK`]: the diagonal block
+/// `X_II = L_II^-1` by forward substitution, then `X_I,<I = -X_II (L_I,<I X_<I,<I)`, both
+/// products by [`gemm_nt`]. Row c of the result is column c of `L^-1`.
+fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
     let mut x = vec![0.0; n * n];
-    for i in 0..n {
-        let (done, rest) = x.split_at_mut(i * n);
-        let row = &mut rest[..n];
-        row[i] = 1.0;
-        for k in 0..i {
-            let lik = low[i * n + k];
-            if lik != 0.0 {
-                axpy(-lik, &done[k * n..k * n + k + 1], &mut row[..k + 1]);
+    let mut xt = vec![0.0; n * n];
+    let (mut lblk, mut xtb, mut m, mut xii, mut out) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut i0 = 0;
+    while i0 < n {
+        let nb = CHOL_BLOCK.min(n - i0);
+        for c in 0..nb {
+            let cc = i0 + c;
+            x[cc * n + cc] = 1.0 / low[cc * n + cc];
+            for i in c + 1..nb {
+                let ii = i0 + i;
+                let mut v = 0.0;
+                for k in c..i {
+                    v += low[ii * n + i0 + k] * x[(i0 + k) * n + cc];
+                }
+                x[ii * n + cc] = -v / low[ii * n + ii];
             }
         }
-        let d = 1.0 / low[i * n + i];
-        row[..=i].iter_mut().for_each(|v| *v *= d);
+        if i0 > 0 {
+            lblk.clear();
+            for q in 0..nb {
+                lblk.extend_from_slice(&low[(i0 + q) * n..(i0 + q) * n + i0]);
+            }
+            xtb.clear();
+            for c in 0..i0 {
+                xtb.extend_from_slice(&xt[c * n..c * n + i0]);
+            }
+            m.clear();
+            m.resize(nb * i0, 0.0);
+            gemm_nt(&lblk, nb, &xtb, i0, i0, &mut m);
+            let mt = transpose(&m, nb, i0);
+            xii.clear();
+            for q in 0..nb {
+                xii.extend_from_slice(&x[(i0 + q) * n + i0..(i0 + q) * n + i0 + nb]);
+            }
+            out.clear();
+            out.resize(nb * i0, 0.0);
+            gemm_nt(&xii, nb, &mt, i0, nb, &mut out);
+            for q in 0..nb {
+                for (v, o) in x[(i0 + q) * n..(i0 + q) * n + i0]
+                    .iter_mut()
+                    .zip(&out[q * i0..])
+                {
+                    *v = -o;
+                }
+            }
+        }
+        for q in 0..nb {
+            let i = i0 + q;
+            for c in 0..=i {
+                xt[c * n + i] = x[i * n + c];
+            }
+        }
+        i0 += nb;
     }
-    let xt = transpose(&x, n, n);
+    xt
+}
+
+/// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
+/// factor ([`cholesky_blocked`]): `A^-1 = L^-T L^-1 = T T^T` with `T = (L^-1)^T` from
+/// [`lower_inverse_t`], the product by [`gemm_nt`]. Returns None when the factorisation finds
+/// a non-positive pivot. About `n^3 / 3 + n^3 / 3 + n^3` multiply-adds, nearly all of them in
+/// the fast product.
+pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut low = a.to_vec();
+    if !cholesky_blocked(&mut low, n) {
+        return None;
+    }
+    let t = lower_inverse_t(&low, n);
     let mut out = vec![0.0; n * n];
-    gemm_nt(&xt, n, &xt, n, n, &mut out);
+    gemm_nt(&t, n, &t, n, n, &mut out);
     Some(out)
 }
 
@@ -630,9 +755,35 @@ mod tests {
     }
 
     #[test]
+    fn blocked_cholesky_matches_the_row_method() {
+        let mut s = 5;
+        for &n in &[1usize, 130, 200, 301] {
+            let g: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
+            let mut a = vec![0.0; n * n];
+            gemm_nt(&g, n, &g, n, n, &mut a);
+            for i in 0..n {
+                a[i * n + i] += 0.5;
+            }
+            let (mut x, mut y) = (a.clone(), a.clone());
+            assert!(cholesky(&mut x, n) && cholesky_blocked(&mut y, n));
+            for i in 0..n {
+                for j in 0..=i {
+                    let (u, v) = (x[i * n + j], y[i * n + j]);
+                    assert!(
+                        (u - v).abs() <= 1e-9 * u.abs().max(1.0),
+                        "n {n}: {i},{j}: {u} vs {v}"
+                    );
+                }
+            }
+        }
+        let mut bad = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky_blocked(&mut bad, 2));
+    }
+
+    #[test]
     fn spd_inverse_is_an_inverse() {
         let mut s = 11;
-        for &n in &[1usize, 2, 7, 40] {
+        for &n in &[1usize, 2, 7, 40, 150] {
             let g: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
             let mut a = vec![0.0; n * n];
             gemm_nt(&g, n, &g, n, n, &mut a);
@@ -749,5 +900,60 @@ mod tests {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn time_spd_inverse() {
+        let n = 500;
+        let mut s = 3u64;
+        let g: Vec<f64> = (0..n * n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+            })
+            .collect();
+        let mut a = vec![0.0; n * n];
+        gemm_nt(&g, n, &g, n, n, &mut a);
+        for i in 0..n {
+            a[i * n + i] += 1.0;
+        }
+        let t = std::time::Instant::now();
+        let mut x = a.clone();
+        for _ in 0..5 {
+            x.copy_from_slice(&a);
+            cholesky(&mut x, n);
+        }
+        println!("row cholesky {:?}", t.elapsed() / 5);
+        let t = std::time::Instant::now();
+        for _ in 0..5 {
+            x.copy_from_slice(&a);
+            cholesky_blocked(&mut x, n);
+        }
+        println!("blocked cholesky {:?}", t.elapsed() / 5);
+        let t = std::time::Instant::now();
+        for _ in 0..5 {
+            spd_inverse(&a, n);
+        }
+        println!("spd_inverse {:?}", t.elapsed() / 5);
+        x.copy_from_slice(&a);
+        cholesky_blocked(&mut x, n);
+        let t = std::time::Instant::now();
+        for _ in 0..5 {
+            lower_inverse_t(&x, n);
+        }
+        println!("lower_inverse_t {:?}", t.elapsed() / 5);
+        let t = std::time::Instant::now();
+        let mut out = vec![0.0; n * n];
+        for _ in 0..5 {
+            gemm_nt(&a, n, &a, n, n, &mut out);
+        }
+        println!("gemm n^3 {:?}", t.elapsed() / 5);
     }
 }

@@ -289,21 +289,26 @@ fn pcg_square<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     d.adjoint(&two_l, &mut b);
     b.iter_mut().for_each(|v| *v = -*v);
     let tol = opts.tol;
-    let (w, iterations, converged) = pcg(d, &two_l, lambda, &b, opts.max_iter, |_, rr, dec| {
+    let cap = opts.max_iter.min(SQUARE_CG_BUDGET);
+    let (w, iterations, stopped) = pcg(d, &two_l, lambda, &b, cap, |_, rr, dec| {
         rr / (2.0 * lambda) <= tol * (j0 - dec).max(0.0)
     });
+    // CG's recursive residual can drift below the true one on ill-conditioned problems:
+    // the certificate is re-evaluated from the true gradient at w (one more product).
     let mut s = vec![0.0; m];
-    let objective = objective(d, Surrogate::Square, lambda, &w, &mut s);
+    let (mut gs, mut g) = (vec![0.0; m], vec![0.0; d.dim()]);
+    let objective = objective_grad(d, Surrogate::Square, lambda, &w, &mut s, &mut gs, &mut g);
+    let converged = stopped && dot(&g, &g) / (2.0 * lambda) <= tol * objective;
     let cg = Solution {
         w,
         objective,
-        iterations,
+        iterations: iterations + 1,
         converged,
     };
-    if cg.converged {
+    if cg.converged || cg.iterations >= opts.max_iter {
         return cg;
     }
-    let mut direct = kkt_square(d, lambda, tol);
+    let mut direct = kkt_square(d, lambda, tol, opts.max_iter - cg.iterations);
     direct.iterations += cg.iterations;
     if direct.converged || direct.objective < cg.objective {
         direct
@@ -318,6 +323,12 @@ fn pcg_square<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// Refinement steps [`kkt_square`] may take against the exact operator.
 const SQUARE_REFINE: usize = 5;
 
+/// Products conjugate gradients get on the square objective before the direct solve
+/// ([`kkt_square`]) takes over: CG certifies within a few dozen products at large lambda,
+/// and at small lambda (case C's features, lambda <= 1) does not certify within thousands,
+/// where one factorisation costs a few hundred.
+const SQUARE_CG_BUDGET: usize = 300;
+
 /// The square objective's optimum from its dual, in one factorisation: with
 /// `l (1 + s)^2 = max_a a (1 + s) - a^2 / (4 l)`, the dual optimum solves
 /// `(A A^T / lambda + diag(1 / (2 l))) a = 1` on the pairs with a positive loss, and
@@ -325,10 +336,20 @@ const SQUARE_REFINE: usize = 5;
 /// depend on the conditioning that slows conjugate gradients at small lambda); iterative
 /// refinement against the exact operator then polishes `a`, and the stop is the same
 /// certificate as CG's, `||grad J(w)||^2 / (2 lambda) <= tol J(w)`, evaluated at `w`.
-pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64) -> Solution {
+pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) -> Solution {
     let (m, p) = (d.rows() * d.l(), d.dim());
     let losses = d.losses();
     let (factor_work, solve_work, unit) = d.kkt_work();
+    if products(factor_work + solve_work + 2.0 * unit, unit) > budget {
+        let w = vec![0.0; p];
+        let mut s = vec![0.0; m];
+        return Solution {
+            objective: objective(d, Surrogate::Square, lambda, &w, &mut s),
+            w,
+            iterations: 0,
+            converged: false,
+        };
+    }
     let dg: Vec<f64> = losses
         .iter()
         .map(|&l| if l > 0.0 { 0.5 / l } else { 1.0 })
@@ -377,7 +398,7 @@ pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64) -> Solution {
             converged = true;
             break;
         }
-        if step == SQUARE_REFINE {
+        if step == SQUARE_REFINE || products(work + solve_work + 2.0 * unit, unit) > budget {
             break;
         }
         // Refinement: res = 1 - N a, where A A^T a / lambda = -s.
@@ -540,6 +561,12 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
 
+/// Products ADMM gets before [`hinge_fast`] hands over to the interior-point method: ADMM
+/// certifies quickly at large lambda or not at all (on case C's features at lambda <= 1 it
+/// does not within thousands), while one interior-point iteration at case C's size costs a
+/// few hundred products.
+const ADMM_BUDGET: usize = 700;
+
 /// The fast hinge solver: Newton-CG ([`newton_hinge`]) for up to [`NEWTON_BUDGET`] products,
 /// then, if its gap test is not met, ADMM ([`admm_hinge`]) from Newton's best point for the
 /// rest of `opts.max_iter`. Newton is quick when few pairs sit on the hinge's kink at the
@@ -567,7 +594,7 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             d,
             lambda,
             opts.tol,
-            opts.max_iter - best.iterations,
+            (opts.max_iter - best.iterations).min(ADMM_BUDGET),
             &best.w,
         );
         admm.iterations += best.iterations;
@@ -576,9 +603,12 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             return best;
         }
     }
-    // The interior-point method certifies where both first-order methods ran out; it has
-    // its own cap (IPM_MAX_ITERS iterations), and its work is added to the count.
-    let mut ipm = ipm_hinge(d, lambda, opts.tol, usize::MAX);
+    // The interior-point method certifies where both first-order methods ran out, within
+    // the rest of the budget (and at most IPM_MAX_ITERS iterations).
+    if best.iterations >= opts.max_iter {
+        return best;
+    }
+    let mut ipm = ipm_hinge(d, lambda, opts.tol, opts.max_iter - best.iterations);
     ipm.iterations += best.iterations;
     if ipm.converged || ipm.objective < best.objective {
         ipm
@@ -942,7 +972,7 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
             sigma_mu = (mu_aff / mu).powi(3).min(1.0) * mu;
             corrector = true;
         }
-        if !(step > 0.0) {
+        if step.is_nan() || step <= 0.0 {
             break;
         }
         for &k in &vars {

@@ -489,11 +489,11 @@ fn interior_point_and_direct_square_match_independent_optima() {
         match red {
             AnyReduced::Env(r) => (
                 ipm_hinge(&r.design, lambda, 1e-9, usize::MAX),
-                kkt_square(&r.design, lambda, 1e-10),
+                kkt_square(&r.design, lambda, 1e-10, usize::MAX),
             ),
             AnyReduced::Pair(r) => (
                 ipm_hinge(&r.design, lambda, 1e-9, usize::MAX),
-                kkt_square(&r.design, lambda, 1e-10),
+                kkt_square(&r.design, lambda, 1e-10, usize::MAX),
             ),
         }
     }
@@ -1265,5 +1265,78 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
             &opts,
         )
         .is_err());
+    }
+}
+
+/// lp's fast solvers at every lambda of the paper's grid, both surrogates, against an
+/// independent optimum: cvxpy's primal solved by Clarabel at tight tolerances
+/// (tests/python/level_reference.py), on an ill-conditioned phi(x) problem (d > n,
+/// near-duplicate environments, feature scales over three decades, as case C's HoG
+/// features) and a phi(x, xi) one. Every fit must be certified, and its objective within the
+/// certified 1e-5 (plus Clarabel's own accuracy) of the reference.
+#[test]
+fn fits_match_cvxpy_clarabel_at_every_lambda() {
+    let lambdas = [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1000.0];
+    let problems = [
+        ill_conditioned(5, 24, 5, 40),
+        Problem::random(8, FeatureKind::Pair, 12, 4, 6),
+    ];
+    for (k, p) in problems.iter().enumerate() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let (xr, _) = design_rows(&phi, p.l, &rows);
+        let lr = row_losses(&losses, p.l, &rows);
+        let kind = match p.kind {
+            FeatureKind::Env => "env",
+            FeatureKind::Pair => "pair",
+        };
+        let json = serde_json::json!({
+            "kind": kind, "l": p.l, "x": xr, "losses": lr,
+            "lambdas": lambdas, "surrogates": ["hinge", "square"],
+        });
+        let path = std::env::temp_dir().join(format!(
+            "lp-level-reference-{}-{k}.json",
+            std::process::id()
+        ));
+        std::fs::write(&path, json.to_string()).unwrap();
+        let out = crate::testing::python_reference(
+            "level_reference.py",
+            &["cvxpy".to_string(), path.display().to_string()],
+        );
+        let _ = std::fs::remove_file(&path);
+        let mut seen = 0;
+        for line in out.lines() {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            let sur = <Surrogate as crate::names::Named>::parse_or_explain(f[0]).unwrap();
+            let lambda: f64 = f[1].parse().unwrap();
+            let j_ref: f64 = f[2].parse().unwrap();
+            assert_eq!(
+                f[3], "optimal",
+                "{kind} {sur:?} lambda {lambda}: Clarabel {}",
+                f[3]
+            );
+            let fit = fit(
+                &phi,
+                &losses,
+                &rows,
+                p.l,
+                sur,
+                lambda,
+                &SolverOpts::default(),
+            )
+            .unwrap();
+            assert!(
+                fit.converged,
+                "{kind} {sur:?} lambda {lambda}: not certified"
+            );
+            assert!(
+                (fit.objective - j_ref).abs() <= 2e-5 * j_ref,
+                "{kind} {sur:?} lambda {lambda}: lp {} vs cvxpy/Clarabel {j_ref}",
+                fit.objective
+            );
+            seen += 1;
+        }
+        assert_eq!(seen, 2 * lambdas.len(), "{kind}: reference printed {out:?}");
     }
 }

@@ -30,7 +30,8 @@ use crate::table::Table;
 crate::named_enum! {
     /// Which solver fits each level.
     pub enum SolverName: "solver" {
-        /// Conjugate gradients (square) / Newton-CG then ADMM (hinge), to a certified tolerance.
+        /// Conjugate gradients then a direct solve (square) / Newton-CG, ADMM, then an
+        /// interior-point method (hinge), to a certified tolerance.
         Fast = "fast",
         /// The paper's primal subgradient method.
         Subgradient = "subgradient",
@@ -88,7 +89,7 @@ impl Default for TrainParams {
             surrogates: vec![Surrogate::Hinge, Surrogate::Square],
             lambdas: vec![1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3],
             solver: SolverName::Fast,
-            max_iterations: 2000,
+            max_iterations: 30000,
             loss_regression: true,
             appended: true,
             element_weights: false,
@@ -173,7 +174,9 @@ impl StageImpl for TrainLevel {
         // 2: preconditioned CG (square) and smoothed Newton-CG (hinge) solvers.
         // 3: hinge hands over to ADMM after 300 Newton-CG products; cancellation-free gap.
         // 4: out-of-fold marginals (train.marginals, train.folds); tables say which.
-        4
+        // 5: certified at small lambda: interior-point hinge and direct square solves after
+        //    the first-order methods, default cap 30000 products (was 2000).
+        5
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
