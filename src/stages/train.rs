@@ -30,7 +30,8 @@ use crate::table::Table;
 crate::named_enum! {
     /// Which solver fits each level.
     pub enum SolverName: "solver" {
-        /// Conjugate gradients (square) / Newton-CG then ADMM (hinge), to a certified tolerance.
+        /// Conjugate gradients then a direct solve (square) / Newton-CG, ADMM, then an
+        /// interior-point method (hinge), to a certified tolerance.
         Fast = "fast",
         /// The paper's primal subgradient method.
         Subgradient = "subgradient",
@@ -108,7 +109,7 @@ impl Default for TrainParams {
             surrogates: vec![Surrogate::Hinge, Surrogate::Square],
             lambdas: vec![1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3],
             solver: SolverName::Fast,
-            max_iterations: 2000,
+            max_iterations: 30000,
             loss_regression: true,
             appended: true,
             element_weights: false,
@@ -206,7 +207,9 @@ impl StageImpl for TrainLevel {
         // 5: every score one fixed-order dot (`learn::scorer`), so a prediction is a
         //    function of its environment alone (`lp predict` gives the stored elements).
         // 6: the bias feature's value (train.bias), chosen on validation; tables say which.
-        6
+        // 7: certified at small lambda: interior-point hinge and direct square solves after
+        //    the first-order methods, default cap 30000 products (was 2000).
+        7
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
