@@ -516,8 +516,7 @@ pub fn train_level_cv(
                     .map(|(&i, _)| i)
                     .collect();
                 let std_f = Standardizer::fit(phi, &rows_in)?;
-                let red =
-                    AnyReduced::build_biased(phi, &std_f, losses, l, &rows_in, chosen.bias);
+                let red = AnyReduced::build_biased(phi, &std_f, losses, l, &rows_in, chosen.bias);
                 let (w, _, _, _) = red.solve_unbiased(surrogate, chosen.lambda, opts, chosen.bias);
                 let s = Scorer::new(phi.kind(), l, std_f, w)?;
                 let pred = s.predict(phi, &held)?;

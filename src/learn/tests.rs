@@ -1327,7 +1327,11 @@ fn a_bias_feature_of_b_matches_the_dense_optimum_with_b_in_the_rows() {
         }
         // The objective reported is the biased problem's: J at the dense optimum.
         let j = indep_objective(&want, &lr, &w_opt, Surrogate::Square, lambda);
-        assert!((f.objective - j).abs() <= 1e-7 * j, "{} vs {j}", f.objective);
+        assert!(
+            (f.objective - j).abs() <= 1e-7 * j,
+            "{} vs {j}",
+            f.objective
+        );
     }
 }
 
@@ -1388,10 +1392,7 @@ fn bias_candidates_are_chosen_on_validation_and_ignored_for_pair_features() {
     .unwrap();
     assert!(f.per_lambda.iter().all(|r| r.bias == 1.0));
     assert_eq!(f.per_lambda.len(), lambdas.len());
-    let bad = CrossFit {
-        bias: &[0.0],
-        ..cv
-    };
+    let bad = CrossFit { bias: &[0.0], ..cv };
     assert!(train_level_cv(
         &p.phi(),
         &p.costs,
