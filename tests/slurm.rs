@@ -64,6 +64,18 @@ fn computed_lines(p: &Project) -> Vec<String> {
     lines
 }
 
+/// Every shard's "computed" line appears at most once in the logs.
+fn assert_no_shard_computed_twice(p: &Project) {
+    let computed = computed_lines(p);
+    let mut shards: Vec<&str> = computed
+        .iter()
+        .map(|l| l.split(" computed").next().unwrap_or(l))
+        .collect();
+    let n = shards.len();
+    shards.dedup();
+    assert_eq!(shards.len(), n, "a shard was computed twice: {computed:?}");
+}
+
 #[test]
 fn issue12_slurm_shards_are_byte_identical_to_local_and_a_rerun_submits_nothing() {
     if !slurm() {
@@ -157,14 +169,7 @@ fn issue12_killing_lp_while_the_array_runs_computes_no_shard_twice() {
         err.contains("submitted by an earlier run") || !err.contains("submitted Slurm job"),
         "{err}"
     );
-    let computed = computed_lines(&p);
-    let mut shards: Vec<&str> = computed
-        .iter()
-        .map(|l| l.split(" computed").next().unwrap_or(l))
-        .collect();
-    let n = shards.len();
-    shards.dedup();
-    assert_eq!(shards.len(), n, "a shard was computed twice: {computed:?}");
+    assert_no_shard_computed_twice(&p);
     p.assert_objects_complete();
     let q = Project::new("slurm-kill-ref");
     q.write("configs/s.yaml", SLOW);
@@ -245,13 +250,6 @@ fn issue12_an_array_whose_id_was_never_written_down_is_still_adopted() {
         "{}",
         again.stderr()
     );
-    let computed = computed_lines(&p);
-    let mut shards: Vec<&str> = computed
-        .iter()
-        .map(|l| l.split(" computed").next().unwrap_or(l))
-        .collect();
-    let n = shards.len();
-    shards.dedup();
-    assert_eq!(shards.len(), n, "a shard was computed twice: {computed:?}");
+    assert_no_shard_computed_twice(&p);
     p.assert_objects_complete();
 }

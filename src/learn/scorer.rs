@@ -145,27 +145,11 @@ impl Scorer {
 }
 
 /// `sum_t a_t b_t` in a fixed order (four running sums, combined as `(s0 + s2) + (s1 + s3)`,
-/// then the tail): the one summation every score uses, written here so that no change to
-/// the solvers' kernels can change a stored prediction. `numpy`'s `@` sums in another order,
+/// then the tail; `linalg::dot`): the one summation every score uses. A change to that
+/// kernel changes stored predictions, so it needs a `train_level` version bump. `numpy`'s `@` sums in another order,
 /// so its scores agree to rounding (about 1e-15 relative), not bit for bit.
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let ca = a.chunks_exact(4);
-    let cb = b.chunks_exact(4);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        acc[0] += x[0] * y[0];
-        acc[1] += x[1] * y[1];
-        acc[2] += x[2] * y[2];
-        acc[3] += x[3] * y[3];
-    }
-    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
+    super::linalg::dot(a, b)
 }
 
 /// Free-function form of [`Scorer::scores`].

@@ -422,19 +422,7 @@ pub fn compute_shard(
     };
     let out = imp.run(&job).map_err(|StageError(m)| stage_err(m))?;
     let shard_instance = format!("{}[{index}/{n}]", node.instance);
-    let prov = Provenance {
-        key: &key,
-        stage: &node.kind,
-        instance: &shard_instance,
-        version: node.version,
-        params: &node.params,
-        inputs: node
-            .inputs
-            .iter()
-            .map(|&j| (dag.nodes[j].instance.clone(), dag.nodes[j].key.clone()))
-            .collect(),
-        notes: imp.notes(&dag.resolved),
-    };
+    let prov = provenance(dag, node, imp, &key, &shard_instance);
     store.write(&prov, &out, t0.elapsed().as_secs_f64(), threads)?;
     Ok(true)
 }
@@ -527,19 +515,7 @@ fn compute(
     };
     drop(progress);
     let secs = t0.elapsed().as_secs_f64();
-    let prov = Provenance {
-        key: &node.key,
-        stage: &node.kind,
-        instance: &node.instance,
-        version: node.version,
-        params: &node.params,
-        inputs: node
-            .inputs
-            .iter()
-            .map(|&j| (dag.nodes[j].instance.clone(), dag.nodes[j].key.clone()))
-            .collect(),
-        notes: imp.notes(&dag.resolved),
-    };
+    let prov = provenance(dag, node, imp, &node.key, &node.instance);
     let rows = out.tables.first().map_or(0, |(_, t)| t.n_rows());
     store.write(&prov, &out, secs, threads)?;
     lock(loaded).insert(
@@ -620,4 +596,28 @@ pub fn publish(
     fs::rename(&tmp, &dest).map_err(io(&dest))?;
     let _ = fs::remove_dir_all(&old);
     Ok(Some(dest))
+}
+
+/// The provenance of `node`'s artifact (or of one of its shards, under `key` and
+/// `instance`): its stage, version, params, inputs and the stage's notes.
+fn provenance<'a>(
+    dag: &Dag,
+    node: &'a Node,
+    imp: &dyn super::stage::StageImpl,
+    key: &'a str,
+    instance: &'a str,
+) -> Provenance<'a> {
+    Provenance {
+        key,
+        stage: &node.kind,
+        instance,
+        version: node.version,
+        params: &node.params,
+        inputs: node
+            .inputs
+            .iter()
+            .map(|&j| (dag.nodes[j].instance.clone(), dag.nodes[j].key.clone()))
+            .collect(),
+        notes: imp.notes(&dag.resolved),
+    }
 }
