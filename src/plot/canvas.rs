@@ -129,7 +129,12 @@ impl Canvas {
         } else {
             0.0
         };
-        if a <= 0.0 {
+        self.mix_at(x, y, c, a);
+    }
+
+    /// `pixel = (1 - a) * pixel + a * c` at an in-canvas pixel, `a` as given.
+    fn mix_at(&mut self, x: i64, y: i64, c: Rgb, a: f64) {
+        if a <= 0.0 || x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
             return;
         }
         let i = 3 * (y as usize * self.width + x as usize);
@@ -302,6 +307,64 @@ impl Canvas {
         for (k, &m) in mask.iter().enumerate() {
             if m > 0.0 {
                 self.blend((i0 + k % bw) as i64, (j0 + k / bw) as i64, c, m as f64);
+            }
+        }
+    }
+
+    /// Fills the polygon through `pts` (closed, even-odd rule) with `c` at opacity
+    /// `alpha`: `pixel = (1 - alpha * cov) * pixel + alpha * cov * c`, where `cov` is
+    /// the fraction of a 4 x 4 grid of samples in the pixel that fall inside (rounded
+    /// to 0 or 1 with anti-aliasing off, so a translucent fill stays translucent).
+    /// Non-finite vertices make it draw nothing.
+    pub fn fill_polygon(&mut self, pts: &[(f64, f64)], c: Rgb, alpha: f64) {
+        const SUB: usize = 4;
+        if pts.len() < 3 || !pts.iter().all(|p| p.0.is_finite() && p.1.is_finite()) {
+            return;
+        }
+        let fold = |f: fn(f64, f64) -> f64, init: f64, y: bool| {
+            pts.iter()
+                .fold(init, |m, p| f(m, if y { p.1 } else { p.0 }))
+        };
+        let (i0, i1) = self.clip_span(
+            fold(f64::min, f64::INFINITY, false),
+            fold(f64::max, f64::NEG_INFINITY, false),
+            self.width,
+        );
+        let (j0, j1) = self.clip_span(
+            fold(f64::min, f64::INFINITY, true),
+            fold(f64::max, f64::NEG_INFINITY, true),
+            self.height,
+        );
+        let bw = i1 - i0;
+        let mut counts = vec![0u8; bw];
+        let mut xs: Vec<f64> = Vec::new();
+        for j in j0..j1 {
+            counts.iter_mut().for_each(|c| *c = 0);
+            for sj in 0..SUB {
+                let y = j as f64 + (sj as f64 + 0.5) / SUB as f64;
+                xs.clear();
+                for (k, &(ax, ay)) in pts.iter().enumerate() {
+                    let (bx, by) = pts[(k + 1) % pts.len()];
+                    if (ay <= y) != (by <= y) {
+                        xs.push(ax + (y - ay) / (by - ay) * (bx - ax));
+                    }
+                }
+                xs.sort_by(f64::total_cmp);
+                for span in xs.chunks_exact(2) {
+                    // Samples at i + (si + 1/2) / SUB in [span[0], span[1]).
+                    let first = ((span[0] * SUB as f64 - 0.5).ceil().max(0.0)) as usize;
+                    let end = ((span[1] * SUB as f64 - 0.5).ceil().max(0.0)) as usize;
+                    for s in first.max(i0 * SUB)..end.min(i1 * SUB) {
+                        counts[s / SUB - i0] += 1;
+                    }
+                }
+            }
+            for (k, &n) in counts.iter().enumerate() {
+                let mut cov = n as f64 / (SUB * SUB) as f64;
+                if !self.antialias {
+                    cov = if cov >= 0.5 { 1.0 } else { 0.0 };
+                }
+                self.mix_at((i0 + k) as i64, j as i64, c, alpha.clamp(0.0, 1.0) * cov);
             }
         }
     }
@@ -515,6 +578,48 @@ mod tests {
         let ratio = ink(&dashed) / ink(&solid);
         // Dashes have round caps, so each 6 px dash inks 6 + w = 8 px of every 10.
         assert!((ratio - 0.8).abs() < 0.03, "dash ratio {ratio}");
+    }
+
+    #[test]
+    fn polygon_fill_covers_its_area_at_its_opacity() {
+        let mut cv = Canvas::new(100, 100, Rgb::WHITE).unwrap();
+        // A triangle of area 0.5 * 80 * 60 = 2400 and a square hole-free quad.
+        cv.fill_polygon(&[(10.3, 20.0), (90.3, 20.0), (50.0, 80.0)], Rgb::BLACK, 1.0);
+        assert!(
+            (ink(&cv) - 2400.0).abs() / 2400.0 < 0.01,
+            "ink {}",
+            ink(&cv)
+        );
+        assert_eq!(cv.get(50, 40), Some(Rgb::BLACK));
+        assert_eq!(cv.get(50, 90), Some(Rgb::WHITE));
+        // Opacity 0.25: a quarter of the way to the colour, inside only.
+        let mut cv = Canvas::new(40, 40, Rgb::WHITE).unwrap();
+        cv.fill_polygon(
+            &[(10.0, 10.0), (30.0, 10.0), (30.0, 30.0), (10.0, 30.0)],
+            Rgb::BLACK,
+            0.25,
+        );
+        assert_eq!(cv.get(20, 20), Some(Rgb(191, 191, 191)));
+        assert_eq!(cv.get(9, 20), Some(Rgb::WHITE));
+        assert_eq!(cv.get(30, 20), Some(Rgb::WHITE));
+        assert!((ink(&cv) - 0.25 * 400.0).abs() < 1.0, "ink {}", ink(&cv));
+        // Anti-aliasing off rounds the coverage, not the opacity.
+        let mut cv = Canvas::new(40, 40, Rgb::WHITE).unwrap();
+        cv.set_antialias(false);
+        cv.fill_polygon(
+            &[(10.4, 10.0), (30.0, 10.0), (30.0, 30.0)],
+            Rgb::BLACK,
+            0.25,
+        );
+        assert!(cv
+            .pixels()
+            .chunks(3)
+            .all(|p| p == [255; 3] || p == [191; 3]));
+        // Degenerate input draws nothing.
+        let before = cv.clone();
+        cv.fill_polygon(&[(1.0, 1.0), (f64::NAN, 3.0), (5.0, 5.0)], Rgb::BLACK, 1.0);
+        cv.fill_polygon(&[(1.0, 1.0), (3.0, 3.0)], Rgb::BLACK, 1.0);
+        assert_eq!(cv, before);
     }
 
     #[test]

@@ -1,14 +1,17 @@
 //! Figures for reports: the loss-against-list-size chart and figure composition.
 //!
 //! [`line_chart`] draws the paper's kind of result (mean loss at list sizes
-//! 1..B per method, with bootstrap intervals) and nothing else, so it needs no
+//! 1..B per method, with bootstrap intervals) and little else, so it needs no
 //! configuration language: the layout is computed from the text sizes, y ticks
 //! are "nice" steps (1, 2 or 5 times a power of ten), integer x data gets integer
-//! ticks, and the legend goes in the first corner of the plot (top right, top
+//! ticks, a log x axis (for lambda) gets decade ticks ([`log_ticks`]), and the
+//! legend goes in the first corner of the plot (top right, top
 //! left, bottom right, bottom left) where it hides no data, else outside on the
 //! right, shrinking the plot, so it never hides a curve. When
-//! intervals are drawn, series are dodged a few pixels sideways so overlapping
-//! error bars stay readable. Composition is two functions, [`panel_grid`] and
+//! intervals are drawn as error bars, series are dodged a few pixels sideways so
+//! overlapping error bars stay readable; a series may instead draw its intervals
+//! as a translucent band (a spread over sweep points), and ring chosen points.
+//! Composition is two functions, [`panel_grid`] and
 //! [`with_caption`], over plain canvases, so any drawing can become a panel.
 
 use super::canvas::{Canvas, PixelRect, Rgb, Viewport, MAX_SIDE};
@@ -52,12 +55,19 @@ pub struct Point {
 }
 
 /// A named curve; `color` defaults to `PALETTE[index % 10]`.
+///
+/// With `band`, the points' intervals are drawn as one shaded band (the polygon
+/// between the polylines through the lows and the highs, in the series' colour at
+/// [`BAND_ALPHA`], behind every line) instead of error bars. `rings` are indices
+/// into `points` circled with a ring (a chosen value, say).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Series {
     pub name: String,
     pub points: Vec<Point>,
     pub color: Option<Rgb>,
     pub dashed: bool,
+    pub band: bool,
+    pub rings: Vec<usize>,
 }
 
 impl Series {
@@ -67,12 +77,19 @@ impl Series {
             points,
             color: None,
             dashed: false,
+            band: false,
+            rings: Vec::new(),
         }
     }
 }
 
+/// Opacity of a series' band over the background.
+pub const BAND_ALPHA: f64 = 0.2;
+
 /// What [`line_chart`] draws. `y_range: None` fits the data (from 0 when the
 /// data are non-negative and reach down to at least half their maximum).
+/// `x_log` puts x on a log scale (every x must be positive), ticked by
+/// [`log_ticks`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct LineChartSpec {
     pub title: String,
@@ -82,6 +99,7 @@ pub struct LineChartSpec {
     pub height: usize,
     pub series: Vec<Series>,
     pub y_range: Option<(f64, f64)>,
+    pub x_log: bool,
 }
 
 impl Default for LineChartSpec {
@@ -94,6 +112,7 @@ impl Default for LineChartSpec {
             height: 500,
             series: Vec::new(),
             y_range: None,
+            x_log: false,
         }
     }
 }
@@ -148,6 +167,80 @@ fn label(v: f64, step: f64) -> String {
     }
 }
 
+/// `10^k`, parsed from its decimal text so that it is the double nearest the power.
+fn pow10(k: i32) -> f64 {
+    format!("1e{k}").parse().unwrap_or(f64::NAN)
+}
+
+/// Ticks for a log axis over [lo, hi] (0 < lo < hi, in data units): the decades
+/// inside, every one when there are at most 9, else every 2nd, 3rd, ... decade
+/// (multiples of the step, so 10^-6, 10^-3, 1, 10^3); when fewer than two decades
+/// fall inside, 1, 2 and 5 times the powers of ten, then 1..9 times them, then
+/// linear nice steps, so there are always at least two ticks unless the range is
+/// empty.
+pub fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return Vec::new();
+    }
+    let (a, b) = (lo.log10(), hi.log10());
+    let (k0, k1) = ((a - 1e-9).ceil() as i32, (b + 1e-9).floor() as i32);
+    if k1 > k0 {
+        let step = ((k1 - k0) as f64 / 8.0).ceil().max(1.0) as i32;
+        return (k0..=k1)
+            .filter(|k| k.rem_euclid(step) == 0)
+            .map(pow10)
+            .collect();
+    }
+    let inside = |v: &f64| *v >= lo * (1.0 - 1e-9) && *v <= hi * (1.0 + 1e-9);
+    for mantissas in [
+        &[1.0, 2.0, 5.0][..],
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
+    ] {
+        let t: Vec<f64> = (k1 - 1..=k0 + 1)
+            .flat_map(|k| mantissas.iter().map(move |m| m * pow10(k)))
+            .filter(inside)
+            .collect();
+        if t.len() >= 2 {
+            return t;
+        }
+    }
+    ticks(lo, hi, nice_step(hi - lo, 4))
+}
+
+/// The label of a log-axis tick: plain decimals from 0.001 to 1000 (`0.01`, `20`),
+/// powers of ten beyond (`10⁻⁴`, `2×10⁵`).
+pub fn log_label(v: f64) -> String {
+    if !(v > 0.0 && v.is_finite()) {
+        return format!("{v}");
+    }
+    let k = (v.log10() + 1e-9).floor() as i32;
+    let m = v / pow10(k);
+    if (-3..=3).contains(&k) {
+        // The fewest decimals that give the value back (to rounding).
+        let d = (0..12)
+            .find(|&d| {
+                (format!("{v:.d$}").parse::<f64>().unwrap_or(f64::NAN) - v).abs() <= 1e-9 * v
+            })
+            .unwrap_or(12);
+        return format!("{v:.d$}");
+    }
+    const SUP: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
+    let exp: String = k
+        .to_string()
+        .chars()
+        .map(|c| match c.to_digit(10) {
+            Some(d) => SUP[d as usize],
+            None => '⁻',
+        })
+        .collect();
+    if (m - 1.0).abs() < 1e-9 {
+        format!("10{exp}")
+    } else {
+        let m = format!("{m:.1}");
+        format!("{}×10{exp}", m.trim_end_matches('0').trim_end_matches('.'))
+    }
+}
+
 /// The chart of `spec` (see the module doc for the layout rules).
 pub fn line_chart(spec: &LineChartSpec) -> Result<Canvas, PlotError> {
     render(spec).map(|(canvas, _)| canvas)
@@ -167,13 +260,27 @@ fn render(spec: &LineChartSpec) -> Result<(Canvas, Viewport), PlotError> {
     draw(spec, &ax, false, 0).map(|(cv, vp, _)| (cv, vp))
 }
 
-/// World ranges and ticks of a chart.
+/// World ranges and ticks of a chart. On a log x axis, the world x is log10 of
+/// the data's (`to_x`), and so are `x` and `x_ticks`.
 struct Axes {
     x: (f64, f64),
     x_step: f64,
     x_ticks: Vec<f64>,
+    x_labels: Vec<String>,
+    x_log: bool,
     y: (f64, f64),
     y_step: f64,
+}
+
+impl Axes {
+    /// A data x in world coordinates.
+    fn to_x(&self, x: f64) -> f64 {
+        if self.x_log {
+            x.log10()
+        } else {
+            x
+        }
+    }
 }
 
 /// Validates the data and picks ranges: integer x data get integer ticks and
@@ -215,6 +322,30 @@ fn axes(spec: &LineChartSpec) -> Result<Axes, PlotError> {
             max,
         });
     }
+    if spec.x_log {
+        if x0 <= 0.0 {
+            let (min, max) = (x0, x1);
+            return Err(PlotError::BadRange {
+                axis: "x (log scale)",
+                min,
+                max,
+            });
+        }
+        let (l0, l1) = (x0.log10(), x1.log10());
+        let pad = if l1 > l0 { 0.06 * (l1 - l0) } else { 0.5 };
+        let x = (l0 - pad, l1 + pad);
+        let t = log_ticks(10f64.powf(x.0), 10f64.powf(x.1));
+        let y_step = nice_step(y1 - y0, 5);
+        return Ok(Axes {
+            x,
+            x_step: 1.0,
+            x_ticks: t.iter().map(|v| v.log10()).collect(),
+            x_labels: t.iter().map(|&v| log_label(v)).collect(),
+            x_log: true,
+            y: (y0, y1),
+            y_step,
+        });
+    }
     let span = x1 - x0;
     let (x_step, x_ticks, x_pad) = if all_int {
         let st = nice_step(span.max(1.0), 8).ceil();
@@ -231,10 +362,13 @@ fn axes(spec: &LineChartSpec) -> Result<Axes, PlotError> {
     };
     let x = (x0 - x_pad, x1 + x_pad);
     let y_step = nice_step(y1 - y0, 5);
+    let x_labels = x_ticks.iter().map(|&v| label(v, x_step)).collect();
     Ok(Axes {
         x,
         x_step,
         x_ticks,
+        x_labels,
+        x_log: false,
         y: (y0, y1),
         y_step,
     })
@@ -351,9 +485,15 @@ fn draw(
     cv.fill_rect(left - 1, top, 1, ph + 1, INK);
     cv.fill_rect(left - 1, top + ph, pw + 1, 1, INK);
 
-    // Series, on a crop of the plot area with room for markers, so that data
-    // outside a user-given y range are clipped.
-    let m = 8;
+    // Series, on a crop of the plot area with room for markers (and rings), so
+    // that data outside a user-given y range are clipped.
+    let lw = 1.25 * s as f64;
+    let ringed = spec.series.iter().any(|x| !x.rings.is_empty());
+    let m = if ringed {
+        8.max((5.0 * lw).ceil() as i64 + 1)
+    } else {
+        8
+    };
     let (cw, ch) = ((pw + 2 * m) as usize, (ph + 2 * m) as usize);
     let mut plot = cv.crop(left - m, top - m, cw, ch)?;
     let base = plot.clone();
@@ -369,18 +509,37 @@ fn draw(
     let any_ci = spec
         .series
         .iter()
-        .any(|x| x.points.iter().any(|p| p.ci.is_some()));
+        .any(|x| !x.band && x.points.iter().any(|p| p.ci.is_some()));
     let px_per_step = w * ax.x_step / (ax.x.1 - ax.x.0);
     let dodge = if any_ci && n > 1 {
         (0.35 * px_per_step / n as f64).min(6.0)
     } else {
         0.0
     };
-    let lw = 1.25 * s as f64;
+    // Bands first, so that every line is drawn over every band.
+    for (i, ser) in spec.series.iter().enumerate().filter(|(_, x)| x.band) {
+        let mut pts: Vec<(f64, f64, f64)> = ser
+            .points
+            .iter()
+            .map(|p| {
+                let (lo, hi) = p.ci.unwrap_or((p.y, p.y));
+                (ax.to_x(p.x), lo, hi)
+            })
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let upper = pts.iter().map(|&(x, _, hi)| local.to_pixel(x, hi));
+        let lower = pts.iter().rev().map(|&(x, lo, _)| local.to_pixel(x, lo));
+        let polygon: Vec<(f64, f64)> = upper.chain(lower).collect();
+        plot.fill_polygon(&polygon, spec.color(i), BAND_ALPHA);
+    }
     for (i, ser) in spec.series.iter().enumerate() {
         let (c, off) = (spec.color(i), (i as f64 - (n as f64 - 1.0) / 2.0) * dodge);
-        let at = |x: f64, y: f64| (local.to_pixel(x, y).0 + off, local.to_pixel(x, y).1);
-        for p in &ser.points {
+        let off = if ser.band { 0.0 } else { off };
+        let at = |x: f64, y: f64| {
+            let (px, py) = local.to_pixel(ax.to_x(x), y);
+            (px + off, py)
+        };
+        for p in ser.points.iter().filter(|_| !ser.band) {
             if let Some((lo, hi)) = p.ci {
                 let ((x, a), (_, b), cap) = (at(p.x, lo), at(p.x, hi), 2.0 * s as f64);
                 for [x0, y0, x1, y1] in [
@@ -398,6 +557,10 @@ fn draw(
         for &(x, y) in &pts {
             plot.fill_circle(x, y, 2.5 * lw, Rgb::WHITE);
             plot.fill_circle(x, y, 2.0 * lw, c);
+        }
+        for p in ser.rings.iter().filter_map(|&k| ser.points.get(k)) {
+            let (x, y) = at(p.x, p.y);
+            plot.stroke_circle(x, y, 4.5 * lw, 0.8 * lw, c);
         }
     }
     // Legend box: the inside corner hiding the fewest data pixels, first on ties.
@@ -433,10 +596,9 @@ fn draw(
         cv.text_px(x as f64, ypx(v) as f64 + mid, l, fs, INK);
     }
     let below = ty.baseline(top + ph + tick + pad);
-    for &v in &ax.x_ticks {
-        let l = label(v, ax.x_step);
-        let x = xpx(v) - ty.width(&l) / 2;
-        cv.text_px(x as f64, below, &l, fs, INK);
+    for (&v, l) in ax.x_ticks.iter().zip(&ax.x_labels) {
+        let x = xpx(v) - ty.width(l) / 2;
+        cv.text_px(x as f64, below, l, fs, INK);
     }
     let xl = &spec.x_label;
     let x = left + (pw - ty.width(xl)) / 2;
@@ -464,6 +626,10 @@ fn draw(
             (bx + pad + sample) as f64,
             baseline - (ty.m.x_height / 2.0).round() + 0.5,
         );
+        if ser.band {
+            let (t, u) = (cy - 0.4 * th as f64, cy + 0.4 * th as f64);
+            cv.fill_polygon(&[(a, t), (b, t), (b, u), (a, u)], c, BAND_ALPHA);
+        }
         series_stroke(&mut cv, &[(a, cy), (b, cy)], ser.dashed, lw, c);
         cv.fill_circle((a + b) / 2.0, cy, 2.0 * lw, c);
         cv.text_px((bx + 2 * pad + sample) as f64, baseline, &ser.name, fs, INK);
@@ -840,6 +1006,164 @@ mod tests {
                 assert!(x1 < right || what == "title", "{msg}");
             }
         }
+    }
+
+    #[test]
+    fn a_band_tints_the_plot_between_its_bounds_only() {
+        let pt = |x: f64, y: f64| Point {
+            x,
+            y,
+            ci: Some((y - 0.2, y + 0.2)),
+        };
+        let banded = Series {
+            band: true,
+            ..Series::new("mean ± sd", vec![pt(1.0, 1.0), pt(2.0, 2.0), pt(3.0, 1.5)])
+        };
+        let sp = LineChartSpec {
+            series: vec![banded],
+            y_range: Some((0.0, 3.0)),
+            ..LineChartSpec::default()
+        };
+        let (cv, vp) = render(&sp).unwrap();
+        let c = sp.color(0);
+        let tint = Rgb::WHITE.mix(c, BAND_ALPHA);
+        // Inside the band, away from the line and its markers: the tint exactly
+        // (a grid line could cross it, so look at a few pixels).
+        let inside = |x: f64, y: f64| {
+            let (px, py) = vp.to_pixel(x, y);
+            (0..6).map(move |d| (px as usize + d, py as usize))
+        };
+        let tinted = inside(1.5, 1.65)
+            .chain(inside(2.5, 1.55))
+            .filter(|&(x, y)| cv.get(x, y) == Some(tint))
+            .count();
+        assert!(tinted >= 6, "{tinted} tinted pixels inside the band");
+        // Outside the band: background (or a grid line), never the series' tint.
+        for (x, y) in [(1.5, 2.2), (1.5, 0.9), (2.5, 2.1), (2.5, 1.1)] {
+            let (px, py) = vp.to_pixel(x, y);
+            let got = cv.get(px as usize, py as usize).unwrap();
+            assert!(got == Rgb::WHITE || got == GRID, "({x}, {y}) is {got:?}");
+        }
+        // The line is drawn over the band, and no error bars are.
+        let (px, py) = vp.to_pixel(2.0, 2.0);
+        assert_eq!(cv.get(px as usize, py as usize), Some(c));
+        let (px, py) = vp.to_pixel(2.05, 2.17);
+        assert_eq!(cv.get(px as usize, py as usize), Some(tint));
+        // The legend's sample has the tint too.
+        let legend = (0..cv.height())
+            .flat_map(|y| (0..cv.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let (wx, wy) = vp.to_world(x as f64, y as f64);
+                cv.get(x, y) == Some(tint) && (wy > 2.6 || wx > 3.2)
+            })
+            .count();
+        assert!(legend > 20, "{legend} tinted pixels in the legend");
+    }
+
+    #[test]
+    fn log_ticks_are_decades_or_1_2_5_and_labels_read_plainly() {
+        let t = log_ticks(4e-4, 2.3e3);
+        assert_eq!(t, vec![1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3]);
+        let l: Vec<String> = t.iter().map(|&v| log_label(v)).collect();
+        assert_eq!(l, ["0.001", "0.01", "0.1", "1", "10", "100", "1000"]);
+        // Many decades: every k-th, at multiples of k.
+        assert_eq!(
+            log_ticks(1e-9, 1e9),
+            vec![1e-9, 1e-6, 1e-3, 1.0, 1e3, 1e6, 1e9]
+        );
+        assert_eq!(log_ticks(2e-11, 3e6).len(), 9);
+        assert_eq!(log_label(1e-6), "10⁻⁶");
+        assert_eq!(log_label(2e5), "2×10⁵");
+        assert_eq!(log_label(1e12), "10¹²");
+        // Less than two decades: 1, 2, 5; less still: 1..9; then linear steps.
+        assert_eq!(log_ticks(0.3, 3.0), vec![0.5, 1.0, 2.0]);
+        assert_eq!(log_ticks(2.0, 40.0), vec![2.0, 5.0, 10.0, 20.0]);
+        assert_eq!(log_ticks(3.0, 4.5), vec![3.0, 4.0]);
+        assert_eq!(log_ticks(3.1, 3.9).len(), 4);
+        assert_eq!(log_label(0.002), "0.002");
+        assert_eq!(log_label(50.0), "50");
+        assert_eq!(log_label(3.5), "3.5");
+        assert!(log_ticks(0.0, 1.0).is_empty() && log_ticks(2.0, 1.0).is_empty());
+    }
+
+    #[test]
+    fn a_log_x_chart_places_points_by_their_logarithm_and_rings_them() {
+        let pts = [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1000.0];
+        let ser = Series {
+            rings: vec![3],
+            ..Series::new(
+                "hinge",
+                pts.iter()
+                    .enumerate()
+                    .map(|(i, &x)| Point {
+                        x,
+                        y: 0.1 + 0.01 * (i as f64 - 3.0).powi(2),
+                        ci: None,
+                    })
+                    .collect(),
+            )
+        };
+        let sp = LineChartSpec {
+            x_log: true,
+            x_label: "λ".into(),
+            series: vec![ser],
+            ..LineChartSpec::default()
+        };
+        let (cv, vp) = render(&sp).unwrap();
+        let c = sp.color(0);
+        // Equal ratios are equal steps in pixels.
+        let px: Vec<f64> = pts.iter().map(|&x| vp.to_pixel(x.log10(), 0.0).0).collect();
+        for w in px.windows(2) {
+            assert!(((w[1] - w[0]) - (px[1] - px[0])).abs() < 1e-9);
+        }
+        for (p, &x) in sp.series[0].points.iter().zip(&px) {
+            let (_, y) = vp.to_pixel(0.0, p.y);
+            assert_eq!(
+                cv.get(x as usize, y as usize),
+                Some(c),
+                "no marker at λ = {}",
+                p.x
+            );
+        }
+        // The ring around λ = 1: the colour on a circle 4.5 line widths out.
+        let (_, y) = vp.to_pixel(0.0, sp.series[0].points[3].y);
+        let r = 4.5 * 2.5;
+        let near = |x: f64, y: f64| {
+            (-1..=1).any(|dx| {
+                (-1..=1)
+                    .any(|dy| cv.get((x as i64 + dx) as usize, (y as i64 + dy) as usize) == Some(c))
+            })
+        };
+        let on_ring = (0..16)
+            .map(|k| k as f64 * std::f64::consts::PI / 8.0)
+            .filter(|a| near(px[3] + r * a.cos(), y + r * a.sin()))
+            .count();
+        assert_eq!(on_ring, 16, "{on_ring} of 16 ring samples have the colour");
+        // No ring at the other points: halfway between the ring's radius and the
+        // marker's, above the point, is background.
+        let (_, y0) = vp.to_pixel(0.0, sp.series[0].points[0].y);
+        assert!(!near(px[0], y0 - r), "a ring at an unringed point");
+        // The decade labels are drawn: ink below the plot under each tick.
+        let bottom = (vp.rect.top + vp.rect.height) as usize;
+        for &x in &px {
+            let ink = dark(&cv, x as usize - 6..x as usize + 6, bottom + 6..bottom + 24);
+            assert!(!ink.is_empty(), "no tick label at x = {x}");
+        }
+        // A log axis needs positive x.
+        let mut bad = sp.clone();
+        bad.series[0].points[0].x = 0.0;
+        assert!(matches!(
+            line_chart(&bad),
+            Err(PlotError::BadRange {
+                axis: "x (log scale)",
+                ..
+            })
+        ));
+        // One lambda: half a decade either side, still ticked.
+        let mut one = sp.clone();
+        one.series[0].points.truncate(1);
+        one.series[0].rings = vec![0];
+        assert!(line_chart(&one).is_ok());
     }
 
     #[test]

@@ -11,7 +11,8 @@
 //!   layout needs; it covers Greek, so labels can use the paper's symbols;
 //! - [`png`]: PNG encoding through the `png` crate, byte-deterministic;
 //! - [`chart`]: [`line_chart`] (mean loss against list size with confidence
-//!   intervals), [`panel_grid`] and [`with_caption`] for composing figures.
+//!   intervals as error bars or a shaded band; a log x axis for lambda),
+//!   [`panel_grid`] and [`with_caption`] for composing figures.
 //!
 //! Everything is pure: no files, no printing. Bad input (zero-sized canvases,
 //! degenerate ranges, non-finite data) is a [`PlotError`]; drawing calls clip
@@ -25,8 +26,8 @@ pub mod png;
 pub use self::png::encode_png;
 pub use canvas::{Canvas, PixelRect, Rgb, Viewport};
 pub use chart::{
-    level_colour, line_chart, panel_grid, with_caption, CaptionPos, LineChartSpec, Point, Series,
-    PALETTE,
+    level_colour, line_chart, log_label, log_ticks, panel_grid, with_caption, CaptionPos,
+    LineChartSpec, Point, Series, BAND_ALPHA, PALETTE,
 };
 pub use font::{metrics, text_width, LineMetrics};
 
