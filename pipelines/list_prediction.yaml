@@ -19,4 +19,4 @@ stages:
   evaluate:
     needs: [costs, split, train_level]
   report:
-    needs: [evaluate, sample, library, costs]
+    needs: [evaluate, sample, library, costs, train_level]

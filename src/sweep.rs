@@ -6,10 +6,14 @@
 //! shares every artifact whose key a point does not change: a sweep over `train.lambdas`
 //! recomputes no costs. This module only enumerates points (as Hydra's multirun does:
 //! several keys give their product, the first key varying slowest) and summarises the
-//! points' test metrics as mean and standard deviation beside the per-point values.
+//! points' test metrics as mean and standard deviation beside the per-point values, and
+//! draws the mean loss against list size with a band of one standard deviation
+//! ([`loss_chart`]); the CLI writes the files.
 
 use crate::learn::{Method, Split, Surrogate};
 use crate::names::Named;
+use crate::plot::{self, LineChartSpec, PlotError, Point, Series};
+use crate::stages::method_label;
 use crate::stages::rows::MetricRow;
 
 /// One swept key and its values (YAML text, as `--set` takes them).
@@ -180,13 +184,93 @@ pub fn summarise(points: &[Vec<MetricRow>], split: Split, name: &str) -> Vec<Sum
     rows
 }
 
-/// The sweep report: per metric, one Markdown table of the test values, mean ± sd beside
-/// each point's value.
-pub fn markdown(name: &str, labels: &[String], tables: &[(&str, Vec<SummaryRow>)]) -> String {
+/// The sweep report's chart file, beside `results.md`.
+pub const LOSS_CHART: &str = "loss_vs_list_size.png";
+
+/// The sweep report's `loss_vs_list_size.png` (PNG bytes) from the `mean_loss` summary
+/// ([`summarise`]): per method and surrogate, in the report's order and names, the test
+/// mean loss against list size, the line at the mean over the points and a shaded band
+/// of mean ± one sample standard deviation, clipped at 0 (a loss is never negative; no
+/// band with one point). None when no row has a finite mean.
+pub fn loss_chart(
+    name: &str,
+    n_points: usize,
+    rows: &[SummaryRow],
+) -> Result<Option<Vec<u8>>, PlotError> {
+    let mut keys: Vec<(usize, Method, Option<Surrogate>, &str)> = Vec::new();
+    for r in rows {
+        let (i, label) = method_label(r.method, r.surrogate).unwrap_or((usize::MAX, ""));
+        if !keys.iter().any(|k| (k.1, k.2) == (r.method, r.surrogate)) {
+            keys.push((i, r.method, r.surrogate, label));
+        }
+    }
+    keys.sort_by_key(|k| (k.0, k.1, k.2));
+    let mut series = Vec::new();
+    for (_, m, s, label) in keys {
+        let mut points: Vec<Point> = rows
+            .iter()
+            .filter(|r| (r.method, r.surrogate) == (m, s) && r.mean.is_finite())
+            .map(|r| Point {
+                x: r.list_size as f64,
+                y: r.mean,
+                ci: r
+                    .sd
+                    .is_finite()
+                    .then_some(((r.mean - r.sd).max(0.0), r.mean + r.sd)),
+            })
+            .collect();
+        if points.is_empty() {
+            continue;
+        }
+        points.sort_by(|a, b| a.x.total_cmp(&b.x));
+        let label = if label.is_empty() {
+            format!("{m} {}", s.map_or("", |s| s.as_str()))
+        } else {
+            label.to_string()
+        };
+        let mut ser = Series::new(label.trim(), points);
+        ser.dashed = matches!(m, Method::Static | Method::Random | Method::Oracle);
+        ser.band = true;
+        series.push(ser);
+    }
+    if series.is_empty() {
+        return Ok(None);
+    }
+    let band = if n_points >= 2 {
+        "band: mean ± 1 sd".to_string()
+    } else {
+        "one point, no band".to_string()
+    };
+    let spec = LineChartSpec {
+        title: format!(
+            "Sweep {name}: test loss against list size, mean over {n_points} points ({band})"
+        ),
+        x_label: "list size B".into(),
+        y_label: "mean test loss (eq. 9)".into(),
+        series,
+        ..Default::default()
+    };
+    Ok(Some(plot::encode_png(&plot::line_chart(&spec)?)))
+}
+
+/// The sweep report: the chart (when `chart`, [`LOSS_CHART`] beside it) and per metric
+/// one Markdown table of the test values, mean ± sd beside each point's value.
+pub fn markdown(
+    name: &str,
+    labels: &[String],
+    tables: &[(&str, Vec<SummaryRow>)],
+    chart: bool,
+) -> String {
     let mut s = format!(
         "# Sweep {name}: test metrics over {} points\n\nmean ± standard deviation over the points (n - 1), then each point's value.\n",
         labels.len()
     );
+    if chart {
+        s.push_str(&format!(
+            "\nTest mean loss against list size: the line is the mean over the {} points, the shaded band mean ± one sample standard deviation, clipped at 0 (none with one point).\n\n![test loss against list size, mean ± sd over the points]({LOSS_CHART})\n",
+            labels.len()
+        ));
+    }
     for (metric, rows) in tables {
         s.push_str(&format!(
             "\n## {metric}\n\n| method | surrogate | list size | mean ± sd |"
@@ -237,5 +321,41 @@ mod tests {
         let (m, sd) = mean_sd(&[1.0, 2.0, 3.0]);
         assert_eq!((m, sd), (2.0, 1.0));
         assert!(mean_sd(&[1.0]).1.is_nan());
+    }
+
+    #[test]
+    fn the_chart_draws_what_has_a_mean_and_says_when_it_is_empty() {
+        let row = |method, surrogate, list_size, mean: f64, sd: f64| SummaryRow {
+            method,
+            surrogate,
+            list_size,
+            mean,
+            sd,
+            values: vec![mean - sd, mean + sd],
+        };
+        let mut rows = Vec::new();
+        for k in 1..=3 {
+            let k1 = k as f64;
+            rows.push(row(Method::Static, None, k, 0.3 / k1, 0.1));
+            rows.push(row(
+                Method::Conseqopt,
+                Some(Surrogate::Hinge),
+                k,
+                0.2 / k1,
+                0.3,
+            ));
+        }
+        let png = loss_chart("t", 2, &rows).unwrap().unwrap();
+        let mut reader = ::png::Decoder::new(std::io::Cursor::new(&png))
+            .read_info()
+            .unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let frame = reader.next_frame(&mut buf).unwrap();
+        assert_eq!((frame.width, frame.height), (800, 500));
+        // Rows without a mean are left out; with none at all there is no chart.
+        for r in &mut rows {
+            r.mean = f64::NAN;
+        }
+        assert_eq!(loss_chart("t", 2, &rows), Ok(None));
     }
 }

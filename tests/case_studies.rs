@@ -101,6 +101,21 @@ fn ci_case(config: &str, stem: &str) -> (Project, Vec<crate::util::MetricRow>) {
         "no figures in {}",
         report.display()
     );
+    // The charts (issue 13, item 4): test loss against list size, and per level (3
+    // panels of 560 x 400 in a row, 8 px apart, under a one-line title) the
+    // validation loss against lambda, linked from results.md.
+    crate::util::assert_chart(&report.join("loss_vs_list_size.png"), 800, 500..=500, 500);
+    crate::util::assert_chart(
+        &report.join("validation_vs_lambda.png"),
+        3 * 560 + 4 * 8,
+        400 + 2 * 8 + 30..=400 + 2 * 8 + 70,
+        300,
+    );
+    let md = std::fs::read_to_string(report.join("results.md")).unwrap();
+    assert!(
+        md.contains("](validation_vs_lambda.png)") && md.contains("](loss_vs_list_size.png)"),
+        "{md}"
+    );
     let m = p.metrics(config, &[]);
     (p, m)
 }
@@ -176,6 +191,15 @@ fn seeds2d_ci_shows_the_papers_effect() {
     r.ok();
     assert!(r.stdout().contains("sweep of 3 points"), "{}", r.stdout());
     let v = crate::sweep::sweep_data(&p, "ci-seeds2d");
+    // The sweep's chart: mean loss against list size with bands of ± 1 sd (sd > 0
+    // below, so the bands have area: light, translucent colour in the plot).
+    let dir = p.dir.join("reports/ci-seeds2d.sweep");
+    let px = crate::util::assert_chart(&dir.join("loss_vs_list_size.png"), 800, 500..=500, 500);
+    let light = |c: [u8; 3]| c.iter().all(|&v| v >= 150);
+    let band = crate::util::chromatic(&px, 800, (100..700, 60..440), light);
+    assert!(band > 2000, "{band} band pixels");
+    let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
+    assert!(md.contains("](loss_vs_list_size.png)"), "{md}");
     let (mean, sd, vals) = crate::sweep::sweep_values(&v, "conseqopt", "hinge", 3);
     assert_eq!(vals.len(), 3);
     assert_eq!(

@@ -112,6 +112,19 @@ fn a_sweep_runs_each_point_shares_artifacts_and_reports_mean_and_sd() {
     );
     let md = std::fs::read_to_string(p.dir.join("reports/sw.sweep/results.md")).unwrap();
     assert!(md.contains("## mean_loss") && md.contains("## solved_fraction") && md.contains(" ± "));
+    // The chart (issue 13, item 4), linked from results.md.
+    assert!(
+        md.contains(
+            "![test loss against list size, mean ± sd over the points](loss_vs_list_size.png)"
+        ),
+        "{md}"
+    );
+    crate::util::assert_chart(
+        &p.dir.join("reports/sw.sweep/loss_vs_list_size.png"),
+        800,
+        500..=500,
+        500,
+    );
     // A rerun computes nothing.
     let r = p.lp(&[
         "run",

@@ -352,3 +352,62 @@ pub fn loss(rows: &[MetricRow], method: &str, surrogate: &str, k: u32, split: &s
         .unwrap_or_else(|| panic!("no metric {method}/{surrogate}/{k}/{split}"))
         .mean_loss
 }
+
+/// A report's PNG decoded with the `png` crate: width, height and row-major RGB8
+/// pixels; panics unless it is an 8-bit RGB image.
+pub fn read_png(path: &std::path::Path) -> (usize, usize, Vec<u8>) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::Cursor::new(&bytes))
+        .read_info()
+        .unwrap_or_else(|e| panic!("{} does not decode: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let frame = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(
+        (frame.color_type, frame.bit_depth),
+        (png::ColorType::Rgb, png::BitDepth::Eight),
+        "{}",
+        path.display()
+    );
+    buf.truncate(frame.buffer_size());
+    (frame.width as usize, frame.height as usize, buf)
+}
+
+/// Checks a chart PNG: it decodes to `width` x a height in `heights`, and the
+/// middle of the image (the centre half of each side, inside the plotting area of a
+/// chart or a panel grid) holds at least `min_ink` chromatic pixels (series'
+/// colours: the background, grid, axes and text are grey). Returns the pixels.
+#[track_caller]
+pub fn assert_chart(
+    path: &std::path::Path,
+    width: usize,
+    heights: std::ops::RangeInclusive<usize>,
+    min_ink: usize,
+) -> Vec<u8> {
+    let (w, h, px) = read_png(path);
+    assert!(
+        w == width && heights.contains(&h),
+        "{}: {w}x{h}, expected {width} x {heights:?}",
+        path.display()
+    );
+    let ink = chromatic(&px, w, (w / 4..3 * w / 4, h / 4..3 * h / 4), |_| true);
+    assert!(
+        ink >= min_ink,
+        "{}: {ink} chromatic pixels in the middle, expected at least {min_ink} (blank?)",
+        path.display()
+    );
+    px
+}
+
+/// Pixels in the (x, y) ranges of an RGB8 image of width `w` whose channels are not all
+/// equal (a colour, not white, grey or black) and that `keep` accepts.
+pub fn chromatic(
+    px: &[u8],
+    w: usize,
+    (xs, ys): (std::ops::Range<usize>, std::ops::Range<usize>),
+    keep: impl Fn([u8; 3]) -> bool,
+) -> usize {
+    ys.flat_map(|y| xs.clone().map(move |x| 3 * (y * w + x)))
+        .map(|i| [px[i], px[i + 1], px[i + 2]])
+        .filter(|p| !(p[0] == p[1] && p[1] == p[2]) && keep(*p))
+        .count()
+}

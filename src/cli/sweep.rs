@@ -90,7 +90,14 @@ pub fn cmd_sweep(
         .map(|&m| (m, sweep::summarise(&metrics, Split::Test, m)))
         .collect();
     let name = format!("{}.sweep", base.name);
-    let md = sweep::markdown(&base.name, &labels, &tables);
+    let chart = tables
+        .iter()
+        .find(|t| t.0 == "mean_loss")
+        .map(|t| sweep::loss_chart(&base.name, labels.len(), &t.1))
+        .transpose()
+        .map_err(|e| failed(format!("sweep chart: {e}")))?
+        .flatten();
+    let md = sweep::markdown(&base.name, &labels, &tables, chart.is_some());
     let finite = |x: f64| x.is_finite().then_some(x);
     let json = serde_json::json!({
         "points": runs.iter().map(|(label, point, _)| serde_json::json!({
@@ -114,6 +121,9 @@ pub fn cmd_sweep(
     let write = || -> std::io::Result<()> {
         std::fs::create_dir_all(&tmp)?;
         std::fs::write(tmp.join("results.md"), &md)?;
+        if let Some(png) = &chart {
+            std::fs::write(tmp.join(sweep::LOSS_CHART), png)?;
+        }
         std::fs::write(
             tmp.join("data.json"),
             serde_json::to_string_pretty(&json).unwrap_or_default(),

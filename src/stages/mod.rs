@@ -22,6 +22,7 @@ use crate::params::{ParamError, Params};
 use crate::pipeline::stage::{Registry, Resolved, StageError, StageImpl};
 
 pub use evaluate::EvaluateParams;
+pub(crate) use report::method_label;
 pub use report::ReportParams;
 pub use split::SplitParams;
 pub use train::{TrainParams, MAX_BUDGET};

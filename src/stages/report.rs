@@ -1,11 +1,14 @@
 //! `report`: the paper's tables, plots and figures, as files for `reports/<name>/`.
 //!
-//! Reads only cached artifacts (`evaluate`, plus `sample` and `library` for the
-//! figures), so `lp report CONFIG` rebuilds it without recomputing anything.
+//! Reads only cached artifacts (`evaluate`, the levels' `lambdas` tables, plus
+//! `sample`, `library` and `costs` for the figures), so `lp report CONFIG` rebuilds
+//! it without recomputing anything.
 //! Files: `results.md` (the paper's table with the baselines beside it, every
 //! number with its bootstrap interval), `loss_vs_list_size.png` (test loss against
-//! list size per method) and, when the domain draws, `figures.png` (a few test
-//! environments with what the level-1/2/3 predictions do in them).
+//! list size per method), `validation_vs_lambda.png` (per level, the validation
+//! loss of each learned method against lambda, the chosen lambda ringed) and, when
+//! the domain draws, `figures.png` (a few test environments with what the
+//! level-1/2/3 predictions do in them).
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -13,12 +16,12 @@ use std::fmt::Write;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::rows::{LevelRow, ListPredictionRow, MetricRow, ReportRow};
+use super::rows::{LambdaRow, LevelRow, ListPredictionRow, MetricRow, ReportRow};
 use crate::domains;
 use crate::learn::{Method, Split, Surrogate};
 use crate::names::Named;
 use crate::params::Params;
-use crate::pipeline::stage::{Job, Output, Resolved, StageError, StageImpl};
+use crate::pipeline::stage::{Input, Job, Output, Resolved, StageError, StageImpl};
 use crate::plot::{self, LineChartSpec, Point, Rgb, Series};
 use crate::table::Table;
 
@@ -63,6 +66,15 @@ const METHODS: &[(Method, Option<Surrogate>, &str)] = &[
     (Method::Oracle, None, "oracle"),
 ];
 
+/// The display name of a method and surrogate in reports and figures ("CONSEQOPT
+/// hinge", "static list (SeqOpt)"), and its place in their order.
+pub(crate) fn method_label(m: Method, s: Option<Surrogate>) -> Option<(usize, &'static str)> {
+    METHODS
+        .iter()
+        .position(|d| (d.0, d.1) == (m, s))
+        .map(|i| (i, METHODS[i].2))
+}
+
 /// Metrics by (method, surrogate, split, list size).
 type Metrics = BTreeMap<(Method, Option<Surrogate>, Split, u32), MetricRow>;
 
@@ -97,10 +109,11 @@ impl StageImpl for Report {
         // 2: PNGs through the png crate, text in DejaVu Sans; figures skip
         // environments where every element costs the same.
         // 3: the lambdas table shows the bias feature (train.bias).
-        3
+        // 4: validation_vs_lambda.png from the levels' lambdas tables.
+        4
     }
     fn inputs(&self) -> &'static [&'static str] {
-        &["evaluate", "sample", "library", "costs"]
+        &["evaluate", "sample", "library", "costs", "train_level"]
     }
     fn params(&self, resolved: &Resolved, _: Option<usize>) -> Value {
         json!({
@@ -203,6 +216,11 @@ impl StageImpl for Report {
             }
         }
 
+        let chosen = eval
+            .table("levels")
+            .map(LevelRow::from_table)
+            .transpose()?
+            .unwrap_or_default();
         if let Some(levels) = eval.table("levels") {
             let _ = writeln!(md, "\n## Lambda chosen per level (on validation)\n");
             let _ = writeln!(md, "| method | surrogate | level | marginals | bias | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|---|---|");
@@ -226,6 +244,7 @@ impl StageImpl for Report {
         let mut files = Vec::new();
         // Loss against list size, test split.
         let mut series = Vec::new();
+        let mut drawn: Vec<(Method, Option<Surrogate>)> = Vec::new();
         for m in &present {
             let points: Vec<Point> = (1..=budget)
                 .filter_map(|k| get(m.0, m.1, Split::Test, k))
@@ -240,6 +259,7 @@ impl StageImpl for Report {
                 let mut s = Series::new(m.2, points);
                 s.dashed = matches!(m.0, Method::Static | Method::Random | Method::Oracle);
                 series.push(s);
+                drawn.push((m.0, m.1));
             }
         }
         if budget >= 1 && !series.is_empty() {
@@ -259,6 +279,29 @@ impl StageImpl for Report {
                 md,
                 "\n![test loss against list size](loss_vs_list_size.png)"
             );
+        }
+
+        // Validation loss against lambda, per level, in the colours of the chart above.
+        let colour = |m: Method, s: Option<Surrogate>| {
+            let i = drawn.iter().position(|d| *d == (m, s));
+            let i = i.or_else(|| method_label(m, s).map(|l| l.0));
+            plot::PALETTE[i.unwrap_or(0) % plot::PALETTE.len()]
+        };
+        let levels = job.inputs_of("train_level");
+        if let Some(fig) = lambda_chart(name, &levels, &chosen, colour)? {
+            files.push(("validation_vs_lambda.png".to_string(), fig.png));
+            let _ = writeln!(
+                md,
+                "\n## Validation loss against lambda\n\n{}\n\n![validation loss against lambda per level](validation_vs_lambda.png)",
+                fig.caption
+            );
+            if !fig.at_edge.is_empty() {
+                let _ = writeln!(
+                    md,
+                    "\nChosen at an end of the lambda grid and better than its neighbour there (the best lambda may lie beyond; consider widening `train.lambdas`): {}.",
+                    fig.at_edge.join("; ")
+                );
+            }
         }
 
         // Figures: environments the list solves better than its first level.
@@ -293,6 +336,129 @@ impl StageImpl for Report {
             files,
         })
     }
+}
+
+/// Levels drawn in validation_vs_lambda.png at most (a panel each; with more, the
+/// first ones, and the caption says so).
+const MAX_LAMBDA_PANELS: usize = 12;
+
+/// validation_vs_lambda.png, its caption, and the chosen lambdas that sit at an end
+/// of the grid while beating their neighbour (worded for results.md).
+struct LambdaChart {
+    png: Vec<u8>,
+    caption: String,
+    at_edge: Vec<String>,
+}
+
+/// One panel per level (up to [`MAX_LAMBDA_PANELS`]): x = lambda on a log scale,
+/// y = the level's validation loss, one line per learned method and surrogate in
+/// [`METHODS`] order, the chosen lambda (from `evaluate`'s `levels` table) ringed.
+/// Where a level tried several marginals or bias candidates, a line's value at a
+/// lambda is the best over them, the candidate the level would pick at that lambda
+/// (so the ring is on the line's minimum). None when no level has a finite
+/// validation loss.
+fn lambda_chart(
+    name: &str,
+    levels: &[&Input],
+    chosen: &[LevelRow],
+    colour: impl Fn(Method, Option<Surrogate>) -> Rgb,
+) -> Result<Option<LambdaChart>, StageError> {
+    let mut panels = Vec::new();
+    let (mut several, mut at_edge) = (false, Vec::new());
+    for (k, input) in levels.iter().take(MAX_LAMBDA_PANELS).enumerate() {
+        let level = k as u32 + 1;
+        let table = input
+            .artifact
+            .table("lambdas")
+            .ok_or_else(|| StageError(format!("{} has no lambdas table", input.instance)))?;
+        let rows = LambdaRow::from_table(table)?;
+        let mut series = Vec::new();
+        for &(m, s, label) in METHODS {
+            let mine: Vec<&LambdaRow> = rows
+                .iter()
+                .filter(|r| r.method == m && r.surrogate == s)
+                .filter(|r| r.validation_loss.is_finite() && r.lambda > 0.0)
+                .collect();
+            // lambda -> the best validation loss over the other candidates.
+            let mut best: BTreeMap<u64, (f64, f64, usize)> = BTreeMap::new();
+            for r in &mine {
+                let e = best
+                    .entry(r.lambda.to_bits())
+                    .or_insert((r.lambda, r.validation_loss, 0));
+                e.1 = e.1.min(r.validation_loss);
+                e.2 += 1;
+            }
+            if best.is_empty() {
+                continue;
+            }
+            several |= best.values().any(|e| e.2 > 1);
+            let mut points: Vec<(f64, f64)> = best.values().map(|e| (e.0, e.1)).collect();
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let pick = chosen
+                .iter()
+                .find(|c| c.method == m && c.surrogate == s && c.level == level)
+                .and_then(|c| points.iter().position(|p| p.0 == c.lambda));
+            if let Some(i) = pick {
+                let n = points.len();
+                let edge = (i == 0 && n >= 3 && points[0].1 < points[1].1)
+                    || (i + 1 == n && n >= 3 && points[n - 1].1 < points[n - 2].1);
+                if edge {
+                    at_edge.push(format!("level {level} {label} (lambda = {})", points[i].0));
+                }
+            }
+            let mut ser = Series::new(
+                label,
+                points
+                    .iter()
+                    .map(|&(x, y)| Point { x, y, ci: None })
+                    .collect(),
+            );
+            ser.color = Some(colour(m, s));
+            ser.rings = pick.into_iter().collect();
+            series.push(ser);
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let spec = LineChartSpec {
+            title: format!("level {level}"),
+            x_label: "λ (log scale)".into(),
+            y_label: "validation loss (eq. 9)".into(),
+            width: 560,
+            height: 400,
+            series,
+            x_log: true,
+            ..Default::default()
+        };
+        panels.push(plot::line_chart(&spec).map_err(|e| StageError(format!("plot: {e}")))?);
+    }
+    if panels.is_empty() {
+        return Ok(None);
+    }
+    let plot_err = |e: plot::PlotError| StageError(format!("plot: {e}"));
+    let grid = plot::panel_grid(&panels, panels.len().min(3), 8, Rgb::WHITE).map_err(plot_err)?;
+    let title = format!("{name}: validation loss against λ per level; ring: the λ chosen");
+    let fig = plot::with_caption(&grid, &title, 2, plot::CaptionPos::Top).map_err(plot_err)?;
+    let mut caption = String::from(
+        "Validation loss against lambda (log scale) per level, one line per learned method, \
+         the chosen lambda ringed (each panel its own y scale",
+    );
+    if several {
+        caption.push_str("; with several marginals or bias candidates, the best over them");
+    }
+    if levels.len() > MAX_LAMBDA_PANELS {
+        let _ = write!(
+            caption,
+            "; levels 1-{MAX_LAMBDA_PANELS} of {} drawn",
+            levels.len()
+        );
+    }
+    caption.push_str(").");
+    Ok(Some(LambdaChart {
+        png: plot::encode_png(&fig),
+        caption,
+        at_edge,
+    }))
 }
 
 /// Draws up to `count` test environments with the CONSEQOPT (hinge, else the
