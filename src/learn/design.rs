@@ -71,6 +71,11 @@ pub(crate) trait Design: Sync {
     /// Multiply-adds of one [`Design::kkt`] and of one [`Design::kkt_solve`], and of one
     /// product with A and one with `A^T` (the unit in which solvers count their work).
     fn kkt_work(&self) -> (f64, f64, f64);
+    /// This design as the Env design, for the solvers that use its per-environment block
+    /// structure (`solvers::bcd_hinge`).
+    fn as_env(&self) -> Option<&EnvDesign> {
+        None
+    }
 }
 
 /// phi(x): per-element weights `U` (`l x r`).
@@ -278,6 +283,9 @@ impl<D: Design> Reduced<D> {
 }
 
 impl Design for EnvDesign {
+    fn as_env(&self) -> Option<&EnvDesign> {
+        Some(self)
+    }
     fn rows(&self) -> usize {
         self.n
     }

@@ -22,15 +22,19 @@
 //!   when the duality gap `J(w) - D(a) <= tol * J(w)`. When Newton-CG has not met that
 //!   test within [`NEWTON_BUDGET`] products, ADMM takes over from its best point and stops
 //!   on the same gap (see [`hinge_fast`]: at large lambda most pairs sit on the hinge's kink
-//!   and the smoothed Newton systems become ill-conditioned). Pairs with `l_ij = 0`
+//!   and the smoothed Newton systems become ill-conditioned). On phi(x) (the Env design),
+//!   dual block coordinate ascent per environment ([`bcd_hinge`]) comes next, and the
+//!   interior-point method ([`ipm_hinge`]) last, each on the same certificate; square falls
+//!   back to a direct KKT solve ([`kkt_square`]). Pairs with `l_ij = 0`
 //!   contribute nothing and are skipped throughout; inactive environments never enter the
 //!   design.
 //!
 //! The optimum of either objective is unique (strictly convex), so all solvers aim at the
 //! same point and their objectives can be compared directly (see the tests).
 
-use super::design::Design;
-use super::linalg::dot;
+use super::design::{Design, EnvDesign};
+use super::linalg::{dot, gemv, ger_gemv};
+use super::metrics::SplitMix64;
 
 crate::named_enum! {
     /// The convex surrogate `psi` of eq. (7).
@@ -603,6 +607,30 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             return best;
         }
     }
+    // On the Env design, dual block coordinate ascent next (cheap passes, whatever the
+    // number of pairs at the kink).
+    if let Some(env) = d.as_env() {
+        if best.iterations < opts.max_iter {
+            let mut bcd = bcd_hinge(
+                env,
+                lambda,
+                opts.tol,
+                (opts.max_iter - best.iterations).min(BCD_BUDGET),
+            );
+            bcd.iterations += best.iterations;
+            if bcd.converged {
+                return bcd;
+            }
+            best = if bcd.objective < best.objective {
+                bcd
+            } else {
+                Solution {
+                    iterations: bcd.iterations,
+                    ..best
+                }
+            };
+        }
+    }
     // The interior-point method certifies where both first-order methods ran out, within
     // the rest of the budget (and at most IPM_MAX_ITERS iterations).
     if best.iterations >= opts.max_iter {
@@ -618,6 +646,234 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             ..best
         }
     }
+}
+
+/// Epochs between two certificates of [`bcd_hinge`] (each costs one product pair).
+const BCD_CHECK: usize = 10;
+
+/// Products [`hinge_fast`] gives [`bcd_hinge`] before the interior-point method takes over
+/// with what is left of the cap. On case D's level-1 problem it certifies every lambda in
+/// 100-900 passes; on case C's it would need more than 10,000 at lambda <= 100.
+const BCD_BUDGET: usize = 10_000;
+
+/// Passes after which [`bcd_hinge`] extrapolates its gap's linear rate over the last half of
+/// them and stops when the target is out of the budget's reach.
+const BCD_PROBE: usize = 200;
+
+/// Dual block coordinate ascent for the hinge on the Env design: the per-example
+/// decomposition of multi-class SVM duals (Keerthi et al. 2008's sequential dual method),
+/// with the centring over elements solved exactly inside each block.
+///
+/// The dual of eq. (16a) is `max D(a) = sum a - lambda/2 ||U(a)||^2` over `0 <= a_ij <= l_ij`
+/// with `u_j(a) = -(1/lambda) sum_i (a_ij - abar_i) z_i` (`abar_i` the mean over elements).
+/// Changing only environment i's duals by `delta` changes D by exactly
+///   `sum_j delta_j (1 + s_ij) - (q/2) sum_j (delta_j - mean(delta))^2`,  `q = ||z_i||^2 / lambda`
+/// (the scores `s_ij = u_j . z_i` sum to zero over j). Its maximiser over the box is
+/// `delta_j = clip(t + (1 + s_ij) / q, -a_ij, l_ij - a_ij)` where `t = mean_j delta_j`, a
+/// monotone one-dimensional equation ([`bcd_block`]). One pass over all environments (in a
+/// fresh seeded random order each time) costs one product pair (`s_i = U z_i` and the
+/// rank-one update of U, fused with the next environment's product). The
+/// ascent is monotone and converges linearly (Luo and Tseng 1992); unlike the interior-point
+/// method its cost per pass does not grow with the number of pairs at the hinge's kink,
+/// which is what makes small lambda cheap. Every [`BCD_CHECK`] passes, U is recomputed
+/// from `a` (no drift) and the certified gap `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)]`
+/// (exact, as `lambda U + A^T a = 0`) is compared with `tol * J(U)`.
+pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> Solution {
+    let (n, l, r) = (d.n, d.l, d.r);
+    let (m, p) = (n * l, l * r);
+    let losses = &d.losses;
+    let unit = 2.0 * (n * l * r) as f64;
+    let sqnorm: Vec<f64> = (0..n)
+        .map(|i| dot(&d.z[i * r..(i + 1) * r], &d.z[i * r..(i + 1) * r]))
+        .collect();
+    let mut a = vec![0.0; m];
+    let mut u = vec![0.0; p];
+    let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
+    let mut best_w = vec![0.0; p];
+    let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut sc);
+    let (mut g, mut delta, mut coef) = (vec![0.0; l], vec![0.0; l], vec![0.0; l]);
+    // Environments with a zero feature vector cannot move their duals' scores: left out.
+    let mut order: Vec<usize> = (0..n).filter(|&i| sqnorm[i] > 0.0).collect();
+    let mut rng = SplitMix64::new(0x6c70_6263_6400_0001);
+    let mut work = 0.0;
+    let mut converged = false;
+    let mut epoch = 0usize;
+    // The lowest gap seen at each certificate.
+    let mut gaps: Vec<f64> = Vec::new();
+    while products(work + 2.0 * unit, unit) <= budget && !order.is_empty() {
+        for k in (1..order.len()).rev() {
+            let j = (rng.next_u64() % (k as u64 + 1)) as usize;
+            order.swap(k, j);
+        }
+        // g holds U z_i for the next environment: the update of one block and the product
+        // the next needs share a pass over U.
+        gemv(&u, r, &d.z[order[0] * r..(order[0] + 1) * r], &mut g);
+        for p in 0..order.len() {
+            let i = order[p];
+            let zi = &d.z[i * r..(i + 1) * r];
+            g.iter_mut().for_each(|v| *v += 1.0);
+            let q = sqnorm[i] / lambda;
+            let ai = &mut a[i * l..(i + 1) * l];
+            let moved = bcd_block(&g, ai, &losses[i * l..(i + 1) * l], q, &mut delta);
+            let Some(&next) = order.get(p + 1) else {
+                if moved {
+                    let mean = delta.iter().sum::<f64>() / l as f64;
+                    for j in 0..l {
+                        ai[j] += delta[j];
+                        coef[j] = -(delta[j] - mean) / lambda;
+                    }
+                    ger_gemv(&mut u, r, &coef, zi, zi, &mut g);
+                }
+                break;
+            };
+            let zn = &d.z[next * r..(next + 1) * r];
+            if moved {
+                let mean = delta.iter().sum::<f64>() / l as f64;
+                for j in 0..l {
+                    ai[j] += delta[j];
+                    coef[j] = -(delta[j] - mean) / lambda;
+                }
+                ger_gemv(&mut u, r, &coef, zi, zn, &mut g);
+            } else {
+                gemv(&u, r, zn, &mut g);
+            }
+        }
+        epoch += 1;
+        work += unit;
+        if epoch.is_multiple_of(BCD_CHECK) {
+            // U from a exactly (A^T is centred), its scores, J(U) and the gap.
+            d.adjoint(&a, &mut ga);
+            for k in 0..p {
+                w[k] = -ga[k] / lambda;
+            }
+            d.scores(&w, &mut sc);
+            work += unit;
+            let (mut hinge, mut gap) = (0.0, 0.0);
+            for k in 0..m {
+                if losses[k] > 0.0 {
+                    let v = 1.0 + sc[k];
+                    hinge += losses[k] * v.max(0.0);
+                    gap += losses[k] * v.max(0.0) - a[k] * v;
+                }
+            }
+            let primal = hinge + 0.5 * lambda * dot(&w, &w);
+            if primal < best {
+                best = primal;
+                best_w.copy_from_slice(&w);
+            }
+            u.copy_from_slice(&w);
+            let target = tol * primal.abs().max(f64::MIN_POSITIVE);
+            if gap <= target {
+                best = primal;
+                best_w.copy_from_slice(&w);
+                converged = true;
+                break;
+            }
+            // Give up early when the gap's recent linear rate would not reach the target
+            // within the budget (the interior-point method then takes over).
+            let low = gaps.last().map_or(gap, |&g: &f64| g.min(gap));
+            gaps.push(low);
+            if epoch >= BCD_PROBE {
+                let back = BCD_PROBE / 2 / BCD_CHECK;
+                let then = gaps[gaps.len() - 1 - back];
+                let rate = (low / then).powf(1.0 / (back * BCD_CHECK) as f64);
+                let needed = if rate < 1.0 {
+                    (target / low).ln() / rate.ln()
+                } else {
+                    f64::INFINITY
+                };
+                let per_epoch = 1.0 + 1.0 / BCD_CHECK as f64;
+                if products(work + needed * per_epoch * unit, unit) > budget {
+                    break;
+                }
+            }
+        }
+    }
+    Solution {
+        w: best_w,
+        objective: best,
+        iterations: products(work, unit),
+        converged,
+    }
+}
+
+/// The exact maximiser of one environment's block of [`bcd_hinge`]: with `g_j = 1 + s_ij`,
+/// `delta_j = clip(t + g_j / q, -a_j, l_j - a_j)` and `t = mean_j delta_j`. The sum of the
+/// clipped values minus `l t` is piecewise linear, non-increasing in t and changes sign on
+/// `[mean(-a), mean(l - a)]`; Newton steps on its pieces, safeguarded by that bracket,
+/// find the root. Returns false when nothing moves.
+fn bcd_block(g: &[f64], a: &[f64], losses: &[f64], q: f64, delta: &mut [f64]) -> bool {
+    let l = g.len();
+    let lf = l as f64;
+    let clip = |t: f64, j: usize| -> f64 {
+        if losses[j] > 0.0 {
+            (t + g[j] / q).clamp(-a[j], losses[j] - a[j])
+        } else {
+            0.0
+        }
+    };
+    // h(t) = sum_j clip_j(t) - l t and its slope (free count - l) on the piece through t.
+    let h = |t: f64| -> (f64, f64) {
+        let (mut sum, mut free) = (0.0, 0.0);
+        for j in 0..l {
+            if losses[j] > 0.0 {
+                let v = t + g[j] / q;
+                if v <= -a[j] {
+                    sum -= a[j];
+                } else if v >= losses[j] - a[j] {
+                    sum += losses[j] - a[j];
+                } else {
+                    sum += v;
+                    free += 1.0;
+                }
+            }
+        }
+        (sum - lf * t, free - lf)
+    };
+    let (mut lo, mut hi) = (0.0, 0.0);
+    for j in 0..l {
+        if losses[j] > 0.0 {
+            lo -= a[j];
+            hi += losses[j] - a[j];
+        }
+    }
+    // The root lies in [mean(-a), mean(l - a)]; h is piecewise linear and non-increasing,
+    // so Newton steps on its pieces, kept inside the bracket (else bisection), end on the
+    // root's piece after a few steps.
+    let (mut lo, mut hi) = (lo / lf, hi / lf);
+    let mut t = 0.0_f64.clamp(lo, hi);
+    for _ in 0..200 {
+        let (ht, slope) = h(t);
+        if ht == 0.0 {
+            break;
+        }
+        if ht > 0.0 {
+            lo = t;
+        } else {
+            hi = t;
+        }
+        let newton = if slope < 0.0 {
+            t - ht / slope
+        } else {
+            f64::NAN
+        };
+        let next = if newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+        if next == t || hi - lo <= 1e-15 * hi.abs().max(lo.abs()).max(1e-300) {
+            t = next;
+            break;
+        }
+        t = next;
+    }
+    let mut moved = false;
+    for (j, dj) in delta.iter_mut().enumerate() {
+        *dj = clip(t, j);
+        moved |= *dj != 0.0;
+    }
+    moved
 }
 
 /// ADMM's initial penalty is `rho = ADMM_RHO sqrt(lambda lbar)`, `lbar` the mean positive

@@ -552,6 +552,68 @@ fn interior_point_and_direct_square_match_independent_optima() {
     }
 }
 
+#[test]
+fn block_coordinate_hinge_matches_the_independent_optimum() {
+    // The per-environment dual block ascent (phi(x) only) against the independent
+    // subgradient/dual bracket and the interior-point optimum, wherever it certifies; it
+    // must certify at lambda >= 1 on every test problem. (At small lambda on the
+    // ill-conditioned problems its rate is too slow and it stops early by design, leaving
+    // the certificate to the interior-point method.)
+    use super::levels::AnyReduced;
+    use super::solvers::{bcd_hinge, ipm_hinge};
+    const BCD_TOL: f64 = 1e-9;
+    let mut certified = 0;
+    for p in cases() {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let (xr, dp) = design_rows(&phi, p.l, &rows);
+        let lr = row_losses(&losses, p.l, &rows);
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        let AnyReduced::Env(r) = AnyReduced::build(&phi, &std, &losses, p.l, &rows) else {
+            continue;
+        };
+        for &lambda in &[0.001, 0.01, 0.1, 1.0, 10.0, 100.0] {
+            let bcd = bcd_hinge(&r.design, lambda, BCD_TOL, 1_000_000);
+            eprintln!(
+                "{:?} lambda {lambda}: block ascent {} after {} products",
+                p.kind,
+                if bcd.converged {
+                    "certified"
+                } else {
+                    "stopped"
+                },
+                bcd.iterations
+            );
+            if !bcd.converged {
+                assert!(lambda < 1.0, "lambda {lambda}: block ascent not certified");
+                continue;
+            }
+            certified += 1;
+            let w = r.full_weights(&bcd.w);
+            let s = indep_scores(p.kind, &xr, p.l, &w, dp);
+            let j = indep_objective(&s, &lr, &w, Surrogate::Hinge, lambda);
+            assert!((j - bcd.objective).abs() <= 1e-8 * j);
+            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
+            assert!(
+                j >= dual - 1e-9 * dual.abs() && j <= primal * (1.0 + 1e-9),
+                "lambda {lambda}: {j} outside the independent [{dual}, {primal}]"
+            );
+            let ipm = ipm_hinge(&r.design, lambda, 1e-9, usize::MAX);
+            assert!(ipm.converged);
+            assert!(
+                (j - ipm.objective).abs() <= 2e-9 * j,
+                "lambda {lambda}: block ascent {j} vs interior point {}",
+                ipm.objective
+            );
+        }
+    }
+    assert!(
+        certified >= 2,
+        "only {certified} block-ascent fits certified"
+    );
+}
+
 /// An ill-conditioned phi(x) problem: environments come in near-duplicate pairs and the
 /// features have a wide spread of scales, so the Gram matrix's condition number is large
 /// (as on case C's HoG features), and d > n.

@@ -209,7 +209,9 @@ impl StageImpl for TrainLevel {
         // 6: the bias feature's value (train.bias), chosen on validation; tables say which.
         // 7: certified at small lambda: interior-point hinge and direct square solves after
         //    the first-order methods, default cap 30000 products (was 2000).
-        7
+        // 8: phi(x) hinge: dual block coordinate ascent before the interior-point method
+        //    (same optima to the 1e-5 certificate, reached 5-10x sooner at small lambda).
+        8
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
