@@ -653,12 +653,15 @@ const BCD_CHECK: usize = 10;
 
 /// Products [`hinge_fast`] gives [`bcd_hinge`] before the interior-point method takes over
 /// with what is left of the cap. On case D's level-1 problem it certifies every lambda in
-/// 100-900 passes; on case C's it would need more than 10,000 at lambda <= 100.
+/// 100-2,000 passes; on case C's it would need more than 10,000 at lambda <= 100.
 const BCD_BUDGET: usize = 10_000;
 
 /// Passes after which [`bcd_hinge`] extrapolates its gap's linear rate over the last half of
-/// them and stops when the target is out of the budget's reach.
-const BCD_PROBE: usize = 200;
+/// them (at most a quarter of its budget) and stops when the target is out of the budget's
+/// reach. Early passes are slow while
+/// the bounds settle: on case D (bias 42, lambda 0.001) a probe at 200 passes handed a fit
+/// that certifies in about 1,500 passes to the interior-point method (24,138 products).
+const BCD_PROBE: usize = 1000;
 
 /// Dual block coordinate ascent for the hinge on the Env design: the per-example
 /// decomposition of multi-class SVM duals (Keerthi et al. 2008's sequential dual method),
@@ -698,8 +701,11 @@ pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> 
     let mut work = 0.0;
     let mut converged = false;
     let mut epoch = 0usize;
-    // The lowest gap seen at each certificate.
+    // The lowest gap seen at each certificate, and when to start extrapolating it: after
+    // BCD_PROBE passes, or a quarter of a smaller budget (so that the interior-point method
+    // keeps most of a small cap).
     let mut gaps: Vec<f64> = Vec::new();
+    let probe = (BCD_PROBE.min(budget / 4) / (2 * BCD_CHECK)).max(1) * 2 * BCD_CHECK;
     while products(work + 2.0 * unit, unit) <= budget && !order.is_empty() {
         for k in (1..order.len()).rev() {
             let j = (rng.next_u64() % (k as u64 + 1)) as usize;
@@ -773,8 +779,8 @@ pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> 
             // within the budget (the interior-point method then takes over).
             let low = gaps.last().map_or(gap, |&g: &f64| g.min(gap));
             gaps.push(low);
-            if epoch >= BCD_PROBE {
-                let back = BCD_PROBE / 2 / BCD_CHECK;
+            if epoch >= probe {
+                let back = probe / 2 / BCD_CHECK;
                 let then = gaps[gaps.len() - 1 - back];
                 let rate = (low / then).powf(1.0 / (back * BCD_CHECK) as f64);
                 let needed = if rate < 1.0 {
