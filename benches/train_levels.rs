@@ -81,8 +81,9 @@ fn read_table(dir: &str) -> lp::table::Table {
         .0
 }
 
-/// Loads a real problem as the train stage does (`src/stages/data.rs`).
+/// Loads a real problem with the train stage's own loaders (`lp::stages::data`).
 fn load(spec: &str) -> Bench {
+    use lp::stages::data::{Features, Problem};
     let dirs: Vec<&str> = spec.split(',').map(str::trim).collect();
     assert_eq!(dirs.len(), 3, "LP_BENCH_DATA=COSTS,FEATURES,SPLIT");
     let (ct, ft, st) = (
@@ -90,79 +91,21 @@ fn load(spec: &str) -> Bench {
         read_table(dirs[1]),
         read_table(dirs[2]),
     );
-    let rows = lp::stages::rows::SplitRow::from_table(&st).expect("split table");
-    let n = rows.len();
-    let index: std::collections::HashMap<u32, usize> = rows
-        .iter()
-        .enumerate()
-        .map(|(i, r)| (r.env_id, i))
-        .collect();
-    let (ce, cj, cc) = (
-        ct.u32("env_id").unwrap(),
-        ct.u32("element_id").unwrap(),
-        ct.f64("cost").unwrap(),
-    );
-    let l = cj.iter().map(|&j| j as usize + 1).max().unwrap();
-    let mut costs = vec![f64::NAN; n * l];
-    for ((&e, &j), &c) in ce.iter().zip(cj).zip(cc) {
-        costs[index[&e] * l + j as usize] = c;
+    let p = Problem::from_tables(&ct, &st).unwrap_or_else(|e| panic!("costs/split: {e}"));
+    let mut f = Features::from_table(&ft, &p).unwrap_or_else(|e| panic!("features: {e}"));
+    if std::env::var("LP_BENCH_ELEMENT_WEIGHTS").is_ok_and(|v| v == "1") {
+        f = f.with_element_weights(p.l);
     }
-    assert!(costs.iter().all(|c| c.is_finite()), "costs: missing pairs");
-    let (d, phi) = ft.f64_fixed("phi").unwrap();
-    let env = ft.u32("env_id").unwrap();
-    let pair = ft.has("element_id");
-    let mut x = vec![0.0; if pair { n * l * d } else { n * d }];
-    for r in 0..env.len() {
-        let slot = if pair {
-            index[&env[r]] * l + ft.u32("element_id").unwrap()[r] as usize
-        } else {
-            index[&env[r]]
-        };
-        x[slot * d..(slot + 1) * d].copy_from_slice(&phi[r * d..(r + 1) * d]);
+    Bench {
+        pair: f.pair,
+        d: f.d,
+        l: p.l,
+        train: p.rows(Split::Train),
+        val: p.rows(Split::Validation),
+        test: p.rows(Split::Test),
+        x: f.x,
+        costs: p.costs,
     }
-    let mut b = Bench {
-        pair,
-        d,
-        l,
-        x,
-        costs,
-        train: Vec::new(),
-        val: Vec::new(),
-        test: Vec::new(),
-    };
-    for (i, r) in rows.iter().enumerate() {
-        match r.split {
-            Split::Train => b.train.push(i),
-            Split::Validation => b.val.push(i),
-            Split::Test => b.test.push(i),
-        }
-    }
-    if pair && std::env::var("LP_BENCH_ELEMENT_WEIGHTS").is_ok_and(|v| v == "1") {
-        // As `Features::with_element_weights`: e_j (x) (1, mean_l phi_il) appended.
-        let w = d + l * (d + 1);
-        let mut xe = vec![0.0; n * l * w];
-        for i in 0..n {
-            let mut mean = vec![0.0; d];
-            for j in 0..l {
-                for (m, v) in mean
-                    .iter_mut()
-                    .zip(&b.x[(i * l + j) * d..(i * l + j + 1) * d])
-                {
-                    *m += v / l as f64;
-                }
-            }
-            for j in 0..l {
-                let row = &mut xe[(i * l + j) * w..(i * l + j + 1) * w];
-                row[..d].copy_from_slice(&b.x[(i * l + j) * d..(i * l + j + 1) * d]);
-                let block = &mut row[d + j * (d + 1)..d + (j + 1) * (d + 1)];
-                block[0] = 1.0;
-                block[1..].copy_from_slice(&mean);
-            }
-        }
-        b.x = xe;
-        b.d = w;
-    }
-    b
 }
 
 fn env_usize(name: &str) -> Option<usize> {

@@ -13,8 +13,8 @@
 use crate::learn::{Method, Split, Surrogate};
 use crate::names::Named;
 use crate::plot::{self, LineChartSpec, PlotError, Point, Series};
-use crate::stages::method_label;
 use crate::stages::rows::MetricRow;
+use crate::stages::{dashed, method_label};
 
 /// One swept key and its values (YAML text, as `--set` takes them).
 #[derive(Debug, Clone, PartialEq)]
@@ -229,7 +229,7 @@ pub fn loss_chart(
             label.to_string()
         };
         let mut ser = Series::new(label.trim(), points);
-        ser.dashed = matches!(m, Method::Static | Method::Random | Method::Oracle);
+        ser.dashed = dashed(m);
         ser.band = true;
         series.push(ser);
     }

@@ -197,12 +197,10 @@ unsafe fn gemm_rows_avx2(a: &[f64], b: &[f64], n: usize, k: usize, i0: usize, ch
 
 fn gemm_rows_dispatch(a: &[f64], b: &[f64], n: usize, k: usize, i0: usize, chunk: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports the features the function was compiled for.
-            unsafe { gemm_rows_avx2(a, b, n, k, i0, chunk) };
-            return;
-        }
+    if has_avx2_fma() {
+        // SAFETY: the CPU supports the features the function was compiled for.
+        unsafe { gemm_rows_avx2(a, b, n, k, i0, chunk) };
+        return;
     }
     gemm_rows::<false>(a, b, n, k, i0, chunk)
 }

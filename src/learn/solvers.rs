@@ -312,16 +312,8 @@ fn pcg_square<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     if cg.converged || cg.iterations >= opts.max_iter {
         return cg;
     }
-    let mut direct = kkt_square(d, lambda, tol, opts.max_iter - cg.iterations);
-    direct.iterations += cg.iterations;
-    if direct.converged || direct.objective < cg.objective {
-        direct
-    } else {
-        Solution {
-            iterations: direct.iterations,
-            ..cg
-        }
-    }
+    let budget = opts.max_iter - cg.iterations;
+    hand_over(cg, kkt_square(d, lambda, tol, budget))
 }
 
 /// Refinement steps [`kkt_square`] may take against the exact operator.
@@ -565,18 +557,22 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
 
-/// Products ADMM gets before [`hinge_fast`] hands over to the interior-point method: ADMM
-/// certifies quickly at large lambda or not at all (on case C's features at lambda <= 1 it
-/// does not within thousands), while one interior-point iteration at case C's size costs a
-/// few hundred products.
+/// Products ADMM gets before [`hinge_fast`] hands over to block ascent (phi(x)) or the
+/// interior-point method: ADMM certifies quickly at large lambda or not at all (on case C's
+/// features at lambda <= 1 it does not within thousands), while one interior-point
+/// iteration at case C's size costs a few hundred products.
 const ADMM_BUDGET: usize = 700;
 
-/// The fast hinge solver: Newton-CG ([`newton_hinge`]) for up to [`NEWTON_BUDGET`] products,
-/// then, if its gap test is not met, ADMM ([`admm_hinge`]) from Newton's best point for the
-/// rest of `opts.max_iter`. Newton is quick when few pairs sit on the hinge's kink at the
-/// optimum (small lambda); when most do (large lambda), the smoothed Newton systems grow
-/// ill-conditioned as `mu -> 0`, while ADMM's steps stay exact and cheap. Both stop on the
-/// same certified duality gap.
+/// The fast hinge solver, a chain of methods that all stop on the same certified duality
+/// gap, each taking over when the one before runs out of its budget: Newton-CG
+/// ([`newton_hinge`], up to [`NEWTON_BUDGET`] products), ADMM ([`admm_hinge`]) from
+/// Newton's best point (up to [`ADMM_BUDGET`]), on phi(x) dual block coordinate ascent
+/// ([`bcd_hinge`], up to [`BCD_BUDGET`]), and the interior-point method ([`ipm_hinge`])
+/// with the rest of `opts.max_iter`. Newton is quick when few pairs sit on the hinge's
+/// kink at the optimum; when most do (large lambda), the smoothed Newton systems grow
+/// ill-conditioned as `mu -> 0`, while ADMM's steps stay exact and cheap; block ascent's
+/// passes cost the same however many pairs end at the kink (small lambda); the
+/// interior-point method's cost does not depend on the conditioning at all.
 fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let newton = newton_hinge(
         d,
@@ -611,24 +607,11 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     // number of pairs at the kink).
     if let Some(env) = d.as_env() {
         if best.iterations < opts.max_iter {
-            let mut bcd = bcd_hinge(
-                env,
-                lambda,
-                opts.tol,
-                (opts.max_iter - best.iterations).min(BCD_BUDGET),
-            );
-            bcd.iterations += best.iterations;
-            if bcd.converged {
-                return bcd;
+            let budget = (opts.max_iter - best.iterations).min(BCD_BUDGET);
+            best = hand_over(best, bcd_hinge(env, lambda, opts.tol, budget));
+            if best.converged {
+                return best;
             }
-            best = if bcd.objective < best.objective {
-                bcd
-            } else {
-                Solution {
-                    iterations: bcd.iterations,
-                    ..best
-                }
-            };
         }
     }
     // The interior-point method certifies where both first-order methods ran out, within
@@ -636,13 +619,49 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     if best.iterations >= opts.max_iter {
         return best;
     }
-    let mut ipm = ipm_hinge(d, lambda, opts.tol, opts.max_iter - best.iterations);
-    ipm.iterations += best.iterations;
-    if ipm.converged || ipm.objective < best.objective {
-        ipm
+    let budget = opts.max_iter - best.iterations;
+    hand_over(best, ipm_hinge(d, lambda, opts.tol, budget))
+}
+
+/// The primal point of a dual-feasible `a` (`0 <= a <= l`): `w = -A^T a / lambda` (into `w`,
+/// with `ga = A^T a`), its scores (into `s`), `J(w)` and the certified gap
+/// `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)]` over the pairs with a positive loss, which is
+/// exactly `J(w) - D(a)` here (`lambda w + A^T a = 0`, see [`hinge_gap`]). One product pair.
+fn dual_certificate<D: Design>(
+    d: &D,
+    lambda: f64,
+    a: &[f64],
+    ga: &mut [f64],
+    w: &mut [f64],
+    s: &mut [f64],
+) -> (f64, f64) {
+    d.adjoint(a, ga);
+    for (wk, gk) in w.iter_mut().zip(ga.iter()) {
+        *wk = -gk / lambda;
+    }
+    d.scores(w, s);
+    let losses = d.losses();
+    let (mut hinge, mut gap) = (0.0, 0.0);
+    for k in 0..s.len() {
+        if losses[k] > 0.0 {
+            let u = 1.0 + s[k];
+            hinge += losses[k] * u.max(0.0);
+            gap += losses[k] * u.max(0.0) - a[k] * u;
+        }
+    }
+    (hinge + 0.5 * lambda * dot(w, w), gap)
+}
+
+/// The next stage of a solver chain, started after `best` used `best.iterations` products:
+/// its iterations count on from there, and it replaces `best` when it certifies or does
+/// better (every stage keeps its best point, so the chain never gets worse).
+fn hand_over(best: Solution, mut next: Solution) -> Solution {
+    next.iterations += best.iterations;
+    if next.converged || next.objective < best.objective {
+        next
     } else {
         Solution {
-            iterations: ipm.iterations,
+            iterations: next.iterations,
             ..best
         }
     }
@@ -652,15 +671,16 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 const BCD_CHECK: usize = 10;
 
 /// Products [`hinge_fast`] gives [`bcd_hinge`] before the interior-point method takes over
-/// with what is left of the cap. On case D's level-1 problem it certifies every lambda in
-/// 100-2,000 passes; on case C's it would need more than 10,000 at lambda <= 100.
+/// with what is left of the cap. On case D's level-1 problem every fit it takes over
+/// certifies within 2,695 products in all (Newton-CG's and ADMM's included); on case C's
+/// it had not certified after 10,000 of its own at lambda <= 100.
 const BCD_BUDGET: usize = 10_000;
 
 /// Passes after which [`bcd_hinge`] extrapolates its gap's linear rate over the last half of
 /// them (at most a quarter of its budget) and stops when the target is out of the budget's
-/// reach. Early passes are slow while
-/// the bounds settle: on case D (bias 42, lambda 0.001) a probe at 200 passes handed a fit
-/// that certifies in about 1,500 passes to the interior-point method (24,138 products).
+/// reach. Early passes are slow while the bounds settle: on case D (bias 42, lambda 0.001)
+/// a probe at 200 passes handed to the interior-point method (24,138 products in all) a
+/// fit that block ascent certifies in 2,355 products in all with the probe at 1,000.
 const BCD_PROBE: usize = 1000;
 
 /// Dual block coordinate ascent for the hinge on the Env design: the per-example
@@ -686,9 +706,8 @@ pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> 
     let (m, p) = (n * l, l * r);
     let losses = &d.losses;
     let unit = 2.0 * (n * l * r) as f64;
-    let sqnorm: Vec<f64> = (0..n)
-        .map(|i| dot(&d.z[i * r..(i + 1) * r], &d.z[i * r..(i + 1) * r]))
-        .collect();
+    // ||z_i||^2, the Gram matrix's diagonal.
+    let sqnorm: Vec<f64> = (0..n).map(|i| d.gram[i * n + i]).collect();
     let mut a = vec![0.0; m];
     let mut u = vec![0.0; p];
     let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
@@ -721,18 +740,9 @@ pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> 
             let q = sqnorm[i] / lambda;
             let ai = &mut a[i * l..(i + 1) * l];
             let moved = bcd_block(&g, ai, &losses[i * l..(i + 1) * l], q, &mut delta);
-            let Some(&next) = order.get(p + 1) else {
-                if moved {
-                    let mean = delta.iter().sum::<f64>() / l as f64;
-                    for j in 0..l {
-                        ai[j] += delta[j];
-                        coef[j] = -(delta[j] - mean) / lambda;
-                    }
-                    ger_gemv(&mut u, r, &coef, zi, zi, &mut g);
-                }
-                break;
-            };
-            let zn = &d.z[next * r..(next + 1) * r];
+            // The next environment's z (the last one's product is not used).
+            let next = order.get(p + 1);
+            let zn = next.map_or(zi, |&k| &d.z[k * r..(k + 1) * r]);
             if moved {
                 let mean = delta.iter().sum::<f64>() / l as f64;
                 for j in 0..l {
@@ -740,29 +750,16 @@ pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> 
                     coef[j] = -(delta[j] - mean) / lambda;
                 }
                 ger_gemv(&mut u, r, &coef, zi, zn, &mut g);
-            } else {
+            } else if next.is_some() {
                 gemv(&u, r, zn, &mut g);
             }
         }
         epoch += 1;
         work += unit;
         if epoch.is_multiple_of(BCD_CHECK) {
-            // U from a exactly (A^T is centred), its scores, J(U) and the gap.
-            d.adjoint(&a, &mut ga);
-            for k in 0..p {
-                w[k] = -ga[k] / lambda;
-            }
-            d.scores(&w, &mut sc);
+            // U from a exactly (A^T is centred, so no drift), J(U) and the gap.
+            let (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
             work += unit;
-            let (mut hinge, mut gap) = (0.0, 0.0);
-            for k in 0..m {
-                if losses[k] > 0.0 {
-                    let v = 1.0 + sc[k];
-                    hinge += losses[k] * v.max(0.0);
-                    gap += losses[k] * v.max(0.0) - a[k] * v;
-                }
-            }
-            let primal = hinge + 0.5 * lambda * dot(&w, &w);
             if primal < best {
                 best = primal;
                 best_w.copy_from_slice(&w);
@@ -1137,19 +1134,8 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
     let (mut rl, mut rh) = (vec![0.0; m], vec![0.0; m]);
     for _ in 0..IPM_MAX_ITERS {
         // w(a), its scores, the primal objective and the certified gap.
-        d.adjoint(&a, &mut ga);
-        for k in 0..p {
-            w[k] = -ga[k] / lambda;
-        }
-        d.scores(&w, &mut s);
+        let (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut s);
         work += unit;
-        let (mut hinge, mut gap) = (0.0, 0.0);
-        for &k in &vars {
-            let u = 1.0 + s[k];
-            hinge += losses[k] * u.max(0.0);
-            gap += losses[k] * u.max(0.0) - a[k] * u;
-        }
-        let primal = hinge + 0.5 * lambda * dot(&w, &w);
         if primal < best {
             best = primal;
             best_w.copy_from_slice(&w);

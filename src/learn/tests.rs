@@ -575,16 +575,6 @@ fn block_coordinate_hinge_matches_the_independent_optimum() {
         };
         for &lambda in &[0.001, 0.01, 0.1, 1.0, 10.0, 100.0] {
             let bcd = bcd_hinge(&r.design, lambda, BCD_TOL, 1_000_000);
-            eprintln!(
-                "{:?} lambda {lambda}: block ascent {} after {} products",
-                p.kind,
-                if bcd.converged {
-                    "certified"
-                } else {
-                    "stopped"
-                },
-                bcd.iterations
-            );
             if !bcd.converged {
                 assert!(lambda < 1.0, "lambda {lambda}: block ascent not certified");
                 continue;
@@ -1144,6 +1134,22 @@ fn oracle_list_picks_the_cheapest_lowest_id() {
 /// Out-of-fold marginals, checked against an independent recomputation through the
 /// public `fit`: each training row's out-of-fold prediction is what a scorer fitted
 /// without its fold (at the level's lambda, on the level's losses) predicts.
+/// The candidate a level chose (its marginals, bias and lambda) is one with the lowest
+/// validation loss among all it tried.
+fn assert_chosen_has_the_best_validation_loss(fit: &LevelFit) {
+    let best = fit
+        .per_lambda
+        .iter()
+        .map(|r| r.validation_loss)
+        .fold(f64::INFINITY, f64::min);
+    let chosen = fit
+        .per_lambda
+        .iter()
+        .find(|r| r.marginals == fit.marginals && r.bias == fit.bias && r.lambda == fit.lambda)
+        .unwrap();
+    assert_eq!(chosen.validation_loss, best);
+}
+
 #[test]
 fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
     // d > n: level 1 can fit the training rows, the case cross-fitting is for.
@@ -1247,17 +1253,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
     )
     .unwrap();
     assert_eq!(l2.per_lambda.len(), 2 * lambdas.len());
-    let best = l2
-        .per_lambda
-        .iter()
-        .map(|r| r.validation_loss)
-        .fold(f64::INFINITY, f64::min);
-    let chosen = l2
-        .per_lambda
-        .iter()
-        .find(|r| r.marginals == l2.marginals && r.lambda == l2.lambda)
-        .unwrap();
-    assert_eq!(chosen.validation_loss, best);
+    assert_chosen_has_the_best_validation_loss(&l2);
     // The out-of-fold candidates trained on the out-of-fold marginals: check one by `fit`.
     let m_oof = best_so_far(&p.costs, p.l, &prev_oof).unwrap();
     let losses_oof = marginal_losses(&p.costs, p.l, &m_oof).unwrap();
@@ -1424,17 +1420,7 @@ fn bias_candidates_are_chosen_on_validation_and_ignored_for_pair_features() {
     )
     .unwrap();
     assert_eq!(f.per_lambda.len(), 4);
-    let best = f
-        .per_lambda
-        .iter()
-        .map(|r| r.validation_loss)
-        .fold(f64::INFINITY, f64::min);
-    let chosen = f
-        .per_lambda
-        .iter()
-        .find(|r| r.bias == f.bias && r.lambda == f.lambda)
-        .unwrap();
-    assert_eq!(chosen.validation_loss, best);
+    assert_chosen_has_the_best_validation_loss(&f);
     let q = Problem::random(33, FeatureKind::Pair, 12, 4, 3);
     let phi = q.phi();
     let train: Vec<usize> = (0..8).collect();

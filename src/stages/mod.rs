@@ -5,7 +5,7 @@
 //! domain. Each stage states the params that enter its cache key, so changing a
 //! learner param never invalidates the (expensive) costs.
 
-pub(crate) mod data;
+pub mod data;
 mod domain_stages;
 mod evaluate;
 mod report;
@@ -22,8 +22,8 @@ use crate::params::{ParamError, Params};
 use crate::pipeline::stage::{Registry, Resolved, StageError, StageImpl};
 
 pub use evaluate::EvaluateParams;
-pub(crate) use report::method_label;
 pub use report::ReportParams;
+pub(crate) use report::{dashed, method_label};
 pub use split::SplitParams;
 pub use train::{TrainParams, MAX_BUDGET};
 

@@ -75,6 +75,11 @@ pub(crate) fn method_label(m: Method, s: Option<Surrogate>) -> Option<(usize, &'
         .map(|i| (i, METHODS[i].2))
 }
 
+/// Whether a method is drawn dashed in charts: the baselines (static, random, oracle).
+pub(crate) fn dashed(m: Method) -> bool {
+    matches!(m, Method::Static | Method::Random | Method::Oracle)
+}
+
 /// Metrics by (method, surrogate, split, list size).
 type Metrics = BTreeMap<(Method, Option<Surrogate>, Split, u32), MetricRow>;
 
@@ -221,10 +226,10 @@ impl StageImpl for Report {
             .map(LevelRow::from_table)
             .transpose()?
             .unwrap_or_default();
-        if let Some(levels) = eval.table("levels") {
+        if eval.table("levels").is_some() {
             let _ = writeln!(md, "\n## Lambda chosen per level (on validation)\n");
             let _ = writeln!(md, "| method | surrogate | level | marginals | bias | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|---|---|");
-            for r in LevelRow::from_table(levels)? {
+            for r in &chosen {
                 let _ = writeln!(
                     md,
                     "| {} | {} | {} | {} | {} | {} | {:.4} | {} | {} |",
@@ -257,7 +262,7 @@ impl StageImpl for Report {
                 .collect();
             if points.len() == budget as usize {
                 let mut s = Series::new(m.2, points);
-                s.dashed = matches!(m.0, Method::Static | Method::Random | Method::Oracle);
+                s.dashed = dashed(m.0);
                 series.push(s);
                 drawn.push((m.0, m.1));
             }
