@@ -35,6 +35,17 @@ fn a_learned_list_beats_the_static_list_and_a_single_prediction() {
                 );
             }
         }
+        // The last level fits no folds (no later level reads its out-of-fold
+        // predictions): they are its full-data predictions.
+        let dir = p.artifact_dir("configs/s.yaml", "train_level@3", &[&set]);
+        let bytes = std::fs::read(dir.join("predictions.parquet")).unwrap();
+        let (t, _) = lp::io::read_parquet(bytes).unwrap();
+        let (full, oof) = (
+            t.u32("element_id").unwrap(),
+            t.u32("oof_element_id").unwrap(),
+        );
+        assert!(!full.is_empty());
+        assert_eq!(full, oof, "{kind}: last level's out-of-fold predictions");
         // The oracle is 0 by definition (a sanity check of the table).
         assert_eq!(loss(&m, "oracle", "none", 1, "test"), 0.0);
         assert!(loss(&m, "random", "none", 1, "test") > loss(&m, "static", "none", 1, "test"));

@@ -96,16 +96,27 @@ fn an_override_reruns_only_downstream_stages() {
             "{s}"
         );
     }
-    // Raising the budget reuses the levels already trained.
+    // Raising the budget reuses the levels already trained, except the old last one: it
+    // fitted no folds (no later level needed its out-of-fold predictions), now one does.
     let b5 = p.keys("configs/s.yaml", &["train.budget=5"]);
     assert_eq!(b5.len(), before.len() + 2);
     for (s, k, _) in &before {
         if s.starts_with("train_level") {
-            assert!(
-                b5.iter().any(|(s5, k5, _)| s5 == s && k5 == k),
-                "{s} not reused"
-            );
+            let reused = b5.iter().any(|(s5, k5, _)| s5 == s && k5 == k);
+            assert_eq!(reused, s != "train_level@3", "{s}: reused {reused}");
         }
+    }
+    // With in-sample marginals only there are no folds: every level is reused.
+    let ins = p.keys("configs/s.yaml", &["train.marginals=in_sample"]);
+    let ins5 = p.keys(
+        "configs/s.yaml",
+        &["train.marginals=in_sample", "train.budget=5"],
+    );
+    for (s, k, _) in ins.iter().filter(|(s, _, _)| s.starts_with("train_level")) {
+        assert!(
+            ins5.iter().any(|(s5, k5, _)| s5 == s && k5 == k),
+            "{s} not reused (in-sample marginals)"
+        );
     }
     // A change upstream changes the keys of everything below it.
     let seeded = p.keys("configs/s.yaml", &["seed=4"]);

@@ -455,35 +455,44 @@ pub fn train_level_cv(
         .zip(&losses_of)
         .flat_map(|(&mode, losses)| biases.iter().map(move |&b| (mode, losses, b)))
         .collect();
-    for &(mode, losses, bias) in &candidates {
-        let red = AnyReduced::build_biased(phi, &std, losses, l, train_rows, bias);
-        let fits: Vec<Result<(Scorer, LambdaResult)>> = lambdas
-            .par_iter()
-            .map(|&lambda| {
-                let (w, objective, iterations, converged) =
-                    red.solve_unbiased(surrogate, lambda, opts, bias);
-                let scorer = Scorer::new(phi.kind(), l, std.clone(), w)?;
-                let pred = scorer.predict(phi, val_rows)?;
-                let validation_loss = list_loss_with(costs, l, &m_full, &pred, val_rows);
-                Ok((
-                    scorer,
-                    LambdaResult {
-                        marginals: mode,
-                        bias,
-                        lambda,
-                        validation_loss,
-                        objective,
-                        iterations,
-                        converged,
-                    },
-                ))
-            })
-            .collect();
-        for f in fits {
-            let (s, r) = f?;
-            scorers.push(s);
-            per.push(r);
-        }
+    // Every (candidate, lambda) fit in one parallel pool, so that the slow fits (small
+    // lambda) of one candidate overlap the others' instead of waiting at a barrier per
+    // candidate; results keep the candidate-major, lambda-minor order `choose` expects.
+    let reds: Vec<AnyReduced> = candidates
+        .par_iter()
+        .map(|&(_, losses, bias)| AnyReduced::build_biased(phi, &std, losses, l, train_rows, bias))
+        .collect();
+    let jobs: Vec<(usize, f64)> = (0..candidates.len())
+        .flat_map(|c| lambdas.iter().map(move |&lambda| (c, lambda)))
+        .collect();
+    let fits: Vec<Result<(Scorer, LambdaResult)>> = jobs
+        .par_iter()
+        .map(|&(c, lambda)| {
+            let (mode, _, bias) = candidates[c];
+            let (w, objective, iterations, converged) =
+                reds[c].solve_unbiased(surrogate, lambda, opts, bias);
+            let scorer = Scorer::new(phi.kind(), l, std.clone(), w)?;
+            let pred = scorer.predict(phi, val_rows)?;
+            let validation_loss = list_loss_with(costs, l, &m_full, &pred, val_rows);
+            Ok((
+                scorer,
+                LambdaResult {
+                    marginals: mode,
+                    bias,
+                    lambda,
+                    validation_loss,
+                    objective,
+                    iterations,
+                    converged,
+                },
+            ))
+        })
+        .collect();
+    drop(reds);
+    for f in fits {
+        let (s, r) = f?;
+        scorers.push(s);
+        per.push(r);
     }
     // `choose` prefers the earlier of equal candidates within a lambda and the larger lambda;
     // listing in-sample first (and the bias candidates in the order given) makes it the

@@ -8,7 +8,10 @@
 //!   phi(x): one row per element, `beta` = the centred beta_j for the standardised
 //!   features followed by the bias weight. phi(x, xi): one row (element_id 0) with
 //!   the shared beta. `mean`/`scale` are the training-split standardisation.
-//! - `predictions`: `env_id, method, surrogate, element_id` for every environment.
+//! - `predictions`: `env_id, method, surrogate, element_id, oof_element_id` for every
+//!   environment; `oof_element_id` is the out-of-fold prediction a later level's
+//!   out-of-fold marginals use (the fold scorer's for a training environment, else
+//!   `element_id`). The last level (k = B) fits no folds, so there it is `element_id`.
 //! - `lambdas`: `method, surrogate, lambda, validation_loss, objective, iterations,
 //!   converged`, one row per candidate: the evidence for the choice.
 //!
@@ -16,6 +19,7 @@
 //! `train.loss_regression`; `appended` (eq. 25) per surrogate when
 //! `train.appended` and the features are phi(x, xi).
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
@@ -219,11 +223,23 @@ impl StageImpl for TrainLevel {
     fn params(&self, resolved: &Resolved, level: Option<usize>) -> Value {
         // The budget decides how many levels exist, not what level k computes:
         // leaving it out lets B = 5 reuse levels 1-3 of B = 3.
+        // The last level's out-of-fold predictions would feed no later level, so it
+        // fits no folds; that makes its output depend on being last, which the key says
+        // (only there, and only when out-of-fold marginals are in play: the other keys
+        // stay as they were). Raising B then recomputes the old last level, with folds.
         let mut train = resolved.section("train");
+        let level = level.unwrap_or(1);
+        let params: Option<TrainParams> = serde_json::from_value(train.clone()).ok();
+        let last = params
+            .is_some_and(|p| level >= p.budget && p.marginals.contains(&Marginals::OutOfFold));
         if let Some(m) = train.as_object_mut() {
             m.remove("budget");
         }
-        json!({ "train": train, "level": level.unwrap_or(1) })
+        if last {
+            json!({ "train": train, "level": level, "last": true })
+        } else {
+            json!({ "train": train, "level": level })
+        }
     }
     fn run(&self, job: &Job) -> Result<Output, StageError> {
         let params: TrainParams = serde_json::from_value(job.params["train"].clone())
@@ -260,7 +276,8 @@ impl StageImpl for TrainLevel {
                 train_rows.len()
             )));
         }
-        let folds = if params.marginals.contains(&Marginals::OutOfFold) {
+        let last = job.params.get("last").and_then(Value::as_bool) == Some(true);
+        let folds = if params.marginals.contains(&Marginals::OutOfFold) && !last {
             params.folds
         } else {
             0
@@ -284,32 +301,41 @@ impl StageImpl for TrainLevel {
             (params.surrogates.len() * (1 + (params.appended && features.pair) as usize)
                 + params.loss_regression as usize) as u64,
         );
-        for &s in &params.surrogates {
-            let previous_oof = oof(Method::Conseqopt, Some(s));
-            let fit = learn::train_level_cv(
-                &phi,
-                &problem.costs,
-                l,
-                &train_rows,
-                &val_rows,
-                &prev(Method::Conseqopt, Some(s))?,
-                &CrossFit {
-                    marginals: &params.marginals,
-                    bias: &params.bias,
-                    folds,
-                    previous_oof: &previous_oof,
-                },
-                s,
-                &params.lambdas,
-                &opts,
-            )
-            .map_err(err(Method::Conseqopt))?;
+        // The surrogates' levels are independent: fitted side by side (each fits its
+        // candidates and lambdas in parallel too), kept in the order given.
+        let fits: Vec<Result<learn::LevelFit, StageError>> = params
+            .surrogates
+            .par_iter()
+            .map(|&s| {
+                let previous_oof = oof(Method::Conseqopt, Some(s));
+                let fit = learn::train_level_cv(
+                    &phi,
+                    &problem.costs,
+                    l,
+                    &train_rows,
+                    &val_rows,
+                    &prev(Method::Conseqopt, Some(s))?,
+                    &CrossFit {
+                        marginals: &params.marginals,
+                        bias: &params.bias,
+                        folds,
+                        previous_oof: &previous_oof,
+                    },
+                    s,
+                    &params.lambdas,
+                    &opts,
+                )
+                .map_err(err(Method::Conseqopt))?;
+                job.progress.inc(1);
+                Ok(fit)
+            })
+            .collect();
+        for (&s, fit) in params.surrogates.iter().zip(fits) {
             trained.push(Trained {
                 method: Method::Conseqopt,
                 surrogate: Some(s),
-                fit,
+                fit: fit?,
             });
-            job.progress.inc(1);
         }
         if params.loss_regression {
             let fit = learn::train_level_regression(
