@@ -14,6 +14,7 @@
 //! reused across queries. Removal is by rebuilding (`clear` then `add`), which is how OMPL's
 //! RRT* prunes its tree as well.
 
+use std::cell::Cell;
 use std::num::NonZeroUsize;
 
 use kiddo::{MutableKdTree, SquaredEuclidean};
@@ -159,6 +160,10 @@ impl<const D: usize> NearestNeighbors<D> for Linear<D> {
     }
 }
 
+/// The expected share of extra points in [`KdTree::nearest_k_set`]'s first radius query
+/// (the count grows as the radius to the power D).
+const RADIUS_SLACK: f64 = 1.5;
+
 /// The `kiddo` crate's mutable kd-tree (buckets of 32), plus a flat copy of the points for
 /// the queries that want a large share of them (`4 k >= len`, as RRT*'s neighbourhoods soon
 /// do with a large rewire factor), and a small linear overflow list for the points kiddo refuses (a full
@@ -168,6 +173,9 @@ pub struct KdTree<const D: usize> {
     tree: MutableKdTree<f64, D>,
     all: Linear<D>,
     overflow: Linear<D>,
+    /// The squared radius the next `k`-nearest query tries first (0: none yet), from the
+    /// last query's `k`-th distance; see [`KdTree::nearest_k_set`].
+    radius2: Cell<f64>,
 }
 
 impl<const D: usize> Default for KdTree<D> {
@@ -182,7 +190,60 @@ impl<const D: usize> KdTree<D> {
             tree: MutableKdTree::default(),
             all: Linear::new(),
             overflow: Linear::new(),
+            radius2: Cell::new(0.0),
         }
+    }
+
+    /// Every point within squared distance `r2` (inclusive), unsorted, appended to `out`.
+    fn within(&self, q: &[f64; D], r2: f64, out: &mut Vec<(f64, u32)>) {
+        if self.tree.size() > 0 {
+            let found = self
+                .tree
+                .query(q)
+                .within::<SquaredEuclidean<f64>>(r2)
+                .unsorted()
+                .execute();
+            out.extend(found.iter().map(|r| (r.distance, r.item)));
+        }
+        let o = &self.overflow;
+        out.extend(
+            o.points
+                .iter()
+                .zip(&o.indices)
+                .map(|(p, &i)| (dist2(p, q), i))
+                .filter(|&(d, _)| d <= r2),
+        );
+    }
+
+    /// The `k` nearest (`k < len`), unsorted, as a radius query plus a selection: the
+    /// radius is the last query's `k`-th distance with some slack (planners ask about
+    /// nearby states in turn, at a slowly changing density), doubled until it holds
+    /// `k` points. Exact: all points within the radius include the `k` nearest. This
+    /// replaces a bounded heap over the candidates, which was most of RRT*'s time with
+    /// its large neighbourhoods (`k = k_rrt log n`, hundreds).
+    fn radius_k(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) -> bool {
+        let mut r2 = self.radius2.get();
+        if !(r2 > 0.0 && r2.is_finite()) {
+            return false;
+        }
+        loop {
+            out.clear();
+            self.within(q, r2, out);
+            if out.len() >= k {
+                break;
+            }
+            r2 *= 4.0;
+            if !r2.is_finite() {
+                return false;
+            }
+        }
+        if out.len() > k {
+            out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
+            out.truncate(k);
+        }
+        let kth = out.iter().fold(0.0_f64, |m, &(d, _)| m.max(d));
+        self.radius2.set(kth * RADIUS_SLACK.powf(2.0 / D as f64));
+        true
     }
 
     /// The `k` nearest of the tree plus the overflow's, unsorted (up to 2k items).
@@ -209,6 +270,7 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         self.tree = MutableKdTree::default();
         self.all.clear();
         self.overflow.clear();
+        self.radius2.set(0.0);
     }
 
     fn len(&self) -> usize {
@@ -266,11 +328,16 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
             self.all.nearest_k_set(q, k.get(), out);
             return;
         }
+        if self.radius_k(q, k.get(), out) {
+            return;
+        }
         self.tree_k(q, k, out);
         if out.len() > k.get() {
             out.select_nth_unstable_by_key(k.get() - 1, |&(d, i)| order_key(d, i));
             out.truncate(k.get());
         }
+        let kth = out.iter().fold(0.0_f64, |m, &(d, _)| m.max(d));
+        self.radius2.set(kth * RADIUS_SLACK.powf(2.0 / D as f64));
     }
 
     fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {
