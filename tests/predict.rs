@@ -257,8 +257,9 @@ fn predict_refuses_bad_input_with_exit_2() {
     );
     assert!(!p.dir.join("artifacts").exists(), "predict creates nothing");
     p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    // (Level 3 too: as the last level it fitted no folds; under B = 4 it needs them.)
     p.lp(&["predict", "configs/s.yaml", "--env", "ok.yaml", "--set", "train.budget=4"])
-        .fails(2, "train_level@4 is not in the cache; `lp run configs/s.yaml --set train.budget=4` computes it");
+        .fails(2, "train_level@3, train_level@4 are not in the cache; `lp run configs/s.yaml --set train.budget=4` computes them");
     let cases: &[(&str, &str, &str)] = &[
         (
             "a.yaml",
