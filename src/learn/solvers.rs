@@ -888,6 +888,9 @@ fn bcd_block(g: &[f64], a: &[f64], losses: &[f64], q: f64, delta: &mut [f64]) ->
 /// small test problems, so it was dropped.)
 const ADMM_RHO: f64 = 0.013;
 
+/// Products after which [`admm_hinge`] may stop as stalled (see there).
+const ADMM_PROBE: usize = 100;
+
 /// ADMM's over-relaxation factor (Boyd et al. 2011, section 3.4.3).
 const ADMM_ALPHA: f64 = 1.6;
 
@@ -947,6 +950,9 @@ pub(crate) fn admm_hinge<D: Design>(
     let (mut t_old, mut ga, mut wa) = (vec![0.0; m], vec![0.0; p], vec![0.0; p]);
     let mut used = 0;
     let mut converged = false;
+    // The lowest relative gap so far, and its value at every check.
+    let mut low = f64::INFINITY;
+    let mut lows: Vec<(usize, f64)> = Vec::new();
     while used < budget {
         for k in 0..m {
             let (l, v) = (losses[k], t[k] - y[k]);
@@ -994,10 +1000,26 @@ pub(crate) fn admm_hinge<D: Design>(
                 best_w.copy_from_slice(x);
             }
             certified |= gap <= tol * j.abs().max(f64::MIN_POSITIVE);
+            low = low.min(gap / j.abs().max(f64::MIN_POSITIVE));
         }
         if certified {
             converged = true;
             break;
+        }
+        // Stalled: the lowest relative gap has not halved over the second half of the
+        // products so far (after ADMM_PROBE). Where ADMM certifies its gap falls
+        // geometrically; where it does not (small lambda on phi(x): a relative gap of
+        // about 4 that stays there) the rest of its budget would be wasted.
+        lows.push((used, low));
+        if used >= ADMM_PROBE {
+            let half = lows
+                .iter()
+                .rev()
+                .find(|&&(u, _)| 2 * u <= used)
+                .map(|&(_, g)| g);
+            if half.is_some_and(|g| low > 0.5 * g) {
+                break;
+            }
         }
         // Residual balancing.
         let (mut rp, mut rd) = (0.0, 0.0);

@@ -215,7 +215,10 @@ impl StageImpl for TrainLevel {
         //    the first-order methods, default cap 30000 products (was 2000).
         // 8: phi(x) hinge: dual block coordinate ascent before the interior-point method
         //    (same optima to the 1e-5 certificate, reached 5-10x sooner at small lambda).
-        8
+        // 9: ADMM stops when stalled (its lowest relative gap not halved over the second
+        //    half of its products) and hands over at once; where it certifies it did not
+        //    stall on any problem measured, so the optima are those of 8.
+        9
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
