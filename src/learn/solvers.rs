@@ -891,6 +891,11 @@ const ADMM_RHO: f64 = 0.013;
 /// Products after which [`admm_hinge`] may stop as stalled (see there).
 const ADMM_PROBE: usize = 100;
 
+/// [`admm_hinge`] is stalled when its lowest relative gap over the second half of its
+/// products is above this share of the lowest over the first half. (Halving was tried
+/// first and stopped a slow but steady run that certifies later, on a test problem.)
+const ADMM_STALL: f64 = 0.99;
+
 /// ADMM's over-relaxation factor (Boyd et al. 2011, section 3.4.3).
 const ADMM_ALPHA: f64 = 1.6;
 
@@ -1006,10 +1011,10 @@ pub(crate) fn admm_hinge<D: Design>(
             converged = true;
             break;
         }
-        // Stalled: the lowest relative gap has not halved over the second half of the
-        // products so far (after ADMM_PROBE). Where ADMM certifies its gap falls
-        // geometrically; where it does not (small lambda on phi(x): a relative gap of
-        // about 4 that stays there) the rest of its budget would be wasted.
+        // Stalled: the lowest relative gap has not fallen by 1% over the second half of
+        // the products so far (after ADMM_PROBE). Where ADMM certifies its gap keeps
+        // falling; where it does not (small lambda on phi(x): a relative gap of about 4,
+        // flat from the first checks) the rest of its budget would be wasted.
         lows.push((used, low));
         if used >= ADMM_PROBE {
             let half = lows
@@ -1017,7 +1022,7 @@ pub(crate) fn admm_hinge<D: Design>(
                 .rev()
                 .find(|&&(u, _)| 2 * u <= used)
                 .map(|&(_, g)| g);
-            if half.is_some_and(|g| low > 0.5 * g) {
+            if half.is_some_and(|g| low > ADMM_STALL * g) {
                 break;
             }
         }
