@@ -1013,8 +1013,8 @@ pub(crate) fn admm_hinge<D: Design>(
         }
         // Stalled: the lowest relative gap has not fallen by 1% over the second half of
         // the products so far (after ADMM_PROBE). Where ADMM certifies its gap keeps
-        // falling; where it does not (small lambda on phi(x): a relative gap of about 4,
-        // flat from the first checks) the rest of its budget would be wasted.
+        // falling; where it does not (case D at lambda = 0.1: between 1 and 4.6 for all
+        // of its products) the rest of its budget would be wasted.
         lows.push((used, low));
         if used >= ADMM_PROBE {
             let half = lows

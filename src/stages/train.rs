@@ -215,7 +215,7 @@ impl StageImpl for TrainLevel {
         //    the first-order methods, default cap 30000 products (was 2000).
         // 8: phi(x) hinge: dual block coordinate ascent before the interior-point method
         //    (same optima to the 1e-5 certificate, reached 5-10x sooner at small lambda).
-        // 9: ADMM stops when stalled (its lowest relative gap not halved over the second
+        // 9: ADMM stops when stalled (its lowest relative gap not 1% lower over the second
         //    half of its products) and hands over at once; where it certifies it did not
         //    stall on any problem measured, so the optima are those of 8.
         9
@@ -304,33 +304,44 @@ impl StageImpl for TrainLevel {
             (params.surrogates.len() * (1 + (params.appended && features.pair) as usize)
                 + params.loss_regression as usize) as u64,
         );
+        // One CONSEQOPT level of `method` for surrogate `s` on `phi`, cross-fitted with the
+        // earlier levels' out-of-fold predictions of the same method.
+        let level_cv = |phi: &Phi, method: Method, s: Surrogate, before: &[Vec<u32>]| {
+            let previous_oof = oof(method, Some(s));
+            let cv = CrossFit {
+                marginals: &params.marginals,
+                bias: &params.bias,
+                folds,
+                previous_oof: &previous_oof,
+            };
+            let fit = learn::train_level_cv(
+                phi,
+                &problem.costs,
+                l,
+                &train_rows,
+                &val_rows,
+                before,
+                &cv,
+                s,
+                &params.lambdas,
+                &opts,
+            )
+            .map_err(err(method))?;
+            job.progress.inc(1);
+            Ok::<_, StageError>(fit)
+        };
         // The surrogates' levels are independent: fitted side by side (each fits its
         // candidates and lambdas in parallel too), kept in the order given.
         let fits: Vec<Result<learn::LevelFit, StageError>> = params
             .surrogates
             .par_iter()
             .map(|&s| {
-                let previous_oof = oof(Method::Conseqopt, Some(s));
-                let fit = learn::train_level_cv(
+                level_cv(
                     &phi,
-                    &problem.costs,
-                    l,
-                    &train_rows,
-                    &val_rows,
-                    &prev(Method::Conseqopt, Some(s))?,
-                    &CrossFit {
-                        marginals: &params.marginals,
-                        bias: &params.bias,
-                        folds,
-                        previous_oof: &previous_oof,
-                    },
+                    Method::Conseqopt,
                     s,
-                    &params.lambdas,
-                    &opts,
+                    &prev(Method::Conseqopt, Some(s))?,
                 )
-                .map_err(err(Method::Conseqopt))?;
-                job.progress.inc(1);
-                Ok(fit)
             })
             .collect();
         for (&s, fit) in params.surrogates.iter().zip(fits) {
@@ -369,31 +380,12 @@ impl StageImpl for TrainLevel {
                     d,
                     x: &x,
                 };
-                let previous_oof = oof(Method::Appended, Some(s));
-                let fit = learn::train_level_cv(
-                    &phi_k,
-                    &problem.costs,
-                    l,
-                    &train_rows,
-                    &val_rows,
-                    &before,
-                    &CrossFit {
-                        marginals: &params.marginals,
-                        bias: &params.bias,
-                        folds,
-                        previous_oof: &previous_oof,
-                    },
-                    s,
-                    &params.lambdas,
-                    &opts,
-                )
-                .map_err(err(Method::Appended))?;
+                let fit = level_cv(&phi_k, Method::Appended, s, &before)?;
                 trained.push(Trained {
                     method: Method::Appended,
                     surrogate: Some(s),
                     fit,
                 });
-                job.progress.inc(1);
             }
         }
         Ok(Output {

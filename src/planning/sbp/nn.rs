@@ -241,9 +241,14 @@ impl<const D: usize> KdTree<D> {
             out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
             out.truncate(k);
         }
-        let kth = out.iter().fold(0.0_f64, |m, &(d, _)| m.max(d));
-        self.radius2.set(kth * RADIUS_SLACK.powf(2.0 / D as f64));
+        self.remember_radius(out);
         true
+    }
+
+    /// The next `k`-nearest query's first radius: this one's `k`-th distance, with slack.
+    fn remember_radius(&self, nearest: &[(f64, u32)]) {
+        let kth = nearest.iter().fold(0.0_f64, |m, &(d, _)| m.max(d));
+        self.radius2.set(kth * RADIUS_SLACK.powf(2.0 / D as f64));
     }
 
     /// The `k` nearest of the tree plus the overflow's, unsorted (up to 2k items).
@@ -305,18 +310,8 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
     }
 
     fn nearest_k(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
-        out.clear();
-        let Some(k) = NonZeroUsize::new(k) else {
-            return;
-        };
-        // Large neighbourhoods: one pass over the flat copy and a selection beat the tree.
-        if k.get().saturating_mul(4) >= self.all.len() {
-            self.all.nearest_k(q, k.get(), out);
-            return;
-        }
-        self.tree_k(q, k, out);
+        self.nearest_k_set(q, k, out);
         sort_results(out);
-        out.truncate(k.get());
     }
 
     fn nearest_k_set(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
@@ -324,6 +319,7 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         let Some(k) = NonZeroUsize::new(k) else {
             return;
         };
+        // Large neighbourhoods: one pass over the flat copy and a selection beat the tree.
         if k.get().saturating_mul(4) >= self.all.len() {
             self.all.nearest_k_set(q, k.get(), out);
             return;
@@ -336,26 +332,12 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
             out.select_nth_unstable_by_key(k.get() - 1, |&(d, i)| order_key(d, i));
             out.truncate(k.get());
         }
-        let kth = out.iter().fold(0.0_f64, |m, &(d, _)| m.max(d));
-        self.radius2.set(kth * RADIUS_SLACK.powf(2.0 / D as f64));
+        self.remember_radius(out);
     }
 
     fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {
         out.clear();
-        if self.tree.size() > 0 {
-            let found = self
-                .tree
-                .query(q)
-                .within::<SquaredEuclidean<f64>>(r * r)
-                .unsorted()
-                .execute();
-            out.extend(found.iter().map(|r| (r.distance, r.item)));
-        }
-        if !self.overflow.is_empty() {
-            let mut extra = Vec::new();
-            self.overflow.nearest_r(q, r, &mut extra);
-            out.extend(extra);
-        }
+        self.within(q, r * r, out);
         sort_results(out);
     }
 }
