@@ -22,6 +22,7 @@
 //! marginal losses at level k, `s_ij` scores, `psi` the surrogate, `lambda` the L2 weight.
 //! Element ids are `u32` indices `0..l` into the library.
 
+mod active_set;
 mod baselines;
 mod data;
 mod design;

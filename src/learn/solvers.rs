@@ -24,7 +24,10 @@
 //!   on the same gap (see [`hinge_fast`]: at large lambda most pairs sit on the hinge's kink
 //!   and the smoothed Newton systems become ill-conditioned). On phi(x) (the Env design),
 //!   dual block coordinate ascent per environment ([`bcd_hinge`]) comes next, and the
-//!   interior-point method ([`ipm_hinge`]) last, each on the same certificate; square falls
+//!   interior-point method ([`ipm_hinge`]) last, each on the same certificate; on phi(x)
+//!   with an invertible Gram matrix an active-set method (`active_set.rs`) goes before all
+//!   of them and, when it leaves most pairs at the kink, hands its duals straight to block
+//!   ascent, which then jumps to active-set face optima as it goes; square falls
 //!   back to a direct KKT solve ([`kkt_square`]). Pairs with `l_ij = 0`
 //!   contribute nothing and are skipped throughout; inactive environments never enter the
 //!   design.
@@ -32,6 +35,7 @@
 //! The optimum of either objective is unique (strictly convex), so all solvers aim at the
 //! same point and their objectives can be compared directly (see the tests).
 
+use super::active_set::{active_set_hinge, projected_search, ActiveSet, ACTIVE_SET_MAX_STEP};
 use super::design::{Design, EnvDesign};
 use super::linalg::{dot, gemv, ger_gemv};
 use super::metrics::SplitMix64;
@@ -554,6 +558,18 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     }
 }
 
+/// Products [`hinge_fast`] gives the active-set method ([`active_set_hinge`], phi(x) with
+/// an invertible Gram matrix) before the rest of the chain starts from scratch.
+const ACTIVE_SET_BUDGET: usize = 250;
+
+/// The free fraction of the active set's last split ([`super::active_set::ActiveSetRun`])
+/// from which [`hinge_fast`] goes straight to block ascent with jumps from its duals; below
+/// it, Newton-CG and ADMM come first. On case D's level-1 problem the fraction at the
+/// optimum is 0.87 at lambda = 0.1 and 0.79 at 1, where block ascent from the active
+/// set's duals certifies in about 100 products, and 0.65 at 10, where Newton-CG and ADMM
+/// are faster.
+const ACTIVE_SET_INTERPOLATING: f64 = 0.75;
+
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
 
@@ -564,7 +580,10 @@ const NEWTON_BUDGET: usize = 300;
 const ADMM_BUDGET: usize = 700;
 
 /// The fast hinge solver, a chain of methods that all stop on the same certified duality
-/// gap, each taking over when the one before runs out of its budget: Newton-CG
+/// gap, each taking over when the one before runs out of its budget. On phi(x) the
+/// primal-dual active-set method ([`active_set_hinge`], up to [`ACTIVE_SET_BUDGET`]
+/// products) goes first: it is exact in a few cheap iterations when most pairs end at the
+/// hinge's kink (small lambda), and gives up at once when they do not. Then Newton-CG
 /// ([`newton_hinge`], up to [`NEWTON_BUDGET`] products), ADMM ([`admm_hinge`]) from
 /// Newton's best point (up to [`ADMM_BUDGET`]), on phi(x) dual block coordinate ascent
 /// ([`bcd_hinge`], up to [`BCD_BUDGET`]), and the interior-point method ([`ipm_hinge`])
@@ -574,6 +593,35 @@ const ADMM_BUDGET: usize = 700;
 /// passes cost the same however many pairs end at the kink (small lambda); the
 /// interior-point method's cost does not depend on the conditioning at all.
 fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+    let Some(env) = d.as_env() else {
+        return hinge_chain(d, lambda, opts);
+    };
+    let run = active_set_hinge(env, lambda, opts.tol, opts.max_iter.min(ACTIVE_SET_BUDGET));
+    let act = run.solution;
+    if act.converged || act.iterations >= opts.max_iter {
+        return act;
+    }
+    let left = opts.max_iter - act.iterations;
+    if run.free_fraction >= ACTIVE_SET_INTERPOLATING {
+        // Most pairs at the kink: block ascent with jumps from the active set's duals.
+        let bcd = bcd_hinge(env, lambda, opts.tol, left.min(BCD_BUDGET), Some(&run.a));
+        let best = hand_over(act, bcd);
+        if best.converged || best.iterations >= opts.max_iter {
+            return best;
+        }
+        let budget = opts.max_iter - best.iterations;
+        return hand_over(best, ipm_hinge(d, lambda, opts.tol, budget));
+    }
+    let rest = SolverOpts {
+        max_iter: left,
+        ..*opts
+    };
+    hand_over(act, hinge_chain(d, lambda, &rest))
+}
+
+/// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x)) and
+/// the interior-point method, each from the best point of the ones before.
+fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let newton = newton_hinge(
         d,
         lambda,
@@ -608,7 +656,7 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     if let Some(env) = d.as_env() {
         if best.iterations < opts.max_iter {
             let budget = (opts.max_iter - best.iterations).min(BCD_BUDGET);
-            best = hand_over(best, bcd_hinge(env, lambda, opts.tol, budget));
+            best = hand_over(best, bcd_hinge(env, lambda, opts.tol, budget, None));
             if best.converged {
                 return best;
             }
@@ -627,7 +675,7 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// with `ga = A^T a`), its scores (into `s`), `J(w)` and the certified gap
 /// `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)]` over the pairs with a positive loss, which is
 /// exactly `J(w) - D(a)` here (`lambda w + A^T a = 0`, see [`hinge_gap`]). One product pair.
-fn dual_certificate<D: Design>(
+pub(crate) fn dual_certificate<D: Design>(
     d: &D,
     lambda: f64,
     a: &[f64],
@@ -667,6 +715,9 @@ fn hand_over(best: Solution, mut next: Solution) -> Solution {
     }
 }
 
+/// Epochs between two active-set jumps of [`bcd_hinge`] (a multiple of [`BCD_CHECK`]).
+const BCD_JUMP_EVERY: usize = 20;
+
 /// Epochs between two certificates of [`bcd_hinge`] (each costs one product pair).
 const BCD_CHECK: usize = 10;
 
@@ -700,24 +751,44 @@ const BCD_PROBE: usize = 1000;
 /// method its cost per pass does not grow with the number of pairs at the hinge's kink,
 /// which is what makes small lambda cheap. Every [`BCD_CHECK`] passes, U is recomputed
 /// from `a` (no drift) and the certified gap `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)]`
-/// (exact, as `lambda U + A^T a = 0`) is compared with `tol * J(U)`.
-pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> Solution {
+/// (exact, as `lambda U + A^T a = 0`) is compared with `tol * J(U)`. When the Gram matrix
+/// is invertible, every [`BCD_JUMP_EVERY`] passes the ascent also tries the active-set jump
+/// (`active_set.rs`): the dual's optimum on the face of the current split, taken along the
+/// projection arc when it raises the dual (on case D's level-1 problem at lambda = 0.1 the
+/// jump at pass 40 took the relative gap from 9.0e-3 to 1.1e-10). `start` is a feasible
+/// dual point to start from (default 0).
+pub(crate) fn bcd_hinge(
+    d: &EnvDesign,
+    lambda: f64,
+    tol: f64,
+    budget: usize,
+    start: Option<&[f64]>,
+) -> Solution {
     let (n, l, r) = (d.n, d.l, d.r);
     let (m, p) = (n * l, l * r);
     let losses = &d.losses;
     let unit = 2.0 * (n * l * r) as f64;
     // ||z_i||^2, the Gram matrix's diagonal.
     let sqnorm: Vec<f64> = (0..n).map(|i| d.gram[i * n + i]).collect();
+    let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
+    // From the given feasible duals (their U costs one product pair), or from 0.
     let mut a = vec![0.0; m];
     let mut u = vec![0.0; p];
-    let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
+    let mut work = 0.0;
+    if let Some(a0) = start {
+        a.copy_from_slice(a0);
+        dual_certificate(d, lambda, &a, &mut ga, &mut u, &mut sc);
+        work += unit;
+    }
     let mut best_w = vec![0.0; p];
     let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut sc);
     let (mut g, mut delta, mut coef) = (vec![0.0; l], vec![0.0; l], vec![0.0; l]);
     // Environments with a zero feature vector cannot move their duals' scores: left out.
     let mut order: Vec<usize> = (0..n).filter(|&i| sqnorm[i] > 0.0).collect();
     let mut rng = SplitMix64::new(0x6c70_6263_6400_0001);
-    let mut work = 0.0;
+    let jumper = ActiveSet::new(d);
+    let mut face = vec![0.0; m];
+    work += jumper.as_ref().map_or(0.0, |js| js.work);
     let mut converged = false;
     let mut epoch = 0usize;
     // The lowest gap seen at each certificate, and when to start extrapolating it: after
@@ -758,8 +829,30 @@ pub(crate) fn bcd_hinge(d: &EnvDesign, lambda: f64, tol: f64, budget: usize) -> 
         work += unit;
         if epoch.is_multiple_of(BCD_CHECK) {
             // U from a exactly (A^T is centred, so no drift), J(U) and the gap.
-            let (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
+            let (mut primal, mut gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
             work += unit;
+            // The active-set jump: the dual's optimum on the face of the current split,
+            // taken when it raises the dual (see active_set.rs).
+            if let Some(js) = jumper
+                .as_ref()
+                .filter(|_| epoch.is_multiple_of(BCD_JUMP_EVERY))
+            {
+                let max = ACTIVE_SET_MAX_STEP * unit;
+                if let Some((spent, _)) = js.target(d, lambda, &a, &sc, max, &mut face) {
+                    work += spent;
+                    let bufs = (&mut ga[..], &mut w[..], &mut sc[..]);
+                    let dual = primal - gap;
+                    let jumped =
+                        projected_search(d, lambda, &mut a, &face, dual, 1, bufs, &mut work);
+                    if let Some(pg) = jumped {
+                        (primal, gap) = pg;
+                    } else {
+                        // w holds a rejected trial: back to a's own point.
+                        (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
+                        work += unit;
+                    }
+                }
+            }
             if primal < best {
                 best = primal;
                 best_w.copy_from_slice(&w);
@@ -1057,7 +1150,7 @@ pub(crate) const IPM_MAX_ITERS: usize = 80;
 const IPM_START_SCORE: f64 = 100.0;
 
 /// Work in units of one product with A and one with `A^T` (how `iterations` counts).
-fn products(work: f64, unit: f64) -> usize {
+pub(crate) fn products(work: f64, unit: f64) -> usize {
     (work / unit.max(1.0)).ceil() as usize
 }
 

@@ -574,7 +574,7 @@ fn block_coordinate_hinge_matches_the_independent_optimum() {
             continue;
         };
         for &lambda in &[0.001, 0.01, 0.1, 1.0, 10.0, 100.0] {
-            let bcd = bcd_hinge(&r.design, lambda, BCD_TOL, 1_000_000);
+            let bcd = bcd_hinge(&r.design, lambda, BCD_TOL, 1_000_000, None);
             if !bcd.converged {
                 assert!(lambda < 1.0, "lambda {lambda}: block ascent not certified");
                 continue;
@@ -1526,4 +1526,77 @@ fn fits_match_cvxpy_clarabel_at_every_lambda() {
         }
         assert_eq!(seen, 2 * lambdas.len(), "{kind}: reference printed {out:?}");
     }
+}
+
+#[test]
+fn active_set_hinge_matches_the_independent_optimum() {
+    // The primal-dual active-set method (phi(x) with d > n only) against the independent
+    // subgradient/dual bracket and the interior-point optimum wherever it certifies. It must
+    // certify every small lambda (the regime it is for) on the random problems; on the
+    // ill-conditioned ones it may give up (block ascent and the interior-point method then
+    // take over in the chain, tested elsewhere).
+    use super::active_set::active_set_hinge;
+    use super::levels::AnyReduced;
+    use super::solvers::ipm_hinge;
+    const TOL: f64 = 1e-9;
+    let problems = vec![
+        (Problem::random(2, FeatureKind::Env, 6, 3, 9), true),
+        (Problem::random(7, FeatureKind::Env, 30, 8, 50), true),
+        (Problem::random(8, FeatureKind::Env, 60, 12, 90), true),
+        (ill_conditioned(21, 40, 6, 60), false),
+        (ill_conditioned(5, 24, 5, 40), false),
+    ];
+    let (mut certified, mut versus_ipm) = (0, 0);
+    for (p, must) in problems {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let (xr, dp) = design_rows(&phi, p.l, &rows);
+        let lr = row_losses(&losses, p.l, &rows);
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        let AnyReduced::Env(r) = AnyReduced::build(&phi, &std, &losses, p.l, &rows) else {
+            unreachable!("an Env problem builds the Env design");
+        };
+        assert_eq!(r.design.r, r.design.n, "the test problems have d > n");
+        for &lambda in &[0.001, 0.01, 0.1, 1.0, 10.0] {
+            let sol = active_set_hinge(&r.design, lambda, TOL, 1_000_000).solution;
+            if !sol.converged {
+                assert!(
+                    !must || lambda > 0.01,
+                    "lambda {lambda}: active set not certified"
+                );
+                continue;
+            }
+            certified += 1;
+            let w = r.full_weights(&sol.w);
+            let s = indep_scores(p.kind, &xr, p.l, &w, dp);
+            let j = indep_objective(&s, &lr, &w, Surrogate::Hinge, lambda);
+            assert!((j - sol.objective).abs() <= 1e-8 * j);
+            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
+            assert!(
+                j >= dual - 1e-9 * dual.abs() && j <= primal * (1.0 + 1e-9),
+                "lambda {lambda}: {j} outside the independent [{dual}, {primal}]"
+            );
+            // The interior-point method's rounding floor is above 1e-9 on some of these at
+            // the smallest lambdas; it is compared wherever it certifies.
+            let ipm = ipm_hinge(&r.design, lambda, 1e-9, usize::MAX);
+            if !ipm.converged {
+                continue;
+            }
+            versus_ipm += 1;
+            assert!(
+                (j - ipm.objective).abs() <= 2e-9 * j,
+                "lambda {lambda}: active set {j} vs interior point {}",
+                ipm.objective
+            );
+        }
+    }
+    assert!(
+        certified >= 15,
+        "only {certified} active-set fits certified"
+    );
+    assert!(
+        versus_ipm >= 10,
+        "only {versus_ipm} compared with the interior point"
+    );
 }

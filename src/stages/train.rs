@@ -218,7 +218,10 @@ impl StageImpl for TrainLevel {
         // 9: ADMM stops when stalled (its lowest relative gap not 1% lower over the second
         //    half of its products) and hands over at once; where it certifies it did not
         //    stall on any problem measured, so the optima are those of 8.
-        9
+        // 10: phi(x) hinge with an invertible Gram matrix: an active-set method first and
+        //    active-set jumps inside block ascent (same optima to the certificate, a
+        //    different certified point, so predictions at near-ties may differ).
+        10
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]

@@ -1,0 +1,373 @@
+//! A primal-dual active-set method for the hinge on the Env design (phi(x)), for the regime
+//! where the first-order methods are slow: small lambda, where nearly every pair's score sits
+//! on the hinge's kink at the optimum (the fit interpolates).
+//!
+//! The dual of eq. (16a) is the box QP `max sum a - (1 / 2 lambda) tr(a^T K a C)` over
+//! `0 <= a_ij <= l_ij`, `K = Z Z^T` the Gram matrix of the environments and `C` the centring
+//! over elements. Its optimality conditions split the pairs in three: *free* pairs
+//! (`0 < a_ij < l_ij`, score `s_ij = -1`), pairs at the *lower* bound (`a_ij = 0`,
+//! `s_ij <= -1`; every zero-loss pair is fixed there) and at the *upper* one (`a_ij = l_ij`,
+//! `s_ij >= -1`). For a guessed split, the conditions are a linear system; the method
+//! (Hintermüller, Ito and Kunisch 2002's primal-dual active set, a semismooth Newton method)
+//! solves it, moves every pair whose value breaks its set's sign condition, and repeats until
+//! no pair moves.
+//!
+//! Why it is cheap here: when K is invertible (r = n, as when d > n), the scores of each
+//! element can be anything, and the system is best written over the unknowns that are *not*
+//! known, which at small lambda are few: the scores `s_X` of the fixed pairs `X_j` of each
+//! element j and the per-environment dual means `abar` (the free pairs' scores are -1 and
+//! their duals follow). With `M = K^-1`, stationarity `lambda M S = -(a - abar 1^T)` on the
+//! fixed rows of column j reads
+//!   `lambda (G_j s_Xj - h_j) = abar_Xj - a_Xj`,  `G_j = M[X_j, X_j]`,  `h_j = (M 1_Fj)[X_j]`,
+//! and the centring `sum_j s_ij = 0` closes the system for `abar` through an `n x n` Schur
+//! complement `T = sum_j E_j^T G_j^-1 E_j` (E_j scatters the rows X_j). The free duals are
+//! then `a_F = abar - lambda (M S)_F`. One iteration costs the inverses of the `G_j` (of the
+//! size of `X_j`, a small fraction of n at small lambda), one `n x n` factorisation and one
+//! product `M S`: a few products with the design, against about 600 for one interior-point
+//! iteration at case C's size, which factors blocks of the size of the free sets.
+//!
+//! Plain PDAS (take every split's face optimum) cycles on these problems (on case D's
+//! level-1 problem at lambda = 0.1 its dual value swings between -2e4 and -3e4 for 40
+//! iterations; the optimum is 342), because the face optimum ignores the box on the free
+//! pairs and K is ill-conditioned. So each iteration here is a projected Newton step
+//! (Bertsekas 1982): the split is read off the current feasible duals (a pair at a bound
+//! whose gradient pushes out of the box stays there), the face optimum is the target, and
+//! the step goes along the projection arc `clip(a + t (target - a))`, `t = 1, 1/2, ...`,
+//! to the first point whose dual value rises. The dual value therefore rises at every
+//! step, and once the split is the optimum's, the full step lands on the optimum exactly.
+//!
+//! It is used twice in the certified chain (`solvers::hinge_fast`): alone first
+//! ([`active_set_hinge`], from `a = 0`, which certifies case D's level-1 fits at lambda <=
+//! 0.01 in about 200 products), and as a periodic jump inside dual block ascent
+//! (`solvers::bcd_hinge`), where the split of the ascent's iterate is usually right long
+//! before the ascent converges. Every point is certified by the same duality gap as the
+//! other solvers and the best is kept; it gives up when a step would cost more than
+//! [`ACTIVE_SET_MAX_STEP`] products (large lambda: most pairs at their upper bound, the
+//! `G_j` grow to n), after [`ACTIVE_SET_MAX_ITERS`] steps, when the arc finds no ascent,
+//! or when K is singular (r < n).
+
+use rayon::prelude::*;
+
+use super::design::EnvDesign;
+use super::linalg::{cholesky_blocked, cholesky_solve, gemm_nt, matvec, spd_inverse};
+use super::solvers::{dual_certificate, products, Solution};
+
+/// Iterations before [`active_set_hinge`] gives up.
+pub(crate) const ACTIVE_SET_MAX_ITERS: usize = 40;
+
+/// The most products one iteration may cost; a split that would cost more (large lambda,
+/// where most pairs sit at their upper bound and the `G_j` grow to n) ends the method.
+pub(crate) const ACTIVE_SET_MAX_STEP: f64 = 60.0;
+
+/// Accepted steps after which [`ActiveSetRun::free_fraction`] describes the split.
+pub(crate) const ACTIVE_SET_SETTLED: usize = 3;
+
+/// Halvings of the step along the projection arc before the method gives up.
+pub(crate) const ACTIVE_SET_LINE_SEARCH: usize = 8;
+
+/// One element's part of a face solve: its fixed rows `X_j`, `G_j^-1` and `c_j`.
+type Block = (Vec<usize>, Vec<f64>, Vec<f64>);
+
+const LOWER: u8 = 0;
+const FREE: u8 = 1;
+const UPPER: u8 = 2;
+
+/// The subspace solver of the module doc for one design: `M = K^-1` and its row sums.
+pub(crate) struct ActiveSet {
+    m: Vec<f64>,
+    m1: Vec<f64>,
+    /// Multiply-adds spent building it.
+    pub work: f64,
+}
+
+impl ActiveSet {
+    /// None unless the Gram matrix is invertible (r = n).
+    pub(crate) fn new(d: &EnvDesign) -> Option<ActiveSet> {
+        let (n, r) = (d.n, d.r);
+        if r != n || n == 0 {
+            return None;
+        }
+        // M = K^-1 = (Z Lambda^-1)(Z Lambda^-1)^T, Z's columns being orthogonal.
+        let mut m = vec![0.0; n * n];
+        gemm_nt(&d.zl, n, &d.zl, n, r, &mut m);
+        let m1 = m.chunks_exact(n).map(|row| row.iter().sum()).collect();
+        Some(ActiveSet {
+            m,
+            m1,
+            work: (n * n * r) as f64,
+        })
+    }
+
+    /// The split of the feasible duals `a` with scores `sc` (pairs at a bound whose gradient
+    /// pushes out of the box stay there, every other positive-loss pair is free) and the
+    /// optimum of the dual on that face, ignoring the box on the free pairs, into `target`.
+    /// Returns the multiply-adds spent and the fraction of the positive-loss pairs that are
+    /// free, or None (nothing spent) when there is no free pair, when the solve would cost
+    /// more than `max_work`, or when a factorisation fails.
+    pub(crate) fn target(
+        &self,
+        d: &EnvDesign,
+        lambda: f64,
+        a: &[f64],
+        sc: &[f64],
+        max_work: f64,
+        target: &mut [f64],
+    ) -> Option<(f64, f64)> {
+        let (n, l) = (d.n, d.l);
+        let losses = &d.losses;
+        let (m, m1) = (&self.m, &self.m1);
+        let mut state = vec![LOWER; n * l];
+        let mut free = 0usize;
+        for k in 0..n * l {
+            let (lk, u) = (losses[k], 1.0 + sc[k]);
+            state[k] = if lk <= 0.0 || (a[k] <= 0.0 && u < 0.0) {
+                LOWER
+            } else if a[k] >= lk && u > 0.0 {
+                UPPER
+            } else {
+                free += 1;
+                FREE
+            };
+        }
+        if free == 0 {
+            return None;
+        }
+        let positive = losses.iter().filter(|&&v| v > 0.0).count();
+        let free_fraction = free as f64 / positive as f64;
+        // The cost, known from the split before anything is factored.
+        let sizes: Vec<usize> = (0..l)
+            .map(|j| (0..n).filter(|&i| state[i * l + j] != FREE).count())
+            .collect();
+        let work: f64 = sizes
+            .iter()
+            .map(|&k| 5.0 / 3.0 * (k as f64).powi(3))
+            .sum::<f64>()
+            + (n as f64).powi(3) / 3.0
+            + (n * n * l) as f64;
+        if work > max_work {
+            return None;
+        }
+        // Per element: the fixed rows X_j, G_j^-1 and c_j = G_j^-1 (h_j - a_Xj / lambda).
+        let blocks: Option<Vec<Block>> = (0..l)
+            .into_par_iter()
+            .map(|j| {
+                let x: Vec<usize> = (0..n).filter(|&i| state[i * l + j] != FREE).collect();
+                let nx = x.len();
+                let mut g = vec![0.0; nx * nx];
+                for (pi, &i) in x.iter().enumerate() {
+                    for (qi, &k) in x.iter().enumerate() {
+                        g[pi * nx + qi] = m[i * n + k];
+                    }
+                }
+                let rhs: Vec<f64> = x
+                    .iter()
+                    .enumerate()
+                    .map(|(pi, &i)| {
+                        let fixed = if state[i * l + j] == UPPER {
+                            losses[i * l + j]
+                        } else {
+                            0.0
+                        };
+                        m1[i] - g[pi * nx..(pi + 1) * nx].iter().sum::<f64>() - fixed / lambda
+                    })
+                    .collect();
+                let ginv = spd_inverse(&g, nx)?;
+                let mut c = vec![0.0; nx];
+                matvec(&ginv, nx, nx, &rhs, &mut c);
+                Some((x, ginv, c))
+            })
+            .collect();
+        let blocks = blocks?;
+        // The Schur complement T abar = lambda (f - sum_j E_j^T c_j), f_i = free pairs of row i.
+        let mut t = vec![0.0; n * n];
+        let mut rhs = vec![0.0; n];
+        for i in 0..n {
+            rhs[i] = (0..l).filter(|&j| state[i * l + j] == FREE).count() as f64;
+        }
+        for (x, ginv, c) in &blocks {
+            let nx = x.len();
+            for (pi, &i) in x.iter().enumerate() {
+                rhs[i] -= c[pi];
+                let row = &ginv[pi * nx..(pi + 1) * nx];
+                for (qi, &k) in x.iter().enumerate() {
+                    t[i * n + k] += row[qi];
+                }
+            }
+        }
+        if !cholesky_blocked(&mut t, n) {
+            return None;
+        }
+        rhs.iter_mut().for_each(|v| *v *= lambda);
+        cholesky_solve(&t, n, &mut rhs);
+        let abar = rhs;
+        // Scores: -1 on the free pairs, s_Xj = c_j + G_j^-1 abar_Xj / lambda on the fixed.
+        let mut s = vec![-1.0; n * l];
+        let mut ab = Vec::new();
+        let mut sx = Vec::new();
+        for (j, (x, ginv, c)) in blocks.iter().enumerate() {
+            let nx = x.len();
+            ab.clear();
+            ab.extend(x.iter().map(|&i| abar[i]));
+            sx.resize(nx, 0.0);
+            matvec(ginv, nx, nx, &ab, &mut sx);
+            for (pi, &i) in x.iter().enumerate() {
+                s[i * l + j] = c[pi] + sx[pi] / lambda;
+            }
+        }
+        // The face's optimum: a = abar - lambda (M S) on the free pairs, the fixed ones at
+        // their bound.
+        let mut st = vec![0.0; l * n];
+        for i in 0..n {
+            for j in 0..l {
+                st[j * n + i] = s[i * l + j];
+            }
+        }
+        let mut ms = vec![0.0; n * l];
+        gemm_nt(m, n, &st, l, n, &mut ms);
+        for (i, &ab_i) in abar.iter().enumerate() {
+            for k in i * l..(i + 1) * l {
+                target[k] = match state[k] {
+                    FREE => ab_i - lambda * ms[k],
+                    UPPER => losses[k],
+                    _ => 0.0,
+                };
+            }
+        }
+        Some((work, free_fraction))
+    }
+}
+
+/// Along the projection arc `clip(a + t (target - a))`, `t = 1, 1/2, ...` (at most
+/// `halvings + 1` points, one certificate each): the first point whose dual value is above
+/// `dual`. On success `a`, `w` and `sc` hold that point, its weights and scores, and its
+/// primal value and gap are returned; on failure `a` is unchanged (`w` and `sc` are not).
+/// Adds the certificates' multiply-adds to `work`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn projected_search(
+    d: &EnvDesign,
+    lambda: f64,
+    a: &mut [f64],
+    target: &[f64],
+    dual: f64,
+    halvings: usize,
+    (ga, w, sc): (&mut [f64], &mut [f64], &mut [f64]),
+    work: &mut f64,
+) -> Option<(f64, f64)> {
+    let unit = 2.0 * (d.n * d.l * d.r) as f64;
+    let mut trial = vec![0.0; a.len()];
+    let mut t = 1.0;
+    for _ in 0..=halvings {
+        for k in 0..a.len() {
+            let v = a[k] + t * (target[k] - a[k]);
+            trial[k] = v.clamp(0.0, d.losses[k].max(0.0));
+        }
+        let (primal, gap) = dual_certificate(d, lambda, &trial, ga, w, sc);
+        *work += unit;
+        if primal - gap > dual {
+            a.copy_from_slice(&trial);
+            return Some((primal, gap));
+        }
+        t *= 0.5;
+    }
+    None
+}
+
+/// The active-set method alone (module doc), from `a = 0`, within `budget` products,
+/// stopping when the relative duality gap is at most `tol`. `iterations` counts products
+/// (one product with A and one with `A^T` each).
+pub(crate) fn active_set_hinge(
+    d: &EnvDesign,
+    lambda: f64,
+    tol: f64,
+    budget: usize,
+) -> ActiveSetRun {
+    let (n, l, r) = (d.n, d.l, d.r);
+    let p = l * r;
+    let mut out = Solution {
+        w: vec![0.0; p],
+        objective: f64::INFINITY,
+        iterations: 0,
+        converged: false,
+    };
+    let Some(solver) = ActiveSet::new(d) else {
+        return ActiveSetRun::none(out, n * l);
+    };
+    if lambda.is_nan() || lambda <= 0.0 {
+        return ActiveSetRun::none(out, n * l);
+    }
+    let (mut free_fraction, mut accepted) = (0.0, 0usize);
+    let unit = 2.0 * (n * l * r) as f64;
+    let mut work = solver.work;
+    let mut target = vec![0.0; n * l];
+    let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; n * l]);
+    let mut a = vec![0.0; n * l];
+    let (mut primal, mut gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
+    work += unit;
+    out.objective = primal;
+    out.w.copy_from_slice(&w);
+    for _ in 0..ACTIVE_SET_MAX_ITERS {
+        if gap <= tol * primal.abs().max(f64::MIN_POSITIVE) {
+            out.converged = true;
+            break;
+        }
+        let left = (budget as f64 * unit - work - unit).min(ACTIVE_SET_MAX_STEP * unit);
+        let Some((spent, free)) = solver.target(d, lambda, &a, &sc, left, &mut target) else {
+            break;
+        };
+        work += spent;
+        let Some((p2, g2)) = projected_search(
+            d,
+            lambda,
+            &mut a,
+            &target,
+            primal - gap,
+            ACTIVE_SET_LINE_SEARCH,
+            (&mut ga, &mut w, &mut sc),
+            &mut work,
+        ) else {
+            break;
+        };
+        (primal, gap) = (p2, g2);
+        accepted += 1;
+        if accepted >= ACTIVE_SET_SETTLED {
+            free_fraction = free;
+        }
+        let certified = gap <= tol * primal.abs().max(f64::MIN_POSITIVE);
+        if primal < out.objective || certified {
+            out.objective = primal;
+            out.w.copy_from_slice(&w);
+        }
+        if certified {
+            out.converged = true;
+            break;
+        }
+    }
+    out.iterations = products(work, unit);
+    ActiveSetRun {
+        solution: out,
+        a,
+        free_fraction,
+    }
+}
+
+/// What [`active_set_hinge`] ends with.
+pub(crate) struct ActiveSetRun {
+    pub solution: Solution,
+    /// The last feasible duals (a start for block ascent when it did not certify).
+    pub a: Vec<f64>,
+    /// The fraction of the positive-loss pairs free in its last accepted split (0 before
+    /// [`ACTIVE_SET_SETTLED`] accepted steps: the first splits, from `a = 0`, free everything):
+    /// near 1 when the fit interpolates (small lambda), where block ascent with active-set
+    /// jumps finishes quickly from `a`.
+    pub free_fraction: f64,
+}
+
+impl ActiveSetRun {
+    fn none(solution: Solution, pairs: usize) -> ActiveSetRun {
+        ActiveSetRun {
+            solution,
+            a: vec![0.0; pairs],
+            free_fraction: 0.0,
+        }
+    }
+}
