@@ -43,13 +43,21 @@
 //! before the ascent converges. Every point is certified by the same duality gap as the
 //! other solvers and the best is kept; it gives up when a step would cost more than
 //! [`ACTIVE_SET_MAX_STEP`] products (large lambda: most pairs at their upper bound, the
-//! `G_j` grow to n), after [`ACTIVE_SET_MAX_ITERS`] steps, when the arc finds no ascent,
-//! or when K is singular (r < n).
+//! `G_j` grow to n), after [`ACTIVE_SET_MAX_ITERS`] steps, or when the arc finds no ascent.
+//!
+//! When few pairs are free the same face optimum is cheaper over the free pairs
+//! ([`ActiveSet::free_side`], through `K_FF` and an `r x r` system); it is chosen by cost,
+//! and it is the only solve when K is singular (r < n), which then needs at most r free
+//! rows per element. Case C's features are such a case (at level 1, 546 dimensions for 564
+//! active environments) while its splits keep about 96% of the pairs free, so neither
+//! solve applies there: on C the chain runs as before.
 
 use rayon::prelude::*;
 
 use super::design::EnvDesign;
-use super::linalg::{cholesky_blocked, cholesky_solve, gemm_nt, matvec, spd_inverse};
+use super::linalg::{
+    axpy, cholesky_blocked, cholesky_solve, dot, gemm_nt, matvec, spd_inverse, transpose,
+};
 use super::solvers::{dual_certificate, products, Solution};
 
 /// Iterations before [`active_set_hinge`] gives up.
@@ -58,6 +66,13 @@ pub(crate) const ACTIVE_SET_MAX_ITERS: usize = 40;
 /// The most products one iteration may cost; a split that would cost more (large lambda,
 /// where most pairs sit at their upper bound and the `G_j` grow to n) ends the method.
 pub(crate) const ACTIVE_SET_MAX_STEP: f64 = 60.0;
+
+/// The free fraction below which the fit is not interpolating: [`active_set_hinge`] stops
+/// there, and `solvers::hinge_fast` hands its duals to block ascent only above it. On case
+/// D's level-1 problem the fraction at the optimum is 0.87 at lambda = 0.1 and 0.79 at 1,
+/// where block ascent from the active set's duals certifies in about 100 products, and 0.65
+/// at 10, where Newton-CG and ADMM are faster.
+pub(crate) const ACTIVE_SET_INTERPOLATING: f64 = 0.75;
 
 /// Accepted steps after which [`ActiveSetRun::free_fraction`] describes the split.
 pub(crate) const ACTIVE_SET_SETTLED: usize = 3;
@@ -74,26 +89,33 @@ const UPPER: u8 = 2;
 
 /// The subspace solver of the module doc for one design: `M = K^-1` and its row sums.
 pub(crate) struct ActiveSet {
-    m: Vec<f64>,
-    m1: Vec<f64>,
+    /// `M = K^-1` and its row sums, when K is invertible (r = n): the fixed-pair solve.
+    inverse: Option<(Vec<f64>, Vec<f64>)>,
     /// Multiply-adds spent building it.
     pub work: f64,
 }
 
 impl ActiveSet {
-    /// None unless the Gram matrix is invertible (r = n).
+    /// The solver for a design; the fixed-pair solve needs an invertible Gram matrix
+    /// (r = n), the free-pair solve a positive definite `K_FF` on each element's free rows
+    /// (so at most r of them). None for an empty design.
     pub(crate) fn new(d: &EnvDesign) -> Option<ActiveSet> {
         let (n, r) = (d.n, d.r);
-        if r != n || n == 0 {
+        if n == 0 || r == 0 {
             return None;
+        }
+        if r < n {
+            return Some(ActiveSet {
+                inverse: None,
+                work: 0.0,
+            });
         }
         // M = K^-1 = (Z Lambda^-1)(Z Lambda^-1)^T, Z's columns being orthogonal.
         let mut m = vec![0.0; n * n];
         gemm_nt(&d.zl, n, &d.zl, n, r, &mut m);
         let m1 = m.chunks_exact(n).map(|row| row.iter().sum()).collect();
         Some(ActiveSet {
-            m,
-            m1,
+            inverse: Some((m, m1)),
             work: (n * n * r) as f64,
         })
     }
@@ -115,7 +137,6 @@ impl ActiveSet {
     ) -> Option<(f64, f64)> {
         let (n, l) = (d.n, d.l);
         let losses = &d.losses;
-        let (m, m1) = (&self.m, &self.m1);
         let mut state = vec![LOWER; n * l];
         let mut free = 0usize;
         for k in 0..n * l {
@@ -144,9 +165,45 @@ impl ActiveSet {
             .sum::<f64>()
             + (n as f64).powi(3) / 3.0
             + (n * n * l) as f64;
+        let rf = d.r as f64;
+        let free_work: f64 = sizes
+            .iter()
+            .map(|&k| {
+                let f = (n - k) as f64;
+                f * f * f / 3.0 + f * f * rf / 2.0 + f * rf * rf + f * n as f64
+            })
+            .sum::<f64>()
+            + rf * rf * rf / 3.0;
+        let free_max = sizes.iter().map(|&k| n - k).max().unwrap_or(0);
+        if free_work < work || self.inverse.is_none() {
+            // K_FF is singular with more free rows than K's rank.
+            if free_work > max_work || free_max > d.r {
+                return None;
+            }
+            self.free_side(d, lambda, &state, target)?;
+            return Some((free_work, free_fraction));
+        }
         if work > max_work {
             return None;
         }
+        self.fixed_side(d, lambda, &state, target)?;
+        Some((work, free_fraction))
+    }
+}
+
+impl ActiveSet {
+    /// The face optimum of [`ActiveSet::target`] over the fixed pairs (module doc), for
+    /// splits with few fixed pairs. None when a factorisation fails.
+    pub(crate) fn fixed_side(
+        &self,
+        d: &EnvDesign,
+        lambda: f64,
+        state: &[u8],
+        target: &mut [f64],
+    ) -> Option<()> {
+        let (n, l) = (d.n, d.l);
+        let losses = &d.losses;
+        let (m, m1) = self.inverse.as_ref()?;
         // Per element: the fixed rows X_j, G_j^-1 and c_j = G_j^-1 (h_j - a_Xj / lambda).
         let blocks: Option<Vec<Block>> = (0..l)
             .into_par_iter()
@@ -233,7 +290,110 @@ impl ActiveSet {
                 };
             }
         }
-        Some((work, free_fraction))
+        Some(())
+    }
+
+    /// The face optimum of [`ActiveSet::target`] over the free pairs instead, for splits
+    /// with few free pairs (case C, where most pairs end at a bound): with `y = Z^T abar`,
+    /// the free rows `F_j` of element j satisfy `K_FF a_F = lambda 1 - K_FX a_X + Z_F y`, so
+    /// `a_F = p_j + K_FF^-1 Z_F y`, and the centring `l y = sum_j Z^T a_j` becomes the
+    /// `r x r` system `(l I - sum_j W_j^T W_j) y = sum_j (Z_F^T p_j + Z_X^T a_X)`,
+    /// `W_j = L_j^-1 Z_F` with `K_FF = L_j L_j^T`. Costs about `sum_j (f^3 / 3 + f^2 r / 2
+    /// + f r^2) + r^3 / 3` multiply-adds for `f = |F_j|`. None when a factorisation fails.
+    pub(crate) fn free_side(
+        &self,
+        d: &EnvDesign,
+        lambda: f64,
+        state: &[u8],
+        target: &mut [f64],
+    ) -> Option<()> {
+        let (n, l, r) = (d.n, d.l, d.r);
+        let losses = &d.losses;
+        let gram = &d.gram;
+        // Per element: F_j, the Cholesky factor of K_FF, p_j, and its parts of the system.
+        type Part = (Vec<usize>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+        let parts: Option<Vec<Part>> = (0..l)
+            .into_par_iter()
+            .map(|j| {
+                let f: Vec<usize> = (0..n).filter(|&i| state[i * l + j] == FREE).collect();
+                let up: Vec<usize> = (0..n).filter(|&i| state[i * l + j] == UPPER).collect();
+                let nf = f.len();
+                let mut kff = vec![0.0; nf * nf];
+                for (p, &i) in f.iter().enumerate() {
+                    for (q, &k) in f.iter().enumerate() {
+                        kff[p * nf + q] = gram[i * n + k];
+                    }
+                }
+                if !cholesky_blocked(&mut kff, nf) {
+                    return None;
+                }
+                // p_j = K_FF^-1 (lambda 1 - K_FX a_X); only upper pairs have a_X != 0.
+                let mut pj: Vec<f64> = f
+                    .iter()
+                    .map(|&i| {
+                        let row = &gram[i * n..(i + 1) * n];
+                        lambda - up.iter().map(|&k| row[k] * losses[k * l + j]).sum::<f64>()
+                    })
+                    .collect();
+                cholesky_solve(&kff, nf, &mut pj);
+                // W = L^-1 Z_F by rows (forward substitution), then W^T W.
+                let mut wm = vec![0.0; nf * r];
+                for p in 0..nf {
+                    let (done, rest) = wm.split_at_mut(p * r);
+                    let row = &mut rest[..r];
+                    row.copy_from_slice(&d.z[f[p] * r..(f[p] + 1) * r]);
+                    for q in 0..p {
+                        let c = kff[p * nf + q];
+                        if c != 0.0 {
+                            axpy(-c, &done[q * r..(q + 1) * r], row);
+                        }
+                    }
+                    let piv = kff[p * nf + p];
+                    row.iter_mut().for_each(|v| *v /= piv);
+                }
+                let wt = transpose(&wm, nf, r);
+                let mut wtw = vec![0.0; r * r];
+                gemm_nt(&wt, r, &wt, r, nf, &mut wtw);
+                // Z_F^T p_j + Z_X^T a_X.
+                let mut b = vec![0.0; r];
+                for (p, &i) in f.iter().enumerate() {
+                    axpy(pj[p], &d.z[i * r..(i + 1) * r], &mut b);
+                }
+                for &i in &up {
+                    axpy(losses[i * l + j], &d.z[i * r..(i + 1) * r], &mut b);
+                }
+                Some((f, kff, pj, wtw, b))
+            })
+            .collect();
+        let parts = parts?;
+        let mut sys = vec![0.0; r * r];
+        for k in 0..r {
+            sys[k * r + k] = l as f64;
+        }
+        let mut y = vec![0.0; r];
+        for (_, _, _, wtw, b) in &parts {
+            axpy(-1.0, wtw, &mut sys);
+            axpy(1.0, b, &mut y);
+        }
+        if !cholesky_blocked(&mut sys, r) {
+            return None;
+        }
+        cholesky_solve(&sys, r, &mut y);
+        for k in 0..n * l {
+            target[k] = if state[k] == UPPER { losses[k] } else { 0.0 };
+        }
+        for (j, (f, kff, pj, _, _)) in parts.iter().enumerate() {
+            let nf = f.len();
+            let mut v: Vec<f64> = f
+                .iter()
+                .map(|&i| dot(&d.z[i * r..(i + 1) * r], &y))
+                .collect();
+            cholesky_solve(kff, nf, &mut v);
+            for (p, &i) in f.iter().enumerate() {
+                target[i * l + j] = pj[p] + v[p];
+            }
+        }
+        Some(())
     }
 }
 
@@ -340,6 +500,9 @@ pub(crate) fn active_set_hinge(
         if certified {
             out.converged = true;
             break;
+        }
+        if accepted >= ACTIVE_SET_SETTLED && free < ACTIVE_SET_INTERPOLATING {
+            break; // not the interpolating regime this method is for
         }
     }
     out.iterations = products(work, unit);

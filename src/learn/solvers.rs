@@ -35,7 +35,9 @@
 //! The optimum of either objective is unique (strictly convex), so all solvers aim at the
 //! same point and their objectives can be compared directly (see the tests).
 
-use super::active_set::{active_set_hinge, projected_search, ActiveSet, ACTIVE_SET_MAX_STEP};
+use super::active_set::{
+    active_set_hinge, projected_search, ActiveSet, ACTIVE_SET_INTERPOLATING, ACTIVE_SET_MAX_STEP,
+};
 use super::design::{Design, EnvDesign};
 use super::linalg::{dot, gemv, ger_gemv};
 use super::metrics::SplitMix64;
@@ -561,14 +563,6 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// Products [`hinge_fast`] gives the active-set method ([`active_set_hinge`], phi(x) with
 /// an invertible Gram matrix) before the rest of the chain starts from scratch.
 const ACTIVE_SET_BUDGET: usize = 250;
-
-/// The free fraction of the active set's last split ([`super::active_set::ActiveSetRun`])
-/// from which [`hinge_fast`] goes straight to block ascent with jumps from its duals; below
-/// it, Newton-CG and ADMM come first. On case D's level-1 problem the fraction at the
-/// optimum is 0.87 at lambda = 0.1 and 0.79 at 1, where block ascent from the active
-/// set's duals certifies in about 100 products, and 0.65 at 10, where Newton-CG and ADMM
-/// are faster.
-const ACTIVE_SET_INTERPOLATING: f64 = 0.75;
 
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
