@@ -100,6 +100,33 @@ pub(crate) struct EnvDesign {
     /// The Gram matrix `K = Z Z^T` (`n x n`), for the dual Newton systems.
     pub gram: Vec<f64>,
     pub losses: Vec<f64>,
+    /// `K^-1` and its row sums when K is invertible (r = n), built with the design (see
+    /// [`EnvDesign::inverse_gram`]).
+    pub inverse: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+impl EnvDesign {
+    /// `M = K^-1` (`n x n`) and its row sums, for the active-set method's solve over the
+    /// fixed pairs (`active_set.rs`); None when K is singular (r < n). Built once with the
+    /// design, like [`EnvDesign::gram`] (so every lambda fitted on it shares them and no
+    /// solver counts their cost), and not lazily: the lambdas are fitted in parallel, and a
+    /// lazy cell initialised inside a rayon task can be re-entered by a task the same thread
+    /// steals while it waits.
+    pub fn inverse_gram(&self) -> Option<&(Vec<f64>, Vec<f64>)> {
+        self.inverse.as_ref()
+    }
+}
+
+/// `K^-1 = (Z Lambda^-1)(Z Lambda^-1)^T` (Z's columns being orthogonal) and its row sums,
+/// when K is invertible (r = n).
+fn inverse_gram(zl: &[f64], n: usize, r: usize) -> Option<(Vec<f64>, Vec<f64>)> {
+    if n == 0 || r < n {
+        return None;
+    }
+    let mut m = vec![0.0; n * n];
+    gemm_nt(zl, n, zl, n, r, &mut m);
+    let m1 = m.chunks_exact(n).map(|row| row.iter().sum()).collect();
+    Some((m, m1))
 }
 
 /// phi(x, xi): shared weights `w` (r).
@@ -220,6 +247,7 @@ impl Reduced<EnvDesign> {
             row.iter_mut().for_each(|v| *v /= lk);
         }
         let zl = transpose(&zpinv, r, n);
+        let inverse = inverse_gram(&zl, n, r);
         let kappa = (0..n)
             .map(|i| (0..r).map(|k| (b.z[i * r + k] / colsq[k]).powi(2)).sum())
             .collect();
@@ -238,6 +266,7 @@ impl Reduced<EnvDesign> {
                 colsq,
                 gram,
                 losses: act_losses,
+                inverse,
             },
             q: b.q,
             full_dim: dp,

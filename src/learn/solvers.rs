@@ -25,9 +25,9 @@
 //!   and the smoothed Newton systems become ill-conditioned). On phi(x) (the Env design),
 //!   dual block coordinate ascent per environment ([`bcd_hinge`]) comes next, and the
 //!   interior-point method ([`ipm_hinge`]) last, each on the same certificate; on phi(x)
-//!   with an invertible Gram matrix an active-set method (`active_set.rs`) goes before all
-//!   of them and, when it leaves most pairs at the kink, hands its duals straight to block
-//!   ascent, which then jumps to active-set face optima as it goes; square falls
+//!   an active-set method (`active_set.rs`) goes before all of them and, when it leaves
+//!   most pairs at the kink, hands its duals straight to block ascent, which jumps to
+//!   active-set face optima as it goes; square falls
 //!   back to a direct KKT solve ([`kkt_square`]). Pairs with `l_ij = 0`
 //!   contribute nothing and are skipped throughout; inactive environments never enter the
 //!   design.
@@ -36,7 +36,7 @@
 //! same point and their objectives can be compared directly (see the tests).
 
 use super::active_set::{
-    active_set_hinge, projected_search, ActiveSet, ACTIVE_SET_INTERPOLATING, ACTIVE_SET_MAX_STEP,
+    active_set_hinge, face_target, projected_search, ACTIVE_SET_INTERPOLATING, ACTIVE_SET_MAX_STEP,
 };
 use super::design::{Design, EnvDesign};
 use super::linalg::{dot, gemv, ger_gemv};
@@ -560,8 +560,8 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     }
 }
 
-/// Products [`hinge_fast`] gives the active-set method ([`active_set_hinge`], phi(x) with
-/// an invertible Gram matrix) before the rest of the chain starts from scratch.
+/// Products [`hinge_fast`] gives the active-set method ([`active_set_hinge`], phi(x))
+/// before block ascent takes over from its duals or the rest of the chain from scratch.
 const ACTIVE_SET_BUDGET: usize = 250;
 
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
@@ -577,7 +577,10 @@ const ADMM_BUDGET: usize = 700;
 /// gap, each taking over when the one before runs out of its budget. On phi(x) the
 /// primal-dual active-set method ([`active_set_hinge`], up to [`ACTIVE_SET_BUDGET`]
 /// products) goes first: it is exact in a few cheap iterations when most pairs end at the
-/// hinge's kink (small lambda), and gives up at once when they do not. Then Newton-CG
+/// hinge's kink (small lambda), and stops when its split leaves too few of them free or a
+/// step grows too costly (at lambda = 10 on case D it spends about its whole budget
+/// first). When it stopped with most pairs free, block ascent goes on from its duals and
+/// then the interior-point method; otherwise Newton-CG
 /// ([`newton_hinge`], up to [`NEWTON_BUDGET`] products), ADMM ([`admm_hinge`]) from
 /// Newton's best point (up to [`ADMM_BUDGET`]), on phi(x) dual block coordinate ascent
 /// ([`bcd_hinge`], up to [`BCD_BUDGET`]), and the interior-point method ([`ipm_hinge`])
@@ -595,19 +598,12 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     if act.converged || act.iterations >= opts.max_iter {
         return act;
     }
-    let left = opts.max_iter - act.iterations;
     if run.free_fraction >= ACTIVE_SET_INTERPOLATING {
         // Most pairs at the kink: block ascent with jumps from the active set's duals.
-        let bcd = bcd_hinge(env, lambda, opts.tol, left.min(BCD_BUDGET), Some(&run.a));
-        let best = hand_over(act, bcd);
-        if best.converged || best.iterations >= opts.max_iter {
-            return best;
-        }
-        let budget = opts.max_iter - best.iterations;
-        return hand_over(best, ipm_hinge(d, lambda, opts.tol, budget));
+        return bcd_then_ipm(d, lambda, opts, act, Some(&run.a));
     }
     let rest = SolverOpts {
-        max_iter: left,
+        max_iter: opts.max_iter - act.iterations,
         ..*opts
     };
     hand_over(act, hinge_chain(d, lambda, &rest))
@@ -645,19 +641,29 @@ fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             return best;
         }
     }
-    // On the Env design, dual block coordinate ascent next (cheap passes, whatever the
-    // number of pairs at the kink).
+    bcd_then_ipm(d, lambda, opts, best, None)
+}
+
+/// The end of both hinge chains, after `best`: on the Env design dual block coordinate
+/// ascent (cheap passes, whatever the number of pairs at the kink; from `start` when
+/// given), then the interior-point method, which certifies where the first-order methods
+/// ran out, within the rest of the budget (and at most IPM_MAX_ITERS iterations).
+fn bcd_then_ipm<D: Design>(
+    d: &D,
+    lambda: f64,
+    opts: &SolverOpts,
+    mut best: Solution,
+    start: Option<&[f64]>,
+) -> Solution {
     if let Some(env) = d.as_env() {
         if best.iterations < opts.max_iter {
             let budget = (opts.max_iter - best.iterations).min(BCD_BUDGET);
-            best = hand_over(best, bcd_hinge(env, lambda, opts.tol, budget, None));
+            best = hand_over(best, bcd_hinge(env, lambda, opts.tol, budget, start));
             if best.converged {
                 return best;
             }
         }
     }
-    // The interior-point method certifies where both first-order methods ran out, within
-    // the rest of the budget (and at most IPM_MAX_ITERS iterations).
     if best.iterations >= opts.max_iter {
         return best;
     }
@@ -745,12 +751,12 @@ const BCD_PROBE: usize = 1000;
 /// method its cost per pass does not grow with the number of pairs at the hinge's kink,
 /// which is what makes small lambda cheap. Every [`BCD_CHECK`] passes, U is recomputed
 /// from `a` (no drift) and the certified gap `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)]`
-/// (exact, as `lambda U + A^T a = 0`) is compared with `tol * J(U)`. When the Gram matrix
-/// is invertible, every [`BCD_JUMP_EVERY`] passes the ascent also tries the active-set jump
-/// (`active_set.rs`): the dual's optimum on the face of the current split, taken along the
-/// projection arc when it raises the dual (on case D's level-1 problem at lambda = 0.1 the
-/// jump at pass 40 took the relative gap from 9.0e-3 to 1.1e-10). `start` is a feasible
-/// dual point to start from (default 0).
+/// (exact, as `lambda U + A^T a = 0`) is compared with `tol * J(U)`. Every
+/// [`BCD_JUMP_EVERY`] passes the ascent also tries the active-set jump (`active_set.rs`):
+/// the dual's optimum on the face of the current split, taken along the projection arc
+/// when it raises the dual (in a development trace on case D's level-1 problem at lambda =
+/// 0.1, block ascent after Newton-CG and ADMM, the jump at pass 40 took the relative gap
+/// from 9.0e-3 to 1.1e-10). `start` is a feasible dual point to start from (default 0).
 pub(crate) fn bcd_hinge(
     d: &EnvDesign,
     lambda: f64,
@@ -780,9 +786,7 @@ pub(crate) fn bcd_hinge(
     // Environments with a zero feature vector cannot move their duals' scores: left out.
     let mut order: Vec<usize> = (0..n).filter(|&i| sqnorm[i] > 0.0).collect();
     let mut rng = SplitMix64::new(0x6c70_6263_6400_0001);
-    let jumper = ActiveSet::new(d);
     let mut face = vec![0.0; m];
-    work += jumper.as_ref().map_or(0.0, |js| js.work);
     let mut converged = false;
     let mut epoch = 0usize;
     // The lowest gap seen at each certificate, and when to start extrapolating it: after
@@ -827,23 +831,15 @@ pub(crate) fn bcd_hinge(
             work += unit;
             // The active-set jump: the dual's optimum on the face of the current split,
             // taken when it raises the dual (see active_set.rs).
-            if let Some(js) = jumper
-                .as_ref()
-                .filter(|_| epoch.is_multiple_of(BCD_JUMP_EVERY))
-            {
+            if epoch.is_multiple_of(BCD_JUMP_EVERY) {
                 let max = ACTIVE_SET_MAX_STEP * unit;
-                if let Some((spent, _)) = js.target(d, lambda, &a, &sc, max, &mut face) {
+                if let Some((spent, _)) = face_target(d, lambda, &a, &sc, max, &mut face) {
                     work += spent;
-                    let bufs = (&mut ga[..], &mut w[..], &mut sc[..]);
+                    let point = (&mut a[..], &mut w[..], &mut sc[..]);
                     let dual = primal - gap;
-                    let jumped =
-                        projected_search(d, lambda, &mut a, &face, dual, 1, bufs, &mut work);
-                    if let Some(pg) = jumped {
+                    if let Some(pg) = projected_search(d, lambda, point, &face, dual, 1, &mut work)
+                    {
                         (primal, gap) = pg;
-                    } else {
-                        // w holds a rejected trial: back to a's own point.
-                        (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
-                        work += unit;
                     }
                 }
             }

@@ -336,6 +336,30 @@ fn hinge_dual(
     )
 }
 
+/// The hinge objective of full-space weights `w`, checked against the fit's `reported`
+/// value and inside the independent subgradient/dual bracket ([`hinge_dual`]); returns it.
+#[allow(clippy::too_many_arguments)]
+fn independent_hinge_check(
+    kind: FeatureKind,
+    xr: &[Vec<f64>],
+    lr: &[f64],
+    l: usize,
+    dp: usize,
+    lambda: f64,
+    w: &[f64],
+    reported: f64,
+) -> f64 {
+    let s = indep_scores(kind, xr, l, w, dp);
+    let j = indep_objective(&s, lr, w, Surrogate::Hinge, lambda);
+    assert!((j - reported).abs() <= 1e-8 * j);
+    let (dual, primal, _) = hinge_dual(kind, xr, lr, l, dp, lambda, 40000);
+    assert!(
+        j >= dual - 1e-9 * dual.abs() && j <= primal * (1.0 + 1e-9),
+        "lambda {lambda}: {j} outside the independent [{dual}, {primal}]"
+    );
+    j
+}
+
 fn cases() -> Vec<Problem> {
     vec![
         Problem::random(1, FeatureKind::Env, 14, 4, 3),
@@ -581,14 +605,7 @@ fn block_coordinate_hinge_matches_the_independent_optimum() {
             }
             certified += 1;
             let w = r.full_weights(&bcd.w);
-            let s = indep_scores(p.kind, &xr, p.l, &w, dp);
-            let j = indep_objective(&s, &lr, &w, Surrogate::Hinge, lambda);
-            assert!((j - bcd.objective).abs() <= 1e-8 * j);
-            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
-            assert!(
-                j >= dual - 1e-9 * dual.abs() && j <= primal * (1.0 + 1e-9),
-                "lambda {lambda}: {j} outside the independent [{dual}, {primal}]"
-            );
+            let j = independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &w, bcd.objective);
             let ipm = ipm_hinge(&r.design, lambda, 1e-9, usize::MAX);
             assert!(ipm.converged);
             assert!(
@@ -1569,14 +1586,7 @@ fn active_set_hinge_matches_the_independent_optimum() {
             }
             certified += 1;
             let w = r.full_weights(&sol.w);
-            let s = indep_scores(p.kind, &xr, p.l, &w, dp);
-            let j = indep_objective(&s, &lr, &w, Surrogate::Hinge, lambda);
-            assert!((j - sol.objective).abs() <= 1e-8 * j);
-            let (dual, primal, _) = hinge_dual(p.kind, &xr, &lr, p.l, dp, lambda, 40000);
-            assert!(
-                j >= dual - 1e-9 * dual.abs() && j <= primal * (1.0 + 1e-9),
-                "lambda {lambda}: {j} outside the independent [{dual}, {primal}]"
-            );
+            let j = independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &w, sol.objective);
             // The interior-point method's rounding floor is above 1e-9 on some of these at
             // the smallest lambdas; it is compared wherever it certifies.
             let ipm = ipm_hinge(&r.design, lambda, 1e-9, usize::MAX);
@@ -1606,7 +1616,7 @@ fn active_set_face_solvers_agree() {
     // The face optimum over the fixed pairs (through K^-1) and over the free pairs (through
     // K_FF) are two ways to solve one linear system: on random splits they must agree, and
     // the free pairs' scores of the result must be -1 (its defining property).
-    use super::active_set::ActiveSet;
+    use super::active_set::{fixed_side, free_side};
     use super::design::Design;
     use super::levels::AnyReduced;
     let mut g = rng(99);
@@ -1622,7 +1632,7 @@ fn active_set_face_solvers_agree() {
             unreachable!("an Env problem builds the Env design");
         };
         let d = &r.design;
-        let js = ActiveSet::new(d).expect("d > n");
+        assert!(d.inverse_gram().is_some(), "d > n");
         for &lambda in &[0.01, 1.0] {
             for free_share in [0.2, 0.8] {
                 let state: Vec<u8> = d
@@ -1637,8 +1647,8 @@ fn active_set_face_solvers_agree() {
                     .collect();
                 let m = d.n * d.l;
                 let (mut x, mut f) = (vec![0.0; m], vec![0.0; m]);
-                js.fixed_side(d, lambda, &state, &mut x).unwrap();
-                js.free_side(d, lambda, &state, &mut f).unwrap();
+                fixed_side(d, lambda, &state, &mut x).unwrap();
+                free_side(d, lambda, &state, &mut f).unwrap();
                 let scale = x.iter().fold(1.0f64, |a, v| a.max(v.abs()));
                 for k in 0..m {
                     assert!(
