@@ -1193,7 +1193,8 @@ fn kkt_solve_refined<D: Design>(
     }
 }
 
-/// A primal-dual interior-point method (Mehrotra's predictor-corrector) on the hinge dual,
+/// A primal-dual interior-point method (Mehrotra's predictor-corrector, with Gondzio's
+/// centrality correctors: [`gondzio_correctors`]) on the hinge dual,
 /// the box-constrained QP
 ///   `max_a D(a) = sum a - ||A^T a||^2 / (2 lambda)`  subject to `0 <= a <= l`
 /// (pairs with `l = 0` have `a = 0` and are left out). Each iteration factors the dual Newton
@@ -1318,6 +1319,16 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
             }
             if corrector {
                 step = (0.99 * tmax).min(1.0);
+                work += gondzio_correctors(
+                    (d, &kkt, &dg, lambda),
+                    (&vars, losses),
+                    (&a, &zl, &zh),
+                    sigma_mu,
+                    (&mut rl, &mut rh, &mut rhs),
+                    (&mut da, &mut dzl, &mut dzh),
+                    &mut step,
+                ) as f64
+                    * (2.0 * solve_work + unit);
                 break;
             }
             let mut mu_aff = 0.0;
@@ -1351,6 +1362,97 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
         converged,
     }
 }
+
+/// Gondzio's multiple centrality correctors (Gondzio 1996) for [`ipm_hinge`], after the
+/// Mehrotra direction `(da, dzl, dzh)` with step `step`: aim at the longer step
+/// `step + GONDZIO_DELTA`, move the complementarity products there that fall outside
+/// `[0.1, 10] sigma_mu` back into that box (the cut from above capped at `10 sigma_mu`),
+/// re-solve with the same factorisation, and keep the corrected direction while it
+/// lengthens the step by at least a tenth of the aim. Returns the solves spent. A
+/// corrector costs one solve (about two products at case C's size) where the
+/// factorisation costs about 300, so shorter step sequences pay for several.
+#[allow(clippy::too_many_arguments)]
+fn gondzio_correctors<D: Design>(
+    (d, kkt, dg, lambda): (&D, &D::Kkt, &[f64], f64),
+    (vars, losses): (&[usize], &[f64]),
+    (a, zl, zh): (&[f64], &[f64], &[f64]),
+    sigma_mu: f64,
+    (rl, rh, rhs): (&mut [f64], &mut [f64], &mut [f64]),
+    (da, dzl, dzh): (&mut [f64], &mut [f64], &mut [f64]),
+    step: &mut f64,
+) -> usize {
+    let (lo, hi) = (0.1 * sigma_mu, 10.0 * sigma_mu);
+    let m = da.len();
+    let (mut nrl, mut nrh) = (vec![0.0; m], vec![0.0; m]);
+    let (mut nda, mut ndzl, mut ndzh) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    let mut solves = 0;
+    let correction = |v: f64| -> f64 {
+        if v < lo {
+            lo - v
+        } else if v > hi {
+            (hi - v).max(-hi)
+        } else {
+            0.0
+        }
+    };
+    for _ in 0..GONDZIO_MAX {
+        if *step >= 1.0 {
+            break;
+        }
+        let aim = (*step + GONDZIO_DELTA).min(1.0);
+        for &k in vars {
+            let ub = losses[k] - a[k];
+            let vl = (a[k] + aim * da[k]) * (zl[k] + aim * dzl[k]);
+            let vh = (ub - aim * da[k]) * (zh[k] + aim * dzh[k]);
+            nrl[k] = rl[k] + correction(vl);
+            nrh[k] = rh[k] + correction(vh);
+            // The stationarity part of rhs is unchanged: shift by the complementarity parts.
+            rhs[k] += (nrl[k] - rl[k]) / a[k] - (nrh[k] - rh[k]) / ub;
+        }
+        kkt_solve_refined(d, kkt, dg, lambda, rhs, &mut nda, 1);
+        solves += 1;
+        let mut tmax: f64 = 1.0;
+        for &k in vars {
+            let ub = losses[k] - a[k];
+            ndzl[k] = (nrl[k] - zl[k] * nda[k]) / a[k];
+            ndzh[k] = (nrh[k] + zh[k] * nda[k]) / ub;
+            for (v, dv) in [
+                (a[k], nda[k]),
+                (ub, -nda[k]),
+                (zl[k], ndzl[k]),
+                (zh[k], ndzh[k]),
+            ] {
+                if dv < 0.0 {
+                    tmax = tmax.min(-v / dv);
+                }
+            }
+        }
+        let next = (0.99 * tmax).min(1.0);
+        if next < *step + 0.1 * GONDZIO_DELTA {
+            // Not worth it: restore the right-hand side of the kept direction.
+            for &k in vars {
+                let ub = losses[k] - a[k];
+                rhs[k] -= (nrl[k] - rl[k]) / a[k] - (nrh[k] - rh[k]) / ub;
+            }
+            break;
+        }
+        *step = next;
+        for &k in vars {
+            rl[k] = nrl[k];
+            rh[k] = nrh[k];
+            da[k] = nda[k];
+            dzl[k] = ndzl[k];
+            dzh[k] = ndzh[k];
+        }
+    }
+    solves
+}
+
+/// The most Gondzio correctors per interior-point iteration.
+const GONDZIO_MAX: usize = 4;
+
+/// How much longer a step each Gondzio corrector aims at.
+const GONDZIO_DELTA: f64 = 0.3;
 
 /// The hinge duality gap `J(w) - D(a)` for `s = A w`, `a` in `[0, l]` and `ga = A^T a`, in the
 /// form `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)] + ||lambda w + A^T a||^2 / (2 lambda)`. Both

@@ -221,7 +221,10 @@ impl StageImpl for TrainLevel {
         // 10: phi(x) hinge with an invertible Gram matrix: an active-set method first and
         //    active-set jumps inside block ascent (same optima to the certificate, a
         //    different certified point, so predictions at near-ties may differ).
-        10
+        // 11: Gondzio's centrality correctors in the interior-point hinge (11-25% fewer
+        //    products on case C; same optima to the certificate, a different certified
+        //    point).
+        11
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
