@@ -852,18 +852,52 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
 
 /// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
 /// factor ([`cholesky_blocked`]): `A^-1 = L^-T L^-1 = T T^T` with `T = (L^-1)^T` from
-/// [`lower_inverse_t`], the product by [`gemm_nt`]. Returns None when the factorisation finds
-/// a non-positive pivot. About `n^3 / 3 + n^3 / 3 + n^3` multiply-adds, nearly all of them in
-/// the fast product.
+/// [`lower_inverse_t`], the product by [`upper_gram`]. Returns None when the factorisation
+/// finds a non-positive pivot. About `n^3 / 3 + n^3 / 3 + n^3 / 6` multiply-adds (the
+/// solvers' work accounting, `Design::kkt_work`, still counts the `1.5 n^3` of the plain
+/// product, so that products compare across versions).
 pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
     let mut low = a.to_vec();
     if !cholesky_blocked(&mut low, n) {
         return None;
     }
     let t = lower_inverse_t(&low, n);
+    Some(upper_gram(&t, n))
+}
+
+/// `T T^T` for an upper triangular `n x n` row-major `T` (its strict lower triangle must be
+/// zero), exactly symmetric. By block rows `I` of [`CHOL_BLOCK`]: rows `I` against rows
+/// `0..end(I)`, over columns `start(I)..n` only (row `i` of T is zero before column `i`), by
+/// [`gemm_nt`]; the lower triangle is kept and mirrored. About `n^3 / 6` multiply-adds,
+/// against `n^3` for the plain product.
+fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
     let mut out = vec![0.0; n * n];
-    gemm_nt(&t, n, &t, n, n, &mut out);
-    Some(out)
+    let (mut a, mut b, mut blk) = (Vec::new(), Vec::new(), Vec::new());
+    let mut i0 = 0;
+    while i0 < n {
+        let i1 = (i0 + CHOL_BLOCK).min(n);
+        let w = n - i0;
+        a.clear();
+        for i in i0..i1 {
+            a.extend_from_slice(&t[i * n + i0..(i + 1) * n]);
+        }
+        b.clear();
+        for k in 0..i1 {
+            b.extend_from_slice(&t[k * n + i0..(k + 1) * n]);
+        }
+        blk.clear();
+        blk.resize((i1 - i0) * i1, 0.0);
+        gemm_nt(&a, i1 - i0, &b, i1, w, &mut blk);
+        for (q, i) in (i0..i1).enumerate() {
+            for k in 0..=i {
+                let v = blk[q * i1 + k];
+                out[i * n + k] = v;
+                out[k * n + i] = v;
+            }
+        }
+        i0 = i1;
+    }
+    out
 }
 
 /// `y = A x` for a row-major `m x n` matrix.
@@ -942,6 +976,32 @@ mod tests {
                     (yz[i] - want_y).abs() <= 1e-12 * (k as f64),
                     "{m}x{k} row {i}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn upper_gram_matches_the_plain_product() {
+        let mut s = 11;
+        for &n in &[1usize, 2, 63, 64, 65, 200, 301] {
+            let mut t: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
+            for i in 0..n {
+                for k in 0..i {
+                    t[i * n + k] = 0.0;
+                }
+            }
+            let mut plain = vec![0.0; n * n];
+            gemm_nt(&t, n, &t, n, n, &mut plain);
+            let fast = upper_gram(&t, n);
+            for i in 0..n {
+                for k in 0..n {
+                    let (x, y) = (fast[i * n + k], plain[i * n + k]);
+                    assert!(
+                        (x - y).abs() <= 1e-12 * (1.0 + y.abs()),
+                        "n {n} ({i},{k}): {x} {y}"
+                    );
+                    assert_eq!(x, fast[k * n + i]);
+                }
             }
         }
     }

@@ -222,8 +222,8 @@ impl StageImpl for TrainLevel {
         //    active-set jumps inside block ascent (same optima to the certificate, a
         //    different certified point, so predictions at near-ties may differ).
         // 11: Gondzio's centrality correctors in the interior-point hinge (11-25% fewer
-        //    products on case C; same optima to the certificate, a different certified
-        //    point).
+        //    products on case C) and the per-element inverses' product as a symmetric
+        //    triangular one; same optima to the certificate, a different certified point.
         11
     }
     fn inputs(&self) -> &'static [&'static str] {
