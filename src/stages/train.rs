@@ -222,9 +222,11 @@ impl StageImpl for TrainLevel {
         //    active-set jumps inside block ascent (same optima to the certificate, a
         //    different certified point, so predictions at near-ties may differ).
         // 11: Gondzio's centrality correctors in the interior-point hinge (11-25% fewer
-        //    products on case C) and the per-element inverses' product as a symmetric
-        //    triangular one; same optima to the certificate, a different certified point.
-        11
+        //    products on case C; same optima to the certificate, a different certified
+        //    point).
+        // 12: the per-element inverses' final product as a symmetric one over the upper
+        //    triangle (rounding differs, so the certified point can differ).
+        12
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
