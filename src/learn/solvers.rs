@@ -1301,22 +1301,12 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
             }
             kkt_solve_refined(d, &kkt, &dg, lambda, &rhs, &mut da, 1);
             work += 2.0 * solve_work + unit;
-            let mut tmax: f64 = 1.0;
-            for &k in &vars {
-                let ub = losses[k] - a[k];
-                dzl[k] = (rl[k] - zl[k] * da[k]) / a[k];
-                dzh[k] = (rh[k] + zh[k] * da[k]) / ub;
-                for (v, dv) in [
-                    (a[k], da[k]),
-                    (ub, -da[k]),
-                    (zl[k], dzl[k]),
-                    (zh[k], dzh[k]),
-                ] {
-                    if dv < 0.0 {
-                        tmax = tmax.min(-v / dv);
-                    }
-                }
-            }
+            let tmax = slack_steps(
+                (&vars, losses),
+                (&a, &zl, &zh),
+                (&rl, &rh),
+                (&da, &mut dzl, &mut dzh),
+            );
             if corrector {
                 step = (0.99 * tmax).min(1.0);
                 work += gondzio_correctors(
@@ -1368,9 +1358,11 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
 /// `step + GONDZIO_DELTA`, move the complementarity products there that fall outside
 /// `[0.1, 10] sigma_mu` back into that box (the cut from above capped at `10 sigma_mu`),
 /// re-solve with the same factorisation, and keep the corrected direction while it
-/// lengthens the step by at least a tenth of the aim. Returns the solves spent. A
-/// corrector costs one solve (about two products at case C's size) where the
-/// factorisation costs about 300, so shorter step sequences pay for several.
+/// lengthens the step by at least a tenth of the aimed lengthening. `rl`, `rh` and `da`,
+/// `dzl`, `dzh` end as the kept direction's; `rhs` is left shifted (the next iteration
+/// rebuilds it). Returns the solves spent. A corrector costs one refined solve (a few
+/// products) where one interior-point iteration on case C counts about 353 (traced),
+/// nearly all of it the factorisation, so shorter step sequences pay for several.
 #[allow(clippy::too_many_arguments)]
 fn gondzio_correctors<D: Design>(
     (d, kkt, dg, lambda): (&D, &D::Kkt, &[f64], f64),
@@ -1411,29 +1403,15 @@ fn gondzio_correctors<D: Design>(
         }
         kkt_solve_refined(d, kkt, dg, lambda, rhs, &mut nda, 1);
         solves += 1;
-        let mut tmax: f64 = 1.0;
-        for &k in vars {
-            let ub = losses[k] - a[k];
-            ndzl[k] = (nrl[k] - zl[k] * nda[k]) / a[k];
-            ndzh[k] = (nrh[k] + zh[k] * nda[k]) / ub;
-            for (v, dv) in [
-                (a[k], nda[k]),
-                (ub, -nda[k]),
-                (zl[k], ndzl[k]),
-                (zh[k], ndzh[k]),
-            ] {
-                if dv < 0.0 {
-                    tmax = tmax.min(-v / dv);
-                }
-            }
-        }
+        let tmax = slack_steps(
+            (vars, losses),
+            (a, zl, zh),
+            (&nrl, &nrh),
+            (&nda, &mut ndzl, &mut ndzh),
+        );
         let next = (0.99 * tmax).min(1.0);
         if next < *step + 0.1 * GONDZIO_DELTA {
-            // Not worth it: restore the right-hand side of the kept direction.
-            for &k in vars {
-                let ub = losses[k] - a[k];
-                rhs[k] -= (nrl[k] - rl[k]) / a[k] - (nrh[k] - rh[k]) / ub;
-            }
+            // Not worth it: the kept direction stands (rhs is rebuilt by the next iteration).
             break;
         }
         *step = next;
@@ -1446,6 +1424,35 @@ fn gondzio_correctors<D: Design>(
         }
     }
     solves
+}
+
+/// The bound multipliers' steps of an interior-point direction `da` (from the
+/// complementarity residuals `rl`, `rh`: `dzl = (rl - zl da) / a`, `dzh = (rh + zh da) /
+/// (l - a)`, into `dzl`, `dzh`), and the longest step in `[0, 1]` that keeps `a`, `l - a`,
+/// `zl` and `zh` non-negative.
+fn slack_steps(
+    (vars, losses): (&[usize], &[f64]),
+    (a, zl, zh): (&[f64], &[f64], &[f64]),
+    (rl, rh): (&[f64], &[f64]),
+    (da, dzl, dzh): (&[f64], &mut [f64], &mut [f64]),
+) -> f64 {
+    let mut tmax: f64 = 1.0;
+    for &k in vars {
+        let ub = losses[k] - a[k];
+        dzl[k] = (rl[k] - zl[k] * da[k]) / a[k];
+        dzh[k] = (rh[k] + zh[k] * da[k]) / ub;
+        for (v, dv) in [
+            (a[k], da[k]),
+            (ub, -da[k]),
+            (zl[k], dzl[k]),
+            (zh[k], dzh[k]),
+        ] {
+            if dv < 0.0 {
+                tmax = tmax.min(-v / dv);
+            }
+        }
+    }
+    tmax
 }
 
 /// The most Gondzio correctors per interior-point iteration.
