@@ -9,6 +9,8 @@
 
 use rayon::prelude::*;
 
+use super::gemm::gemm_nt_acc;
+
 /// `sum_k a_k b_k` with four independent accumulators (lets the compiler vectorise).
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -313,7 +315,7 @@ unsafe fn gemv_avx2(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
     gemv_body::<true>(a, k, x, y)
 }
 
-fn has_avx2_fma() -> bool {
+pub(crate) fn has_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
@@ -699,17 +701,19 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
 /// Block size of [`cholesky_blocked`].
 const CHOL_BLOCK: usize = 64;
 
+/// Columns per substitution step of [`cholesky_blocked`]'s panels.
+const PANEL_SUB: usize = 16;
+
 /// [`cholesky`] by blocks of [`CHOL_BLOCK`] columns (right-looking): each block column is
 /// factored by the row method, its rows below the diagonal block by forward substitution,
-/// and the trailing lower triangle is updated by [`gemm_nt`] one block row at a time, so
+/// and the trailing lower triangle is updated by [`gemm_nt_acc`] one block row at a time, so
 /// nearly all of the `n^3 / 3` multiply-adds run in the fast product. Same result as
 /// [`cholesky`] up to rounding; false on a non-positive pivot.
 pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
     if n <= 2 * CHOL_BLOCK {
         return cholesky(a, n);
     }
-    let mut panel = Vec::new();
-    let mut upd = Vec::new();
+    let (mut panel, mut upd, mut sub) = (Vec::new(), Vec::new(), Vec::new());
     let mut k0 = 0;
     while k0 < n {
         let nb = CHOL_BLOCK.min(n - k0);
@@ -729,38 +733,64 @@ pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
         if start == n {
             break;
         }
-        // The panel below it, row by row: L_ic = (A_ic - L_i,<c . L_c,<c) / L_cc.
+        // The panel below it: L_ic = (A_ic - L_i,<c . L_c,<c) / L_cc, by sub-blocks of
+        // PANEL_SUB columns: the earlier columns' part by one product, the rest by
+        // substitution within the sub-block.
         let m = n - start;
         panel.clear();
-        panel.resize(m * nb, 0.0);
-        for (p, i) in (start..n).enumerate() {
-            for c in 0..nb {
-                let kc = k0 + c;
-                let s =
-                    a[i * n + kc] - dot(&panel[p * nb..p * nb + c], &a[kc * n + k0..kc * n + kc]);
-                panel[p * nb + c] = s / a[kc * n + kc];
+        for i in start..n {
+            panel.extend_from_slice(&a[i * n + k0..i * n + k0 + nb]);
+        }
+        let mut s0 = 0;
+        while s0 < nb {
+            let s1 = (s0 + PANEL_SUB).min(nb);
+            let w = s1 - s0;
+            sub.clear();
+            for p in 0..m {
+                sub.extend_from_slice(&panel[p * nb + s0..p * nb + s1]);
             }
+            gemm_nt_acc(
+                (m, w, s0),
+                -1.0,
+                (&panel, nb),
+                (&a[(k0 + s0) * n + k0..], n),
+                (&mut sub, w),
+            );
+            for p in 0..m {
+                let row = &mut sub[p * w..(p + 1) * w];
+                for c in 0..w {
+                    let kc = k0 + s0 + c;
+                    let v = row[c] - dot(&row[..c], &a[kc * n + k0 + s0..kc * n + kc]);
+                    row[c] = v / a[kc * n + kc];
+                }
+                panel[p * nb + s0..p * nb + s1].copy_from_slice(row);
+            }
+            s0 = s1;
+        }
+        for (p, i) in (start..n).enumerate() {
             a[i * n + k0..i * n + k0 + nb].copy_from_slice(&panel[p * nb..(p + 1) * nb]);
         }
-        // Trailing lower triangle: A_ij -= L_i . L_j over the panel, by block rows.
+        // Trailing lower triangle: A_ij -= L_i . L_j over the panel, by block rows: the
+        // part left of the diagonal block straight into A, the diagonal block's lower
+        // triangle through a buffer (the strict upper triangle of A is left as it was).
         let mut b0 = 0;
         while b0 < m {
             let rows = CHOL_BLOCK.min(m - b0);
-            let cols = b0 + rows;
-            upd.clear();
-            upd.resize(rows * cols, 0.0);
-            gemm_nt(
-                &panel[b0 * nb..cols * nb],
-                rows,
-                &panel[..cols * nb],
-                cols,
-                nb,
-                &mut upd,
+            let pb = &panel[b0 * nb..(b0 + rows) * nb];
+            gemm_nt_acc(
+                (rows, b0, nb),
+                -1.0,
+                (pb, nb),
+                (&panel, nb),
+                (&mut a[(start + b0) * n + start..], n),
             );
+            upd.clear();
+            upd.resize(rows * rows, 0.0);
+            gemm_nt_acc((rows, rows, nb), 1.0, (pb, nb), (pb, nb), (&mut upd, rows));
             for q in 0..rows {
                 let i = start + b0 + q;
-                let row = &mut a[i * n + start..i * n + start + b0 + q + 1];
-                for (v, u) in row.iter_mut().zip(&upd[q * cols..q * cols + b0 + q + 1]) {
+                let row = &mut a[i * n + start + b0..i * n + start + b0 + q + 1];
+                for (v, u) in row.iter_mut().zip(&upd[q * rows..q * rows + q + 1]) {
                     *v -= u;
                 }
             }
@@ -787,62 +817,60 @@ pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
 }
 
 /// `X^T` for `X = L^-1`, L lower triangular (row-major, as [`cholesky_blocked`] leaves it;
-/// the strict upper triangle is ignored). By block rows of [`CHOL_BLOCK`]: the diagonal block
-/// `X_II = L_II^-1` by forward substitution, then `X_I,<I = -X_II (L_I,<I X_<I,<I)`, both
-/// products by [`gemm_nt`]. Row c of the result is column c of `L^-1`.
+/// the strict upper triangle is ignored); the result is upper triangular with a zero strict
+/// lower triangle. By block rows `J` of [`CHOL_BLOCK`]: the diagonal block `X_JJ = L_JJ^-1`
+/// by forward substitution, then `X_J,<J = -X_JJ (L_J,<J X_<J,<J)`, both products by
+/// [`gemm_nt_acc`], the first over the non-zero part of the triangular `X_<J,<J` only. About
+/// `n^3 / 6` multiply-adds. Row c of the result is column c of `L^-1`.
 fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
-    let mut x = vec![0.0; n * n];
     let mut xt = vec![0.0; n * n];
-    let (mut lblk, mut xtb, mut m, mut xii, mut out) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut xii, mut mt) = (Vec::new(), Vec::new());
     let mut i0 = 0;
     while i0 < n {
         let nb = CHOL_BLOCK.min(n - i0);
+        xii.clear();
+        xii.resize(nb * nb, 0.0);
         for c in 0..nb {
             let cc = i0 + c;
-            x[cc * n + cc] = 1.0 / low[cc * n + cc];
+            xii[c * nb + c] = 1.0 / low[cc * n + cc];
             for i in c + 1..nb {
                 let ii = i0 + i;
                 let mut v = 0.0;
                 for k in c..i {
-                    v += low[ii * n + i0 + k] * x[(i0 + k) * n + cc];
+                    v += low[ii * n + i0 + k] * xii[k * nb + c];
                 }
-                x[ii * n + cc] = -v / low[ii * n + ii];
+                xii[i * nb + c] = -v / low[ii * n + ii];
             }
         }
         if i0 > 0 {
-            lblk.clear();
-            for q in 0..nb {
-                lblk.extend_from_slice(&low[(i0 + q) * n..(i0 + q) * n + i0]);
+            // mt[c][q] = (L_J,<J X_<J,<J)[q][c] = sum_{t >= c} X^T[c][t] L[i0 + q][t], by
+            // column blocks of X (t from the block's first column: X^T[c][t] = 0 for t < c).
+            mt.clear();
+            mt.resize(i0 * nb, 0.0);
+            let mut c0 = 0;
+            while c0 < i0 {
+                let c1 = (c0 + CHOL_BLOCK).min(i0);
+                gemm_nt_acc(
+                    (c1 - c0, nb, i0 - c0),
+                    1.0,
+                    (&xt[c0 * n + c0..], n),
+                    (&low[i0 * n + c0..], n),
+                    (&mut mt[c0 * nb..], nb),
+                );
+                c0 = c1;
             }
-            xtb.clear();
-            for c in 0..i0 {
-                xtb.extend_from_slice(&xt[c * n..c * n + i0]);
-            }
-            m.clear();
-            m.resize(nb * i0, 0.0);
-            gemm_nt(&lblk, nb, &xtb, i0, i0, &mut m);
-            let mt = transpose(&m, nb, i0);
-            xii.clear();
-            for q in 0..nb {
-                xii.extend_from_slice(&x[(i0 + q) * n + i0..(i0 + q) * n + i0 + nb]);
-            }
-            out.clear();
-            out.resize(nb * i0, 0.0);
-            gemm_nt(&xii, nb, &mt, i0, nb, &mut out);
-            for q in 0..nb {
-                for (v, o) in x[(i0 + q) * n..(i0 + q) * n + i0]
-                    .iter_mut()
-                    .zip(&out[q * i0..])
-                {
-                    *v = -o;
-                }
-            }
+            // X^T[c][i0 + q] = X[i0 + q][c] = -sum_p X_JJ[q][p] mt[c][p].
+            gemm_nt_acc(
+                (i0, nb, nb),
+                -1.0,
+                (&mt, nb),
+                (&xii, nb),
+                (&mut xt[i0..], n),
+            );
         }
         for q in 0..nb {
-            let i = i0 + q;
-            for c in 0..=i {
-                xt[c * n + i] = x[i * n + c];
+            for c in 0..=q {
+                xt[(i0 + c) * n + i0 + q] = xii[q * nb + c];
             }
         }
         i0 += nb;
@@ -868,34 +896,26 @@ pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
 /// `T T^T` for an upper triangular `n x n` row-major `T` (its strict lower triangle must be
 /// zero), exactly symmetric. By block rows `I` of [`CHOL_BLOCK`]: rows `I` against rows
 /// `0..end(I)`, over columns `start(I)..n` only (row `i` of T is zero before column `i`), by
-/// [`gemm_nt`]; the lower triangle is kept and mirrored. About `n^3 / 6` multiply-adds,
+/// [`gemm_nt_acc`]; the lower triangle is kept and mirrored. About `n^3 / 6` multiply-adds,
 /// against `n^3` for the plain product.
 fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
     let mut out = vec![0.0; n * n];
-    let (mut a, mut b, mut blk) = (Vec::new(), Vec::new(), Vec::new());
     let mut i0 = 0;
     while i0 < n {
         let i1 = (i0 + CHOL_BLOCK).min(n);
-        let w = n - i0;
-        a.clear();
-        for i in i0..i1 {
-            a.extend_from_slice(&t[i * n + i0..(i + 1) * n]);
-        }
-        b.clear();
-        for k in 0..i1 {
-            b.extend_from_slice(&t[k * n + i0..(k + 1) * n]);
-        }
-        blk.clear();
-        blk.resize((i1 - i0) * i1, 0.0);
-        gemm_nt(&a, i1 - i0, &b, i1, w, &mut blk);
-        for (q, i) in (i0..i1).enumerate() {
-            for k in 0..=i {
-                let v = blk[q * i1 + k];
-                out[i * n + k] = v;
-                out[k * n + i] = v;
-            }
-        }
+        gemm_nt_acc(
+            (i1 - i0, i1, n - i0),
+            1.0,
+            (&t[i0 * n + i0..], n),
+            (&t[i0..], n),
+            (&mut out[i0 * n..], n),
+        );
         i0 = i1;
+    }
+    for i in 0..n {
+        for k in 0..i {
+            out[k * n + i] = out[i * n + k];
+        }
     }
     out
 }
@@ -1181,5 +1201,17 @@ mod timing {
             gemm_nt(&a, n, &a, n, n, &mut out);
         }
         println!("gemm n^3 {:?}", t.elapsed() / 5);
+        let t = std::time::Instant::now();
+        for _ in 0..5 {
+            out.fill(0.0);
+            gemm_nt_acc((n, n, n), 1.0, (&a, n), (&a, n), (&mut out, n));
+        }
+        println!("packed gemm n^3 (serial) {:?}", t.elapsed() / 5);
+        let tt = lower_inverse_t(&x, n);
+        let t = std::time::Instant::now();
+        for _ in 0..5 {
+            upper_gram(&tt, n);
+        }
+        println!("upper_gram {:?}", t.elapsed() / 5);
     }
 }

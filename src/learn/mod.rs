@@ -26,6 +26,7 @@ mod active_set;
 mod baselines;
 mod data;
 mod design;
+mod gemm;
 mod levels;
 mod linalg;
 mod metrics;

@@ -226,7 +226,10 @@ impl StageImpl for TrainLevel {
         //    point).
         // 12: the per-element inverses' final product as a symmetric one over the upper
         //    triangle (rounding differs, so the certified point can differ).
-        12
+        // 13: the factorisations behind the per-element inverses (Cholesky, triangular
+        //    inverse, T T^T) on a packed, cache-blocked product kernel (`learn::gemm`);
+        //    rounding differs, so the certified point can differ.
+        13
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
