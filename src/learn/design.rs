@@ -483,39 +483,47 @@ impl Design for EnvDesign {
         })
     }
     fn kkt_solve(&self, k: &EnvKkt, b: &[f64], x: &mut [f64]) {
-        let (l, r) = (self.l, self.r);
-        x.fill(0.0);
-        let mut c = vec![0.0; r];
-        let mut bj = Vec::new();
-        let mut tj = Vec::new();
-        for j in 0..l {
+        let (n, l, r) = (self.n, self.l, self.r);
+        // t_j = B_j^-1 b_j per element (in parallel), then the centring's right-hand side
+        // lambda sum_j Z_j^T t_j = lambda Z^T T with T_i = sum_j t_ij (summed in element
+        // order, so the result does not depend on the thread count).
+        let solve = |j: usize, rhs: &dyn Fn(usize) -> f64| -> Vec<f64> {
             let v = &k.vars[j];
-            let nj = v.len();
-            bj.clear();
-            bj.extend(v.iter().map(|&i| b[i * l + j]));
-            tj.resize(nj, 0.0);
-            matvec(&k.binv[j], nj, nj, &bj, &mut tj);
-            for (&i, &t) in v.iter().zip(&tj) {
-                axpy(t, &self.z[i * r..(i + 1) * r], &mut c);
+            let bj: Vec<f64> = v.iter().map(|&i| rhs(i * l + j)).collect();
+            let mut tj = vec![0.0; v.len()];
+            matvec(&k.binv[j], v.len(), v.len(), &bj, &mut tj);
+            tj
+        };
+        let t: Vec<Vec<f64>> = (0..l)
+            .into_par_iter()
+            .map(|j| solve(j, &|q| b[q]))
+            .collect();
+        let mut tsum = vec![0.0; n];
+        for (v, tj) in k.vars.iter().zip(&t) {
+            for (&i, &ti) in v.iter().zip(tj) {
+                tsum[i] += ti;
             }
+        }
+        let mut c = vec![0.0; r];
+        for (i, &ti) in tsum.iter().enumerate() {
+            axpy(ti, &self.z[i * r..(i + 1) * r], &mut c);
         }
         c.iter_mut().for_each(|v| *v *= k.lambda);
         if r > 0 {
             cholesky_solve(&k.schur, r, &mut c);
         }
-        // c is now Y; x_j = B_j^-1 (b_j + Z_j Y / lambda).
-        for j in 0..l {
-            let v = &k.vars[j];
-            let nj = v.len();
-            bj.clear();
-            bj.extend(
-                v.iter()
-                    .map(|&i| b[i * l + j] + dot(&self.z[i * r..(i + 1) * r], &c) / k.lambda),
-            );
-            tj.resize(nj, 0.0);
-            matvec(&k.binv[j], nj, nj, &bj, &mut tj);
-            for (&i, &t) in v.iter().zip(&tj) {
-                x[i * l + j] = t;
+        // c is now Y; x_j = B_j^-1 (b_j + Z_j Y / lambda), with (Z Y)_i once per row.
+        let zy: Vec<f64> = (0..n)
+            .map(|i| dot(&self.z[i * r..(i + 1) * r], &c) / k.lambda)
+            .collect();
+        let t: Vec<Vec<f64>> = (0..l)
+            .into_par_iter()
+            .map(|j| solve(j, &|q| b[q] + zy[q / l]))
+            .collect();
+        x.fill(0.0);
+        for (j, (v, tj)) in k.vars.iter().zip(&t).enumerate() {
+            for (&i, &ti) in v.iter().zip(tj) {
+                x[i * l + j] = ti;
             }
         }
     }

@@ -1,6 +1,7 @@
-//! Dense linear algebra the learner needs and nothing more: dot products, one matrix product
-//! kernel (`A B^T`, both operands row-major, so every inner loop is a contiguous dot product),
-//! a symmetric eigendecomposition, and the orthonormal basis of a set of feature vectors.
+//! Dense linear algebra the learner needs and nothing more: dot products, the matrix product
+//! `A B^T` (both operands row-major; the packed kernel of `gemm.rs`), blocked Cholesky
+//! factorisation and SPD inverse, a symmetric eigendecomposition, and the orthonormal basis
+//! of a set of feature vectors.
 //!
 //! The project keeps its dependencies minimal, so this is written here: Householder
 //! tridiagonalisation plus implicit QL (the EISPACK `tred2`/`tql2` pair, as in JAMA), stored
@@ -39,172 +40,6 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
     }
-}
-
-/// The 4 x 2 register block of `A B^T`: dot products of rows `a[0..4]` with rows `b[0..2]`,
-/// each with four lanes. `FMA` selects fused multiply-add (only in the AVX2 + FMA build).
-#[inline(always)]
-fn block4x2<const FMA: bool>(a: [&[f64]; 4], b: [&[f64]; 2]) -> [[f64; 2]; 4] {
-    let k = b[0].len();
-    let mut acc = [[[0.0f64; 4]; 2]; 4];
-    let k4 = k - k % 4;
-    let mut t = 0;
-    while t < k4 {
-        let bb = [&b[0][t..t + 4], &b[1][t..t + 4]];
-        for r in 0..4 {
-            let ar = &a[r][t..t + 4];
-            for c in 0..2 {
-                for lane in 0..4 {
-                    acc[r][c][lane] = if FMA {
-                        ar[lane].mul_add(bb[c][lane], acc[r][c][lane])
-                    } else {
-                        acc[r][c][lane] + ar[lane] * bb[c][lane]
-                    };
-                }
-            }
-        }
-        t += 4;
-    }
-    let mut out = [[0.0; 2]; 4];
-    for r in 0..4 {
-        for c in 0..2 {
-            let x = &acc[r][c];
-            let mut v = (x[0] + x[2]) + (x[1] + x[3]);
-            for u in k4..k {
-                v += a[r][u] * b[c][u];
-            }
-            out[r][c] = v;
-        }
-    }
-    out
-}
-
-/// `A B^T` for output rows `i0..i0 + rows` into `chunk` (`rows x n`).
-#[inline(always)]
-fn gemm_rows<const FMA: bool>(
-    a: &[f64],
-    b: &[f64],
-    n: usize,
-    k: usize,
-    i0: usize,
-    chunk: &mut [f64],
-) {
-    let rows = chunk.len() / n;
-    let arow = |i: usize| &a[i * k..(i + 1) * k];
-    let brow = |j: usize| &b[j * k..(j + 1) * k];
-    let mut r = 0;
-    while r + 4 <= rows {
-        let i = i0 + r;
-        let ar = [arow(i), arow(i + 1), arow(i + 2), arow(i + 3)];
-        let mut j = 0;
-        while j + 2 <= n {
-            let v = block4x2::<FMA>(ar, [brow(j), brow(j + 1)]);
-            for (q, vq) in v.iter().enumerate() {
-                chunk[(r + q) * n + j] = vq[0];
-                chunk[(r + q) * n + j + 1] = vq[1];
-            }
-            j += 2;
-        }
-        if j < n {
-            for (q, aq) in ar.iter().enumerate() {
-                chunk[(r + q) * n + j] = dot(aq, brow(j));
-            }
-        }
-        r += 4;
-    }
-    while r < rows {
-        let ai = arow(i0 + r);
-        for j in 0..n {
-            chunk[r * n + j] = dot(ai, brow(j));
-        }
-        r += 1;
-    }
-}
-
-/// AVX2 + FMA version of [`gemm_rows`]: the same 4 x 2 blocking with explicit 256-bit lanes.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn gemm_rows_avx2(a: &[f64], b: &[f64], n: usize, k: usize, i0: usize, chunk: &mut [f64]) {
-    use std::arch::x86_64::*;
-    #[inline(always)]
-    unsafe fn hsum(v: __m256d) -> f64 {
-        let lo = _mm256_castpd256_pd128(v);
-        let hi = _mm256_extractf128_pd(v, 1);
-        let s = _mm_add_pd(lo, hi);
-        let sh = _mm_unpackhi_pd(s, s);
-        _mm_cvtsd_f64(_mm_add_sd(s, sh))
-    }
-    let rows = chunk.len() / n;
-    let k4 = k - k % 4;
-    let mut r = 0;
-    while r + 4 <= rows {
-        let i = i0 + r;
-        let ar = [
-            &a[i * k..(i + 1) * k],
-            &a[(i + 1) * k..(i + 2) * k],
-            &a[(i + 2) * k..(i + 3) * k],
-            &a[(i + 3) * k..(i + 4) * k],
-        ];
-        let ap = [
-            ar[0].as_ptr(),
-            ar[1].as_ptr(),
-            ar[2].as_ptr(),
-            ar[3].as_ptr(),
-        ];
-        let mut j = 0;
-        while j + 2 <= n {
-            let b0 = &b[j * k..(j + 1) * k];
-            let b1 = &b[(j + 1) * k..(j + 2) * k];
-            let (p0, p1) = (b0.as_ptr(), b1.as_ptr());
-            let mut acc = [_mm256_setzero_pd(); 8];
-            let mut t = 0;
-            while t < k4 {
-                // SAFETY: t + 4 <= k4 <= k, within every row slice.
-                let x0 = _mm256_loadu_pd(p0.add(t));
-                let x1 = _mm256_loadu_pd(p1.add(t));
-                for q in 0..4 {
-                    let y = _mm256_loadu_pd(ap[q].add(t));
-                    acc[2 * q] = _mm256_fmadd_pd(y, x0, acc[2 * q]);
-                    acc[2 * q + 1] = _mm256_fmadd_pd(y, x1, acc[2 * q + 1]);
-                }
-                t += 4;
-            }
-            for q in 0..4 {
-                let mut v0 = hsum(acc[2 * q]);
-                let mut v1 = hsum(acc[2 * q + 1]);
-                for u in k4..k {
-                    v0 += ar[q][u] * b0[u];
-                    v1 += ar[q][u] * b1[u];
-                }
-                chunk[(r + q) * n + j] = v0;
-                chunk[(r + q) * n + j + 1] = v1;
-            }
-            j += 2;
-        }
-        if j < n {
-            for (q, aq) in ar.iter().enumerate() {
-                chunk[(r + q) * n + j] = dot(aq, &b[j * k..(j + 1) * k]);
-            }
-        }
-        r += 4;
-    }
-    while r < rows {
-        let ai = &a[(i0 + r) * k..(i0 + r + 1) * k];
-        for j in 0..n {
-            chunk[r * n + j] = dot(ai, &b[j * k..(j + 1) * k]);
-        }
-        r += 1;
-    }
-}
-
-fn gemm_rows_dispatch(a: &[f64], b: &[f64], n: usize, k: usize, i0: usize, chunk: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU supports the features the function was compiled for.
-        unsafe { gemm_rows_avx2(a, b, n, k, i0, chunk) };
-        return;
-    }
-    gemm_rows::<false>(a, b, n, k, i0, chunk)
 }
 
 /// `y = A x` for A of `y.len()` rows of length k, four rows at a time sharing the loads of
@@ -341,27 +176,28 @@ pub(crate) fn gemv(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
 
 /// `out = A B^T`: `out[i * n + j] = sum_t a[i * k + t] * b[j * k + t]`, A `m x k`, B `n x k`.
 ///
-/// A 4 x 2 register-blocked kernel, compiled twice (baseline x86-64 and AVX2 + FMA, chosen
-/// at run time, so the binary needs no `target-cpu` flag); output row blocks are computed in
-/// parallel when the product is large enough to pay for the threads.
+/// The packed kernel of [`gemm_nt_acc`], by blocks of output rows computed in parallel when
+/// the product is large enough to pay for the threads. Every output element sums over t in
+/// the same order whatever the split, so the result does not depend on the thread count.
 pub(crate) fn gemm_nt(a: &[f64], m: usize, b: &[f64], n: usize, k: usize, out: &mut [f64]) {
     debug_assert_eq!(a.len(), m * k);
     debug_assert_eq!(b.len(), n * k);
     debug_assert_eq!(out.len(), m * n);
-    if m == 0 || n == 0 {
+    out.fill(0.0);
+    if m == 0 || n == 0 || k == 0 {
         return;
     }
-    if k == 0 {
-        out.fill(0.0);
-        return;
-    }
-    const BLOCK: usize = 16;
-    if (m as f64) * (n as f64) * (k as f64) < 2e6 {
-        gemm_rows_dispatch(a, b, n, k, 0, out);
+    const BLOCK: usize = 96;
+    if (m as f64) * (n as f64) * (k as f64) < 2e6 || m <= BLOCK {
+        gemm_nt_acc((m, n, k), 1.0, (a, k), (b, k), (out, n));
     } else {
         out.par_chunks_mut(BLOCK * n)
             .enumerate()
-            .for_each(|(blk, chunk)| gemm_rows_dispatch(a, b, n, k, blk * BLOCK, chunk));
+            .for_each(|(blk, chunk)| {
+                let rows = chunk.len() / n;
+                let a = &a[blk * BLOCK * k..(blk * BLOCK + rows) * k];
+                gemm_nt_acc((rows, n, k), 1.0, (a, k), (b, k), (chunk, n));
+            });
     }
 }
 

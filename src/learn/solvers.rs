@@ -734,6 +734,19 @@ const BCD_BUDGET: usize = 10_000;
 /// fit that block ascent certifies in 2,355 products in all with the probe at 1,000.
 const BCD_PROBE: usize = 1000;
 
+/// Passes after which [`bcd_hinge`] also stops, before [`BCD_PROBE`], when its gap's linear
+/// rate over the last half of the passes so far needs more than [`BCD_HOPELESS`] times the
+/// passes already spent to reach the target. Measured (train_level version 13): on case D's
+/// paper-size run (80 hinge fits, both biases and the fold fits) that ratio never exceeded
+/// 2.61 from pass 100 on, and every fit certified within 862 products of block ascent; on
+/// case C's level-1 problem at lambda = 1 it was 8.3 at pass 100 and 7.5 at pass 200, and
+/// block ascent spent 1,100-2,431 products (16-35 s) without certifying at every lambda
+/// <= 100 before the interior-point method certified.
+const BCD_EARLY: usize = 100;
+
+/// See [`BCD_EARLY`].
+const BCD_HOPELESS: f64 = 4.0;
+
 /// Dual block coordinate ascent for the hinge on the Env design: the per-example
 /// decomposition of multi-class SVM duals (Keerthi et al. 2008's sequential dual method),
 /// with the centring over elements solved exactly inside each block.
@@ -859,17 +872,28 @@ pub(crate) fn bcd_hinge(
             // within the budget (the interior-point method then takes over).
             let low = gaps.last().map_or(gap, |&g: &f64| g.min(gap));
             gaps.push(low);
-            if epoch >= probe {
-                let back = probe / 2 / BCD_CHECK;
-                let then = gaps[gaps.len() - 1 - back];
-                let rate = (low / then).powf(1.0 / (back * BCD_CHECK) as f64);
-                let needed = if rate < 1.0 {
+            // Passes still needed at the gap's linear rate over the last `back` checks.
+            let needed = |back: usize| {
+                let rate =
+                    (low / gaps[gaps.len() - 1 - back]).powf(1.0 / (back * BCD_CHECK) as f64);
+                if rate < 1.0 {
                     (target / low).ln() / rate.ln()
                 } else {
                     f64::INFINITY
-                };
+                }
+            };
+            // Early: out of reach when that rate, over the last half of the passes so far,
+            // needs many more passes than were spent.
+            if epoch >= BCD_EARLY
+                && epoch < probe
+                && needed(epoch / 2 / BCD_CHECK) > BCD_HOPELESS * epoch as f64
+            {
+                break;
+            }
+            if epoch >= probe {
                 let per_epoch = 1.0 + 1.0 / BCD_CHECK as f64;
-                if products(work + needed * per_epoch * unit, unit) > budget {
+                let rest = needed(probe / 2 / BCD_CHECK) * per_epoch;
+                if products(work + rest * unit, unit) > budget {
                     break;
                 }
             }

@@ -229,7 +229,12 @@ impl StageImpl for TrainLevel {
         // 13: the factorisations behind the per-element inverses (Cholesky, triangular
         //    inverse, T T^T) on a packed, cache-blocked product kernel (`learn::gemm`);
         //    rounding differs, so the certified point can differ.
-        13
+        // 14: every product of the learner on that kernel, the Env design's KKT solves in
+        //    parallel over elements, and phi(x) block ascent stops after 100 passes when its
+        //    gap's rate is hopeless (the interior-point method certifies sooner); rounding
+        //    differs, and a fit can end in a different method, so the certified point can
+        //    differ.
+        14
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
