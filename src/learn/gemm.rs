@@ -11,6 +11,8 @@
 //! element); the callers, the factorisations of `linalg`, run in parallel over independent
 //! matrices. The AVX2 + FMA kernel is chosen at run time, as in `linalg`.
 
+use rayon::prelude::*;
+
 use super::linalg::has_avx2_fma;
 
 /// Rows of the register tile.
@@ -22,16 +24,43 @@ const KC: usize = 256;
 /// Rows of A packed at once (a multiple of MR): 96 x 256 doubles = 192 KiB.
 const MC: usize = 96;
 
+/// Rows of C per parallel task of [`gemm_nt_acc_par`] (a multiple of MR, small so that a
+/// product with few rows, such as the adjoint's l = 100, still splits over the threads).
+const PAR_ROWS: usize = 24;
+
 /// `C[i * ldc + j] += alpha * sum_t A[i * lda + t] * B[j * ldb + t]` for `i < m`, `j < n`,
 /// `t < k`. The slices start at the first element of each operand; `lda`, `ldb` and `ldc`
 /// are their row strides.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_nt_acc(
     (m, n, k): (usize, usize, usize),
     alpha: f64,
     (a, lda): (&[f64], usize),
     (b, ldb): (&[f64], usize),
     (c, ldc): (&mut [f64], usize),
+) {
+    gemm_nt_run((m, n, k), alpha, (a, lda), (b, ldb), (c, ldc), false);
+}
+
+/// [`gemm_nt_acc`] for a contiguous `m x n` C (`ldc = n`), its blocks of [`PAR_ROWS`] rows in
+/// parallel, sharing one packed B per slice. Every output element sums over t in the
+/// same order as in [`gemm_nt_acc`], so the result is the same whatever the thread count.
+pub(crate) fn gemm_nt_acc_par(
+    (m, n, k): (usize, usize, usize),
+    alpha: f64,
+    (a, lda): (&[f64], usize),
+    (b, ldb): (&[f64], usize),
+    c: &mut [f64],
+) {
+    gemm_nt_run((m, n, k), alpha, (a, lda), (b, ldb), (c, n), true);
+}
+
+fn gemm_nt_run(
+    (m, n, k): (usize, usize, usize),
+    alpha: f64,
+    (a, lda): (&[f64], usize),
+    (b, ldb): (&[f64], usize),
+    (c, ldc): (&mut [f64], usize),
+    parallel: bool,
 ) {
     if m == 0 || n == 0 || k == 0 || alpha == 0.0 {
         return;
@@ -40,16 +69,17 @@ pub(crate) fn gemm_nt_acc(
     assert!(c.len() >= (m - 1) * ldc + n && lda >= k && ldb >= k && ldc >= n);
     let npan = n.div_ceil(NR);
     let mut bp = vec![0.0; npan * NR * KC.min(k)];
-    let mut ap = vec![0.0; MC * KC.min(k)];
     let fma = has_avx2_fma();
     let mut pc = 0;
     while pc < k {
         let kc = KC.min(k - pc);
         pack::<NR>(&mut bp, (b, ldb), n, (pc, kc), 1.0);
-        let mut ic = 0;
-        while ic < m {
-            let mc = MC.min(m - ic);
-            pack::<MR>(&mut ap, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
+        let bp = &bp[..];
+        // One block of rows of C (from row ic of A) against the packed B.
+        let block = |ic: usize, rows: usize, cb: &mut [f64], ap: &mut Vec<f64>| {
+            let mc = rows.min(m - ic);
+            ap.resize(MC * kc, 0.0);
+            pack::<MR>(ap, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
             for q in 0..npan {
                 let j0 = q * NR;
                 let nr = NR.min(n - j0);
@@ -57,24 +87,37 @@ pub(crate) fn gemm_nt_acc(
                 for p in 0..mc.div_ceil(MR) {
                     let i0 = p * MR;
                     let mr = MR.min(mc - i0);
-                    let apn = &ap[p * MR * kc..(p + 1) * MR * kc];
-                    let tile = micro_tile(fma, kc, apn, bq);
+                    let tile = micro_tile(fma, kc, &ap[p * MR * kc..(p + 1) * MR * kc], bq);
                     for (r, t) in tile.chunks_exact(NR).take(mr).enumerate() {
-                        let off = (ic + i0 + r) * ldc + j0;
+                        let off = (i0 + r) * ldc + j0;
                         if nr == NR {
                             // A whole row of the tile: fixed length, so it vectorises.
-                            for (v, t) in c[off..off + NR].iter_mut().zip(t) {
+                            for (v, t) in cb[off..off + NR].iter_mut().zip(t) {
                                 *v += t;
                             }
                         } else {
-                            for (v, t) in c[off..off + nr].iter_mut().zip(t) {
+                            for (v, t) in cb[off..off + nr].iter_mut().zip(t) {
                                 *v += t;
                             }
                         }
                     }
                 }
             }
-            ic += mc;
+        };
+        if parallel {
+            c[..m * ldc]
+                .par_chunks_mut(PAR_ROWS * ldc)
+                .enumerate()
+                .for_each_init(Vec::new, |ap, (blk, cb)| {
+                    block(blk * PAR_ROWS, PAR_ROWS, cb, ap)
+                });
+        } else {
+            let mut ap = Vec::new();
+            let mut ic = 0;
+            while ic < m {
+                block(ic, MC, &mut c[ic * ldc..], &mut ap);
+                ic += MC;
+            }
         }
         pc += kc;
     }

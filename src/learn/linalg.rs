@@ -8,9 +8,7 @@
 //! column-major so the Givens updates run along contiguous memory. Sizes are at most a few
 //! thousand, where O(n^3) with a small constant is fine.
 
-use rayon::prelude::*;
-
-use super::gemm::gemm_nt_acc;
+use super::gemm::{gemm_nt_acc, gemm_nt_acc_par};
 
 /// `sum_k a_k b_k` with four independent accumulators (lets the compiler vectorise).
 #[inline]
@@ -176,8 +174,8 @@ pub(crate) fn gemv(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
 
 /// `out = A B^T`: `out[i * n + j] = sum_t a[i * k + t] * b[j * k + t]`, A `m x k`, B `n x k`.
 ///
-/// The packed kernel of [`gemm_nt_acc`], by blocks of output rows computed in parallel when
-/// the product is large enough to pay for the threads. Every output element sums over t in
+/// The packed kernel of [`gemm_nt_acc`], its blocks of output rows computed in parallel
+/// ([`gemm_nt_acc_par`]) when the product is large enough to pay for the threads. Every output element sums over t in
 /// the same order whatever the split, so the result does not depend on the thread count.
 pub(crate) fn gemm_nt(a: &[f64], m: usize, b: &[f64], n: usize, k: usize, out: &mut [f64]) {
     debug_assert_eq!(a.len(), m * k);
@@ -187,17 +185,10 @@ pub(crate) fn gemm_nt(a: &[f64], m: usize, b: &[f64], n: usize, k: usize, out: &
     if m == 0 || n == 0 || k == 0 {
         return;
     }
-    const BLOCK: usize = 96;
-    if (m as f64) * (n as f64) * (k as f64) < 2e6 || m <= BLOCK {
+    if (m as f64) * (n as f64) * (k as f64) < 2e6 {
         gemm_nt_acc((m, n, k), 1.0, (a, k), (b, k), (out, n));
     } else {
-        out.par_chunks_mut(BLOCK * n)
-            .enumerate()
-            .for_each(|(blk, chunk)| {
-                let rows = chunk.len() / n;
-                let a = &a[blk * BLOCK * k..(blk * BLOCK + rows) * k];
-                gemm_nt_acc((rows, n, k), 1.0, (a, k), (b, k), (chunk, n));
-            });
+        gemm_nt_acc_par((m, n, k), 1.0, (a, k), (b, k), out);
     }
 }
 
