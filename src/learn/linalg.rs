@@ -41,7 +41,7 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 }
 
 /// `y = A x` for A of `y.len()` rows of length k, four rows at a time sharing the loads of
-/// x, four lanes each. `FMA` as in [`block4x2`].
+/// x, four lanes each. `FMA` selects fused multiply-add (only in the AVX2 + FMA build).
 #[inline(always)]
 fn gemv_body<const FMA: bool>(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
     let m = y.len();
