@@ -222,6 +222,41 @@ mod tests {
     }
 
     #[test]
+    fn portable_and_avx2_tiles_agree() {
+        // The portable tile is what a CPU without AVX2 + FMA runs; compare it with the
+        // plain sum (and with the AVX2 tile where the CPU has one).
+        let mut s = 11u64;
+        let kc = 37;
+        let ap: Vec<f64> = (0..kc * MR).map(|_| lcg(&mut s)).collect();
+        let bp: Vec<f64> = (0..kc * NR).map(|_| lcg(&mut s)).collect();
+        let portable = micro_tile(false, kc, &ap, &bp);
+        for r in 0..MR {
+            for c in 0..NR {
+                let want: f64 = (0..kc).map(|t| ap[t * MR + r] * bp[t * NR + c]).sum();
+                assert!((portable[r * NR + c] - want).abs() <= 1e-14 * kc as f64);
+            }
+        }
+        if has_avx2_fma() {
+            let fast = micro_tile(true, kc, &ap, &bp);
+            for (x, y) in fast.iter().zip(&portable) {
+                assert!((x - y).abs() <= 1e-14 * kc as f64, "{x} vs {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn parallel_product_is_the_serial_one_bit_for_bit() {
+        let mut s = 5u64;
+        let (m, n, k) = (131, 45, 600);
+        let a: Vec<f64> = (0..m * k).map(|_| lcg(&mut s)).collect();
+        let b: Vec<f64> = (0..n * k).map(|_| lcg(&mut s)).collect();
+        let (mut serial, mut parallel) = (vec![0.0; m * n], vec![0.0; m * n]);
+        gemm_nt_acc((m, n, k), 1.0, (&a, k), (&b, k), (&mut serial, n));
+        gemm_nt_acc_par((m, n, k), 1.0, (&a, k), (&b, k), &mut parallel);
+        assert_eq!(serial, parallel);
+    }
+
+    #[test]
     fn packed_product_matches_the_plain_sum_on_strided_views() {
         let mut s = 7u64;
         // Sizes around the tile, panel and slice edges; strides larger than the widths.
