@@ -997,48 +997,44 @@ mod timing {
         for i in 0..n {
             a[i * n + i] += 1.0;
         }
-        let t = std::time::Instant::now();
+        // The least of 30 runs: this machine's neighbours make single runs vary by 2x.
+        fn least(mut f: impl FnMut()) -> std::time::Duration {
+            (0..30)
+                .map(|_| {
+                    let t = std::time::Instant::now();
+                    f();
+                    t.elapsed()
+                })
+                .min()
+                .unwrap()
+        }
         let mut x = a.clone();
-        for _ in 0..5 {
+        let row = least(|| {
             x.copy_from_slice(&a);
             cholesky(&mut x, n);
-        }
-        println!("row cholesky {:?}", t.elapsed() / 5);
-        let t = std::time::Instant::now();
-        for _ in 0..5 {
+        });
+        println!("row cholesky {row:?}");
+        let blocked = least(|| {
             x.copy_from_slice(&a);
             cholesky_blocked(&mut x, n);
-        }
-        println!("blocked cholesky {:?}", t.elapsed() / 5);
-        let t = std::time::Instant::now();
-        for _ in 0..5 {
-            spd_inverse(&a, n);
-        }
-        println!("spd_inverse {:?}", t.elapsed() / 5);
-        x.copy_from_slice(&a);
-        cholesky_blocked(&mut x, n);
-        let t = std::time::Instant::now();
-        for _ in 0..5 {
-            lower_inverse_t(&x, n);
-        }
-        println!("lower_inverse_t {:?}", t.elapsed() / 5);
-        let t = std::time::Instant::now();
+        });
+        println!("blocked cholesky {blocked:?}");
+        println!("spd_inverse {:?}", least(|| drop(spd_inverse(&a, n))));
+        let tt = lower_inverse_t(&x, n);
+        println!(
+            "lower_inverse_t {:?}",
+            least(|| drop(lower_inverse_t(&x, n)))
+        );
+        println!("upper_gram {:?}", least(|| drop(upper_gram(&tt, n))));
         let mut out = vec![0.0; n * n];
-        for _ in 0..5 {
-            gemm_nt(&a, n, &a, n, n, &mut out);
-        }
-        println!("gemm n^3 {:?}", t.elapsed() / 5);
-        let t = std::time::Instant::now();
-        for _ in 0..5 {
+        println!(
+            "gemm_nt n^3 {:?}",
+            least(|| gemm_nt(&a, n, &a, n, n, &mut out))
+        );
+        let serial = least(|| {
             out.fill(0.0);
             gemm_nt_acc((n, n, n), 1.0, (&a, n), (&a, n), (&mut out, n));
-        }
-        println!("packed gemm n^3 (serial) {:?}", t.elapsed() / 5);
-        let tt = lower_inverse_t(&x, n);
-        let t = std::time::Instant::now();
-        for _ in 0..5 {
-            upper_gram(&tt, n);
-        }
-        println!("upper_gram {:?}", t.elapsed() / 5);
+        });
+        println!("gemm_nt_acc n^3 (serial) {serial:?}");
     }
 }
