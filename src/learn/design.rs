@@ -69,7 +69,9 @@ pub(crate) trait Design: Sync {
     /// `x = N^-1 b` (`rows x l`; entries of zero-loss pairs are ignored in b and 0 in x).
     fn kkt_solve(&self, k: &Self::Kkt, b: &[f64], x: &mut [f64]);
     /// Multiply-adds of one [`Design::kkt`] and of one [`Design::kkt_solve`], and of one
-    /// product with A and one with `A^T` (the unit in which solvers count their work).
+    /// product with A and one with `A^T` (the unit in which solvers count their work). The
+    /// Env design keeps the counts of `train_level` version 12 (its inverses' plain product,
+    /// its solves' per-pair centring sums), so that products compare across versions.
     fn kkt_work(&self) -> (f64, f64, f64);
     /// This design as the Env design, for the solvers that use its per-environment block
     /// structure (`solvers::bcd_hinge`).

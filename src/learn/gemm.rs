@@ -4,12 +4,13 @@
 //! `MC x KC` block of A into `MR`-tall micro-panels (both k-major, zero-padded), and an
 //! `MR x NR` register tile accumulates outer products, one FMA chain per output element
 //! over each slice. The packed A block sits in L2, a B micro-panel in L1, so the kernel runs
-//! from cache where the plain dot-product kernel of `linalg::gemm_nt` streams B from L3 for
-//! every four rows of A.
+//! from cache where the dot-product kernel it replaced streamed B from L3 for every four
+//! rows of A.
 //!
-//! Serial and deterministic (the sum over t runs in the same order for every output
-//! element); the callers, the factorisations of `linalg`, run in parallel over independent
-//! matrices. The AVX2 + FMA kernel is chosen at run time, as in `linalg`.
+//! Deterministic: the sum over t runs in the same order for every output element, in
+//! [`gemm_nt_acc`] (serial; the factorisations of `linalg` run in parallel over independent
+//! matrices) and in [`gemm_nt_acc_par`] (parallel over blocks of rows, for `linalg::gemm_nt`)
+//! alike. The AVX2 + FMA kernel is chosen at run time, as in `linalg`.
 
 use rayon::prelude::*;
 
@@ -78,7 +79,7 @@ fn gemm_nt_run(
         // One block of rows of C (from row ic of A) against the packed B.
         let block = |ic: usize, rows: usize, cb: &mut [f64], ap: &mut Vec<f64>| {
             let mc = rows.min(m - ic);
-            ap.resize(MC * kc, 0.0);
+            ap.resize(mc.div_ceil(MR) * MR * kc, 0.0);
             pack::<MR>(ap, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
             for q in 0..npan {
                 let j0 = q * NR;
@@ -166,11 +167,12 @@ fn pack<const W: usize>(
 /// The `MR x NR` tile `sum_t a_t b_t^T` of one A and one B micro-panel, row-major.
 #[inline]
 fn micro_tile(fma: bool, kc: usize, ap: &[f64], bp: &[f64]) -> [f64; MR * NR] {
-    debug_assert!(ap.len() >= kc * MR && bp.len() >= kc * NR);
+    // The AVX2 tile reads kc * MR and kc * NR values through raw pointers.
+    assert!(ap.len() >= kc * MR && bp.len() >= kc * NR);
     #[cfg(target_arch = "x86_64")]
     if fma {
-        // SAFETY: the CPU has AVX2 and FMA (checked by the caller), and the panels hold
-        // kc * MR and kc * NR values (asserted above in debug builds, sized so by the caller).
+        // SAFETY: the CPU has AVX2 and FMA (the caller passes `has_avx2_fma()`), and the
+        // panels hold kc * MR and kc * NR values (asserted above).
         return unsafe { micro_tile_avx2(kc, ap, bp) };
     }
     let _ = fma;

@@ -534,7 +534,7 @@ const PANEL_SUB: usize = 16;
 /// [`cholesky`] by blocks of [`CHOL_BLOCK`] columns (right-looking): each block column is
 /// factored by the row method, its rows below the diagonal block by forward substitution,
 /// and the trailing lower triangle is updated by [`gemm_nt_acc`] one block row at a time, so
-/// nearly all of the `n^3 / 3` multiply-adds run in the fast product. Same result as
+/// nearly all of the `n^3 / 6` multiply-adds run in the fast product. Same result as
 /// [`cholesky`] up to rounding; false on a non-positive pivot.
 pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
     if n <= 2 * CHOL_BLOCK {
@@ -708,7 +708,7 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
 /// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
 /// factor ([`cholesky_blocked`]): `A^-1 = L^-T L^-1 = T T^T` with `T = (L^-1)^T` from
 /// [`lower_inverse_t`], the product by [`upper_gram`]. Returns None when the factorisation
-/// finds a non-positive pivot. About `n^3 / 3 + n^3 / 3 + n^3 / 6` multiply-adds (the
+/// finds a non-positive pivot. About `n^3 / 6` multiply-adds for each of the three (the
 /// solvers' work accounting, `Design::kkt_work`, still counts the `1.5 n^3` of the plain
 /// product, so that products compare across versions).
 pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {

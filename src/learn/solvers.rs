@@ -735,7 +735,7 @@ const BCD_BUDGET: usize = 10_000;
 const BCD_PROBE: usize = 1000;
 
 /// Passes after which [`bcd_hinge`] also stops, before [`BCD_PROBE`], when its gap's linear
-/// rate over the last half of the passes so far needs more than [`BCD_HOPELESS`] times the
+/// rate over about the last half of the passes so far needs more than [`BCD_HOPELESS`] times the
 /// passes already spent to reach the target. Measured (train_level version 13): on case D's
 /// paper-size run (80 hinge fits, both biases and the fold fits) that ratio never exceeded
 /// 2.61 from pass 100 on, and every fit certified within 862 products of block ascent; on
@@ -882,7 +882,7 @@ pub(crate) fn bcd_hinge(
                     f64::INFINITY
                 }
             };
-            // Early: out of reach when that rate, over the last half of the passes so far,
+            // Early: out of reach when that rate, over about the last half of the passes,
             // needs many more passes than were spent.
             if epoch >= BCD_EARLY
                 && epoch < probe
