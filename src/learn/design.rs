@@ -29,7 +29,7 @@ use rayon::prelude::*;
 
 use super::data::{Phi, Standardizer};
 use super::linalg::{
-    axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, matvec, spd_inverse, transpose,
+    axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, spd_inverse, symv_lower, transpose,
 };
 
 /// What a solver needs from a feature case.
@@ -493,7 +493,7 @@ impl Design for EnvDesign {
             let v = &k.vars[j];
             let bj: Vec<f64> = v.iter().map(|&i| rhs(i * l + j)).collect();
             let mut tj = vec![0.0; v.len()];
-            matvec(&k.binv[j], v.len(), v.len(), &bj, &mut tj);
+            symv_lower(&k.binv[j], v.len(), &bj, &mut tj);
             tj
         };
         let t: Vec<Vec<f64>> = (0..l)

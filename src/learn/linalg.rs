@@ -754,9 +754,74 @@ pub(crate) fn matvec(a: &[f64], m: usize, n: usize, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// `y = A x` for a symmetric row-major `n x n` matrix, reading only its lower triangle:
+/// row i's part left of the diagonal serves both `y_i` (a dot product) and `y_j`, j < i
+/// (an axpy), in one pass. Half the memory traffic of [`matvec`], which is what bounds
+/// the interior-point method's solves with its per-element inverses.
+pub(crate) fn symv_lower(a: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
+    y[..n].fill(0.0);
+    for i in 0..n {
+        let row = &a[i * n..i * n + i];
+        let xi = x[i];
+        let (left, rest) = y.split_at_mut(i);
+        let mut acc = [0.0f64; 4];
+        let mut rc = row.chunks_exact(4);
+        let mut xc = x[..i].chunks_exact(4);
+        let mut yc = left.chunks_exact_mut(4);
+        for ((r, xs), ys) in (&mut rc).zip(&mut xc).zip(&mut yc) {
+            for q in 0..4 {
+                acc[q] += r[q] * xs[q];
+                ys[q] += r[q] * xi;
+            }
+        }
+        let mut v = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+        for ((r, xs), ys) in rc
+            .remainder()
+            .iter()
+            .zip(xc.remainder())
+            .zip(yc.into_remainder())
+        {
+            v += r * xs;
+            *ys += r * xi;
+        }
+        rest[0] += v + a[i * n + i] * xi;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn symmetric_product_from_the_lower_triangle_matches_the_full_one() {
+        let mut s = 13u64;
+        for n in [1, 2, 3, 5, 8, 61, 200] {
+            let g: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    a[i * n + j] = g[i * n + j] + g[j * n + i];
+                }
+            }
+            // Garbage above the diagonal must not be read.
+            let mut lower = a.clone();
+            for i in 0..n {
+                for j in i + 1..n {
+                    lower[i * n + j] = f64::NAN;
+                }
+            }
+            let x: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+            let (mut want, mut got) = (vec![0.0; n], vec![7.0; n]);
+            matvec(&a, n, n, &x, &mut want);
+            symv_lower(&lower, n, &x, &mut got);
+            for (w, g) in want.iter().zip(&got) {
+                assert!(
+                    (w - g).abs() <= 1e-12 * (1.0 + w.abs()),
+                    "n = {n}: {g} vs {w}"
+                );
+            }
+        }
+    }
 
     fn lcg(seed: &mut u64) -> f64 {
         *seed = seed

@@ -234,7 +234,9 @@ impl StageImpl for TrainLevel {
         //    gap's rate is hopeless (the interior-point method certifies sooner); rounding
         //    differs, and a fit can end in a different method, so the certified point can
         //    differ.
-        14
+        // 15: the Env design's KKT solves read only the lower triangle of each per-element
+        //    inverse (`symv_lower`: half the memory traffic; rounding differs).
+        15
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
