@@ -215,22 +215,21 @@ unsafe fn micro_tile_avx2(kc: usize, ap: &[f64], bp: &[f64]) -> [f64; MR * NR] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learn::metrics::SplitMix64;
 
-    fn lcg(s: &mut u64) -> f64 {
-        *s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+    /// A uniform value in [-0.5, 0.5).
+    fn uniform(g: &mut SplitMix64) -> f64 {
+        g.next_f64() - 0.5
     }
 
     #[test]
     fn portable_and_avx2_tiles_agree() {
         // The portable tile is what a CPU without AVX2 + FMA runs; compare it with the
         // plain sum (and with the AVX2 tile where the CPU has one).
-        let mut s = 11u64;
+        let mut s = SplitMix64::new(11);
         let kc = 37;
-        let ap: Vec<f64> = (0..kc * MR).map(|_| lcg(&mut s)).collect();
-        let bp: Vec<f64> = (0..kc * NR).map(|_| lcg(&mut s)).collect();
+        let ap: Vec<f64> = (0..kc * MR).map(|_| uniform(&mut s)).collect();
+        let bp: Vec<f64> = (0..kc * NR).map(|_| uniform(&mut s)).collect();
         let portable = micro_tile(false, kc, &ap, &bp);
         for r in 0..MR {
             for c in 0..NR {
@@ -248,10 +247,10 @@ mod tests {
 
     #[test]
     fn parallel_product_is_the_serial_one_bit_for_bit() {
-        let mut s = 5u64;
+        let mut s = SplitMix64::new(5);
         let (m, n, k) = (131, 45, 600);
-        let a: Vec<f64> = (0..m * k).map(|_| lcg(&mut s)).collect();
-        let b: Vec<f64> = (0..n * k).map(|_| lcg(&mut s)).collect();
+        let a: Vec<f64> = (0..m * k).map(|_| uniform(&mut s)).collect();
+        let b: Vec<f64> = (0..n * k).map(|_| uniform(&mut s)).collect();
         let (mut serial, mut parallel) = (vec![0.0; m * n], vec![0.0; m * n]);
         gemm_nt_acc((m, n, k), 1.0, (&a, k), (&b, k), (&mut serial, n));
         gemm_nt_acc_par((m, n, k), 1.0, (&a, k), (&b, k), &mut parallel);
@@ -260,7 +259,7 @@ mod tests {
 
     #[test]
     fn packed_product_matches_the_plain_sum_on_strided_views() {
-        let mut s = 7u64;
+        let mut s = SplitMix64::new(7);
         // Sizes around the tile, panel and slice edges; strides larger than the widths.
         for &(m, n, k) in &[
             (1, 1, 1),
@@ -271,9 +270,9 @@ mod tests {
             (200, 130, 513),
         ] {
             let (lda, ldb, ldc) = (k + 3, k + 1, n + 5);
-            let a: Vec<f64> = (0..m * lda).map(|_| lcg(&mut s)).collect();
-            let b: Vec<f64> = (0..n * ldb).map(|_| lcg(&mut s)).collect();
-            let c0: Vec<f64> = (0..m * ldc).map(|_| lcg(&mut s)).collect();
+            let a: Vec<f64> = (0..m * lda).map(|_| uniform(&mut s)).collect();
+            let b: Vec<f64> = (0..n * ldb).map(|_| uniform(&mut s)).collect();
+            let c0: Vec<f64> = (0..m * ldc).map(|_| uniform(&mut s)).collect();
             let mut c = c0.clone();
             gemm_nt_acc((m, n, k), -0.75, (&a, lda), (&b, ldb), (&mut c, ldc));
             for i in 0..m {
