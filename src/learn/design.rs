@@ -28,6 +28,7 @@
 use rayon::prelude::*;
 
 use super::data::{Phi, Standardizer};
+use super::gemm::{gemm_nt_op, Operand, PackedA, PackedB};
 use super::linalg::{
     axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, spd_inverse, symv_lower, transpose,
 };
@@ -89,6 +90,11 @@ pub(crate) struct EnvDesign {
     pub z: Vec<f64>,
     /// `r x n`.
     pub zt: Vec<f64>,
+    /// Z packed for the product kernel as the A of `s = Z U^T` ([`Design::scores`]), and
+    /// `Z^T` as the B of `A^T g = g^T Z` ([`Design::adjoint`]): every product of a fit
+    /// shares them instead of packing the `n x r` coordinates again.
+    pub zpack: PackedA,
+    pub ztpack: PackedB,
     /// `Lambda^-1 Z^T` (`r x n`), `Lambda = diag(Z^T Z)`: the pseudo-inverse of Z when its
     /// columns are orthogonal, as those of `linalg::basis` are.
     pub zpinv: Vec<f64>,
@@ -260,6 +266,8 @@ impl Reduced<EnvDesign> {
                 n,
                 l,
                 r: b.r,
+                zpack: PackedA::new(&b.z, n, b.r, b.r),
+                ztpack: PackedB::new(&zt, b.r, n, n),
                 z: b.z,
                 zt,
                 zpinv,
@@ -333,11 +341,13 @@ impl Design for EnvDesign {
         &self.losses
     }
     fn scores(&self, w: &[f64], s: &mut [f64]) {
-        gemm_nt(&self.z, self.n, w, self.l, self.r, s);
+        let (a, b) = (Operand::Packed(&self.zpack, 0), Operand::Rows(w, self.r));
+        gemm_nt_op((self.n, self.l, self.r), a, b, s);
     }
     fn adjoint(&self, g: &[f64], out: &mut [f64]) {
         let gt = transpose(g, self.n, self.l);
-        gemm_nt(&gt, self.l, &self.zt, self.r, self.n, out);
+        let (a, b) = (Operand::Rows(&gt, self.n), Operand::Packed(&self.ztpack, 0));
+        gemm_nt_op((self.l, self.r, self.n), a, b, out);
         centre(out, self.l, self.r);
     }
     type Pre = EnvPre;

@@ -9,10 +9,13 @@
 //!
 //! Deterministic: the sum over t runs in the same order for every output element, in
 //! [`gemm_nt_acc`] (serial; the factorisations of `linalg` run in parallel over independent
-//! matrices) and in [`gemm_nt_acc_par`] (parallel over blocks of rows, for `linalg::gemm_nt`)
-//! alike. The AVX2 + FMA kernel is chosen at run time, as in `linalg`.
+//! matrices) and in [`gemm_nt_op`] (parallel over blocks of rows for large products, for
+//! `linalg::gemm_nt` and the designs' products) alike, and whether an operand comes packed
+//! already ([`Packed`]) or not. The AVX2 + FMA kernel is chosen at run time, as in `linalg`.
 
 use rayon::prelude::*;
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
 
 use super::linalg::has_avx2_fma;
 
@@ -25,7 +28,7 @@ const KC: usize = 256;
 /// Rows of A packed at once (a multiple of MR): 96 x 256 doubles = 192 KiB.
 const MC: usize = 96;
 
-/// Rows of C per parallel task of [`gemm_nt_acc_par`] (a multiple of MR, small so that a
+/// Rows of C per parallel task of [`gemm_nt_op`] (a multiple of MR, small so that a
 /// product with few rows, such as the adjoint's l = 100, still splits over the threads).
 const PAR_ROWS: usize = 24;
 
@@ -39,48 +42,89 @@ pub(crate) fn gemm_nt_acc(
     (b, ldb): (&[f64], usize),
     (c, ldc): (&mut [f64], usize),
 ) {
-    gemm_nt_run((m, n, k), alpha, (a, lda), (b, ldb), (c, ldc), false);
+    let (a, b) = (Operand::Rows(a, lda), Operand::Rows(b, ldb));
+    gemm_nt_run((m, n, k), alpha, a, b, (c, ldc), false);
 }
 
-/// [`gemm_nt_acc`] for a contiguous `m x n` C (`ldc = n`), its blocks of [`PAR_ROWS`] rows in
-/// parallel, sharing one packed B per slice. Every output element sums over t in the
-/// same order as in [`gemm_nt_acc`], so the result is the same whatever the thread count.
-pub(crate) fn gemm_nt_acc_par(
+/// [`gemm_nt_acc`] for operands that may come packed already (serial).
+pub(crate) fn gemm_nt_acc_op(
     (m, n, k): (usize, usize, usize),
     alpha: f64,
-    (a, lda): (&[f64], usize),
-    (b, ldb): (&[f64], usize),
-    c: &mut [f64],
+    a: Operand<'_, MR>,
+    b: Operand<'_, NR>,
+    (c, ldc): (&mut [f64], usize),
 ) {
-    gemm_nt_run((m, n, k), alpha, (a, lda), (b, ldb), (c, n), true);
+    gemm_nt_run((m, n, k), alpha, a, b, (c, ldc), false);
 }
+
+/// Values of B per slice above which the parallel product packs B in parallel too.
+const PAR_PACK: usize = 16 * 1024;
 
 fn gemm_nt_run(
     (m, n, k): (usize, usize, usize),
     alpha: f64,
-    (a, lda): (&[f64], usize),
-    (b, ldb): (&[f64], usize),
+    a: Operand<'_, MR>,
+    b: Operand<'_, NR>,
     (c, ldc): (&mut [f64], usize),
     parallel: bool,
 ) {
     if m == 0 || n == 0 || k == 0 || alpha == 0.0 {
         return;
     }
-    assert!(a.len() >= (m - 1) * lda + k && b.len() >= (n - 1) * ldb + k);
-    assert!(c.len() >= (m - 1) * ldc + n && lda >= k && ldb >= k && ldc >= n);
+    match a {
+        Operand::Rows(a, lda) => assert!(a.len() >= (m - 1) * lda + k && lda >= k),
+        // Packed once without a scale, at this depth.
+        Operand::Packed(p, at) => {
+            assert!(at % MR == 0 && at + m <= p.rows && p.k == k && alpha == 1.0)
+        }
+    }
+    match b {
+        Operand::Rows(b, ldb) => assert!(b.len() >= (n - 1) * ldb + k && ldb >= k),
+        Operand::Packed(p, at) => assert!(at % NR == 0 && at + n <= p.rows && p.k == k),
+    }
+    assert!(c.len() >= (m - 1) * ldc + n && ldc >= n);
     let npan = n.div_ceil(NR);
-    let mut bp = vec![0.0; npan * NR * KC.min(k)];
+    let mut bbuf = match b {
+        Operand::Rows(..) => vec![0.0; npan * NR * KC.min(k)],
+        Operand::Packed(..) => Vec::new(),
+    };
     let fma = has_avx2_fma();
     let mut pc = 0;
     while pc < k {
         let kc = KC.min(k - pc);
-        pack::<NR>(&mut bp, (b, ldb), n, (pc, kc), 1.0);
-        let bp = &bp[..];
-        // One block of rows of C (from row ic of A) against the packed B.
-        let block = |ic: usize, rows: usize, cb: &mut [f64], ap: &mut Vec<f64>| {
+        let bp: &[f64] = match b {
+            Operand::Rows(b, ldb) => {
+                let dst = &mut bbuf[..npan * NR * kc];
+                if parallel && n * kc >= PAR_PACK {
+                    dst.par_chunks_mut(NR * kc)
+                        .enumerate()
+                        .for_each(|(q, panel)| {
+                            let rows = NR.min(n - q * NR);
+                            pack::<NR>(panel, (&b[q * NR * ldb..], ldb), rows, (pc, kc), 1.0)
+                        });
+                } else {
+                    pack::<NR>(dst, (b, ldb), n, (pc, kc), 1.0);
+                }
+                dst
+            }
+            Operand::Packed(p, at) => &p.slice(pc, kc)[at * kc..],
+        };
+        let ap_all: Option<&[f64]> = match a {
+            Operand::Rows(..) => None,
+            Operand::Packed(p, at) => Some(&p.slice(pc, kc)[at * kc..]),
+        };
+        // One block of rows of C (from row ic of A, a multiple of MR) against the packed B.
+        let block = |ic: usize, rows: usize, cb: &mut [f64], abuf: &mut Vec<f64>| {
             let mc = rows.min(m - ic);
-            ap.resize(mc.div_ceil(MR) * MR * kc, 0.0);
-            pack::<MR>(ap, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
+            let ap: &[f64] = match (a, ap_all) {
+                (_, Some(all)) => &all[ic * kc..(ic + mc.div_ceil(MR) * MR) * kc],
+                (Operand::Rows(a, lda), None) => {
+                    abuf.resize(mc.div_ceil(MR) * MR * kc, 0.0);
+                    pack::<MR>(abuf, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
+                    abuf
+                }
+                (Operand::Packed(..), None) => unreachable!("a packed A has its slices"),
+            };
             for q in 0..npan {
                 let j0 = q * NR;
                 let nr = NR.min(n - j0);
@@ -88,20 +132,8 @@ fn gemm_nt_run(
                 for p in 0..mc.div_ceil(MR) {
                     let i0 = p * MR;
                     let mr = MR.min(mc - i0);
-                    let tile = micro_tile(fma, kc, &ap[p * MR * kc..(p + 1) * MR * kc], bq);
-                    for (r, t) in tile.chunks_exact(NR).take(mr).enumerate() {
-                        let off = (i0 + r) * ldc + j0;
-                        if nr == NR {
-                            // A whole row of the tile: fixed length, so it vectorises.
-                            for (v, t) in cb[off..off + NR].iter_mut().zip(t) {
-                                *v += t;
-                            }
-                        } else {
-                            for (v, t) in cb[off..off + nr].iter_mut().zip(t) {
-                                *v += t;
-                            }
-                        }
-                    }
+                    let aq = &ap[p * MR * kc..(p + 1) * MR * kc];
+                    tile_acc(fma, kc, aq, bq, (&mut cb[i0 * ldc + j0..], ldc), (mr, nr));
                 }
             }
         };
@@ -109,14 +141,14 @@ fn gemm_nt_run(
             c[..m * ldc]
                 .par_chunks_mut(PAR_ROWS * ldc)
                 .enumerate()
-                .for_each_init(Vec::new, |ap, (blk, cb)| {
-                    block(blk * PAR_ROWS, PAR_ROWS, cb, ap)
+                .for_each_init(Vec::new, |abuf, (blk, cb)| {
+                    block(blk * PAR_ROWS, PAR_ROWS, cb, abuf)
                 });
         } else {
-            let mut ap = Vec::new();
+            let mut abuf = Vec::new();
             let mut ic = 0;
             while ic < m {
-                block(ic, MC, &mut c[ic * ldc..], &mut ap);
+                block(ic, MC, &mut c[ic * ldc..], &mut abuf);
                 ic += MC;
             }
         }
@@ -125,8 +157,9 @@ fn gemm_nt_run(
 }
 
 /// Packs `rows` rows of a strided operand, columns `pc..pc + kc`, scaled by `alpha`, into
-/// micro-panels of `W` rows, each stored k-major (`W` values per t, written in order) and
-/// zero-padded.
+/// micro-panels of `W` rows, each stored k-major (`W` values per t) and zero-padded. Each
+/// source row is read once, contiguously (a panel, at most 16 KiB, stays in L1 while its
+/// columns are written).
 fn pack<const W: usize>(
     dst: &mut [f64],
     (src, ld): (&[f64], usize),
@@ -143,23 +176,42 @@ fn pack<const W: usize>(
         if live < W {
             panel.fill(0.0);
         }
-        let mut srcs: [&[f64]; W] = [&[]; W];
-        for (r, s) in srcs.iter_mut().enumerate().take(live) {
+        for r in 0..live {
             let i = p * W + r;
-            *s = &src[i * ld + pc..i * ld + pc + kc];
+            let s = &src[i * ld + pc..i * ld + pc + kc];
+            for (out, &v) in panel.chunks_exact_mut(W).zip(s) {
+                out[r] = alpha * v;
+            }
         }
-        if live == W {
-            for (t, out) in panel.chunks_exact_mut(W).enumerate() {
-                for (o, s) in out.iter_mut().zip(&srcs) {
-                    *o = alpha * s[t];
-                }
-            }
-        } else {
-            for (t, out) in panel.chunks_exact_mut(W).enumerate() {
-                for (o, s) in out.iter_mut().zip(&srcs[..live]) {
-                    *o = alpha * s[t];
-                }
-            }
+    }
+}
+
+/// `C += sum_t a_t b_t^T` for one A and one B micro-panel, into the `mr x nr` corner of the
+/// tile at the start of `c` (row stride `ldc`). A whole tile is added in registers (AVX2);
+/// an edge tile through a buffer. Both add the tile's sums to C's values, the same
+/// additions either way.
+#[inline]
+fn tile_acc(
+    fma: bool,
+    kc: usize,
+    ap: &[f64],
+    bp: &[f64],
+    (c, ldc): (&mut [f64], usize),
+    (mr, nr): (usize, usize),
+) {
+    #[cfg(target_arch = "x86_64")]
+    if fma && mr == MR && nr == NR {
+        // The AVX2 kernel reads kc * MR and kc * NR values and writes MR rows of NR.
+        assert!(ap.len() >= kc * MR && bp.len() >= kc * NR && c.len() >= (MR - 1) * ldc + NR);
+        // SAFETY: the CPU has AVX2 and FMA (the caller passes `has_avx2_fma()`), and the
+        // lengths were asserted above.
+        unsafe { micro_tile_acc_avx2(kc, ap, bp, c.as_mut_ptr(), ldc) };
+        return;
+    }
+    let tile = micro_tile(fma, kc, ap, bp);
+    for (r, t) in tile.chunks_exact(NR).take(mr).enumerate() {
+        for (v, t) in c[r * ldc..r * ldc + nr].iter_mut().zip(t) {
+            *v += t;
         }
     }
 }
@@ -188,14 +240,16 @@ fn micro_tile(fma: bool, kc: usize, ap: &[f64], bp: &[f64]) -> [f64; MR * NR] {
     acc
 }
 
+/// The register tile's sums (one FMA chain per element over t, as in
+/// [`micro_tile_avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn micro_tile_avx2(kc: usize, ap: &[f64], bp: &[f64]) -> [f64; MR * NR] {
-    use std::arch::x86_64::*;
-    let (a, b) = (ap.as_ptr(), bp.as_ptr());
+#[inline]
+unsafe fn tile_sums_avx2(kc: usize, a: *const f64, b: *const f64) -> [[__m256d; 2]; MR] {
     let mut acc = [[_mm256_setzero_pd(); 2]; MR];
     for t in 0..kc {
-        // SAFETY: t < kc, so t * NR + 8 <= kc * NR and t * MR + r < kc * MR.
+        // SAFETY (caller): the panels hold kc * MR and kc * NR values, so t * NR + 8 <=
+        // kc * NR and t * MR + r < kc * MR.
         let b0 = _mm256_loadu_pd(b.add(t * NR));
         let b1 = _mm256_loadu_pd(b.add(t * NR + 4));
         for (r, row) in acc.iter_mut().enumerate() {
@@ -204,12 +258,102 @@ unsafe fn micro_tile_avx2(kc: usize, ap: &[f64], bp: &[f64]) -> [f64; MR * NR] {
             row[1] = _mm256_fmadd_pd(x, b1, row[1]);
         }
     }
+    acc
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn micro_tile_avx2(kc: usize, ap: &[f64], bp: &[f64]) -> [f64; MR * NR] {
+    let acc = tile_sums_avx2(kc, ap.as_ptr(), bp.as_ptr());
     let mut out = [0.0; MR * NR];
     for (r, row) in acc.iter().enumerate() {
         _mm256_storeu_pd(out.as_mut_ptr().add(r * NR), row[0]);
         _mm256_storeu_pd(out.as_mut_ptr().add(r * NR + 4), row[1]);
     }
     out
+}
+
+/// [`micro_tile_avx2`] added into C's `MR x NR` tile at `c` (row stride `ldc`) in
+/// registers: `c + sum`, the addition the buffered path makes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn micro_tile_acc_avx2(kc: usize, ap: &[f64], bp: &[f64], c: *mut f64, ldc: usize) {
+    let acc = tile_sums_avx2(kc, ap.as_ptr(), bp.as_ptr());
+    for (r, row) in acc.iter().enumerate() {
+        // SAFETY (caller): C holds (MR - 1) * ldc + NR values from `c`.
+        let p = c.add(r * ldc);
+        _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), row[0]));
+        _mm256_storeu_pd(p.add(4), _mm256_add_pd(_mm256_loadu_pd(p.add(4)), row[1]));
+    }
+}
+
+/// A `rows x k` operand packed once for every slice of a product, in the layout the kernel
+/// reads (`W`-row micro-panels, k-major, zero-padded; slice after slice): for an operand
+/// that many products share, such as a design's coordinates, so that no product packs it
+/// again. `W` is [`MR`] for an A operand, [`NR`] for a B operand.
+pub(crate) struct Packed<const W: usize> {
+    rows: usize,
+    k: usize,
+    data: Vec<f64>,
+}
+
+/// A pre-packed A operand (its rows are the rows of C).
+pub(crate) type PackedA = Packed<MR>;
+/// A pre-packed B operand (its rows are the columns of C).
+pub(crate) type PackedB = Packed<NR>;
+
+impl<const W: usize> Packed<W> {
+    /// Packs the row-major `rows x k` matrix `src` (row stride `ld`).
+    pub(crate) fn new(src: &[f64], rows: usize, k: usize, ld: usize) -> Self {
+        assert!(rows == 0 || k == 0 || (src.len() >= (rows - 1) * ld + k && ld >= k));
+        let width = rows.div_ceil(W) * W;
+        let mut data = vec![0.0; width * k];
+        let mut pc = 0;
+        while pc < k {
+            let kc = KC.min(k - pc);
+            pack::<W>(
+                &mut data[width * pc..width * (pc + kc)],
+                (src, ld),
+                rows,
+                (pc, kc),
+                1.0,
+            );
+            pc += kc;
+        }
+        Packed { rows, k, data }
+    }
+
+    /// The packed slice of columns `pc..pc + kc` (a slice of the product's loop).
+    fn slice(&self, pc: usize, kc: usize) -> &[f64] {
+        let width = self.rows.div_ceil(W) * W;
+        &self.data[width * pc..width * (pc + kc)]
+    }
+}
+
+/// An operand of [`gemm_nt_op`]: strided rows (packed by the product), or packed already.
+#[derive(Clone, Copy)]
+pub(crate) enum Operand<'a, const W: usize> {
+    /// Row-major rows with the given row stride.
+    Rows(&'a [f64], usize),
+    /// The rows of a packed operand from the given one on (a multiple of `W`).
+    Packed(&'a Packed<W>, usize),
+}
+
+/// `out = A B^T` (`m x n`, contiguous) for operands of inner dimension `k`, either packed
+/// already or strided: [`gemm_nt_acc`] on a zeroed `out`, in parallel
+/// (blocks of [`PAR_ROWS`] rows sharing one packed B per slice) when the product is large
+/// enough to pay for the threads. The same numbers whatever the operands' form and the
+/// thread count.
+pub(crate) fn gemm_nt_op(
+    (m, n, k): (usize, usize, usize),
+    a: Operand<'_, MR>,
+    b: Operand<'_, NR>,
+    out: &mut [f64],
+) {
+    assert!(out.len() >= m * n);
+    out[..m * n].fill(0.0);
+    let parallel = (m as f64) * (n as f64) * (k as f64) >= 2e6;
+    gemm_nt_run((m, n, k), 1.0, a, b, (out, n), parallel);
 }
 
 #[cfg(test)]
@@ -248,13 +392,66 @@ mod tests {
     #[test]
     fn parallel_product_is_the_serial_one_bit_for_bit() {
         let mut s = SplitMix64::new(5);
-        let (m, n, k) = (131, 45, 600);
+        // Large enough for gemm_nt_op's parallel path, and n * KC above PAR_PACK so that B
+        // is packed in parallel too.
+        let (m, n, k) = (131, 70, 600);
+        assert!(m * n * k >= 2_000_000 && n * KC >= PAR_PACK);
         let a: Vec<f64> = (0..m * k).map(|_| uniform(&mut s)).collect();
         let b: Vec<f64> = (0..n * k).map(|_| uniform(&mut s)).collect();
         let (mut serial, mut parallel) = (vec![0.0; m * n], vec![0.0; m * n]);
         gemm_nt_acc((m, n, k), 1.0, (&a, k), (&b, k), (&mut serial, n));
-        gemm_nt_acc_par((m, n, k), 1.0, (&a, k), (&b, k), &mut parallel);
+        gemm_nt_op(
+            (m, n, k),
+            Operand::Rows(&a, k),
+            Operand::Rows(&b, k),
+            &mut parallel,
+        );
         assert_eq!(serial, parallel);
+    }
+
+    #[test]
+    fn prepacked_operands_give_the_same_bits() {
+        let mut s = SplitMix64::new(9);
+        // Serial and parallel sizes, edge tiles, one and several slices.
+        for &(m, n, k) in &[(5, 7, 3), (24, 9, 256), (97, 17, 300), (131, 70, 600)] {
+            let a: Vec<f64> = (0..m * k).map(|_| uniform(&mut s)).collect();
+            let b: Vec<f64> = (0..n * k).map(|_| uniform(&mut s)).collect();
+            let (pa, pb) = (PackedA::new(&a, m, k, k), PackedB::new(&b, n, k, k));
+            let mut plain = vec![0.0; m * n];
+            gemm_nt_op(
+                (m, n, k),
+                Operand::Rows(&a, k),
+                Operand::Rows(&b, k),
+                &mut plain,
+            );
+            let mut want = vec![0.0; m * n];
+            gemm_nt_acc((m, n, k), 1.0, (&a, k), (&b, k), (&mut want, n));
+            assert_eq!(plain, want, "{m}x{n}x{k}");
+            for (ao, bo) in [
+                (Operand::Packed(&pa, 0), Operand::Rows(&b, k)),
+                (Operand::Rows(&a, k), Operand::Packed(&pb, 0)),
+                (Operand::Packed(&pa, 0), Operand::Packed(&pb, 0)),
+            ] {
+                // Stale values in out must not leak through.
+                let mut got = vec![f64::NAN; m * n];
+                gemm_nt_op((m, n, k), ao, bo, &mut got);
+                assert_eq!(got, want, "{m}x{n}x{k}");
+            }
+            // The rows of a packed operand from a panel boundary on.
+            if m > MR && n > NR {
+                let (sm, sn) = (m - MR, n - NR);
+                let mut want = vec![0.0; sm * sn];
+                let (ra, rb) = (
+                    Operand::Rows(&a[MR * k..], k),
+                    Operand::Rows(&b[NR * k..], k),
+                );
+                gemm_nt_op((sm, sn, k), ra, rb, &mut want);
+                let mut got = vec![f64::NAN; sm * sn];
+                let (qa, qb) = (Operand::Packed(&pa, MR), Operand::Packed(&pb, NR));
+                gemm_nt_op((sm, sn, k), qa, qb, &mut got);
+                assert_eq!(got, want, "{m}x{n}x{k} from row {MR} / {NR}");
+            }
+        }
     }
 
     #[test]

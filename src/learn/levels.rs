@@ -92,7 +92,9 @@ pub struct LevelFit {
     pub oof_predictions: Vec<u32>,
 }
 
-/// The reduced problem of either feature case.
+/// The reduced problem of either feature case (a few per level, built once each: the
+/// Env variant's size, its packed coordinates' handles, does not matter).
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum AnyReduced {
     Env(Reduced<EnvDesign>),
     Pair(Reduced<PairDesign>),

@@ -8,7 +8,7 @@
 //! column-major so the Givens updates run along contiguous memory. Sizes are at most a few
 //! thousand, where O(n^3) with a small constant is fine.
 
-use super::gemm::{gemm_nt_acc, gemm_nt_acc_par};
+use super::gemm::{gemm_nt_acc, gemm_nt_acc_op, gemm_nt_op, Operand, PackedB};
 
 /// `sum_k a_k b_k` with four independent accumulators (lets the compiler vectorise).
 #[inline]
@@ -174,22 +174,14 @@ pub(crate) fn gemv(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
 
 /// `out = A B^T`: `out[i * n + j] = sum_t a[i * k + t] * b[j * k + t]`, A `m x k`, B `n x k`.
 ///
-/// The packed kernel of [`gemm_nt_acc`], its blocks of output rows computed in parallel
-/// ([`gemm_nt_acc_par`]) when the product is large enough to pay for the threads. Every output element sums over t in
+/// The packed kernel ([`gemm_nt_op`]), its blocks of output rows computed in parallel
+/// when the product is large enough to pay for the threads. Every output element sums over t in
 /// the same order whatever the split, so the result does not depend on the thread count.
 pub(crate) fn gemm_nt(a: &[f64], m: usize, b: &[f64], n: usize, k: usize, out: &mut [f64]) {
     debug_assert_eq!(a.len(), m * k);
     debug_assert_eq!(b.len(), n * k);
     debug_assert_eq!(out.len(), m * n);
-    out.fill(0.0);
-    if m == 0 || n == 0 || k == 0 {
-        return;
-    }
-    if (m as f64) * (n as f64) * (k as f64) < 2e6 {
-        gemm_nt_acc((m, n, k), 1.0, (a, k), (b, k), (out, n));
-    } else {
-        gemm_nt_acc_par((m, n, k), 1.0, (a, k), (b, k), out);
-    }
+    gemm_nt_op((m, n, k), Operand::Rows(a, k), Operand::Rows(b, k), out);
 }
 
 /// Transpose of a row-major `m x n` matrix.
@@ -600,20 +592,24 @@ pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
         // Trailing lower triangle: A_ij -= L_i . L_j over the panel, by block rows: the
         // part left of the diagonal block straight into A, the diagonal block's lower
         // triangle through a buffer (the strict upper triangle of A is left as it was).
+        // The panel is every block row's B: packed once (block rows start at multiples of
+        // CHOL_BLOCK, so at the start of a micro-panel).
+        let packed = PackedB::new(&panel, m, nb, nb);
         let mut b0 = 0;
         while b0 < m {
             let rows = CHOL_BLOCK.min(m - b0);
-            let pb = &panel[b0 * nb..(b0 + rows) * nb];
-            gemm_nt_acc(
+            let pb = Operand::Rows(&panel[b0 * nb..(b0 + rows) * nb], nb);
+            gemm_nt_acc_op(
                 (rows, b0, nb),
                 -1.0,
-                (pb, nb),
-                (&panel, nb),
+                pb,
+                Operand::Packed(&packed, 0),
                 (&mut a[(start + b0) * n + start..], n),
             );
             upd.clear();
             upd.resize(rows * rows, 0.0);
-            gemm_nt_acc((rows, rows, nb), 1.0, (pb, nb), (pb, nb), (&mut upd, rows));
+            let diag = Operand::Packed(&packed, b0);
+            gemm_nt_acc_op((rows, rows, nb), 1.0, pb, diag, (&mut upd, rows));
             for q in 0..rows {
                 let i = start + b0 + q;
                 let row = &mut a[i * n + start + b0..i * n + start + b0 + q + 1];
