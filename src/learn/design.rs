@@ -30,7 +30,8 @@ use rayon::prelude::*;
 use super::data::{Phi, Standardizer};
 use super::gemm::{gemm_nt_op, Operand, PackedA, PackedB};
 use super::linalg::{
-    axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, spd_inverse, symv_lower, transpose,
+    axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, mirror_lower, spd_inverse_lower,
+    symv_lower, transpose,
 };
 
 /// What a solver needs from a feature case.
@@ -444,8 +445,9 @@ impl Design for EnvDesign {
                 let v: Vec<usize> = (0..n).filter(|&i| self.losses[i * l + j] > 0.0).collect();
                 let nj = v.len();
                 let mut b = vec![0.0; nj * nj];
+                // The lower triangle only: the factorisation reads nothing else.
                 for (p, &i) in v.iter().enumerate() {
-                    for (q, &k) in v.iter().enumerate() {
+                    for (q, &k) in v[..=p].iter().enumerate() {
                         b[p * nj + q] = self.gram[i * n + k] / lambda;
                     }
                     let d = dg[i * l + j];
@@ -454,24 +456,36 @@ impl Design for EnvDesign {
                     }
                     b[p * nj + p] += d;
                 }
-                let inv = spd_inverse(&b, nj)?;
+                let inv = spd_inverse_lower(&b, nj)?;
                 Some((v, inv))
             })
             .collect();
         let mut vars = Vec::with_capacity(l);
         let mut binv = Vec::with_capacity(l);
-        let mut big_r = vec![0.0; n * n];
         for blk in blocks {
             let (v, inv) = blk?;
-            let nj = v.len();
-            for (p, &i) in v.iter().enumerate() {
-                for (q, &k) in v.iter().enumerate() {
-                    big_r[i * n + k] += inv[p * nj + q];
-                }
-            }
             vars.push(v);
             binv.push(inv);
         }
+        // R's lower triangle, by bands of rows in parallel, each entry summed over the
+        // elements in order (so the sums do not depend on the split); then mirrored.
+        let mut big_r = vec![0.0; n * n];
+        big_r
+            .par_chunks_mut(R_BAND * n.max(1))
+            .enumerate()
+            .for_each(|(band, rows)| {
+                let (i0, i1) = (band * R_BAND, ((band + 1) * R_BAND).min(n));
+                for (v, inv) in vars.iter().zip(&binv) {
+                    let nj = v.len();
+                    for p in v.partition_point(|&i| i < i0)..v.partition_point(|&i| i < i1) {
+                        let dst = &mut rows[(v[p] - i0) * n..(v[p] - i0 + 1) * n];
+                        for (&k, &x) in v.iter().zip(&inv[p * nj..p * nj + p + 1]) {
+                            dst[k] += x;
+                        }
+                    }
+                }
+            });
+        mirror_lower(&mut big_r, n);
         // Z^T R Z via R Z (n x r) and Z^T (R Z).
         let mut rz = vec![0.0; n * r];
         gemm_nt(&big_r, n, &self.zt, r, n, &mut rz);
@@ -555,11 +569,15 @@ impl Design for EnvDesign {
     }
 }
 
+/// Rows of R per parallel task of [`EnvDesign`]'s [`Design::kkt`].
+const R_BAND: usize = 16;
+
 /// The dual Newton factorisation of the Env design (see its [`Design::kkt`]).
 pub(crate) struct EnvKkt {
     /// Per element, the rows with a positive loss.
     vars: Vec<Vec<usize>>,
-    /// Per element, `B_j^-1` on those rows.
+    /// Per element, `B_j^-1` on those rows (its lower triangle: the strict upper one is
+    /// not kept up to date, see [`spd_inverse_lower`]).
     binv: Vec<Vec<f64>>,
     /// Cholesky factor of the centring system S (`r x r`).
     schur: Vec<f64>,

@@ -532,7 +532,7 @@ pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
     if n <= 2 * CHOL_BLOCK {
         return cholesky(a, n);
     }
-    let (mut panel, mut upd, mut sub) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut panel, mut upd, mut sub, mut subt) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut k0 = 0;
     while k0 < n {
         let nb = CHOL_BLOCK.min(n - k0);
@@ -575,14 +575,30 @@ pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
                 (&a[(k0 + s0) * n + k0..], n),
                 (&mut sub, w),
             );
+            // The substitution within the sub-block, a column at a time over all m rows
+            // (long axpys, where a row at a time took a dot product of at most 15 terms
+            // per entry): col_c = (col_c - sum_{t < c} L_ct col_t) / L_cc.
+            subt.clear();
+            subt.resize(w * m, 0.0);
             for p in 0..m {
-                let row = &mut sub[p * w..(p + 1) * w];
                 for c in 0..w {
-                    let kc = k0 + s0 + c;
-                    let v = row[c] - dot(&row[..c], &a[kc * n + k0 + s0..kc * n + kc]);
-                    row[c] = v / a[kc * n + kc];
+                    subt[c * m + p] = sub[p * w + c];
                 }
-                panel[p * nb + s0..p * nb + s1].copy_from_slice(row);
+            }
+            for c in 0..w {
+                let kc = k0 + s0 + c;
+                let (done, rest) = subt.split_at_mut(c * m);
+                let col = &mut rest[..m];
+                for t in 0..c {
+                    axpy(-a[kc * n + k0 + s0 + t], &done[t * m..(t + 1) * m], col);
+                }
+                let d = a[kc * n + kc];
+                col.iter_mut().for_each(|v| *v /= d);
+            }
+            for p in 0..m {
+                for c in 0..w {
+                    panel[p * nb + s0 + c] = subt[c * m + p];
+                }
             }
             s0 = s1;
         }
@@ -653,17 +669,24 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
         let nb = CHOL_BLOCK.min(n - i0);
         xii.clear();
         xii.resize(nb * nb, 0.0);
-        for c in 0..nb {
-            let cc = i0 + c;
-            xii[c * nb + c] = 1.0 / low[cc * n + cc];
-            for i in c + 1..nb {
-                let ii = i0 + i;
-                let mut v = 0.0;
-                for k in c..i {
-                    v += low[ii * n + i0 + k] * xii[k * nb + c];
-                }
-                xii[i * nb + c] = -v / low[ii * n + ii];
+        // Row i of X_JJ from the rows before it: X_ic = -(sum_{c <= k < i} L_ik X_kc) / L_ii,
+        // as axpys of those rows' non-zero parts (each sum in k order, from zero).
+        for i in 0..nb {
+            let ii = i0 + i;
+            let (done, rest) = xii.split_at_mut(i * nb);
+            let row = &mut rest[..nb];
+            for k in 0..i {
+                axpy(
+                    low[ii * n + i0 + k],
+                    &done[k * nb..k * nb + k + 1],
+                    &mut row[..=k],
+                );
             }
+            let d = low[ii * n + ii];
+            for v in &mut row[..i] {
+                *v = -*v / d;
+            }
+            row[i] = 1.0 / d;
         }
         if i0 > 0 {
             // mt[c][q] = (L_J,<J X_<J,<J)[q][c] = sum_{t >= c} X^T[c][t] L[i0 + q][t], by
@@ -708,12 +731,30 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
 /// solvers' work accounting, `Design::kkt_work`, still counts the `1.5 n^3` of the plain
 /// product, so that products compare across versions).
 pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut out = spd_inverse_lower(a, n)?;
+    mirror_lower(&mut out, n);
+    Some(out)
+}
+
+/// [`spd_inverse`] without its last step, the copy of the lower triangle into the upper:
+/// the lower triangle is the inverse's, the strict upper one is not (for callers that read
+/// only the lower triangle, as [`symv_lower`] does). Reads only the lower triangle of `a`.
+pub(crate) fn spd_inverse_lower(a: &[f64], n: usize) -> Option<Vec<f64>> {
     let mut low = a.to_vec();
     if !cholesky_blocked(&mut low, n) {
         return None;
     }
     let t = lower_inverse_t(&low, n);
-    Some(upper_gram(&t, n))
+    Some(upper_gram_lower(&t, n))
+}
+
+/// Copies the lower triangle of a square `n x n` row-major matrix into its upper one.
+pub(crate) fn mirror_lower(a: &mut [f64], n: usize) {
+    for i in 0..n {
+        for k in 0..i {
+            a[k * n + i] = a[i * n + k];
+        }
+    }
 }
 
 /// `T T^T` for an upper triangular `n x n` row-major `T` (its strict lower triangle must be
@@ -721,7 +762,15 @@ pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
 /// `0..end(I)`, over columns `start(I)..n` only (row `i` of T is zero before column `i`), by
 /// [`gemm_nt_acc`]; the lower triangle is kept and mirrored. About `n^3 / 6` multiply-adds,
 /// against `n^3` for the plain product.
+#[cfg(test)]
 fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
+    let mut out = upper_gram_lower(t, n);
+    mirror_lower(&mut out, n);
+    out
+}
+
+/// [`upper_gram`]'s lower triangle (its strict upper triangle is not the product's).
+fn upper_gram_lower(t: &[f64], n: usize) -> Vec<f64> {
     let mut out = vec![0.0; n * n];
     let mut i0 = 0;
     while i0 < n {
@@ -734,11 +783,6 @@ fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
             (&mut out[i0 * n..], n),
         );
         i0 = i1;
-    }
-    for i in 0..n {
-        for k in 0..i {
-            out[k * n + i] = out[i * n + k];
-        }
     }
     out
 }

@@ -236,7 +236,9 @@ impl StageImpl for TrainLevel {
         //    differ.
         // 15: the Env design's KKT solves read only the lower triangle of each per-element
         //    inverse (`symv_lower`: half the memory traffic; rounding differs).
-        15
+        // 16: the Cholesky panels' substitution a column at a time over all rows (axpys;
+        //    rounding differs, so the certified point can differ).
+        16
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
