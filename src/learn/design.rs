@@ -444,19 +444,19 @@ impl Design for EnvDesign {
             .map(|j| {
                 let v: Vec<usize> = (0..n).filter(|&i| self.losses[i * l + j] > 0.0).collect();
                 let nj = v.len();
-                let mut b = vec![0.0; nj * nj];
-                // The lower triangle only: the factorisation reads nothing else.
+                // The lower triangle only (the factorisation reads nothing else), written
+                // row by row with the zeros above it: no separate zeroing pass.
+                let mut b = Vec::with_capacity(nj * nj);
                 for (p, &i) in v.iter().enumerate() {
-                    for (q, &k) in v[..=p].iter().enumerate() {
-                        b[p * nj + q] = self.gram[i * n + k] / lambda;
-                    }
                     let d = dg[i * l + j];
                     if !(d > 0.0 && d.is_finite()) {
                         return None;
                     }
+                    b.extend(v[..=p].iter().map(|&k| self.gram[i * n + k] / lambda));
                     b[p * nj + p] += d;
+                    b.resize((p + 1) * nj, 0.0);
                 }
-                let inv = spd_inverse_lower(&b, nj)?;
+                let inv = spd_inverse_lower(b, nj)?;
                 Some((v, inv))
             })
             .collect();

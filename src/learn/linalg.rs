@@ -731,20 +731,20 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
 /// solvers' work accounting, `Design::kkt_work`, still counts the `1.5 n^3` of the plain
 /// product, so that products compare across versions).
 pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mut out = spd_inverse_lower(a, n)?;
+    let mut out = spd_inverse_lower(a.to_vec(), n)?;
     mirror_lower(&mut out, n);
     Some(out)
 }
 
 /// [`spd_inverse`] without its last step, the copy of the lower triangle into the upper:
 /// the lower triangle is the inverse's, the strict upper one is not (for callers that read
-/// only the lower triangle, as [`symv_lower`] does). Reads only the lower triangle of `a`.
-pub(crate) fn spd_inverse_lower(a: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mut low = a.to_vec();
-    if !cholesky_blocked(&mut low, n) {
+/// only the lower triangle, as [`symv_lower`] does). Reads only the lower triangle of `a`,
+/// which it factors in place (no copy).
+pub(crate) fn spd_inverse_lower(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
+    if !cholesky_blocked(&mut a, n) {
         return None;
     }
-    let t = lower_inverse_t(&low, n);
+    let t = lower_inverse_t(&a, n);
     Some(upper_gram_lower(&t, n))
 }
 
