@@ -20,6 +20,14 @@
 //  * Only what planners report is used: the intermediate-solution callback (RRTstar,
 //    InformedRRTstar, BITstar) and, for LBTRRT which has no callback, its bestCost_ read
 //    through a subclass at every termination-condition poll.
+//  * OMPL 1.5.2's LBTRRT never sets the start motion's lower bound (`Motion::costLb_` has no
+//    initialiser, LBTRRT.h:181, and LBTRRT::solve, LBTRRT.cpp:126-134, does not assign it),
+//    and reads it for every node joined to the start (LBTRRT.cpp:207 and 313): its runs
+//    depend on leftover heap memory (often a few thousand, sometimes NaN). The probe sets it
+//    to 0, the value the algorithm means (the start is the lower-bound graph's source), at
+//    the first termination-condition poll, which comes after the start motion exists and
+//    before the first iteration; the value found there is written as `start_lb_found`.
+//    LP_OMPL_LBT_AS_SHIPPED=1 leaves it as OMPL does (those runs' impl: ompl-cpp-as-shipped).
 
 #include <ompl/base/PlannerTerminationCondition.h>
 #include <ompl/base/ProblemDefinition.h>
@@ -48,6 +56,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -329,6 +338,15 @@ public:
     {
         return bestCost_;
     }
+    // The start motion's lower bound as found (uninitialised in OMPL 1.5.2), then set to 0.
+    double zeroStartLowerBound()
+    {
+        if (idToMotionMap_.empty())
+            return std::nan("");
+        double found = idToMotionMap_[0]->costLb_;
+        idToMotionMap_[0]->costLb_ = 0.0;
+        return found;
+    }
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -552,6 +570,10 @@ static json runOnce(const RunSpec &rs)
     const double cap = rs.capSeconds;
     bool capped = false;
     double lbtLast = std::numeric_limits<double>::infinity();
+    bool lbtStartSeen = false;
+    double lbtStartFound = std::nan("");
+    const bool lbtAsShipped = std::getenv("LP_OMPL_LBT_AS_SHIPPED") != nullptr &&
+                              std::string(std::getenv("LP_OMPL_LBT_AS_SHIPPED")) == "1";
     Clock::time_point deadline;
     double cpu0 = threadCpuSeconds();
     t0 = Clock::now();
@@ -562,6 +584,11 @@ static json runOnce(const RunSpec &rs)
             Clock::time_point now = Clock::now();
             if (lbt)
             {
+                if (!lbtStartSeen)
+                {
+                    lbtStartSeen = true;
+                    lbtStartFound = lbtAsShipped ? std::nan("") : lbt->zeroStartLowerBound();
+                }
                 double b = lbt->best();
                 if (b < lbtLast)
                 {
@@ -588,7 +615,8 @@ static json runOnce(const RunSpec &rs)
     bool exact = status == ob::PlannerStatus::EXACT_SOLUTION;
     bool approx = status == ob::PlannerStatus::APPROXIMATE_SOLUTION;
     json out;
-    out["impl"] = "ompl-cpp";
+    // LBT-RRT as shipped (uninitialised start lower bound) is a different implementation.
+    out["impl"] = lbt && lbtAsShipped ? "ompl-cpp-as-shipped" : "ompl-cpp";
     out["ompl_version"] = std::to_string(OMPL_MAJOR_VERSION) + "." + std::to_string(OMPL_MINOR_VERSION) + "." +
                           std::to_string(OMPL_PATCH_VERSION);
     out["env_id"] = rs.env->id;
@@ -643,6 +671,15 @@ static json runOnce(const RunSpec &rs)
             prog.push_back({p.checks, p.cost});
     }
     out["progress"] = prog;
+    if (lbt)
+    {
+        out["lbt_start_lb_zeroed"] = !lbtAsShipped;
+        // JSON has no NaN: a NaN found (or not looked at) is written as null.
+        if (std::isfinite(lbtStartFound))
+            out["start_lb_found"] = lbtStartFound;
+        else
+            out["start_lb_found"] = nullptr;
+    }
     if (pc.tunnel > 0)
         used["tunnel"] = num(pc.tunnel);
     if (pc.threshold > 0)

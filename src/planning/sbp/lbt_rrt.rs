@@ -15,10 +15,17 @@
 //! is the goal node's `T_apx` branch, within `1 + epsilon` of the best path in `G_lb`. Like
 //! OMPL's, it runs until the budget is spent, improving the solution.
 //!
-//! Two guards OMPL does not need to spell out: the start's lower bound is 0 (OMPL leaves the
-//! start's `costLb_` unset and relies on `DynamicSSSP`'s source distance 0), and a repair that
-//! would make a node its own `T_apx` ancestor is skipped (it cannot occur while the invariant
-//! holds; the guard keeps a floating-point corner case from creating a cycle).
+//! Where lp departs from OMPL 1.5.2's code on purpose:
+//! - The start's lower bound is 0, as the algorithm means (the start is `G_lb`'s source).
+//!   OMPL never sets it: `Motion::costLb_` has no initialiser (LBTRRT.h:181), `solve` does
+//!   not assign the start's (LBTRRT.cpp:126-134), and it is read for every node joined to the
+//!   start (LBTRRT.cpp:207, 313), so OMPL's runs depend on leftover heap memory (traced here:
+//!   of 1,500 runs, 533 found about 0, 954 a value of hundreds to thousands, 13 NaN, which
+//!   turns every invariant test false). The OMPL harness (`scripts/ompl/harness.cpp`) sets it
+//!   to 0 too; with that, OMPL's success rate and checks to a first solution match lp's.
+//! - A repair that would make a node its own `T_apx` ancestor is skipped (it cannot occur
+//!   while the invariant holds; the guard keeps a floating-point corner case from creating a
+//!   cycle).
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
