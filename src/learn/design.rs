@@ -342,10 +342,14 @@ impl Design for EnvDesign {
         &self.losses
     }
     fn scores(&self, w: &[f64], s: &mut [f64]) {
+        debug_assert_eq!(w.len(), self.l * self.r);
+        debug_assert_eq!(s.len(), self.n * self.l);
         let (a, b) = (Operand::Packed(&self.zpack, 0), Operand::Rows(w, self.r));
         gemm_nt_op((self.n, self.l, self.r), a, b, s);
     }
     fn adjoint(&self, g: &[f64], out: &mut [f64]) {
+        debug_assert_eq!(g.len(), self.n * self.l);
+        debug_assert_eq!(out.len(), self.l * self.r);
         let gt = transpose(g, self.n, self.l);
         let (a, b) = (Operand::Rows(&gt, self.n), Operand::Packed(&self.ztpack, 0));
         gemm_nt_op((self.l, self.r, self.n), a, b, out);

@@ -1,4 +1,5 @@
-//! `C += alpha A B^T` on strided row-major operands, packed and cache-blocked in the loop
+//! `C += alpha A B^T` on strided row-major operands (or operands packed once for many
+//! products, [`Packed`]), packed and cache-blocked in the loop
 //! order of Goto and van de Geijn ("Anatomy of high-performance matrix multiplication",
 //! 2008; BLIS): a `KC`-deep slice of B is packed once into `NR`-wide micro-panels, an
 //! `MC x KC` block of A into `MR`-tall micro-panels (both k-major, zero-padded), and an
@@ -31,6 +32,9 @@ const MC: usize = 96;
 /// Rows of C per parallel task of [`gemm_nt_op`] (a multiple of MR, small so that a
 /// product with few rows, such as the adjoint's l = 100, still splits over the threads).
 const PAR_ROWS: usize = 24;
+
+// Blocks of rows start at multiples of MR: a pre-packed A is read from panel `ic / MR`.
+const _: () = assert!(MC % MR == 0 && PAR_ROWS % MR == 0);
 
 /// `C[i * ldc + j] += alpha * sum_t A[i * lda + t] * B[j * ldb + t]` for `i < m`, `j < n`,
 /// `t < k`. The slices start at the first element of each operand; `lda`, `ldb` and `ldc`
@@ -187,9 +191,9 @@ fn pack<const W: usize>(
 }
 
 /// `C += sum_t a_t b_t^T` for one A and one B micro-panel, into the `mr x nr` corner of the
-/// tile at the start of `c` (row stride `ldc`). A whole tile is added in registers (AVX2);
-/// an edge tile through a buffer. Both add the tile's sums to C's values, the same
-/// additions either way.
+/// tile at the start of `c` (row stride `ldc`). With AVX2 a whole tile is added in
+/// registers; an edge tile, or any tile on a CPU without AVX2, through a buffer. Both add
+/// the tile's sums to C's values, the same additions either way.
 #[inline]
 fn tile_acc(
     fma: bool,
@@ -451,6 +455,28 @@ mod tests {
                 gemm_nt_op((sm, sn, k), qa, qb, &mut got);
                 assert_eq!(got, want, "{m}x{n}x{k} from row {MR} / {NR}");
             }
+            // Rows from a panel boundary that end before the operand does, in mid-panel.
+            if m > MR + 5 && n > NR + 3 {
+                let (sm, sn) = (m - MR - 5, n - NR - 3);
+                let mut want = vec![0.0; sm * sn];
+                let (ra, rb) = (
+                    Operand::Rows(&a[MR * k..], k),
+                    Operand::Rows(&b[NR * k..], k),
+                );
+                gemm_nt_op((sm, sn, k), ra, rb, &mut want);
+                let mut got = vec![f64::NAN; sm * sn];
+                let (qa, qb) = (Operand::Packed(&pa, MR), Operand::Packed(&pb, NR));
+                gemm_nt_op((sm, sn, k), qa, qb, &mut got);
+                assert_eq!(got, want, "{m}x{n}x{k}, {sm} x {sn} from row {MR} / {NR}");
+            }
+            // A scaled product into a strided C with a packed B (the Cholesky's case).
+            let ldc = n + 3;
+            let c0: Vec<f64> = (0..m * ldc).map(|_| uniform(&mut s)).collect();
+            let (mut plain_c, mut packed_c) = (c0.clone(), c0.clone());
+            gemm_nt_acc((m, n, k), -0.5, (&a, k), (&b, k), (&mut plain_c, ldc));
+            let (ra, qb) = (Operand::Rows(&a, k), Operand::Packed(&pb, 0));
+            gemm_nt_acc_op((m, n, k), -0.5, ra, qb, (&mut packed_c, ldc));
+            assert_eq!(packed_c, plain_c, "{m}x{n}x{k}, alpha -0.5, ldc {ldc}");
         }
     }
 

@@ -525,8 +525,9 @@ const PANEL_SUB: usize = 16;
 
 /// [`cholesky`] by blocks of [`CHOL_BLOCK`] columns (right-looking): each block column is
 /// factored by the row method, its rows below the diagonal block by forward substitution,
-/// and the trailing lower triangle is updated by [`gemm_nt_acc`] one block row at a time, so
-/// nearly all of the `n^3 / 6` multiply-adds run in the fast product. Same result as
+/// and the trailing lower triangle is updated by the packed product ([`gemm_nt_acc_op`], the
+/// panel packed once for all block rows) one block row at a time, so nearly all of the
+/// `n^3 / 6` multiply-adds run in the fast product. Same result as
 /// [`cholesky`] up to rounding; false on a non-positive pivot.
 pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
     if n <= 2 * CHOL_BLOCK {
@@ -579,12 +580,7 @@ pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
             // (long axpys, where a row at a time took a dot product of at most 15 terms
             // per entry): col_c = (col_c - sum_{t < c} L_ct col_t) / L_cc.
             subt.clear();
-            subt.resize(w * m, 0.0);
-            for p in 0..m {
-                for c in 0..w {
-                    subt[c * m + p] = sub[p * w + c];
-                }
-            }
+            subt.extend((0..w).flat_map(|c| sub[c..].iter().step_by(w).take(m).copied()));
             for c in 0..w {
                 let kc = k0 + s0 + c;
                 let (done, rest) = subt.split_at_mut(c * m);
@@ -726,7 +722,8 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
 
 /// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
 /// factor ([`cholesky_blocked`]): `A^-1 = L^-T L^-1 = T T^T` with `T = (L^-1)^T` from
-/// [`lower_inverse_t`], the product by [`upper_gram`]. Returns None when the factorisation
+/// [`lower_inverse_t`], the product `T T^T` by `upper_gram_lower`, then mirrored. Returns
+/// None when the factorisation
 /// finds a non-positive pivot. About `n^3 / 6` multiply-adds for each of the three (the
 /// solvers' work accounting, `Design::kkt_work`, still counts the `1.5 n^3` of the plain
 /// product, so that products compare across versions).
@@ -769,7 +766,7 @@ fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
     out
 }
 
-/// [`upper_gram`]'s lower triangle (its strict upper triangle is not the product's).
+/// `upper_gram`'s lower triangle (its strict upper triangle is not the product's).
 fn upper_gram_lower(t: &[f64], n: usize) -> Vec<f64> {
     let mut out = vec![0.0; n * n];
     let mut i0 = 0;
