@@ -34,7 +34,7 @@ const MC: usize = 96;
 const PAR_ROWS: usize = 24;
 
 // Blocks of rows start at multiples of MR: a pre-packed A is read from panel `ic / MR`.
-const _: () = assert!(MC % MR == 0 && PAR_ROWS % MR == 0);
+const _: () = assert!(MC.is_multiple_of(MR) && PAR_ROWS.is_multiple_of(MR));
 
 /// `C[i * ldc + j] += alpha * sum_t A[i * lda + t] * B[j * ldb + t]` for `i < m`, `j < n`,
 /// `t < k`. The slices start at the first element of each operand; `lda`, `ldb` and `ldc`
