@@ -92,8 +92,9 @@ pub(crate) struct EnvDesign {
     /// `r x n`.
     pub zt: Vec<f64>,
     /// Z packed for the product kernel as the A of `s = Z U^T` ([`Design::scores`]), and
-    /// `Z^T` as the B of `A^T g = g^T Z` ([`Design::adjoint`]): every product of a fit
-    /// shares them instead of packing the `n x r` coordinates again.
+    /// `Z^T` as the B of `A^T g = g^T Z` ([`Design::adjoint`]) and of `R Z`
+    /// ([`Design::kkt`]): every product of a fit shares them instead of packing the `n x r`
+    /// coordinates again.
     pub zpack: PackedA,
     pub ztpack: PackedB,
     /// `Lambda^-1 Z^T` (`r x n`), `Lambda = diag(Z^T Z)`: the pseudo-inverse of Z when its
@@ -492,7 +493,8 @@ impl Design for EnvDesign {
         mirror_lower(&mut big_r, n);
         // Z^T R Z via R Z (n x r) and Z^T (R Z).
         let mut rz = vec![0.0; n * r];
-        gemm_nt(&big_r, n, &self.zt, r, n, &mut rz);
+        let zt = Operand::Packed(&self.ztpack, 0);
+        gemm_nt_op((n, r, n), Operand::Rows(&big_r, n), zt, &mut rz);
         let rzt = transpose(&rz, n, r);
         let mut schur = vec![0.0; r * r];
         gemm_nt(&self.zt, r, &rzt, r, n, &mut schur);

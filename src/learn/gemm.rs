@@ -113,21 +113,17 @@ fn gemm_nt_run(
             }
             Operand::Packed(p, at) => &p.slice(pc, kc)[at * kc..],
         };
-        let ap_all: Option<&[f64]> = match a {
-            Operand::Rows(..) => None,
-            Operand::Packed(p, at) => Some(&p.slice(pc, kc)[at * kc..]),
-        };
         // One block of rows of C (from row ic of A, a multiple of MR) against the packed B.
         let block = |ic: usize, rows: usize, cb: &mut [f64], abuf: &mut Vec<f64>| {
             let mc = rows.min(m - ic);
-            let ap: &[f64] = match (a, ap_all) {
-                (_, Some(all)) => &all[ic * kc..(ic + mc.div_ceil(MR) * MR) * kc],
-                (Operand::Rows(a, lda), None) => {
-                    abuf.resize(mc.div_ceil(MR) * MR * kc, 0.0);
+            let width = mc.div_ceil(MR) * MR;
+            let ap: &[f64] = match a {
+                Operand::Packed(p, at) => &p.slice(pc, kc)[(at + ic) * kc..(at + ic + width) * kc],
+                Operand::Rows(a, lda) => {
+                    abuf.resize(width * kc, 0.0);
                     pack::<MR>(abuf, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
                     abuf
                 }
-                (Operand::Packed(..), None) => unreachable!("a packed A has its slices"),
             };
             for q in 0..npan {
                 let j0 = q * NR;
@@ -310,7 +306,7 @@ impl<const W: usize> Packed<W> {
     /// Packs the row-major `rows x k` matrix `src` (row stride `ld`).
     pub(crate) fn new(src: &[f64], rows: usize, k: usize, ld: usize) -> Self {
         assert!(rows == 0 || k == 0 || (src.len() >= (rows - 1) * ld + k && ld >= k));
-        let width = rows.div_ceil(W) * W;
+        let width = Self::width(rows);
         let mut data = vec![0.0; width * k];
         let mut pc = 0;
         while pc < k {
@@ -327,9 +323,14 @@ impl<const W: usize> Packed<W> {
         Packed { rows, k, data }
     }
 
+    /// Rows of `rows` rounded up to whole micro-panels.
+    fn width(rows: usize) -> usize {
+        rows.div_ceil(W) * W
+    }
+
     /// The packed slice of columns `pc..pc + kc` (a slice of the product's loop).
     fn slice(&self, pc: usize, kc: usize) -> &[f64] {
-        let width = self.rows.div_ceil(W) * W;
+        let width = Self::width(self.rows);
         &self.data[width * pc..width * (pc + kc)]
     }
 }
@@ -441,23 +442,9 @@ mod tests {
                 gemm_nt_op((m, n, k), ao, bo, &mut got);
                 assert_eq!(got, want, "{m}x{n}x{k}");
             }
-            // The rows of a packed operand from a panel boundary on.
-            if m > MR && n > NR {
-                let (sm, sn) = (m - MR, n - NR);
-                let mut want = vec![0.0; sm * sn];
-                let (ra, rb) = (
-                    Operand::Rows(&a[MR * k..], k),
-                    Operand::Rows(&b[NR * k..], k),
-                );
-                gemm_nt_op((sm, sn, k), ra, rb, &mut want);
-                let mut got = vec![f64::NAN; sm * sn];
-                let (qa, qb) = (Operand::Packed(&pa, MR), Operand::Packed(&pb, NR));
-                gemm_nt_op((sm, sn, k), qa, qb, &mut got);
-                assert_eq!(got, want, "{m}x{n}x{k} from row {MR} / {NR}");
-            }
-            // Rows from a panel boundary that end before the operand does, in mid-panel.
-            if m > MR + 5 && n > NR + 3 {
-                let (sm, sn) = (m - MR - 5, n - NR - 3);
+            // Rows of the packed operands from a panel boundary on: to their end, and ending
+            // before it, in mid-panel.
+            let from_boundary = |sm: usize, sn: usize| {
                 let mut want = vec![0.0; sm * sn];
                 let (ra, rb) = (
                     Operand::Rows(&a[MR * k..], k),
@@ -468,6 +455,12 @@ mod tests {
                 let (qa, qb) = (Operand::Packed(&pa, MR), Operand::Packed(&pb, NR));
                 gemm_nt_op((sm, sn, k), qa, qb, &mut got);
                 assert_eq!(got, want, "{m}x{n}x{k}, {sm} x {sn} from row {MR} / {NR}");
+            };
+            if m > MR && n > NR {
+                from_boundary(m - MR, n - NR);
+            }
+            if m > MR + 5 && n > NR + 3 {
+                from_boundary(m - MR - 5, n - NR - 3);
             }
             // A scaled product into a strided C with a packed B (the Cholesky's case).
             let ldc = n + 3;
