@@ -317,3 +317,81 @@ fn import_reads_what_polars_pandas_pyarrow_and_csv_write() {
         assert_eq!(f, features, "{tool} features differ from polars'");
     }
 }
+
+/// `scripts/ompl/compare.py`'s intervals against OMPL C++: identical runs give a difference
+/// of 0 with an interval of width 0, and an implementation that solves every run where OMPL
+/// solves half of them gets a difference whose interval excludes 0.
+#[test]
+fn ompl_comparison_intervals_resample_environments() {
+    let py = crate::util::python();
+    let p = Project::new("ompl-compare");
+    let run = |imp: &str, env: u32, seed: u32, first: Option<u32>| {
+        format!(
+            "{{\"impl\":\"{imp}\",\"env_id\":{env},\"seed\":{seed},\"planner\":\"LBTRRT\",\
+             \"config\":1,\"budget_kind\":\"checks\",\"budget\":10000,\"solved\":{},\
+             \"length\":{},\"checks\":10000,\"first_solution_checks\":{}}}\n",
+            first.is_some(),
+            first.map_or("null".into(), |_| "2100.0".to_string()),
+            first.map_or("null".into(), |c| c.to_string()),
+        )
+    };
+    let (mut ompl, mut same, mut better) = (String::new(), String::new(), String::new());
+    for env in 0..12 {
+        for seed in 1..=4 {
+            // OMPL solves the odd seeds, at a number of checks that varies by environment.
+            let first = (seed % 2 == 1).then_some(800 + 700 * env);
+            ompl.push_str(&run("ompl-cpp", env, seed, first));
+            same.push_str(&run("lp", env, seed, first));
+            better.push_str(&run("lp", env, seed, Some(800 + 700 * env)));
+        }
+    }
+    let files = [
+        ("ompl.jsonl", ompl),
+        ("same.jsonl", same),
+        ("better.jsonl", better),
+    ];
+    for (name, text) in &files {
+        p.write(name, text);
+    }
+    let compare = |lp_file: &str| -> String {
+        let out = std::process::Command::new(&py)
+            .arg(crate::util::repo().join("scripts/ompl/compare.py"))
+            .args(["ompl.jsonl", lp_file, "--bootstrap", "200"])
+            .current_dir(&p.dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "compare.py failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        let row = text
+            .lines()
+            .find(|l| l.starts_with("| LBTRRT | lp vs ompl-cpp"))
+            .unwrap_or_else(|| panic!("no lp-against-OMPL row in:\n{text}"))
+            .to_string();
+        row
+    };
+    let row = compare("same.jsonl");
+    // Within 1k, 5k and 10k checks: the same shares, difference 0, interval [0, 0].
+    assert_eq!(row.matches("+0.0 [+0.0, +0.0]").count(), 3, "{row}");
+    assert!(row.contains(": +0 [+0, +0]"), "{row}");
+    let row = compare("better.jsonl");
+    // Within 10k: lp 100% against OMPL 50%, +50 points, and resampling environments
+    // cannot move it (every environment has the same split).
+    assert!(
+        row.contains("100.0% vs 50.0%: +50.0 [+50.0, +50.0]"),
+        "{row}"
+    );
+    // Within 5k (environments 0-6 solve by then): lp's share is twice OMPL's, and the
+    // interval, over resampled environments, lies above 0.
+    let cell = row.split(" | ").nth(3).unwrap();
+    let lo: f64 = cell
+        .split('[')
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no interval in {cell}"));
+    assert!(lo > 0.0, "{row}");
+}

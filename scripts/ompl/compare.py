@@ -15,7 +15,12 @@ first_solution_checks, first_solution_time_s, progress) and prints Markdown:
      (from each run's progress; a run counts at T only if it did at least T checks or was
      stopped by a check budget of at least T);
   4. environment by environment, for each family, the fraction of runs each implementation
-     solved at a shared budget, with a summary of where they disagree.
+     solved at a shared budget, with a summary of where they disagree;
+  5. with OMPL C++ among the files, each other implementation against it at each state-check
+     budget: the difference in the share of runs with a first solution within T checks, and in
+     the median checks to a first solution of the solved runs, with 95% percentile intervals
+     from resampling environments (`--bootstrap` resamples, fixed seed), since runs on one
+     environment are not independent.
 
 Works with any subset of implementations (only the OMPL files before lp's exist). Standard
 library only.
@@ -24,6 +29,7 @@ import argparse
 import collections
 import json
 import math
+import random
 import statistics
 import sys
 
@@ -308,11 +314,87 @@ def per_env_tables(runs, full):
     return "\n".join(out)
 
 
+def first_checks(r):
+    """Checks to the first solution, infinite for an unsolved run."""
+    x = r.get("first_solution_checks")
+    return x if r["solved"] and x is not None else math.inf
+
+
+def difference_tables(runs, resamples, ref="ompl-cpp"):
+    """Each implementation against `ref` at the state-check budgets both ran, per family, with
+    environment-bootstrap intervals (see the module doc, item 5)."""
+    if ref not in {r["impl"] for r in runs} or resamples < 1:
+        return ""
+    groups = collections.defaultdict(lambda: collections.defaultdict(list))
+    for r in runs:
+        if r["budget_kind"] == "checks":
+            key = (int(float(r["budget"])), r["planner"], r["impl"])
+            groups[key][r["env_id"]].append(first_checks(r))
+    out = []
+    rng = random.Random(20261221)
+    for budget in sorted({k[0] for k in groups}):
+        thresholds = [T for T in THRESHOLDS if T < budget] + [budget]
+        header = ["family", "impl"] + [f"within {T // 1000}k" for T in thresholds] + [
+            "median first-solution checks"]
+        rows = []
+        for fam in sorted({k[1] for k in groups if k[0] == budget}, key=fam_key):
+            a = groups.get((budget, fam, ref))
+            if not a:
+                continue
+            for impl in sorted({k[2] for k in groups if k[:2] == (budget, fam)} - {ref},
+                               key=impl_key):
+                b = groups[(budget, fam, impl)]
+                envs = sorted(set(a) & set(b))
+                if not envs:
+                    continue
+                # Per environment: runs, solved within each T, and the solved runs' checks.
+                def per_env(g):
+                    return {e: (len(g[e]), [sum(1 for x in g[e] if x <= T) for T in thresholds],
+                                [x for x in g[e] if x < math.inf]) for e in envs}
+                pa, pb = per_env(a), per_env(b)
+
+                def stats(p, sample):
+                    n = sum(p[e][0] for e in sample)
+                    within = [sum(p[e][1][i] for e in sample) / n for i in range(len(thresholds))]
+                    solved = [x for e in sample for x in p[e][2]]
+                    return within, (statistics.median(solved) if solved else math.nan)
+
+                (wa, ma), (wb, mb) = stats(pa, envs), stats(pb, envs)
+                boots = []
+                for _ in range(resamples):
+                    sample = [rng.choice(envs) for _ in envs]
+                    (xa, ya), (xb, yb) = stats(pa, sample), stats(pb, sample)
+                    boots.append([u - v for u, v in zip(xb, xa)] + [yb - ya])
+
+                def median_interval():
+                    col = sorted(v[-1] for v in boots if not math.isnan(v[-1]))
+                    if not col:
+                        return "-"
+                    return f"[{q(col, 0.025):+,.0f}, {q(col, 0.975):+,.0f}]"
+
+                cells = []
+                for i, (u, v) in enumerate(zip(wb, wa)):
+                    col = sorted(x[i] for x in boots)
+                    cells.append(f"{100 * u:.1f}% vs {100 * v:.1f}%: {100 * (u - v):+.1f} "
+                                 f"[{100 * q(col, 0.025):+.1f}, {100 * q(col, 0.975):+.1f}]")
+                cells.append(f"{fmt(mb, 0)} vs {fmt(ma, 0)}: {mb - ma:+,.0f} {median_interval()}")
+                rows.append([fam, f"{impl} vs {ref}"] + cells)
+        if rows:
+            out.append(f"### Budget: {budget_label('checks', budget)}\n")
+            out.append(f"Each cell: {{impl}} vs {ref}, the difference, and its 95% interval over "
+                       f"{resamples:,} resamples of the environments (points for the shares).\n")
+            out.append(table(header, rows))
+            out.append("")
+    return "\n".join(out)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="+", help="results JSONL files")
     ap.add_argument("--per-env", action="store_true",
                     help="also print the full env x family table of solved fractions")
+    ap.add_argument("--bootstrap", type=int, default=1000, metavar="N",
+                    help="environment resamples for the intervals against OMPL C++ (0: none)")
     args = ap.parse_args(argv)
     runs = load(args.files)
     if not runs:
@@ -331,6 +413,10 @@ def main(argv=None):
     print(anytime_tables(runs))
     print("## Environment by environment\n")
     print(per_env_tables(runs, args.per_env))
+    diff = difference_tables(runs, args.bootstrap)
+    if diff:
+        print("## Against OMPL C++, with environment-bootstrap intervals\n")
+        print(diff)
 
 
 if __name__ == "__main__":
