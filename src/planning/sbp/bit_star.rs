@@ -435,8 +435,13 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
     }
 
     fn key(&self, p: u32, c: u32) -> [f64; 3] {
+        self.key_with(p, c, self.c_hat(p, c))
+    }
+
+    /// [`Bit::key`] given `c_hat(p, c)`.
+    fn key_with(&self, p: u32, c: u32, c_hat: f64) -> [f64; 3] {
         let g = self.cost[p as usize];
-        let to = g + self.c_hat(p, c);
+        let to = g + c_hat;
         [to + self.h_hat[c as usize], to, g]
     }
 
@@ -535,16 +540,16 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
     }
 
     fn enqueue_conditionally(&mut self, p: u32, c: u32) {
-        if self.blacklist.contains(&pair(p, c)) {
-            return;
-        }
-        let to = self.g_hat[p as usize] + self.c_hat(p, c);
+        // The cost tests before the blacklist's lookup (most neighbours fail them), and
+        // the edge's length computed once for both.
+        let c_hat = self.c_hat(p, c);
+        let to = self.g_hat[p as usize] + c_hat;
         let mut ok = to + self.h_hat[c as usize] <= self.best_cost;
         if ok && self.parent[c as usize] != NONE {
             ok = to <= self.cost[c as usize];
         }
-        if ok {
-            let key = self.key(p, c);
+        if ok && !self.blacklist.contains(&pair(p, c)) {
+            let key = self.key_with(p, c, c_hat);
             self.queue.enqueue(p, c, key);
         }
     }
@@ -590,7 +595,10 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
         let mut nbh = std::mem::take(&mut self.nbh);
         let q = self.states[v as usize];
         if self.p.use_k_nearest {
-            self.nn.nearest_k(&q, self.k, &mut nbh);
+            // In no order: the queue pops edges by key and then by slot, so the order
+            // edges are enqueued in matters only between exactly equal keys (OMPL enqueues
+            // its sorted neighbourhood; this skips the sort).
+            self.nn.nearest_k_set(&q, self.k, &mut nbh);
         } else {
             self.nn.nearest_r(&q, self.r, &mut nbh);
         }
