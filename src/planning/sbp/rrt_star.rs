@@ -293,14 +293,20 @@ where
             let radius = range.min(r_rrt * (card.ln() / card).powf(1.0 / dim));
             t.nn.nearest_r(&x, radius, &mut nbh);
         }
-        let len = nbh.len();
-        costs.clear();
-        inc_costs.clear();
-        for &(d2, j) in &nbh {
-            let c = d2.sqrt();
-            inc_costs.push(c);
-            costs.push(t.cost[j as usize] + c);
+        if p.use_k_nearest {
+            // A neighbour farther than `range` is never tried as the parent nor rewired
+            // (below), so it leaves now, except the nearest node, the parent of last resort.
+            nbh.retain(|&(d2, j)| j == n || d2.sqrt() < range);
         }
+        let len = nbh.len();
+        inc_costs.clear();
+        inc_costs.extend(nbh.iter().map(|&(d2, _)| d2.sqrt()));
+        costs.clear();
+        costs.extend(
+            nbh.iter()
+                .zip(&inc_costs)
+                .map(|(&(_, j), &c)| t.cost[j as usize] + c),
+        );
         valid.clear();
         valid.resize(len, 0);
         // By cost, ties by node index (OMPL sorts the neighbours by cost). Delayed
