@@ -39,6 +39,16 @@ pub trait NearestNeighbors<const D: usize> {
     fn nearest_k_set(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
         self.nearest_k(q, k, out);
     }
+    /// The points of [`NearestNeighbors::nearest_k_set`] within distance `r` (inclusive),
+    /// in no order: for callers that drop the farther ones (RRT* never tries a neighbour
+    /// beyond its range). A ball holds the points nearest its centre, so the `k` nearest of
+    /// the ball are the `k` nearest overall when it holds more than `k`, and the ball lies
+    /// inside the `k` nearest otherwise; either way a ball query plus a selection is exact.
+    fn nearest_k_within(&self, q: &[f64; D], k: usize, r: f64, out: &mut Vec<(f64, u32)>) {
+        self.nearest_k_set(q, k, out);
+        let r2 = r * r;
+        out.retain(|&(d, _)| d <= r2);
+    }
 }
 
 #[inline]
@@ -340,6 +350,57 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         self.within(q, r * r, out);
         sort_results(out);
     }
+
+    fn nearest_k_within(&self, q: &[f64; D], k: usize, r: f64, out: &mut Vec<(f64, u32)>) {
+        let r2 = r * r;
+        let select = |out: &mut Vec<(f64, u32)>| {
+            if k == 0 {
+                out.clear();
+            } else if out.len() > k {
+                out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
+                out.truncate(k);
+            }
+        };
+        // Whether the ball is likely smaller than the k nearest's (from the last query's
+        // k-th distance): then it is cut first and the selection has less to do.
+        let last = self.radius2.get();
+        let small_ball = last > 0.0 && r2 < last;
+        if k.saturating_mul(4) >= self.all.len() {
+            // The flat copy, as `nearest_k_set` reads it for large neighbourhoods.
+            out.clear();
+            let all = &self.all;
+            out.extend(
+                all.points
+                    .iter()
+                    .zip(&all.indices)
+                    .map(|(p, &i)| (dist2(p, q), i)),
+            );
+            if small_ball {
+                out.retain(|&(d, _)| d <= r2);
+                select(out);
+                if out.len() == k {
+                    self.remember_radius(out);
+                }
+            } else {
+                select(out);
+                self.remember_radius(out);
+                out.retain(|&(d, _)| d <= r2);
+            }
+            return;
+        }
+        if !small_ball {
+            self.nearest_k_set(q, k, out);
+            out.retain(|&(d, _)| d <= r2);
+            return;
+        }
+        out.clear();
+        self.within(q, r2, out);
+        if out.len() > k {
+            select(out);
+            // The k nearest lie inside the ball now: the next query starts from them.
+            self.remember_radius(out);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -404,6 +465,35 @@ mod tests {
                         nn.nearest_k_set(&q, k, &mut b);
                         sort_results(&mut b);
                         assert_eq!(a, b, "k = {k}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_k_nearest_within_a_ball_are_the_k_nearest_cut_to_it() {
+        let mut rng = Rng::derive(10, "nn-within", &[]);
+        let (mut kd, mut lin) = (KdTree::<2>::new(), Linear::<2>::new());
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for i in 0..3000u32 {
+            let p = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+            kd.add(&p, i);
+            lin.add(&p, i);
+            if i % 23 == 0 {
+                let q = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
+                // Balls inside and outside the k-th distance, in turns (the kd-tree picks
+                // its path from the last query's k-th distance), and both of its paths
+                // (a quarter of the points or more: the flat copy).
+                for k in [1, 9, 60, 250, 900] {
+                    for r in [0.0, 25.0, 120.0, 400.0, 3000.0] {
+                        lin.nearest_k(&q, k, &mut a);
+                        a.retain(|&(d, _)| d <= r * r);
+                        for nn in [&kd as &dyn NearestNeighbors<2>, &lin] {
+                            nn.nearest_k_within(&q, k, r, &mut b);
+                            sort_results(&mut b);
+                            assert_eq!(a, b, "point {i}, k = {k}, r = {r}");
+                        }
                     }
                 }
             }

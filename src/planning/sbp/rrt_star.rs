@@ -287,8 +287,11 @@ where
             let k = (k_rrt * card.ln()).ceil().max(0.0) as usize;
             // In no order: the parent is chosen by cost and the rewiring sorts its
             // (few) candidates by distance below, which is the order OMPL's sorted
-            // neighbourhood would give them.
-            t.nn.nearest_k_set(&x, k, &mut nbh);
+            // neighbourhood would give them. Only the ball that holds the neighbours within
+            // range and the nearest node is asked for (the others leave just below); its
+            // slack keeps both inside it whatever the distances' last bits.
+            let ball = range.max(inc) * (1.0 + 1e-9) + 1e-9;
+            t.nn.nearest_k_within(&x, k, ball, &mut nbh);
         } else {
             let radius = range.min(r_rrt * (card.ln() / card).powf(1.0 / dim));
             t.nn.nearest_r(&x, radius, &mut nbh);
