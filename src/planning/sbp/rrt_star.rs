@@ -316,11 +316,18 @@ where
         // collision checking stops at the cheapest neighbour with a valid motion, usually
         // among the first few, so the order is drawn lazily from a heap instead of a full
         // sort.
+        // (cost, node index, position) in one integer: one comparison each.
+        let key = |i: usize| (order_key(costs[i], nbh[i].1) << 32) | i as u128;
+        // The nearest node, when it is a neighbour, is always accepted (its motion was
+        // checked above), so nothing after it in this order is ever tried: it is left out.
+        let last = nbh.iter().position(|&(_, j)| j == n).map_or(u128::MAX, key);
         order.clear();
-        order.extend(costs.iter().enumerate().map(|(i, &c)| {
-            // (cost, node index, position) in one integer: one comparison each.
-            std::cmp::Reverse((order_key(c, nbh[i].1) << 32) | i as u128)
-        }));
+        order.extend(
+            (0..len)
+                .map(key)
+                .filter(|&k| k <= last)
+                .map(std::cmp::Reverse),
+        );
         let mut heap = std::collections::BinaryHeap::from(std::mem::take(&mut order));
         while let Some(std::cmp::Reverse(key)) = heap.pop() {
             let i = (key & 0xffff_ffff) as usize;
