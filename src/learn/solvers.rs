@@ -443,8 +443,11 @@ fn huber_d(u: f64, mu: f64) -> f64 {
 /// PCG to relative residual 0.1, then an exact line search on the piecewise-quadratic
 /// objective along the step). It starts from a rough square-surrogate solution at
 /// `mu = 0.1`, and gives up (not converged) after 10 steps without progress in the hinge
-/// objective, which is where rounding puts a floor under the gap.
-fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+/// objective, which is where rounding puts a floor under the gap, or after
+/// [`NEWTON_PROBE`] products when its gap has never been below the objective.
+/// The second value says whether it gave up by that last rule (ADMM then takes over, as
+/// from a run that used its budget).
+fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> (Solution, bool) {
     let (m, p) = (d.rows() * d.l(), d.dim());
     let losses = d.losses();
     // Start from the square-surrogate solution (a few CG steps): it already pushes the
@@ -472,6 +475,9 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let mut hv = 0;
     let mut converged = false;
     let mut stall = 0;
+    // The lowest gap so far relative to the objective (see NEWTON_PROBE).
+    let mut lowest = f64::INFINITY;
+    let mut hopeless = false;
     loop {
         // Dual point, gradient, objective and gap at w.
         let mut hinge = 0.0;
@@ -506,7 +512,12 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             converged = true;
             break;
         }
+        lowest = lowest.min(gap / primal.abs().max(f64::MIN_POSITIVE));
         if hv >= opts.max_iter || stall > 10 {
+            break;
+        }
+        if hv >= NEWTON_PROBE && lowest > 1.0 {
+            hopeless = true;
             break;
         }
         if bias >= opt_part && mu > 1e-12 {
@@ -552,12 +563,13 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         d.scores(&w, &mut s);
     }
     let objective = objective(d, Surrogate::Hinge, lambda, &best_w, &mut s);
-    Solution {
+    let solution = Solution {
         w: best_w,
         objective,
         iterations: hv,
         converged,
-    }
+    };
+    (solution, hopeless)
 }
 
 /// Products [`hinge_fast`] gives the active-set method ([`active_set_hinge`], phi(x))
@@ -566,6 +578,14 @@ const ACTIVE_SET_BUDGET: usize = 250;
 
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
+
+/// Hessian-vector products after which Newton-CG gives up when its gap has never fallen
+/// below the objective itself: it has not found the smoothed optimum's basin. Where it
+/// certifies (cases A and B, traced) the gap is below the objective within 40 products; on
+/// cases C and D, where it never certifies, the gap stays 10^2-10^3 times the objective
+/// through all 300 (C at lambda <= 100, D at lambda >= 10), and ADMM, block ascent or the
+/// interior-point method certify instead.
+const NEWTON_PROBE: usize = 100;
 
 /// Products ADMM gets before [`hinge_fast`] hands over to block ascent (phi(x)) or the
 /// interior-point method: ADMM certifies quickly at large lambda or not at all (on case C's
@@ -612,7 +632,7 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x)) and
 /// the interior-point method, each from the best point of the ones before.
 fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
-    let newton = newton_hinge(
+    let (newton, hopeless) = newton_hinge(
         d,
         lambda,
         &SolverOpts {
@@ -626,8 +646,9 @@ fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let mut best = newton;
     // ADMM keeps the best point it has seen, starting from Newton's, so it is never worse.
     // Newton also stops early when rounding puts a floor under its gap (tiny lambda); ADMM
-    // cannot do better there, so it takes over only from a Newton run that used its budget.
-    if best.iterations >= NEWTON_BUDGET && best.iterations < opts.max_iter {
+    // cannot do better there, so it takes over only from a Newton run that used its budget
+    // or gave up as hopeless.
+    if (best.iterations >= NEWTON_BUDGET || hopeless) && best.iterations < opts.max_iter {
         let mut admm = admm_hinge(
             d,
             lambda,

@@ -238,7 +238,10 @@ impl StageImpl for TrainLevel {
         //    inverse (`symv_lower`: half the memory traffic; rounding differs).
         // 16: the Cholesky panels' substitution a column at a time over all rows (axpys;
         //    rounding differs, so the certified point can differ).
-        16
+        // 17: Newton-CG gives up after 100 products when its gap has never fallen below
+        //    the objective (cases C and D: ADMM, block ascent or the interior-point method
+        //    certify instead, from a different start, so the certified point can differ).
+        17
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
