@@ -1039,8 +1039,9 @@ const ADMM_ALPHA: f64 = 1.6;
 /// every iterate yields a dual-feasible point and the certified gap `J(w) - D(a)` of
 /// [`newton_hinge`]. Every 10 steps the gap is measured (at `w` and at the dual's primal
 /// point `-A^T a / lambda`), and `rho` is rebalanced (doubled or halved when the primal and
-/// dual residuals differ tenfold). Iterations count products with A or `A^T` in pairs, as a
-/// Hessian-vector product does.
+/// dual residuals differ tenfold). It stops uncertified when the gap has stalled or when
+/// its recent rate would not reach the tolerance within the budget (see the loop).
+/// Iterations count products with A or `A^T` in pairs, as a Hessian-vector product does.
 pub(crate) fn admm_hinge<D: Design>(
     d: &D,
     lambda: f64,
@@ -1143,15 +1144,22 @@ pub(crate) fn admm_hinge<D: Design>(
         // the products so far (after ADMM_PROBE). Where ADMM certifies its gap keeps
         // falling; where it does not (case D at lambda = 0.1: between 1 and 4.6 for all
         // of its products) the rest of its budget would be wasted.
+        // Out of reach: at the rate of that second half, the lowest gap would not reach
+        // the tolerance within the budget (on case D at lambda = 1000 with bias 42, runs
+        // that ended uncertified after all 700 products projected more than their budget
+        // from 250-550 products on; the runs that certified never did).
         lows.push((used, low));
         if used >= ADMM_PROBE {
-            let half = lows
-                .iter()
-                .rev()
-                .find(|&&(u, _)| 2 * u <= used)
-                .map(|&(_, g)| g);
-            if half.is_some_and(|g| low > ADMM_STALL * g) {
-                break;
+            let half = lows.iter().rev().find(|&&(u, _)| 2 * u <= used).copied();
+            if let Some((half_used, half_low)) = half {
+                if low > ADMM_STALL * half_low {
+                    break;
+                }
+                let rate = (low / half_low).powf(1.0 / (used - half_used) as f64);
+                let needed = (tol / low).ln() / rate.ln();
+                if rate < 1.0 && used as f64 + needed > budget as f64 {
+                    break;
+                }
             }
         }
         // Residual balancing.

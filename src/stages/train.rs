@@ -241,7 +241,10 @@ impl StageImpl for TrainLevel {
         // 17: Newton-CG gives up after 100 products when its gap has never fallen below
         //    the objective (cases C and D: ADMM, block ascent or the interior-point method
         //    certify instead, from a different start, so the certified point can differ).
-        17
+        // 18: ADMM also stops when its gap's rate over the second half of its products
+        //    would not reach the tolerance within its budget (block ascent or the
+        //    interior-point method certify instead; the certified point can differ).
+        18
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
