@@ -319,8 +319,9 @@ fn import_reads_what_polars_pandas_pyarrow_and_csv_write() {
 }
 
 /// `scripts/ompl/compare.py`'s intervals against OMPL C++: identical runs give a difference
-/// of 0 with an interval of width 0, and an implementation that solves every run where OMPL
-/// solves half of them gets a difference whose interval excludes 0.
+/// of 0 with an interval of width 0, an implementation that solves every run where OMPL
+/// solves half of them gets a difference whose interval excludes 0, and runs only one side
+/// made are left out.
 #[test]
 fn ompl_comparison_intervals_resample_environments() {
     let py = crate::util::python();
@@ -345,6 +346,9 @@ fn ompl_comparison_intervals_resample_environments() {
             better.push_str(&run("lp", env, seed, Some(800 + 700 * env)));
         }
     }
+    // Runs only one side made are left out of the comparison.
+    better.push_str(&run("lp", 99, 1, Some(100)));
+    better.push_str(&run("lp", 3, 7, Some(100)));
     let files = [
         ("ompl.jsonl", ompl),
         ("same.jsonl", same),
@@ -378,6 +382,7 @@ fn ompl_comparison_intervals_resample_environments() {
     assert_eq!(row.matches("+0.0 [+0.0, +0.0]").count(), 3, "{row}");
     assert!(row.contains(": +0 [+0, +0]"), "{row}");
     let row = compare("better.jsonl");
+    assert!(row.contains("| 48 (12) |"), "{row}");
     // Within 10k: lp 100% against OMPL 50%, +50 points, and resampling environments
     // cannot move it (every environment has the same split).
     assert!(
@@ -386,7 +391,7 @@ fn ompl_comparison_intervals_resample_environments() {
     );
     // Within 5k (environments 0-6 solve by then): lp's share is twice OMPL's, and the
     // interval, over resampled environments, lies above 0.
-    let cell = row.split(" | ").nth(3).unwrap();
+    let cell = row.split(" | ").nth(4).unwrap();
     let lo: f64 = cell
         .split('[')
         .nth(1)

@@ -322,20 +322,22 @@ def first_checks(r):
 
 def difference_tables(runs, resamples, ref="ompl-cpp"):
     """Each implementation against `ref` at the state-check budgets both ran, per family, with
-    environment-bootstrap intervals (see the module doc, item 5)."""
+    environment-bootstrap intervals (see the module doc, item 5). Only the runs both
+    implementations made are compared: the same environment, configuration and seed."""
     if ref not in {r["impl"] for r in runs} or resamples < 1:
         return ""
-    groups = collections.defaultdict(lambda: collections.defaultdict(list))
+    # (budget, family, impl) -> (env, config, seed) -> checks to the first solution.
+    groups = collections.defaultdict(dict)
     for r in runs:
         if r["budget_kind"] == "checks":
             key = (int(float(r["budget"])), r["planner"], r["impl"])
-            groups[key][r["env_id"]].append(first_checks(r))
+            groups[key][(r["env_id"], r.get("config"), r.get("seed"))] = first_checks(r)
     out = []
-    rng = random.Random(20261221)
     for budget in sorted({k[0] for k in groups}):
         thresholds = [T for T in THRESHOLDS if T < budget] + [budget]
-        header = ["family", "impl"] + [f"within {T // 1000}k" for T in thresholds] + [
-            "median first-solution checks"]
+        header = (["family", "impl", "shared runs (envs)"]
+                  + [f"within {T:,} checks" for T in thresholds]
+                  + ["median first-solution checks"])
         rows = []
         for fam in sorted({k[1] for k in groups if k[0] == budget}, key=fam_key):
             a = groups.get((budget, fam, ref))
@@ -344,13 +346,22 @@ def difference_tables(runs, resamples, ref="ompl-cpp"):
             for impl in sorted({k[2] for k in groups if k[:2] == (budget, fam)} - {ref},
                                key=impl_key):
                 b = groups[(budget, fam, impl)]
-                envs = sorted(set(a) & set(b))
-                if not envs:
+                shared = sorted(set(a) & set(b), key=str)
+                if not shared:
                     continue
+                by_env = collections.defaultdict(list)
+                for run in shared:
+                    by_env[run[0]].append(run)
+                envs = sorted(by_env, key=str)
+
                 # Per environment: runs, solved within each T, and the solved runs' checks.
                 def per_env(g):
-                    return {e: (len(g[e]), [sum(1 for x in g[e] if x <= T) for T in thresholds],
-                                [x for x in g[e] if x < math.inf]) for e in envs}
+                    out = {}
+                    for e in envs:
+                        xs = [g[run] for run in by_env[e]]
+                        out[e] = (len(xs), [sum(1 for x in xs if x <= T) for T in thresholds],
+                                  [x for x in xs if x < math.inf])
+                    return out
                 pa, pb = per_env(a), per_env(b)
 
                 def stats(p, sample):
@@ -360,29 +371,33 @@ def difference_tables(runs, resamples, ref="ompl-cpp"):
                     return within, (statistics.median(solved) if solved else math.nan)
 
                 (wa, ma), (wb, mb) = stats(pa, envs), stats(pb, envs)
+                # Seeded per comparison, so that other files do not move its intervals.
+                rng = random.Random(f"{budget}/{fam}/{impl}/{ref}")
                 boots = []
                 for _ in range(resamples):
                     sample = [rng.choice(envs) for _ in envs]
                     (xa, ya), (xb, yb) = stats(pa, sample), stats(pb, sample)
                     boots.append([u - v for u, v in zip(xb, xa)] + [yb - ya])
 
-                def median_interval():
-                    col = sorted(v[-1] for v in boots if not math.isnan(v[-1]))
-                    if not col:
-                        return "-"
-                    return f"[{q(col, 0.025):+,.0f}, {q(col, 0.975):+,.0f}]"
-
-                cells = []
+                cells = [f"{len(shared):,} ({len(envs)})"]
                 for i, (u, v) in enumerate(zip(wb, wa)):
                     col = sorted(x[i] for x in boots)
                     cells.append(f"{100 * u:.1f}% vs {100 * v:.1f}%: {100 * (u - v):+.1f} "
                                  f"[{100 * q(col, 0.025):+.1f}, {100 * q(col, 0.975):+.1f}]")
-                cells.append(f"{fmt(mb, 0)} vs {fmt(ma, 0)}: {mb - ma:+,.0f} {median_interval()}")
+                if math.isnan(ma) or math.isnan(mb):
+                    cells.append(f"{fmt(mb, 0)} vs {fmt(ma, 0)}")
+                else:
+                    # Over the resamples where both solved something.
+                    col = sorted(v[-1] for v in boots if not math.isnan(v[-1]))
+                    cells.append(f"{fmt(mb, 0)} vs {fmt(ma, 0)}: {mb - ma:+,.0f} "
+                                 f"[{q(col, 0.025):+,.0f}, {q(col, 0.975):+,.0f}]")
                 rows.append([fam, f"{impl} vs {ref}"] + cells)
         if rows:
             out.append(f"### Budget: {budget_label('checks', budget)}\n")
-            out.append(f"Each cell: {{impl}} vs {ref}, the difference, and its 95% interval over "
-                       f"{resamples:,} resamples of the environments (points for the shares).\n")
+            out.append(f"Each cell: {{impl}} vs {ref} on the runs both made (same environment, "
+                       f"configuration and seed), the difference, and its 95% interval over "
+                       f"{resamples:,} resamples of the environments (points for the shares). "
+                       f"With few shared environments the intervals mean little.\n")
             out.append(table(header, rows))
             out.append("")
     return "\n".join(out)

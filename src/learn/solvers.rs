@@ -20,7 +20,8 @@
 //!   `a_ij = l_ij h_mu'(1 + s_ij) in [0, l_ij]` gives a lower bound
 //!   `D(a) = sum a_ij - ||A^T a||^2 / (2 lambda)` on the hinge optimum, and the solver stops
 //!   when the duality gap `J(w) - D(a) <= tol * J(w)`. When Newton-CG has not met that
-//!   test within [`NEWTON_BUDGET`] products, ADMM takes over from its best point and stops
+//!   test within [`NEWTON_BUDGET`] products (or gives up after [`NEWTON_PROBE`]), ADMM takes
+//!   over from its best point and stops
 //!   on the same gap (see [`hinge_fast`]: at large lambda most pairs sit on the hinge's kink
 //!   and the smoothed Newton systems become ill-conditioned). On phi(x) (the Env design),
 //!   dual block coordinate ascent per environment ([`bcd_hinge`]) comes next, and the
@@ -582,9 +583,10 @@ const NEWTON_BUDGET: usize = 300;
 /// Hessian-vector products after which Newton-CG gives up when its gap has never fallen
 /// below the objective itself: it has not found the smoothed optimum's basin. Where it
 /// certifies (cases A and B, traced) the gap is below the objective within 40 products; on
-/// cases C and D, where it never certifies, the gap stays 10^2-10^3 times the objective
-/// through all 300 (C at lambda <= 100, D at lambda >= 10), and ADMM, block ascent or the
-/// interior-point method certify instead.
+/// cases C and D, where it never certifies, the gap stays far above it through all 300
+/// (385-453 times on D at lambda >= 10, about 2,000 times on C at lambda = 1), and ADMM,
+/// block ascent or the interior-point method certify instead. (It also fires on some fits
+/// of A and B where Newton-CG did not certify either.)
 const NEWTON_PROBE: usize = 100;
 
 /// Products ADMM gets before [`hinge_fast`] hands over to block ascent (phi(x)) or the
@@ -594,7 +596,10 @@ const NEWTON_PROBE: usize = 100;
 const ADMM_BUDGET: usize = 700;
 
 /// The fast hinge solver, a chain of methods that all stop on the same certified duality
-/// gap, each taking over when the one before runs out of its budget. On phi(x) the
+/// gap, each taking over when the one before runs out of its budget or gives up early
+/// (Newton-CG after [`NEWTON_PROBE`] products without finding its basin, ADMM when stalled
+/// or when its rate cannot reach the tolerance in its budget, block ascent when its rate is
+/// hopeless). On phi(x) the
 /// primal-dual active-set method ([`active_set_hinge`], up to [`ACTIVE_SET_BUDGET`]
 /// products) goes first: it is exact in a few cheap iterations when most pairs end at the
 /// hinge's kink (small lambda), and stops when its split leaves too few of them free or a
@@ -1016,7 +1021,7 @@ fn bcd_block(g: &[f64], a: &[f64], losses: &[f64], q: f64, delta: &mut [f64]) ->
 /// small test problems, so it was dropped.)
 const ADMM_RHO: f64 = 0.013;
 
-/// Products after which [`admm_hinge`] may stop as stalled (see there).
+/// Products after which [`admm_hinge`] may stop as stalled or out of reach (see there).
 const ADMM_PROBE: usize = 100;
 
 /// [`admm_hinge`] is stalled when its lowest relative gap over the second half of its

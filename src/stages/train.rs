@@ -239,8 +239,9 @@ impl StageImpl for TrainLevel {
         // 16: the Cholesky panels' substitution a column at a time over all rows (axpys;
         //    rounding differs, so the certified point can differ).
         // 17: Newton-CG gives up after 100 products when its gap has never fallen below
-        //    the objective (cases C and D: ADMM, block ascent or the interior-point method
-        //    certify instead, from a different start, so the certified point can differ).
+        //    the objective (where it would not certify: on C and D throughout, on some fits
+        //    of A and B; ADMM, block ascent or the interior-point method certify instead,
+        //    from a different start, so the certified point can differ).
         // 18: ADMM also stops when its gap's rate over the second half of its products
         //    would not reach the tolerance within its budget (block ascent or the
         //    interior-point method certify instead; the certified point can differ).

@@ -56,8 +56,8 @@ pub struct BitStarParams {
 /// path inside the space always has positive measure there, so this is only a guard).
 const INFORMED_ATTEMPTS: u64 = 1_000_000;
 
-/// An edge-queue entry: the lexicographic key, the slot, and the slot's version when pushed.
-/// A queued edge's heap entry. The key's three costs are non-negative, so their
+/// A queued edge's heap entry: the lexicographic key, the slot, and the slot's version when
+/// pushed. The key's three costs are non-negative, so their
 /// bit patterns order as their values do and compare as integers (the heap's
 /// comparisons were a fifth of BIT*'s time with `total_cmp`).
 #[derive(Debug, Clone, Copy)]
@@ -84,7 +84,7 @@ impl PartialOrd for QEntry {
     }
 }
 impl Ord for QEntry {
-    /// Greater = popped first: the lexicographically smaller key, then the older slot.
+    /// Greater = popped first: the lexicographically smaller key, then the lower slot.
     fn cmp(&self, other: &Self) -> Ordering {
         other
             .key

@@ -1,7 +1,8 @@
 //! Nearest-neighbour queries of the planners' trees, behind one small trait.
 //!
 //! Why it is shaped this way: every planner asks the same three questions (the nearest
-//! state, the `k` nearest, all within `r`), as OMPL's `NearestNeighbors<T>` does, so they
+//! state, the `k` nearest, all within `r`), as OMPL's `NearestNeighbors<T>` does (plus two
+//! unordered forms of the `k` nearest, for callers that order them themselves), so they
 //! go through [`NearestNeighbors`] and the planners are generic over it. [`KdTree`] (the
 //! `kiddo` crate's mutable kd-tree, the default) answers them for real; [`Linear`] is the
 //! brute-force scan that tests it. (An incremental one-point-per-node kd-tree written for lp
@@ -9,8 +10,9 @@
 //! 2.9 s of CPU for BIT* at a 50k-check budget, 0.99 s against 0.92 s for all 100 planners at
 //! 10k; kiddo stayed.) Items are `u32` indices into the planner's own flat state
 //! array; results are `(squared distance, index)` pairs sorted by distance and then by
-//! index, so two implementations that agree on the set return identical vectors, and
-//! results never depend on a kd-tree's internal order. The output vectors are the caller's,
+//! index (the unordered forms: the same set in any order), so two implementations that
+//! agree on the set return identical vectors, and results never depend on a kd-tree's
+//! internal order. The output vectors are the caller's,
 //! reused across queries. Removal is by rebuilding (`clear` then `add`), which is how OMPL's
 //! RRT* prunes its tree as well.
 
@@ -184,7 +186,9 @@ pub struct KdTree<const D: usize> {
     all: Linear<D>,
     overflow: Linear<D>,
     /// The squared radius the next `k`-nearest query tries first (0: none yet), from the
-    /// last query's `k`-th distance; see [`KdTree::nearest_k_set`].
+    /// last query's `k`-th distance (set by [`KdTree::nearest_k_set`] and
+    /// `nearest_k_within`, which also reads it to choose its path). Only a hint: every
+    /// query is exact whatever it holds.
     radius2: Cell<f64>,
 }
 
@@ -257,6 +261,9 @@ impl<const D: usize> KdTree<D> {
 
     /// The next `k`-nearest query's first radius: this one's `k`-th distance, with slack.
     fn remember_radius(&self, nearest: &[(f64, u32)]) {
+        if nearest.is_empty() {
+            return; // nothing learnt (k = 0 or no points): keep the last hint
+        }
         let kth = nearest.iter().fold(0.0_f64, |m, &(d, _)| m.max(d));
         self.radius2.set(kth * RADIUS_SLACK.powf(2.0 / D as f64));
     }

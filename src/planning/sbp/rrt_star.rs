@@ -297,7 +297,7 @@ where
             t.nn.nearest_r(&x, radius, &mut nbh);
         }
         if p.use_k_nearest {
-            // A neighbour farther than `range` is never tried as the parent nor rewired
+            // A neighbour at `range` or farther is never tried as the parent nor rewired
             // (below), so it leaves now, except the nearest node, the parent of last resort.
             nbh.retain(|&(d2, j)| j == n || d2.sqrt() < range);
         }
