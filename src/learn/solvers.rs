@@ -900,13 +900,7 @@ pub(crate) fn bcd_hinge(
             gaps.push(low);
             // Passes still needed at the gap's linear rate over the last `back` checks.
             let needed = |back: usize| {
-                let rate =
-                    (low / gaps[gaps.len() - 1 - back]).powf(1.0 / (back * BCD_CHECK) as f64);
-                if rate < 1.0 {
-                    (target / low).ln() / rate.ln()
-                } else {
-                    f64::INFINITY
-                }
+                steps_to_reach(gaps[gaps.len() - 1 - back], low, back * BCD_CHECK, target)
             };
             // Early: out of reach when that rate, over about the last half of the passes,
             // needs many more passes than were spent.
@@ -1020,6 +1014,18 @@ fn bcd_block(g: &[f64], a: &[f64], losses: &[f64], q: f64, delta: &mut [f64]) ->
 /// (A rule linear in lambda did better on case C at lambda <= 0.01 but failed to certify
 /// small test problems, so it was dropped.)
 const ADMM_RHO: f64 = 0.013;
+
+/// Steps still needed for a gap that fell from `earlier` to `low` over `span` steps to
+/// reach `target` at that linear rate (infinite when it did not fall): the extrapolation
+/// behind block ascent's and ADMM's early stops.
+fn steps_to_reach(earlier: f64, low: f64, span: usize, target: f64) -> f64 {
+    let rate = (low / earlier).powf(1.0 / span as f64);
+    if rate < 1.0 {
+        (target / low).ln() / rate.ln()
+    } else {
+        f64::INFINITY
+    }
+}
 
 /// Products after which [`admm_hinge`] may stop as stalled or out of reach (see there).
 const ADMM_PROBE: usize = 100;
@@ -1160,9 +1166,8 @@ pub(crate) fn admm_hinge<D: Design>(
                 if low > ADMM_STALL * half_low {
                     break;
                 }
-                let rate = (low / half_low).powf(1.0 / (used - half_used) as f64);
-                let needed = (tol / low).ln() / rate.ln();
-                if rate < 1.0 && used as f64 + needed > budget as f64 {
+                let needed = steps_to_reach(half_low, low, used - half_used, tol);
+                if needed.is_finite() && used as f64 + needed > budget as f64 {
                     break;
                 }
             }

@@ -78,6 +78,17 @@ fn sort_results(out: &mut [(f64, u32)]) {
     out.sort_unstable_by_key(|&(d, i)| order_key(d, i));
 }
 
+/// Keeps the `k` smallest `(distance, index)` of `out`, in any order (none for `k = 0`).
+#[inline]
+fn select_k(k: usize, out: &mut Vec<(f64, u32)>) {
+    if k == 0 {
+        out.clear();
+    } else if k < out.len() {
+        out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
+        out.truncate(k);
+    }
+}
+
 /// Brute force over a flat array of points: the oracle for [`KdTree`].
 #[derive(Debug, Clone, Default)]
 pub struct Linear<const D: usize> {
@@ -93,12 +104,25 @@ impl<const D: usize> Linear<D> {
         }
     }
 
-    /// Keeps the `k` smallest `(distance, index)` of `out`, in any order.
-    fn select_k(&self, k: usize, out: &mut Vec<(f64, u32)>) {
-        if k < out.len() {
-            out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
-            out.truncate(k);
-        }
+    /// The points within squared distance `r2` (inclusive), appended to `out` unsorted.
+    fn within(&self, q: &[f64; D], r2: f64, out: &mut Vec<(f64, u32)>) {
+        out.extend(
+            self.points
+                .iter()
+                .zip(&self.indices)
+                .map(|(p, &i)| (dist2(p, q), i))
+                .filter(|&(d, _)| d <= r2),
+        );
+    }
+
+    /// Every point's `(squared distance to q, index)`, appended to `out`.
+    fn distances(&self, q: &[f64; D], out: &mut Vec<(f64, u32)>) {
+        out.extend(
+            self.points
+                .iter()
+                .zip(&self.indices)
+                .map(|(p, &i)| (dist2(p, q), i)),
+        );
     }
 }
 
@@ -130,17 +154,7 @@ impl<const D: usize> NearestNeighbors<D> for Linear<D> {
     }
 
     fn nearest_k(&self, q: &[f64; D], k: usize, out: &mut Vec<(f64, u32)>) {
-        out.clear();
-        if k == 0 {
-            return;
-        }
-        out.extend(
-            self.points
-                .iter()
-                .zip(&self.indices)
-                .map(|(p, &i)| (dist2(p, q), i)),
-        );
-        self.select_k(k, out);
+        self.nearest_k_set(q, k, out);
         sort_results(out);
     }
 
@@ -149,25 +163,13 @@ impl<const D: usize> NearestNeighbors<D> for Linear<D> {
         if k == 0 {
             return;
         }
-        out.extend(
-            self.points
-                .iter()
-                .zip(&self.indices)
-                .map(|(p, &i)| (dist2(p, q), i)),
-        );
-        self.select_k(k, out);
+        self.distances(q, out);
+        select_k(k, out);
     }
 
     fn nearest_r(&self, q: &[f64; D], r: f64, out: &mut Vec<(f64, u32)>) {
         out.clear();
-        let r2 = r * r;
-        out.extend(
-            self.points
-                .iter()
-                .zip(&self.indices)
-                .map(|(p, &i)| (dist2(p, q), i))
-                .filter(|&(d, _)| d <= r2),
-        );
+        self.within(q, r * r, out);
         sort_results(out);
     }
 }
@@ -219,14 +221,7 @@ impl<const D: usize> KdTree<D> {
                 .execute();
             out.extend(found.iter().map(|r| (r.distance, r.item)));
         }
-        let o = &self.overflow;
-        out.extend(
-            o.points
-                .iter()
-                .zip(&o.indices)
-                .map(|(p, &i)| (dist2(p, q), i))
-                .filter(|&(d, _)| d <= r2),
-        );
+        self.overflow.within(q, r2, out);
     }
 
     /// The `k` nearest (`k < len`), unsorted, as a radius query plus a selection: the
@@ -251,10 +246,7 @@ impl<const D: usize> KdTree<D> {
                 return false;
             }
         }
-        if out.len() > k {
-            out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
-            out.truncate(k);
-        }
+        select_k(k, out);
         self.remember_radius(out);
         true
     }
@@ -345,10 +337,7 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
             return;
         }
         self.tree_k(q, k, out);
-        if out.len() > k.get() {
-            out.select_nth_unstable_by_key(k.get() - 1, |&(d, i)| order_key(d, i));
-            out.truncate(k.get());
-        }
+        select_k(k.get(), out);
         self.remember_radius(out);
     }
 
@@ -360,14 +349,6 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
 
     fn nearest_k_within(&self, q: &[f64; D], k: usize, r: f64, out: &mut Vec<(f64, u32)>) {
         let r2 = r * r;
-        let select = |out: &mut Vec<(f64, u32)>| {
-            if k == 0 {
-                out.clear();
-            } else if out.len() > k {
-                out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
-                out.truncate(k);
-            }
-        };
         // Whether the ball is likely smaller than the k nearest's (from the last query's
         // k-th distance): then it is cut first and the selection has less to do.
         let last = self.radius2.get();
@@ -375,21 +356,15 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         if k.saturating_mul(4) >= self.all.len() {
             // The flat copy, as `nearest_k_set` reads it for large neighbourhoods.
             out.clear();
-            let all = &self.all;
-            out.extend(
-                all.points
-                    .iter()
-                    .zip(&all.indices)
-                    .map(|(p, &i)| (dist2(p, q), i)),
-            );
+            self.all.distances(q, out);
             if small_ball {
                 out.retain(|&(d, _)| d <= r2);
-                select(out);
+                select_k(k, out);
                 if out.len() == k {
                     self.remember_radius(out);
                 }
             } else {
-                select(out);
+                select_k(k, out);
                 self.remember_radius(out);
                 out.retain(|&(d, _)| d <= r2);
             }
@@ -403,7 +378,7 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         out.clear();
         self.within(q, r2, out);
         if out.len() > k {
-            select(out);
+            select_k(k, out);
             // The k nearest lie inside the ball now: the next query starts from them.
             self.remember_radius(out);
         }
@@ -455,56 +430,62 @@ mod tests {
         check_agree::<7, KdTree<7>>(3, 500);
     }
 
-    #[test]
-    fn unordered_sets_are_the_ordered_results() {
-        let mut rng = Rng::derive(8, "nn-set", &[]);
+    /// Grows a kd-tree and a linear scan on the same `n` random points of `[0, 2000]^2` (from
+    /// the stream `(seed, name)`), and every `every` points calls `check` with both and a
+    /// random query point.
+    fn grow_and_query(
+        (seed, name): (u64, &str),
+        n: u32,
+        every: u32,
+        mut check: impl FnMut(u32, &KdTree<2>, &Linear<2>, [f64; 2]),
+    ) {
+        let mut rng = Rng::derive(seed, name, &[]);
         let (mut kd, mut lin) = (KdTree::<2>::new(), Linear::<2>::new());
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        for i in 0..2000u32 {
+        for i in 0..n {
             let p = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
             kd.add(&p, i);
             lin.add(&p, i);
-            if i % 50 == 0 {
+            if i % every == 0 {
                 let q = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
-                for k in [1, 7, 60, 600] {
-                    lin.nearest_k(&q, k, &mut a);
-                    for nn in [&kd as &dyn NearestNeighbors<2>, &lin] {
-                        nn.nearest_k_set(&q, k, &mut b);
-                        sort_results(&mut b);
-                        assert_eq!(a, b, "k = {k}");
-                    }
-                }
+                check(i, &kd, &lin, q);
             }
         }
     }
 
     #[test]
-    fn the_k_nearest_within_a_ball_are_the_k_nearest_cut_to_it() {
-        let mut rng = Rng::derive(10, "nn-within", &[]);
-        let (mut kd, mut lin) = (KdTree::<2>::new(), Linear::<2>::new());
+    fn unordered_sets_are_the_ordered_results() {
         let (mut a, mut b) = (Vec::new(), Vec::new());
-        for i in 0..3000u32 {
-            let p = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
-            kd.add(&p, i);
-            lin.add(&p, i);
-            if i % 23 == 0 {
-                let q = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
-                // Balls inside and outside the k-th distance, in turns (the kd-tree picks
-                // its path from the last query's k-th distance), and both of its paths
-                // (a quarter of the points or more: the flat copy).
-                for k in [1, 9, 60, 250, 900] {
-                    for r in [0.0, 25.0, 120.0, 400.0, 3000.0] {
-                        lin.nearest_k(&q, k, &mut a);
-                        a.retain(|&(d, _)| d <= r * r);
-                        for nn in [&kd as &dyn NearestNeighbors<2>, &lin] {
-                            nn.nearest_k_within(&q, k, r, &mut b);
-                            sort_results(&mut b);
-                            assert_eq!(a, b, "point {i}, k = {k}, r = {r}");
-                        }
+        grow_and_query((8, "nn-set"), 2000, 50, |_, kd, lin, q| {
+            for k in [1, 7, 60, 600] {
+                lin.nearest_k(&q, k, &mut a);
+                for nn in [kd as &dyn NearestNeighbors<2>, lin] {
+                    nn.nearest_k_set(&q, k, &mut b);
+                    sort_results(&mut b);
+                    assert_eq!(a, b, "k = {k}");
+                }
+            }
+        });
+    }
+
+    #[test]
+    fn the_k_nearest_within_a_ball_are_the_k_nearest_cut_to_it() {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        grow_and_query((10, "nn-within"), 3000, 23, |i, kd, lin, q| {
+            // Balls inside and outside the k-th distance, in turns (the kd-tree picks its
+            // path from the last query's k-th distance), and both of its paths (a quarter
+            // of the points or more: the flat copy).
+            for k in [1, 9, 60, 250, 900] {
+                for r in [0.0, 25.0, 120.0, 400.0, 3000.0] {
+                    lin.nearest_k(&q, k, &mut a);
+                    a.retain(|&(d, _)| d <= r * r);
+                    for nn in [kd as &dyn NearestNeighbors<2>, lin] {
+                        nn.nearest_k_within(&q, k, r, &mut b);
+                        sort_results(&mut b);
+                        assert_eq!(a, b, "point {i}, k = {k}, r = {r}");
                     }
                 }
             }
-        }
+        });
     }
 
     #[test]

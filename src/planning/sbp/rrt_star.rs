@@ -292,14 +292,12 @@ where
             // slack keeps both inside it whatever the distances' last bits.
             let ball = range.max(inc) * (1.0 + 1e-9) + 1e-9;
             t.nn.nearest_k_within(&x, k, ball, &mut nbh);
-        } else {
-            let radius = range.min(r_rrt * (card.ln() / card).powf(1.0 / dim));
-            t.nn.nearest_r(&x, radius, &mut nbh);
-        }
-        if p.use_k_nearest {
             // A neighbour at `range` or farther is never tried as the parent nor rewired
             // (below), so it leaves now, except the nearest node, the parent of last resort.
             nbh.retain(|&(d2, j)| j == n || d2.sqrt() < range);
+        } else {
+            let radius = range.min(r_rrt * (card.ln() / card).powf(1.0 / dim));
+            t.nn.nearest_r(&x, radius, &mut nbh);
         }
         let len = nbh.len();
         inc_costs.clear();
