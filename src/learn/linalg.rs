@@ -40,114 +40,7 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
-/// `y = A x` for A of `y.len()` rows of length k, four rows at a time sharing the loads of
-/// x, four lanes each. `FMA` selects fused multiply-add (only in the AVX2 + FMA build).
-#[inline(always)]
-fn gemv_body<const FMA: bool>(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
-    let m = y.len();
-    let k4 = k - k % 4;
-    let fma = |p: f64, q: f64, acc: f64| if FMA { p.mul_add(q, acc) } else { acc + p * q };
-    let mut i = 0;
-    while i + 4 <= m {
-        let rows = [
-            &a[i * k..(i + 1) * k],
-            &a[(i + 1) * k..(i + 2) * k],
-            &a[(i + 2) * k..(i + 3) * k],
-            &a[(i + 3) * k..(i + 4) * k],
-        ];
-        let mut acc = [[0.0f64; 4]; 4];
-        let mut t = 0;
-        while t < k4 {
-            let xx = &x[t..t + 4];
-            for (r, row) in rows.iter().enumerate() {
-                let ar = &row[t..t + 4];
-                for lane in 0..4 {
-                    acc[r][lane] = fma(ar[lane], xx[lane], acc[r][lane]);
-                }
-            }
-            t += 4;
-        }
-        for (r, row) in rows.iter().enumerate() {
-            let mut v = (acc[r][0] + acc[r][2]) + (acc[r][1] + acc[r][3]);
-            for u in k4..k {
-                v += row[u] * x[u];
-            }
-            y[i + r] = v;
-        }
-        i += 4;
-    }
-    while i < m {
-        y[i] = dot(&a[i * k..(i + 1) * k], x);
-        i += 1;
-    }
-}
-
-/// `A += c x^T`, then `y = A z`, in one pass over A's rows (a coordinate method's update of
-/// one block fused with the product the next block needs: half the memory traffic).
-#[inline(always)]
-fn ger_gemv_body<const FMA: bool>(
-    a: &mut [f64],
-    k: usize,
-    c: &[f64],
-    x: &[f64],
-    z: &[f64],
-    y: &mut [f64],
-) {
-    let k4 = k - k % 4;
-    let (xh, xt) = x[..k].split_at(k4);
-    let (zh, zt) = z[..k].split_at(k4);
-    for ((row, &ci), yi) in a.chunks_exact_mut(k.max(1)).zip(c).zip(y.iter_mut()) {
-        let (rh, rt) = row.split_at_mut(k4);
-        let mut acc = [0.0f64; 4];
-        for ((rv, xv), zv) in rh
-            .chunks_exact_mut(4)
-            .zip(xh.chunks_exact(4))
-            .zip(zh.chunks_exact(4))
-        {
-            for lane in 0..4 {
-                if FMA {
-                    rv[lane] = ci.mul_add(xv[lane], rv[lane]);
-                    acc[lane] = rv[lane].mul_add(zv[lane], acc[lane]);
-                } else {
-                    rv[lane] += ci * xv[lane];
-                    acc[lane] += rv[lane] * zv[lane];
-                }
-            }
-        }
-        let mut sum = (acc[0] + acc[2]) + (acc[1] + acc[3]);
-        for ((v, &xv), &zv) in rt.iter_mut().zip(xt).zip(zt) {
-            *v += ci * xv;
-            sum += *v * zv;
-        }
-        *yi = sum;
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn ger_gemv_avx2(a: &mut [f64], k: usize, c: &[f64], x: &[f64], z: &[f64], y: &mut [f64]) {
-    ger_gemv_body::<true>(a, k, c, x, z, y)
-}
-
-/// `A += c x^T` and then `y = A z`, A row-major with `c.len()` rows of length `k`, in one pass
-/// (single-threaded).
-pub(crate) fn ger_gemv(a: &mut [f64], k: usize, c: &[f64], x: &[f64], z: &[f64], y: &mut [f64]) {
-    debug_assert!(a.len() >= c.len() * k && x.len() >= k && z.len() >= k && y.len() >= c.len());
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU supports the features the function was compiled for.
-        unsafe { ger_gemv_avx2(a, k, c, x, z, y) };
-        return;
-    }
-    ger_gemv_body::<false>(a, k, c, x, z, y)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn gemv_avx2(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
-    gemv_body::<true>(a, k, x, y)
-}
-
+/// Whether the CPU has AVX2 and FMA (the packed kernel's fast path).
 pub(crate) fn has_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -157,19 +50,6 @@ pub(crate) fn has_avx2_fma() -> bool {
     {
         false
     }
-}
-
-/// `y = A x`, A row-major with `y.len()` rows of length `k` (single-threaded: for the many
-/// small products of a coordinate method). AVX2 + FMA when the CPU has them.
-pub(crate) fn gemv(a: &[f64], k: usize, x: &[f64], y: &mut [f64]) {
-    debug_assert!(a.len() >= y.len() * k && x.len() >= k);
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU supports the features the function was compiled for.
-        unsafe { gemv_avx2(a, k, x, y) };
-        return;
-    }
-    gemv_body::<false>(a, k, x, y)
 }
 
 /// `out = A B^T`: `out[i * n + j] = sum_t a[i * k + t] * b[j * k + t]`, A `m x k`, B `n x k`.
@@ -891,42 +771,6 @@ mod tests {
         }
         let mut bad = vec![1.0, 2.0, 2.0, 1.0];
         assert!(!cholesky_blocked(&mut bad, 2));
-    }
-
-    #[test]
-    fn gemv_and_fused_rank_one_update_match_the_plain_loops() {
-        let mut s = 3;
-        for &(m, k) in &[(0usize, 5usize), (1, 1), (3, 7), (9, 13), (100, 579)] {
-            let a: Vec<f64> = (0..m * k).map(|_| lcg(&mut s)).collect();
-            let x: Vec<f64> = (0..k).map(|_| lcg(&mut s)).collect();
-            let mut y = vec![0.0; m];
-            gemv(&a, k, &x, &mut y);
-            for i in 0..m {
-                let want: f64 = (0..k).map(|t| a[i * k + t] * x[t]).sum();
-                assert!((y[i] - want).abs() <= 1e-12 * (k as f64), "{m}x{k} row {i}");
-            }
-            let c: Vec<f64> = (0..m)
-                .map(|i| if i % 3 == 1 { 0.0 } else { lcg(&mut s) })
-                .collect();
-            let z: Vec<f64> = (0..k).map(|_| lcg(&mut s)).collect();
-            let (mut fused, mut yz) = (a.clone(), vec![0.0; m]);
-            ger_gemv(&mut fused, k, &c, &x, &z, &mut yz);
-            for i in 0..m {
-                let mut want_y = 0.0;
-                for t in 0..k {
-                    let want = a[i * k + t] + c[i] * x[t];
-                    assert!(
-                        (fused[i * k + t] - want).abs() <= 1e-15,
-                        "{m}x{k} ({i},{t})"
-                    );
-                    want_y += want * z[t];
-                }
-                assert!(
-                    (yz[i] - want_y).abs() <= 1e-12 * (k as f64),
-                    "{m}x{k} row {i}"
-                );
-            }
-        }
     }
 
     #[test]

@@ -40,7 +40,8 @@ use super::active_set::{
     active_set_hinge, face_target, projected_search, ACTIVE_SET_INTERPOLATING, ACTIVE_SET_MAX_STEP,
 };
 use super::design::{Design, EnvDesign};
-use super::linalg::{dot, gemv, ger_gemv};
+use super::gemm::gemm_nt_acc;
+use super::linalg::dot;
 use super::metrics::SplitMix64;
 
 crate::named_enum! {
@@ -785,7 +786,8 @@ const BCD_HOPELESS: f64 = 4.0;
 /// `delta_j = clip(t + (1 + s_ij) / q, -a_ij, l_ij - a_ij)` where `t = mean_j delta_j`, a
 /// monotone one-dimensional equation ([`bcd_block`]). One pass over all environments (in a
 /// fresh seeded random order each time) costs one product pair (`s_i = U z_i` and the
-/// rank-one update of U, fused with the next environment's product). The
+/// rank-one update of U), computed in batches of [`BCD_BATCH`] environments
+/// ([`bcd_batch`]) with the same scores a one-by-one pass sees. The
 /// ascent is monotone and converges linearly (Luo and Tseng 1992); unlike the interior-point
 /// method its cost per pass does not grow with the number of pairs at the hinge's kink,
 /// which is what makes small lambda cheap. Every [`BCD_CHECK`] passes, U is recomputed
@@ -805,7 +807,6 @@ pub(crate) fn bcd_hinge(
 ) -> Solution {
     let (n, l, r) = (d.n, d.l, d.r);
     let (m, p) = (n * l, l * r);
-    let losses = &d.losses;
     let unit = 2.0 * (n * l * r) as f64;
     // ||z_i||^2, the Gram matrix's diagonal.
     let sqnorm: Vec<f64> = (0..n).map(|i| d.gram[i * n + i]).collect();
@@ -821,7 +822,7 @@ pub(crate) fn bcd_hinge(
     }
     let mut best_w = vec![0.0; p];
     let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut sc);
-    let (mut g, mut delta, mut coef) = (vec![0.0; l], vec![0.0; l], vec![0.0; l]);
+    let mut scratch = BatchScratch::new(l, r);
     // Environments with a zero feature vector cannot move their duals' scores: left out.
     let mut order: Vec<usize> = (0..n).filter(|&i| sqnorm[i] > 0.0).collect();
     let mut rng = SplitMix64::new(0x6c70_6263_6400_0001);
@@ -838,29 +839,8 @@ pub(crate) fn bcd_hinge(
             let j = (rng.next_u64() % (k as u64 + 1)) as usize;
             order.swap(k, j);
         }
-        // g holds U z_i for the next environment: the update of one block and the product
-        // the next needs share a pass over U.
-        gemv(&u, r, &d.z[order[0] * r..(order[0] + 1) * r], &mut g);
-        for p in 0..order.len() {
-            let i = order[p];
-            let zi = &d.z[i * r..(i + 1) * r];
-            g.iter_mut().for_each(|v| *v += 1.0);
-            let q = sqnorm[i] / lambda;
-            let ai = &mut a[i * l..(i + 1) * l];
-            let moved = bcd_block(&g, ai, &losses[i * l..(i + 1) * l], q, &mut delta);
-            // The next environment's z (the last one's product is not used).
-            let next = order.get(p + 1);
-            let zn = next.map_or(zi, |&k| &d.z[k * r..(k + 1) * r]);
-            if moved {
-                let mean = delta.iter().sum::<f64>() / l as f64;
-                for j in 0..l {
-                    ai[j] += delta[j];
-                    coef[j] = -(delta[j] - mean) / lambda;
-                }
-                ger_gemv(&mut u, r, &coef, zi, zn, &mut g);
-            } else if next.is_some() {
-                gemv(&u, r, zn, &mut g);
-            }
+        for batch in order.chunks(BCD_BATCH) {
+            bcd_batch(d, lambda, batch, &mut a, &mut u, &mut scratch);
         }
         epoch += 1;
         work += unit;
@@ -924,6 +904,104 @@ pub(crate) fn bcd_hinge(
         objective: best,
         iterations: products(work, unit),
         converged,
+    }
+}
+
+/// Environments [`bcd_hinge`] visits per batch: their blocks are solved one after the
+/// other exactly as in a plain pass, but `U` is read for all their scores at once and
+/// updated once per batch (two products through the register-tiled kernel instead of a
+/// matrix-vector pass and a rank-one update per environment, which read and write all of
+/// `U` each time).
+const BCD_BATCH: usize = 16;
+
+/// Buffers of [`bcd_batch`].
+struct BatchScratch {
+    /// The batch's feature rows, `b x r`, and their transpose, `r x b`.
+    zb: Vec<f64>,
+    zbt: Vec<f64>,
+    /// `U z_q` for the batch at its start, `l x b`.
+    gb: Vec<f64>,
+    /// The batch's updates of `U`, `l x b` (column q: environment q's centred step / -lambda).
+    cb: Vec<f64>,
+    /// The batch's Gram matrix, `b x b`.
+    kb: Vec<f64>,
+    g: Vec<f64>,
+    delta: Vec<f64>,
+}
+
+impl BatchScratch {
+    fn new(l: usize, r: usize) -> Self {
+        let b = BCD_BATCH;
+        BatchScratch {
+            zb: vec![0.0; b * r],
+            zbt: vec![0.0; r * b],
+            gb: vec![0.0; l * b],
+            cb: vec![0.0; l * b],
+            kb: vec![0.0; b * b],
+            g: vec![0.0; l],
+            delta: vec![0.0; l],
+        }
+    }
+}
+
+/// One batch of [`bcd_hinge`]'s pass: for each environment of `batch` in turn, its block's
+/// exact maximiser ([`bcd_block`]) at the scores `U z_i` that every earlier environment's
+/// update has moved, then `U += C Z_b` for the whole batch. The scores are exact: those of
+/// `U` at the batch's start plus, for each earlier environment q of the batch, its update
+/// column times `z_q . z_i`.
+fn bcd_batch(
+    d: &EnvDesign,
+    lambda: f64,
+    batch: &[usize],
+    a: &mut [f64],
+    u: &mut [f64],
+    s: &mut BatchScratch,
+) {
+    let (l, r, b) = (d.l, d.r, batch.len());
+    for (q, &i) in batch.iter().enumerate() {
+        s.zb[q * r..(q + 1) * r].copy_from_slice(&d.z[i * r..(i + 1) * r]);
+    }
+    let zb = &s.zb[..b * r];
+    let gb = &mut s.gb[..l * b];
+    gb.fill(0.0);
+    gemm_nt_acc((l, b, r), 1.0, (u, r), (zb, r), (gb, b));
+    for q in 0..b {
+        for q2 in 0..q {
+            s.kb[q * b + q2] = dot(&zb[q * r..(q + 1) * r], &zb[q2 * r..(q2 + 1) * r]);
+        }
+    }
+    let cb = &mut s.cb[..l * b];
+    let mut moved_any = false;
+    for (q, &i) in batch.iter().enumerate() {
+        let kq = &s.kb[q * b..q * b + q];
+        for j in 0..l {
+            let row = &cb[j * b..j * b + q];
+            s.g[j] = 1.0 + gb[j * b + q] + dot(row, kq);
+        }
+        let qi = d.gram[i * d.n + i] / lambda;
+        let ai = &mut a[i * l..(i + 1) * l];
+        let losses = &d.losses[i * l..(i + 1) * l];
+        if bcd_block(&s.g, ai, losses, qi, &mut s.delta) {
+            moved_any = true;
+            let mean = s.delta.iter().sum::<f64>() / l as f64;
+            for j in 0..l {
+                ai[j] += s.delta[j];
+                cb[j * b + q] = -(s.delta[j] - mean) / lambda;
+            }
+        } else {
+            for j in 0..l {
+                cb[j * b + q] = 0.0;
+            }
+        }
+    }
+    if moved_any {
+        let zbt = &mut s.zbt[..r * b];
+        for q in 0..b {
+            for t in 0..r {
+                zbt[t * b + q] = zb[q * r + t];
+            }
+        }
+        gemm_nt_acc((l, r, b), 1.0, (cb, b), (zbt, b), (u, r));
     }
 }
 
@@ -1658,6 +1736,66 @@ mod tests {
             let rhs = dot(&dir, &tmp);
             assert!((lhs - rhs).abs() <= 1e-10 * lhs.abs().max(1.0));
         }
+    }
+
+    #[test]
+    fn batched_block_ascent_sees_the_scores_of_a_one_by_one_pass() {
+        // Three passes of bcd_hinge's batches (several full batches and a partial one)
+        // against the same passes one environment at a time with plain loops: the same
+        // duals and the same U, up to rounding.
+        let mut g = SplitMix64::new(17);
+        let (n, l, d, lambda) = (2 * BCD_BATCH + 5, 5usize, 8usize, 0.3);
+        let costs: Vec<f64> = (0..n * l).map(|_| 4.0 * g.next_f64()).collect();
+        let losses = marginal_losses(&costs, l, &vec![f64::INFINITY; n]).unwrap();
+        let rows: Vec<usize> = (0..n).collect();
+        let x: Vec<f64> = (0..n * d).map(|_| g.next_f64() - 0.5).collect();
+        let phi = Phi::Env { n, d, x: &x };
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        let des = Reduced::env(&phi, &std, &losses, l, &rows).design;
+        let r = des.r;
+        let (mut a, mut u) = (vec![0.0; n * l], vec![0.0; l * r]);
+        let (mut a1, mut u1) = (a.clone(), u.clone());
+        let mut scratch = BatchScratch::new(l, r);
+        let (mut gv, mut delta) = (vec![0.0; l], vec![0.0; l]);
+        let mut moved = 0;
+        for pass in 0..3 {
+            let mut order: Vec<usize> = (0..n).collect();
+            order.rotate_left(7 * pass);
+            for batch in order.chunks(BCD_BATCH) {
+                bcd_batch(&des, lambda, batch, &mut a, &mut u, &mut scratch);
+            }
+            for &i in &order {
+                let zi = &des.z[i * r..(i + 1) * r];
+                for j in 0..l {
+                    gv[j] = 1.0 + (0..r).map(|t| u1[j * r + t] * zi[t]).sum::<f64>();
+                }
+                let q = dot(zi, zi) / lambda;
+                let ai = &mut a1[i * l..(i + 1) * l];
+                if bcd_block(&gv, ai, &des.losses[i * l..(i + 1) * l], q, &mut delta) {
+                    moved += 1;
+                    let mean = delta.iter().sum::<f64>() / l as f64;
+                    for j in 0..l {
+                        ai[j] += delta[j];
+                        for t in 0..r {
+                            u1[j * r + t] -= (delta[j] - mean) / lambda * zi[t];
+                        }
+                    }
+                }
+            }
+            for (k, (x, y)) in a.iter().zip(&a1).enumerate() {
+                assert!(
+                    (x - y).abs() <= 1e-10 * (1.0 + y.abs()),
+                    "pass {pass} a[{k}]: {x} vs {y}"
+                );
+            }
+            for (k, (x, y)) in u.iter().zip(&u1).enumerate() {
+                assert!(
+                    (x - y).abs() <= 1e-10 * (1.0 + y.abs()),
+                    "pass {pass} u[{k}]: {x} vs {y}"
+                );
+            }
+        }
+        assert!(moved > n, "only {moved} blocks moved");
     }
 
     #[test]

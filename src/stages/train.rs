@@ -245,7 +245,10 @@ impl StageImpl for TrainLevel {
         // 18: ADMM also stops when its gap's rate over the second half of its products
         //    would not reach the tolerance within its budget (block ascent or the
         //    interior-point method certify instead; the certified point can differ).
-        18
+        // 19: block ascent reads and updates U once per batch of 16 environments (two
+        //    register-tiled products) with the same scores as one by one; rounding
+        //    differs, so the certified point can differ.
+        19
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
