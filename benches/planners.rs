@@ -29,6 +29,7 @@
 //!   "length":2134.5,"checks":10000,"time_s":0.0012,"first_solution_checks":1234,
 //!   "first_solution_time_s":0.0002,"progress":[[checks,best_length],...]}`.
 //! - `LP_PLANNERS_FAMILIES=RRTstar,BITstar`: only these families (OMPL names).
+//! - `LP_PLANNERS_CONFIGS=3,4`: only these configurations (1-10) of each family.
 //! - `LP_PLANNERS_NN`: the nearest-neighbour structure, `kdtree` (default, kiddo) or `linear`
 //!   (both give identical plans; only the speed differs). (A uniform grid of buckets was
 //!   measured too: faster than kiddo only for LBT-RRT, 73 against 82 ms a plan at 134k
@@ -425,10 +426,20 @@ fn main() {
         (path, std::io::BufWriter::new(f))
     });
 
+    // Configurations 1..10 within each family (Table 11's numbering).
+    let configs: Option<Vec<usize>> = var("LP_PLANNERS_CONFIGS").map(|list| {
+        list.split(',')
+            .map(|c| match c.trim().parse() {
+                Ok(c @ 1..=10) => c,
+                _ => die(format!("bad configuration {c} in LP_PLANNERS_CONFIGS (1-10)")),
+            })
+            .collect()
+    });
     let library: Vec<(usize, lp::planning::sbp::PlannerSpec)> = table11()
         .into_iter()
         .enumerate()
         .filter(|(_, s)| families.as_ref().is_none_or(|f| f.contains(&s.family())))
+        .filter(|(i, _)| configs.as_ref().is_none_or(|c| c.contains(&(i % 10 + 1))))
         .collect();
     // The exact shortest paths, for the reader's reference.
     let optimum: Vec<f64> = envs
