@@ -587,8 +587,9 @@ const NEWTON_BUDGET: usize = 300;
 /// cases C and D, where it never certifies, the gap stays far above it through all 300
 /// (385-453 times on D at lambda >= 10, about 2,000 times on C at lambda = 1), and ADMM,
 /// block ascent or the interior-point method certify instead. (It also fires on some fits
-/// of A and B where Newton-CG did not certify either.)
-const NEWTON_PROBE: usize = 100;
+/// of A and B where Newton-CG did not certify either.) Version 17 probed at 100; 50 keeps
+/// a margin over the 40 and cut D's level 1 from 33.4 to 30.5 s (version 20).
+const NEWTON_PROBE: usize = 50;
 
 /// Products ADMM gets before [`hinge_fast`] hands over to block ascent (phi(x)) or the
 /// interior-point method: ADMM certifies quickly at large lambda or not at all (on case C's

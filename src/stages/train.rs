@@ -248,7 +248,9 @@ impl StageImpl for TrainLevel {
         // 19: block ascent reads and updates U once per batch of 16 environments (two
         //    register-tiled products) with the same scores as one by one; rounding
         //    differs, so the certified point can differ.
-        19
+        // 20: Newton-CG gives up after 50 products instead of 100 when its gap has never
+        //    fallen below the objective (the certified point can differ).
+        20
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
