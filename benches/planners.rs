@@ -431,7 +431,9 @@ fn main() {
         list.split(',')
             .map(|c| match c.trim().parse() {
                 Ok(c @ 1..=10) => c,
-                _ => die(format!("bad configuration {c} in LP_PLANNERS_CONFIGS (1-10)")),
+                _ => die(format!(
+                    "bad configuration {c} in LP_PLANNERS_CONFIGS (1-10)"
+                )),
             })
             .collect()
     });

@@ -65,21 +65,30 @@ impl Ord for Entry {
     }
 }
 
+/// An edge of [`DynamicSssp`]: its ends, weight, whether it is still alive, and the next
+/// edges of its tail's out-list and its head's in-list.
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    from: u32,
+    to: u32,
+    w: f64,
+    alive: bool,
+    next_out: u32,
+    next_in: u32,
+}
+
 /// OMPL's `DynamicSSSP` (Ramalingam & Reps): single-source shortest paths from vertex 0 under
 /// edge insertions and deletions. Edges live in a slab with per-vertex out- and in-lists
-/// (singly linked; a deleted edge is marked dead and skipped).
+/// (singly linked, newest first; a deleted edge is marked dead, leaves its out-list at once
+/// and its in-list when a walk meets it).
 #[derive(Debug, Default)]
 struct DynamicSssp {
     dist: Vec<f64>,
     parent: Vec<u32>,
     out_head: Vec<u32>,
     in_head: Vec<u32>,
-    e_from: Vec<u32>,
-    e_to: Vec<u32>,
-    e_w: Vec<f64>,
-    e_alive: Vec<bool>,
-    e_next_out: Vec<u32>,
-    e_next_in: Vec<u32>,
+    /// The edge slab, one record per edge (a list walk reads one record per edge).
+    edges: Vec<Edge>,
     heap: BinaryHeap<Entry>,
     mark: Vec<u32>,
     generation: u32,
@@ -108,13 +117,15 @@ impl DynamicSssp {
     /// Inserts `v -> w` and propagates improved distances; with `collect`, appends the
     /// vertices whose distance changed to `affected`.
     fn add_edge(&mut self, v: u32, w: u32, weight: f64, collect: bool, affected: &mut Vec<u32>) {
-        let e = self.e_from.len() as u32;
-        self.e_from.push(v);
-        self.e_to.push(w);
-        self.e_w.push(weight);
-        self.e_alive.push(true);
-        self.e_next_out.push(self.out_head[v as usize]);
-        self.e_next_in.push(self.in_head[w as usize]);
+        let e = self.edges.len() as u32;
+        self.edges.push(Edge {
+            from: v,
+            to: w,
+            w: weight,
+            alive: true,
+            next_out: self.out_head[v as usize],
+            next_in: self.in_head[w as usize],
+        });
         self.out_head[v as usize] = e;
         self.in_head[w as usize] = e;
         let (vi, wi) = (v as usize, w as usize);
@@ -137,32 +148,42 @@ impl DynamicSssp {
             if collect {
                 affected.push(u);
             }
+            // Out-lists hold live edges only (see `remove_edge`).
             let mut e = self.out_head[ui];
             while e != NONE {
-                let ei = e as usize;
-                if self.e_alive[ei] {
-                    let x = self.e_to[ei] as usize;
-                    let nd = self.dist[ui] + self.e_w[ei];
-                    if nd < self.dist[x] {
-                        self.dist[x] = nd;
-                        self.parent[x] = u;
-                        self.heap.push(Entry(nd, x as u32));
-                    }
+                let edge = self.edges[e as usize];
+                debug_assert!(edge.alive);
+                let x = edge.to as usize;
+                let nd = self.dist[ui] + edge.w;
+                if nd < self.dist[x] {
+                    self.dist[x] = nd;
+                    self.parent[x] = u;
+                    self.heap.push(Entry(nd, x as u32));
                 }
-                e = self.e_next_out[ei];
+                e = edge.next_out;
             }
         }
     }
 
     /// Deletes every `v -> w` edge and repairs the distances of `w`'s shortest-path subtree.
     fn remove_edge(&mut self, v: u32, w: u32, collect: bool, affected: &mut Vec<u32>) {
-        let mut e = self.out_head[v as usize];
+        // Dead edges leave v's out-list now (the others keep their order) and w's in-list
+        // when a walk next meets them.
+        let (mut prev, mut e) = (NONE, self.out_head[v as usize]);
         while e != NONE {
             let ei = e as usize;
-            if self.e_to[ei] == w {
-                self.e_alive[ei] = false;
+            let next = self.edges[ei].next_out;
+            if self.edges[ei].to == w {
+                self.edges[ei].alive = false;
+                if prev == NONE {
+                    self.out_head[v as usize] = next;
+                } else {
+                    self.edges[prev as usize].next_out = next;
+                }
+            } else {
+                prev = e;
             }
-            e = self.e_next_out[ei];
+            e = next;
         }
         if self.parent[w as usize] != v {
             return;
@@ -179,15 +200,14 @@ impl DynamicSssp {
             head += 1;
             let mut e = self.out_head[u as usize];
             while e != NONE {
-                let ei = e as usize;
-                if self.e_alive[ei] {
-                    let x = self.e_to[ei];
-                    if self.parent[x as usize] == u && self.mark[x as usize] != g {
-                        self.mark[x as usize] = g;
-                        work.push(x);
-                    }
+                let edge = self.edges[e as usize];
+                debug_assert!(edge.alive);
+                let x = edge.to;
+                if self.parent[x as usize] == u && self.mark[x as usize] != g {
+                    self.mark[x as usize] = g;
+                    work.push(x);
                 }
-                e = self.e_next_out[ei];
+                e = edge.next_out;
             }
         }
         // Phase 2: best entry from outside the subtree, then Dijkstra inside it.
@@ -197,20 +217,26 @@ impl DynamicSssp {
         }
         for &a in &work {
             let ai = a as usize;
-            let mut e = self.in_head[ai];
+            let (mut prev, mut e) = (NONE, self.in_head[ai]);
             while e != NONE {
                 let ei = e as usize;
-                if self.e_alive[ei] {
-                    let b = self.e_from[ei] as usize;
+                let next = self.edges[ei].next_in;
+                if self.edges[ei].alive {
+                    let b = self.edges[ei].from as usize;
                     if self.mark[b] != g {
-                        let nd = self.dist[b] + self.e_w[ei];
+                        let nd = self.dist[b] + self.edges[ei].w;
                         if nd < self.dist[ai] {
                             self.dist[ai] = nd;
                             self.parent[ai] = b as u32;
                         }
                     }
+                    prev = e;
+                } else if prev == NONE {
+                    self.in_head[ai] = next;
+                } else {
+                    self.edges[prev as usize].next_in = next;
                 }
-                e = self.e_next_in[ei];
+                e = next;
             }
             if self.dist[ai].is_finite() {
                 self.heap.push(Entry(self.dist[ai], a));
@@ -553,11 +579,11 @@ mod tests {
         let mut d = vec![f64::INFINITY; n];
         d[0] = 0.0;
         for _ in 0..n {
-            for e in 0..g.e_from.len() {
-                if g.e_alive[e] {
-                    let (a, b) = (g.e_from[e] as usize, g.e_to[e] as usize);
-                    if d[a] + g.e_w[e] < d[b] {
-                        d[b] = d[a] + g.e_w[e];
+            for e in 0..g.edges.len() {
+                if g.edges[e].alive {
+                    let (a, b) = (g.edges[e].from as usize, g.edges[e].to as usize);
+                    if d[a] + g.edges[e].w < d[b] {
+                        d[b] = d[a] + g.edges[e].w;
                     }
                 }
             }
