@@ -294,7 +294,11 @@ where
             t.nn.nearest_k_within(&x, k, ball, &mut nbh);
             // A neighbour at `range` or farther is never tried as the parent nor rewired
             // (below), so it leaves now, except the nearest node, the parent of last resort.
-            nbh.retain(|&(d2, j)| j == n || d2.sqrt() < range);
+            // The test is `sqrt(d2) < range`, as below; squared distances clear of range^2 by
+            // far more than rounding decide it without the square root.
+            let range2 = range * range;
+            let (lo2, hi2) = (range2 * (1.0 - 1e-12), range2 * (1.0 + 1e-12));
+            nbh.retain(|&(d2, j)| j == n || d2 < lo2 || (d2 <= hi2 && d2.sqrt() < range));
         } else {
             let radius = range.min(r_rrt * (card.ln() / card).powf(1.0 / dim));
             t.nn.nearest_r(&x, radius, &mut nbh);
