@@ -335,7 +335,8 @@ where
             let i = (key & 0xffff_ffff) as usize;
             let j = nbh[i].1;
             let js = t.states[j as usize];
-            if j == n || ((!p.use_k_nearest || inc_costs[i] < range) && si.check_motion(&js, &x)) {
+            // Every neighbour but the nearest node lies within range (the cut above).
+            if j == n || si.check_motion(&js, &x) {
                 parent = j;
                 m_inc = inc_costs[i];
                 m_cost = costs[i];
@@ -368,6 +369,7 @@ where
             if new_cost < t.cost[j as usize] {
                 let motion_valid = if valid[i] == 0 {
                     let js = t.states[j as usize];
+                    // Only the nearest node can lie at range or beyond (k-nearest).
                     (!p.use_k_nearest || inc_costs[i] < range) && si.check_motion(&x, &js)
                 } else {
                     valid[i] == 1
