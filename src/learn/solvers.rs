@@ -809,8 +809,6 @@ pub(crate) fn bcd_hinge(
     let (n, l, r) = (d.n, d.l, d.r);
     let (m, p) = (n * l, l * r);
     let unit = 2.0 * (n * l * r) as f64;
-    // ||z_i||^2, the Gram matrix's diagonal.
-    let sqnorm: Vec<f64> = (0..n).map(|i| d.gram[i * n + i]).collect();
     let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
     // From the given feasible duals (their U costs one product pair), or from 0.
     let mut a = vec![0.0; m];
@@ -825,7 +823,7 @@ pub(crate) fn bcd_hinge(
     let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut sc);
     let mut scratch = BatchScratch::new(l, r);
     // Environments with a zero feature vector cannot move their duals' scores: left out.
-    let mut order: Vec<usize> = (0..n).filter(|&i| sqnorm[i] > 0.0).collect();
+    let mut order: Vec<usize> = (0..n).filter(|&i| d.gram[i * n + i] > 0.0).collect();
     let mut rng = SplitMix64::new(0x6c70_6263_6400_0001);
     let mut face = vec![0.0; m];
     let mut converged = false;
@@ -924,8 +922,8 @@ struct BatchScratch {
     gb: Vec<f64>,
     /// The batch's updates of `U`, `l x b` (column q: environment q's centred step / -lambda).
     cb: Vec<f64>,
-    /// The batch's Gram matrix, `b x b`.
-    kb: Vec<f64>,
+    /// One environment's `z_q . z_i` for the earlier environments q of the batch.
+    kq: Vec<f64>,
     g: Vec<f64>,
     delta: Vec<f64>,
 }
@@ -938,7 +936,7 @@ impl BatchScratch {
             zbt: vec![0.0; r * b],
             gb: vec![0.0; l * b],
             cb: vec![0.0; l * b],
-            kb: vec![0.0; b * b],
+            kq: vec![0.0; b],
             g: vec![0.0; l],
             delta: vec![0.0; l],
         }
@@ -949,7 +947,7 @@ impl BatchScratch {
 /// exact maximiser ([`bcd_block`]) at the scores `U z_i` that every earlier environment's
 /// update has moved, then `U += C Z_b` for the whole batch. The scores are exact: those of
 /// `U` at the batch's start plus, for each earlier environment q of the batch, its update
-/// column times `z_q . z_i`.
+/// column times `z_q . z_i` (the design's Gram matrix).
 fn bcd_batch(
     d: &EnvDesign,
     lambda: f64,
@@ -966,20 +964,19 @@ fn bcd_batch(
     let gb = &mut s.gb[..l * b];
     gb.fill(0.0);
     gemm_nt_acc((l, b, r), 1.0, (u, r), (zb, r), (gb, b));
-    for q in 0..b {
-        for q2 in 0..q {
-            s.kb[q * b + q2] = dot(&zb[q * r..(q + 1) * r], &zb[q2 * r..(q2 + 1) * r]);
-        }
-    }
     let cb = &mut s.cb[..l * b];
     let mut moved_any = false;
     for (q, &i) in batch.iter().enumerate() {
-        let kq = &s.kb[q * b..q * b + q];
+        let gram_i = &d.gram[i * d.n..(i + 1) * d.n];
+        for (k, &e) in s.kq.iter_mut().zip(&batch[..q]) {
+            *k = gram_i[e];
+        }
+        let kq = &s.kq[..q];
         for j in 0..l {
             let row = &cb[j * b..j * b + q];
             s.g[j] = 1.0 + gb[j * b + q] + dot(row, kq);
         }
-        let qi = d.gram[i * d.n + i] / lambda;
+        let qi = gram_i[i] / lambda;
         let ai = &mut a[i * l..(i + 1) * l];
         let losses = &d.losses[i * l..(i + 1) * l];
         if bcd_block(&s.g, ai, losses, qi, &mut s.delta) {

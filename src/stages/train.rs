@@ -250,7 +250,9 @@ impl StageImpl for TrainLevel {
         //    differs, so the certified point can differ.
         // 20: Newton-CG gives up after 50 products instead of 100 when its gap has never
         //    fallen below the objective (the certified point can differ).
-        20
+        // 21: block ascent's batches read `z_q . z_i` from the design's Gram matrix
+        //    instead of recomputing them (rounding differs).
+        21
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
