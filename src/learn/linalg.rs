@@ -67,6 +67,12 @@ pub(crate) fn gemm_nt(a: &[f64], m: usize, b: &[f64], n: usize, k: usize, out: &
 /// Transpose of a row-major `m x n` matrix.
 pub(crate) fn transpose(a: &[f64], m: usize, n: usize) -> Vec<f64> {
     let mut t = vec![0.0; m * n];
+    transpose_into(a, m, n, &mut t);
+    t
+}
+
+/// [`transpose`] into `t` (its first `m * n` values), for callers that reuse a buffer.
+pub(crate) fn transpose_into(a: &[f64], m: usize, n: usize, t: &mut [f64]) {
     const B: usize = 32;
     for i0 in (0..m).step_by(B) {
         for j0 in (0..n).step_by(B) {
@@ -77,7 +83,6 @@ pub(crate) fn transpose(a: &[f64], m: usize, n: usize) -> Vec<f64> {
             }
         }
     }
-    t
 }
 
 /// Eigendecomposition of a symmetric `n x n` matrix (row-major; only symmetry is assumed).

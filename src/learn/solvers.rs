@@ -41,7 +41,7 @@ use super::active_set::{
 };
 use super::design::{Design, EnvDesign};
 use super::gemm::gemm_nt_acc;
-use super::linalg::dot;
+use super::linalg::{dot, transpose_into};
 use super::metrics::SplitMix64;
 
 crate::named_enum! {
@@ -994,11 +994,7 @@ fn bcd_batch(
     }
     if moved_any {
         let zbt = &mut s.zbt[..r * b];
-        for q in 0..b {
-            for t in 0..r {
-                zbt[t * b + q] = zb[q * r + t];
-            }
-        }
+        transpose_into(zb, b, r, zbt);
         gemm_nt_acc((l, r, b), 1.0, (cb, b), (zbt, b), (u, r));
     }
 }
