@@ -187,9 +187,9 @@ fn pack<const W: usize>(
 }
 
 /// `C += sum_t a_t b_t^T` for one A and one B micro-panel, into the `mr x nr` corner of the
-/// tile at the start of `c` (row stride `ldc`). With AVX2 a whole tile is added in
-/// registers; an edge tile, or any tile on a CPU without AVX2, through a buffer. Both add
-/// the tile's sums to C's values, the same additions either way.
+/// tile at the start of `c` (row stride `ldc`). With AVX2 the tile is added in registers
+/// (an edge tile through masked loads and stores); on a CPU without AVX2, through a
+/// buffer. Both add the tile's sums to C's values, the same additions either way.
 #[inline]
 fn tile_acc(
     fma: bool,
@@ -200,12 +200,13 @@ fn tile_acc(
     (mr, nr): (usize, usize),
 ) {
     #[cfg(target_arch = "x86_64")]
-    if fma && mr == MR && nr == NR {
-        // The AVX2 kernel reads kc * MR and kc * NR values and writes MR rows of NR.
-        assert!(ap.len() >= kc * MR && bp.len() >= kc * NR && c.len() >= (MR - 1) * ldc + NR);
+    if fma && mr <= MR && nr <= NR {
+        // The AVX2 kernel reads kc * MR and kc * NR values and writes mr rows of nr.
+        assert!(ap.len() >= kc * MR && bp.len() >= kc * NR);
+        assert!(mr > 0 && nr > 0 && c.len() >= (mr - 1) * ldc + nr);
         // SAFETY: the CPU has AVX2 and FMA (the caller passes `has_avx2_fma()`), and the
         // lengths were asserted above.
-        unsafe { micro_tile_acc_avx2(kc, ap, bp, c.as_mut_ptr(), ldc) };
+        unsafe { micro_tile_acc_avx2(kc, ap, bp, (c.as_mut_ptr(), ldc), (mr, nr)) };
         return;
     }
     let tile = micro_tile(fma, kc, ap, bp);
@@ -273,17 +274,41 @@ unsafe fn micro_tile_avx2(kc: usize, ap: &[f64], bp: &[f64]) -> [f64; MR * NR] {
     out
 }
 
-/// [`micro_tile_avx2`] added into C's `MR x NR` tile at `c` (row stride `ldc`) in
-/// registers: `c + sum`, the addition the buffered path makes.
+/// [`micro_tile_avx2`] added into the `mr x nr` corner of C's tile at `c` (row stride
+/// `ldc`) in registers: `c + sum`, the addition the buffered path makes. An edge tile
+/// (`mr < MR` or `nr < NR`) loads and stores only its live values (masked columns).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn micro_tile_acc_avx2(kc: usize, ap: &[f64], bp: &[f64], c: *mut f64, ldc: usize) {
+unsafe fn micro_tile_acc_avx2(
+    kc: usize,
+    ap: &[f64],
+    bp: &[f64],
+    (c, ldc): (*mut f64, usize),
+    (mr, nr): (usize, usize),
+) {
     let acc = tile_sums_avx2(kc, ap.as_ptr(), bp.as_ptr());
-    for (r, row) in acc.iter().enumerate() {
-        // SAFETY (caller): C holds (MR - 1) * ldc + NR values from `c`.
+    if nr == NR {
+        for (r, row) in acc.iter().take(mr).enumerate() {
+            // SAFETY (caller): C holds (mr - 1) * ldc + NR values from `c`.
+            let p = c.add(r * ldc);
+            _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), row[0]));
+            _mm256_storeu_pd(p.add(4), _mm256_add_pd(_mm256_loadu_pd(p.add(4)), row[1]));
+        }
+        return;
+    }
+    // Lanes of the two vectors that hold live columns (all bits set where live).
+    let lane = |j: usize| if j < nr { -1i64 } else { 0 };
+    let m0 = _mm256_setr_epi64x(lane(0), lane(1), lane(2), lane(3));
+    let m1 = _mm256_setr_epi64x(lane(4), lane(5), lane(6), lane(7));
+    for (r, row) in acc.iter().take(mr).enumerate() {
+        // SAFETY (caller): C holds (mr - 1) * ldc + nr values from `c`; masked lanes are
+        // neither read nor written.
         let p = c.add(r * ldc);
-        _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), row[0]));
-        _mm256_storeu_pd(p.add(4), _mm256_add_pd(_mm256_loadu_pd(p.add(4)), row[1]));
+        _mm256_maskstore_pd(p, m0, _mm256_add_pd(_mm256_maskload_pd(p, m0), row[0]));
+        if nr > 4 {
+            let q = p.add(4);
+            _mm256_maskstore_pd(q, m1, _mm256_add_pd(_mm256_maskload_pd(q, m1), row[1]));
+        }
     }
 }
 
@@ -332,6 +357,92 @@ impl<const W: usize> Packed<W> {
     fn slice(&self, pc: usize, kc: usize) -> &[f64] {
         let width = Self::width(self.rows);
         &self.data[width * pc..width * (pc + kc)]
+    }
+
+    /// Packs `src` (`rows x k`, row stride `ld`, the shape this operand was made with)
+    /// into this operand's storage again, without allocating.
+    pub(crate) fn repack(&mut self, src: &[f64], ld: usize) {
+        let (rows, k) = (self.rows, self.k);
+        assert!(rows == 0 || k == 0 || (src.len() >= (rows - 1) * ld + k && ld >= k));
+        let width = Self::width(rows);
+        let mut pc = 0;
+        while pc < k {
+            let kc = KC.min(k - pc);
+            let dst = &mut self.data[width * pc..width * (pc + kc)];
+            pack::<W>(dst, (src, ld), rows, (pc, kc), 1.0);
+            pc += kc;
+        }
+    }
+
+    /// The operand as a row-major `rows x k` matrix (row stride `k`) in `dst`.
+    #[cfg(test)]
+    pub(crate) fn unpack_into(&self, dst: &mut [f64]) {
+        let (rows, k) = (self.rows, self.k);
+        assert!(dst.len() >= rows * k);
+        let mut pc = 0;
+        while pc < k {
+            let kc = KC.min(k - pc);
+            let slice = self.slice(pc, kc);
+            for i in 0..rows {
+                let panel = &slice[(i / W) * W * kc..(i / W + 1) * W * kc];
+                for t in 0..kc {
+                    dst[i * k + pc + t] = panel[t * W + i % W];
+                }
+            }
+            pc += kc;
+        }
+    }
+}
+
+/// `P += C Y^T` on a packed B operand in place: `P[j][t] += sum_q c[j * ldc + q] *
+/// y[t * ldy + q]` for `j < P.rows`, `t < P.k`, `q < kq` (C is `P.rows x kq`, Y is
+/// `P.k x kq`, both strided row-major). Each of P's values gets the same sum, in the same
+/// order and added once per `KC`-deep slice of q, as `gemm_nt_acc` gives the row-major
+/// matrix (for `kq <= KC`, one FMA chain over q and one addition), so an operand updated
+/// here and packed afresh after a row-major update hold the same bits; the difference is
+/// that P is never unpacked or packed again. Serial.
+pub(crate) fn packed_add_nt(
+    p: &mut PackedB,
+    kq: usize,
+    (c, ldc): (&[f64], usize),
+    (y, ldy): (&[f64], usize),
+) {
+    let (rows, k) = (p.rows, p.k);
+    if rows == 0 || k == 0 || kq == 0 {
+        return;
+    }
+    assert!(c.len() >= (rows - 1) * ldc + kq && ldc >= kq);
+    assert!(y.len() >= (k - 1) * ldy + kq && ldy >= kq);
+    let fma = has_avx2_fma();
+    let npan = rows.div_ceil(NR);
+    let width = npan * NR;
+    let mut cbuf = vec![0.0; width * KC.min(kq)];
+    let mut ybuf = Vec::new();
+    let mut qc = 0;
+    while qc < kq {
+        let qk = KC.min(kq - qc);
+        // C's rows as the B micro-panels (P's rows are C's rows), Y's as the A ones.
+        pack::<NR>(&mut cbuf[..width * qk], (c, ldc), rows, (qc, qk), 1.0);
+        let mut pc = 0;
+        while pc < k {
+            let kc = KC.min(k - pc);
+            ybuf.resize(kc.div_ceil(MR) * MR * qk, 0.0);
+            pack::<MR>(&mut ybuf, (&y[pc * ldy..], ldy), kc, (qc, qk), 1.0);
+            // This slice of P: panel after panel, each `kc x NR` row-major (row t holds
+            // the panel's NR rows of P at column pc + t).
+            let slice = &mut p.data[width * pc..width * (pc + kc)];
+            for (q, block) in slice.chunks_exact_mut(NR * kc).enumerate() {
+                let nr = NR.min(rows - q * NR);
+                let cq = &cbuf[q * NR * qk..(q + 1) * NR * qk];
+                for i in 0..kc.div_ceil(MR) {
+                    let mr = MR.min(kc - i * MR);
+                    let yq = &ybuf[i * MR * qk..(i + 1) * MR * qk];
+                    tile_acc(fma, qk, yq, cq, (&mut block[i * MR * NR..], NR), (mr, nr));
+                }
+            }
+            pc += kc;
+        }
+        qc += qk;
     }
 }
 
@@ -391,6 +502,69 @@ mod tests {
             for (x, y) in fast.iter().zip(&portable) {
                 assert!((x - y).abs() <= 1e-14 * kc as f64, "{x} vs {y}");
             }
+        }
+    }
+
+    #[test]
+    fn edge_tiles_add_in_registers_as_through_a_buffer() {
+        // Every corner shape: the masked register path must add the tile's sums to exactly
+        // the live values (the buffered path's additions) and leave the rest untouched.
+        if !has_avx2_fma() {
+            return;
+        }
+        let mut s = SplitMix64::new(13);
+        let kc = 29;
+        let ap: Vec<f64> = (0..kc * MR).map(|_| uniform(&mut s)).collect();
+        let bp: Vec<f64> = (0..kc * NR).map(|_| uniform(&mut s)).collect();
+        let tile = micro_tile(true, kc, &ap, &bp);
+        let ldc = NR + 3;
+        for mr in 1..=MR {
+            for nr in 1..=NR {
+                let c0: Vec<f64> = (0..MR * ldc).map(|_| uniform(&mut s)).collect();
+                let mut c = c0.clone();
+                // Only the corner's extent, as a caller at the edge of C passes it.
+                let len = (mr - 1) * ldc + nr;
+                tile_acc(true, kc, &ap, &bp, (&mut c[..len], ldc), (mr, nr));
+                for i in 0..MR {
+                    for j in 0..ldc {
+                        let want = if i < mr && j < nr {
+                            c0[i * ldc + j] + tile[i * NR + j]
+                        } else {
+                            c0[i * ldc + j]
+                        };
+                        assert_eq!(
+                            c[i * ldc + j].to_bits(),
+                            want.to_bits(),
+                            "{mr}x{nr} ({i}, {j})"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn updating_a_packed_operand_gives_the_bits_of_packing_the_updated_matrix() {
+        let mut s = SplitMix64::new(17);
+        // P rows x k, updated with C (rows x kq) Y^T (k x kq): rows off the panel width,
+        // k across slices and off the tile height, kq within one slice and across two.
+        for &(rows, k, kq) in &[(1, 1, 1), (100, 580, 16), (13, 257, 5), (9, 40, 300)] {
+            let p0: Vec<f64> = (0..rows * k).map(|_| uniform(&mut s)).collect();
+            let (ldc, ldy) = (kq + 2, kq + 1);
+            let c: Vec<f64> = (0..rows * ldc).map(|_| uniform(&mut s)).collect();
+            let y: Vec<f64> = (0..k * ldy).map(|_| uniform(&mut s)).collect();
+            let mut plain = p0.clone();
+            gemm_nt_acc((rows, k, kq), 1.0, (&c, ldc), (&y, ldy), (&mut plain, k));
+            let mut packed = PackedB::new(&p0, rows, k, k);
+            packed_add_nt(&mut packed, kq, (&c, ldc), (&y, ldy));
+            let fresh = PackedB::new(&plain, rows, k, k);
+            assert_eq!(packed.data, fresh.data, "{rows}x{k}, kq {kq}");
+            let mut back = vec![f64::NAN; rows * k];
+            packed.unpack_into(&mut back);
+            assert_eq!(back, plain, "{rows}x{k}, kq {kq}: unpacked");
+            // Repacking in place is packing afresh.
+            packed.repack(&p0, k);
+            assert_eq!(packed.data, PackedB::new(&p0, rows, k, k).data);
         }
     }
 

@@ -40,7 +40,7 @@ use super::active_set::{
     active_set_hinge, face_target, projected_search, ACTIVE_SET_INTERPOLATING, ACTIVE_SET_MAX_STEP,
 };
 use super::design::{Design, EnvDesign};
-use super::gemm::gemm_nt_acc;
+use super::gemm::{gemm_nt_acc_op, packed_add_nt, Operand, PackedB};
 use super::linalg::{dot, transpose_into};
 use super::metrics::SplitMix64;
 
@@ -812,13 +812,15 @@ pub(crate) fn bcd_hinge(
     let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
     // From the given feasible duals (their U costs one product pair), or from 0.
     let mut a = vec![0.0; m];
-    let mut u = vec![0.0; p];
     let mut work = 0.0;
     if let Some(a0) = start {
         a.copy_from_slice(a0);
-        dual_certificate(d, lambda, &a, &mut ga, &mut u, &mut sc);
+        dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
         work += unit;
     }
+    // U (`l x r`) kept packed for the product kernel (as the B of the batches' scores
+    // `Z_b U^T`, and updated in that layout), so that no batch packs it again.
+    let mut u = PackedB::new(&w, l, r, r);
     let mut best_w = vec![0.0; p];
     let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut sc);
     let mut scratch = BatchScratch::new(l, r);
@@ -865,7 +867,7 @@ pub(crate) fn bcd_hinge(
                 best = primal;
                 best_w.copy_from_slice(&w);
             }
-            u.copy_from_slice(&w);
+            u.repack(&w, r);
             let target = tol * primal.abs().max(f64::MIN_POSITIVE);
             if gap <= target {
                 best = primal;
@@ -918,7 +920,7 @@ struct BatchScratch {
     /// The batch's feature rows, `b x r`, and their transpose, `r x b`.
     zb: Vec<f64>,
     zbt: Vec<f64>,
-    /// `U z_q` for the batch at its start, `l x b`.
+    /// `z_q . u_j` for the batch at its start, `b x l` (row q: environment q's scores).
     gb: Vec<f64>,
     /// The batch's updates of `U`, `l x b` (column q: environment q's centred step / -lambda).
     cb: Vec<f64>,
@@ -934,7 +936,7 @@ impl BatchScratch {
         BatchScratch {
             zb: vec![0.0; b * r],
             zbt: vec![0.0; r * b],
-            gb: vec![0.0; l * b],
+            gb: vec![0.0; b * l],
             cb: vec![0.0; l * b],
             kq: vec![0.0; b],
             g: vec![0.0; l],
@@ -947,13 +949,14 @@ impl BatchScratch {
 /// exact maximiser ([`bcd_block`]) at the scores `U z_i` that every earlier environment's
 /// update has moved, then `U += C Z_b` for the whole batch. The scores are exact: those of
 /// `U` at the batch's start plus, for each earlier environment q of the batch, its update
-/// column times `z_q . z_i` (the design's Gram matrix).
+/// column times `z_q . z_i` (the design's Gram matrix). `U` stays packed throughout
+/// ([`packed_add_nt`]); its values are those a row-major `U` would hold, bit for bit.
 fn bcd_batch(
     d: &EnvDesign,
     lambda: f64,
     batch: &[usize],
     a: &mut [f64],
-    u: &mut [f64],
+    u: &mut PackedB,
     s: &mut BatchScratch,
 ) {
     let (l, r, b) = (d.l, d.r, batch.len());
@@ -961,9 +964,15 @@ fn bcd_batch(
         s.zb[q * r..(q + 1) * r].copy_from_slice(&d.z[i * r..(i + 1) * r]);
     }
     let zb = &s.zb[..b * r];
-    let gb = &mut s.gb[..l * b];
+    let gb = &mut s.gb[..b * l];
     gb.fill(0.0);
-    gemm_nt_acc((l, b, r), 1.0, (u, r), (zb, r), (gb, b));
+    gemm_nt_acc_op(
+        (b, l, r),
+        1.0,
+        Operand::Rows(zb, r),
+        Operand::Packed(u, 0),
+        (gb, l),
+    );
     let cb = &mut s.cb[..l * b];
     let mut moved_any = false;
     for (q, &i) in batch.iter().enumerate() {
@@ -972,9 +981,10 @@ fn bcd_batch(
             *k = gram_i[e];
         }
         let kq = &s.kq[..q];
+        let gq = &gb[q * l..(q + 1) * l];
         for j in 0..l {
             let row = &cb[j * b..j * b + q];
-            s.g[j] = 1.0 + gb[j * b + q] + dot(row, kq);
+            s.g[j] = 1.0 + gq[j] + dot(row, kq);
         }
         let qi = gram_i[i] / lambda;
         let ai = &mut a[i * l..(i + 1) * l];
@@ -995,7 +1005,7 @@ fn bcd_batch(
     if moved_any {
         let zbt = &mut s.zbt[..r * b];
         transpose_into(zb, b, r, zbt);
-        gemm_nt_acc((l, r, b), 1.0, (cb, b), (zbt, b), (u, r));
+        packed_add_nt(u, b, (cb, b), (zbt, b));
     }
 }
 
@@ -1747,8 +1757,10 @@ mod tests {
         let std = Standardizer::fit(&phi, &rows).unwrap();
         let des = Reduced::env(&phi, &std, &losses, l, &rows).design;
         let r = des.r;
-        let (mut a, mut u) = (vec![0.0; n * l], vec![0.0; l * r]);
-        let (mut a1, mut u1) = (a.clone(), u.clone());
+        let (mut a, mut u1) = (vec![0.0; n * l], vec![0.0; l * r]);
+        let mut a1 = a.clone();
+        let mut up = PackedB::new(&u1, l, r, r);
+        let mut u = u1.clone();
         let mut scratch = BatchScratch::new(l, r);
         let (mut gv, mut delta) = (vec![0.0; l], vec![0.0; l]);
         let mut moved = 0;
@@ -1756,8 +1768,9 @@ mod tests {
             let mut order: Vec<usize> = (0..n).collect();
             order.rotate_left(7 * pass);
             for batch in order.chunks(BCD_BATCH) {
-                bcd_batch(&des, lambda, batch, &mut a, &mut u, &mut scratch);
+                bcd_batch(&des, lambda, batch, &mut a, &mut up, &mut scratch);
             }
+            up.unpack_into(&mut u);
             for &i in &order {
                 let zi = &des.z[i * r..(i + 1) * r];
                 for j in 0..l {
