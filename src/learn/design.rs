@@ -351,8 +351,8 @@ impl Design for EnvDesign {
     fn adjoint(&self, g: &[f64], out: &mut [f64]) {
         debug_assert_eq!(g.len(), self.n * self.l);
         debug_assert_eq!(out.len(), self.l * self.r);
-        let gt = transpose(g, self.n, self.l);
-        let (a, b) = (Operand::Rows(&gt, self.n), Operand::Packed(&self.ztpack, 0));
+        // A = g^T, packed from g's columns without forming it.
+        let (a, b) = (Operand::Cols(g, self.l), Operand::Packed(&self.ztpack, 0));
         gemm_nt_op((self.l, self.r, self.n), a, b, out);
         centre(out, self.l, self.r);
     }

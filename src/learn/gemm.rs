@@ -77,6 +77,7 @@ fn gemm_nt_run(
     }
     match a {
         Operand::Rows(a, lda) => assert!(a.len() >= (m - 1) * lda + k && lda >= k),
+        Operand::Cols(a, lda) => assert!(a.len() >= (k - 1) * lda + m && lda >= m),
         // Packed once without a scale, at this depth.
         Operand::Packed(p, at) => {
             assert!(at % MR == 0 && at + m <= p.rows && p.k == k && alpha == 1.0)
@@ -84,12 +85,13 @@ fn gemm_nt_run(
     }
     match b {
         Operand::Rows(b, ldb) => assert!(b.len() >= (n - 1) * ldb + k && ldb >= k),
+        Operand::Cols(b, ldb) => assert!(b.len() >= (k - 1) * ldb + n && ldb >= n),
         Operand::Packed(p, at) => assert!(at % NR == 0 && at + n <= p.rows && p.k == k),
     }
     assert!(c.len() >= (m - 1) * ldc + n && ldc >= n);
     let npan = n.div_ceil(NR);
     let mut bbuf = match b {
-        Operand::Rows(..) => vec![0.0; npan * NR * KC.min(k)],
+        Operand::Rows(..) | Operand::Cols(..) => vec![0.0; npan * NR * KC.min(k)],
         Operand::Packed(..) => Vec::new(),
     };
     let fma = has_avx2_fma();
@@ -111,6 +113,20 @@ fn gemm_nt_run(
                 }
                 dst
             }
+            Operand::Cols(b, ldb) => {
+                let dst = &mut bbuf[..npan * NR * kc];
+                if parallel && n * kc >= PAR_PACK {
+                    dst.par_chunks_mut(NR * kc)
+                        .enumerate()
+                        .for_each(|(q, panel)| {
+                            let rows = NR.min(n - q * NR);
+                            pack_t::<NR>(panel, (&b[q * NR..], ldb), rows, (pc, kc), 1.0)
+                        });
+                } else {
+                    pack_t::<NR>(dst, (b, ldb), n, (pc, kc), 1.0);
+                }
+                dst
+            }
             Operand::Packed(p, at) => &p.slice(pc, kc)[at * kc..],
         };
         // One block of rows of C (from row ic of A, a multiple of MR) against the packed B.
@@ -122,6 +138,11 @@ fn gemm_nt_run(
                 Operand::Rows(a, lda) => {
                     abuf.resize(width * kc, 0.0);
                     pack::<MR>(abuf, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
+                    abuf
+                }
+                Operand::Cols(a, lda) => {
+                    abuf.resize(width * kc, 0.0);
+                    pack_t::<MR>(abuf, (&a[ic..], lda), mc, (pc, kc), alpha);
                     abuf
                 }
             };
@@ -181,6 +202,35 @@ fn pack<const W: usize>(
             let s = &src[i * ld + pc..i * ld + pc + kc];
             for (out, &v) in panel.chunks_exact_mut(W).zip(s) {
                 out[r] = alpha * v;
+            }
+        }
+    }
+}
+
+/// [`pack`] for an operand given by its transpose: the operand's row i is column i of the
+/// row-major `src` (row stride `ld`), so column t of the operand is row t of `src`, and each
+/// panel's `W` values for one t are read contiguously. The same values as packing the
+/// transposed matrix with [`pack`].
+fn pack_t<const W: usize>(
+    dst: &mut [f64],
+    (src, ld): (&[f64], usize),
+    rows: usize,
+    (pc, kc): (usize, usize),
+    alpha: f64,
+) {
+    for (p, panel) in dst
+        .chunks_exact_mut(W * kc)
+        .take(rows.div_ceil(W))
+        .enumerate()
+    {
+        let live = W.min(rows - p * W);
+        if live < W {
+            panel.fill(0.0);
+        }
+        for (t, out) in panel.chunks_exact_mut(W).enumerate() {
+            let s = &src[(pc + t) * ld + p * W..(pc + t) * ld + p * W + live];
+            for (o, &v) in out.iter_mut().zip(s) {
+                *o = alpha * v;
             }
         }
     }
@@ -394,25 +444,25 @@ impl<const W: usize> Packed<W> {
     }
 }
 
-/// `P += C Y^T` on a packed B operand in place: `P[j][t] += sum_q c[j * ldc + q] *
-/// y[t * ldy + q]` for `j < P.rows`, `t < P.k`, `q < kq` (C is `P.rows x kq`, Y is
-/// `P.k x kq`, both strided row-major). Each of P's values gets the same sum, in the same
-/// order and added once per `KC`-deep slice of q, as `gemm_nt_acc` gives the row-major
-/// matrix (for `kq <= KC`, one FMA chain over q and one addition), so an operand updated
-/// here and packed afresh after a row-major update hold the same bits; the difference is
-/// that P is never unpacked or packed again. Serial.
-pub(crate) fn packed_add_nt(
+/// `P += C Z` on a packed B operand in place: `P[j][t] += sum_q c[j * ldc + q] *
+/// z[q * ldz + t]` for `j < P.rows`, `t < P.k`, `q < kq` (C is `P.rows x kq`, Z is
+/// `kq x P.k`, both strided row-major). Each of P's values gets the same sum, in the same
+/// order and added once per `KC`-deep slice of q, as `gemm_nt_acc` with `Z^T` gives the
+/// row-major matrix (for `kq <= KC`, one FMA chain over q and one addition), so an operand
+/// updated here and one packed afresh after a row-major update hold the same bits; the
+/// difference is that P is never unpacked or packed again. Serial.
+pub(crate) fn packed_add_nn(
     p: &mut PackedB,
     kq: usize,
     (c, ldc): (&[f64], usize),
-    (y, ldy): (&[f64], usize),
+    (z, ldz): (&[f64], usize),
 ) {
     let (rows, k) = (p.rows, p.k);
     if rows == 0 || k == 0 || kq == 0 {
         return;
     }
     assert!(c.len() >= (rows - 1) * ldc + kq && ldc >= kq);
-    assert!(y.len() >= (k - 1) * ldy + kq && ldy >= kq);
+    assert!(z.len() >= (kq - 1) * ldz + k && ldz >= k);
     let fma = has_avx2_fma();
     let npan = rows.div_ceil(NR);
     let width = npan * NR;
@@ -421,13 +471,13 @@ pub(crate) fn packed_add_nt(
     let mut qc = 0;
     while qc < kq {
         let qk = KC.min(kq - qc);
-        // C's rows as the B micro-panels (P's rows are C's rows), Y's as the A ones.
+        // C's rows as the B micro-panels (P's rows are C's rows), Z's columns as the A ones.
         pack::<NR>(&mut cbuf[..width * qk], (c, ldc), rows, (qc, qk), 1.0);
         let mut pc = 0;
         while pc < k {
             let kc = KC.min(k - pc);
             ybuf.resize(kc.div_ceil(MR) * MR * qk, 0.0);
-            pack::<MR>(&mut ybuf, (&y[pc * ldy..], ldy), kc, (qc, qk), 1.0);
+            pack_t::<MR>(&mut ybuf, (&z[pc..], ldz), kc, (qc, qk), 1.0);
             // This slice of P: panel after panel, each `kc x NR` row-major (row t holds
             // the panel's NR rows of P at column pc + t).
             let slice = &mut p.data[width * pc..width * (pc + kc)];
@@ -451,6 +501,9 @@ pub(crate) fn packed_add_nt(
 pub(crate) enum Operand<'a, const W: usize> {
     /// Row-major rows with the given row stride.
     Rows(&'a [f64], usize),
+    /// The columns of a row-major matrix with the given row stride (the operand is that
+    /// matrix's transpose, packed without forming it).
+    Cols(&'a [f64], usize),
     /// The rows of a packed operand from the given one on (a multiple of `W`).
     Packed(&'a Packed<W>, usize),
 }
@@ -546,17 +599,23 @@ mod tests {
     #[test]
     fn updating_a_packed_operand_gives_the_bits_of_packing_the_updated_matrix() {
         let mut s = SplitMix64::new(17);
-        // P rows x k, updated with C (rows x kq) Y^T (k x kq): rows off the panel width,
+        // P rows x k, updated with C (rows x kq) Z (kq x k): rows off the panel width,
         // k across slices and off the tile height, kq within one slice and across two.
         for &(rows, k, kq) in &[(1, 1, 1), (100, 580, 16), (13, 257, 5), (9, 40, 300)] {
             let p0: Vec<f64> = (0..rows * k).map(|_| uniform(&mut s)).collect();
-            let (ldc, ldy) = (kq + 2, kq + 1);
+            let (ldc, ldz) = (kq + 2, k + 1);
             let c: Vec<f64> = (0..rows * ldc).map(|_| uniform(&mut s)).collect();
-            let y: Vec<f64> = (0..k * ldy).map(|_| uniform(&mut s)).collect();
+            let z: Vec<f64> = (0..kq * ldz).map(|_| uniform(&mut s)).collect();
+            let mut zt = vec![0.0; k * kq];
+            for (q, row) in z.chunks(ldz).enumerate() {
+                for t in 0..k {
+                    zt[t * kq + q] = row[t];
+                }
+            }
             let mut plain = p0.clone();
-            gemm_nt_acc((rows, k, kq), 1.0, (&c, ldc), (&y, ldy), (&mut plain, k));
+            gemm_nt_acc((rows, k, kq), 1.0, (&c, ldc), (&zt, kq), (&mut plain, k));
             let mut packed = PackedB::new(&p0, rows, k, k);
-            packed_add_nt(&mut packed, kq, (&c, ldc), (&y, ldy));
+            packed_add_nn(&mut packed, kq, (&c, ldc), (&z, ldz));
             let fresh = PackedB::new(&plain, rows, k, k);
             assert_eq!(packed.data, fresh.data, "{rows}x{k}, kq {kq}");
             let mut back = vec![f64::NAN; rows * k];
@@ -606,10 +665,25 @@ mod tests {
             let mut want = vec![0.0; m * n];
             gemm_nt_acc((m, n, k), 1.0, (&a, k), (&b, k), (&mut want, n));
             assert_eq!(plain, want, "{m}x{n}x{k}");
+            // The operands as the columns of their transposes (`Operand::Cols`).
+            let trans = |x: &[f64], rows: usize| {
+                let mut t = vec![0.0; rows * k];
+                for i in 0..rows {
+                    for c in 0..k {
+                        t[c * rows + i] = x[i * k + c];
+                    }
+                }
+                t
+            };
+            let (at, bt) = (trans(&a, m), trans(&b, n));
             for (ao, bo) in [
                 (Operand::Packed(&pa, 0), Operand::Rows(&b, k)),
                 (Operand::Rows(&a, k), Operand::Packed(&pb, 0)),
                 (Operand::Packed(&pa, 0), Operand::Packed(&pb, 0)),
+                (Operand::Cols(&at, m), Operand::Rows(&b, k)),
+                (Operand::Rows(&a, k), Operand::Cols(&bt, n)),
+                (Operand::Cols(&at, m), Operand::Packed(&pb, 0)),
+                (Operand::Cols(&at, m), Operand::Cols(&bt, n)),
             ] {
                 // Stale values in out must not leak through.
                 let mut got = vec![f64::NAN; m * n];

@@ -40,8 +40,8 @@ use super::active_set::{
     active_set_hinge, face_target, projected_search, ACTIVE_SET_INTERPOLATING, ACTIVE_SET_MAX_STEP,
 };
 use super::design::{Design, EnvDesign};
-use super::gemm::{gemm_nt_acc_op, packed_add_nt, Operand, PackedB};
-use super::linalg::{dot, transpose_into};
+use super::gemm::{gemm_nt_acc_op, packed_add_nn, Operand, PackedB};
+use super::linalg::dot;
 use super::metrics::SplitMix64;
 
 crate::named_enum! {
@@ -917,9 +917,8 @@ const BCD_BATCH: usize = 16;
 
 /// Buffers of [`bcd_batch`].
 struct BatchScratch {
-    /// The batch's feature rows, `b x r`, and their transpose, `r x b`.
+    /// The batch's feature rows, `b x r`.
     zb: Vec<f64>,
-    zbt: Vec<f64>,
     /// `z_q . u_j` for the batch at its start, `b x l` (row q: environment q's scores).
     gb: Vec<f64>,
     /// The batch's updates of `U`, `l x b` (column q: environment q's centred step / -lambda).
@@ -935,7 +934,6 @@ impl BatchScratch {
         let b = BCD_BATCH;
         BatchScratch {
             zb: vec![0.0; b * r],
-            zbt: vec![0.0; r * b],
             gb: vec![0.0; b * l],
             cb: vec![0.0; l * b],
             kq: vec![0.0; b],
@@ -950,7 +948,7 @@ impl BatchScratch {
 /// update has moved, then `U += C Z_b` for the whole batch. The scores are exact: those of
 /// `U` at the batch's start plus, for each earlier environment q of the batch, its update
 /// column times `z_q . z_i` (the design's Gram matrix). `U` stays packed throughout
-/// ([`packed_add_nt`]); its values are those a row-major `U` would hold, bit for bit.
+/// ([`packed_add_nn`]); its values are those a row-major `U` would hold, bit for bit.
 fn bcd_batch(
     d: &EnvDesign,
     lambda: f64,
@@ -1003,9 +1001,7 @@ fn bcd_batch(
         }
     }
     if moved_any {
-        let zbt = &mut s.zbt[..r * b];
-        transpose_into(zb, b, r, zbt);
-        packed_add_nt(u, b, (cb, b), (zbt, b));
+        packed_add_nn(u, b, (cb, b), (zb, r));
     }
 }
 
