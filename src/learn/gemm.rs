@@ -14,6 +14,8 @@
 //! `linalg::gemm_nt` and the designs' products) alike, and whether an operand comes packed
 //! already ([`Packed`]) or not. The AVX2 + FMA kernel is chosen at run time, as in `linalg`.
 
+use std::cell::Cell;
+
 use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
@@ -64,6 +66,51 @@ pub(crate) fn gemm_nt_acc_op(
 /// Values of B per slice above which the parallel product packs B in parallel too.
 const PAR_PACK: usize = 16 * 1024;
 
+thread_local! {
+    /// Packing buffers reused by the products run on this thread, one for A panels and
+    /// one for B panels.
+    static SCRATCH: [Cell<Vec<f64>>; 2] = const { [Cell::new(Vec::new()), Cell::new(Vec::new())] };
+}
+
+/// A packing buffer from this thread's [`SCRATCH`], given back when dropped: no product
+/// allocates and zeroes its panels again. Its values are unspecified; every packing here
+/// writes all the values a product then reads (padding included). It is taken out of the
+/// thread's slot while in use, so a product that this thread runs while it waits inside
+/// another's parallel loop finds the slot empty and gets a buffer of its own.
+struct Scratch {
+    slot: usize,
+    buf: Vec<f64>,
+}
+
+impl Scratch {
+    /// Slot 0 holds A panels, slot 1 B panels.
+    fn take(slot: usize) -> Scratch {
+        Scratch {
+            slot,
+            buf: SCRATCH.with(|s| s[slot].take()),
+        }
+    }
+
+    /// The first `len` values, grown when needed.
+    fn get(&mut self, len: usize) -> &mut [f64] {
+        if self.buf.len() < len {
+            self.buf.resize(len, 0.0);
+        }
+        &mut self.buf[..len]
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let buf = std::mem::take(&mut self.buf);
+        SCRATCH.with(|s| {
+            // Keep the larger of this buffer and one a nested product gave back meanwhile.
+            let other = s[self.slot].take();
+            s[self.slot].set(if other.len() > buf.len() { other } else { buf });
+        });
+    }
+}
+
 fn gemm_nt_run(
     (m, n, k): (usize, usize, usize),
     alpha: f64,
@@ -90,17 +137,14 @@ fn gemm_nt_run(
     }
     assert!(c.len() >= (m - 1) * ldc + n && ldc >= n);
     let npan = n.div_ceil(NR);
-    let mut bbuf = match b {
-        Operand::Rows(..) | Operand::Cols(..) => vec![0.0; npan * NR * KC.min(k)],
-        Operand::Packed(..) => Vec::new(),
-    };
+    let mut bbuf = Scratch::take(1);
     let fma = has_avx2_fma();
     let mut pc = 0;
     while pc < k {
         let kc = KC.min(k - pc);
         let bp: &[f64] = match b {
             Operand::Rows(b, ldb) => {
-                let dst = &mut bbuf[..npan * NR * kc];
+                let dst = bbuf.get(npan * NR * kc);
                 if parallel && n * kc >= PAR_PACK {
                     dst.par_chunks_mut(NR * kc)
                         .enumerate()
@@ -114,7 +158,7 @@ fn gemm_nt_run(
                 dst
             }
             Operand::Cols(b, ldb) => {
-                let dst = &mut bbuf[..npan * NR * kc];
+                let dst = bbuf.get(npan * NR * kc);
                 if parallel && n * kc >= PAR_PACK {
                     dst.par_chunks_mut(NR * kc)
                         .enumerate()
@@ -130,20 +174,20 @@ fn gemm_nt_run(
             Operand::Packed(p, at) => &p.slice(pc, kc)[at * kc..],
         };
         // One block of rows of C (from row ic of A, a multiple of MR) against the packed B.
-        let block = |ic: usize, rows: usize, cb: &mut [f64], abuf: &mut Vec<f64>| {
+        let block = |ic: usize, rows: usize, cb: &mut [f64], abuf: &mut Scratch| {
             let mc = rows.min(m - ic);
             let width = mc.div_ceil(MR) * MR;
             let ap: &[f64] = match a {
                 Operand::Packed(p, at) => &p.slice(pc, kc)[(at + ic) * kc..(at + ic + width) * kc],
                 Operand::Rows(a, lda) => {
-                    abuf.resize(width * kc, 0.0);
-                    pack::<MR>(abuf, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
-                    abuf
+                    let dst = abuf.get(width * kc);
+                    pack::<MR>(dst, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
+                    dst
                 }
                 Operand::Cols(a, lda) => {
-                    abuf.resize(width * kc, 0.0);
-                    pack_t::<MR>(abuf, (&a[ic..], lda), mc, (pc, kc), alpha);
-                    abuf
+                    let dst = abuf.get(width * kc);
+                    pack_t::<MR>(dst, (&a[ic..], lda), mc, (pc, kc), alpha);
+                    dst
                 }
             };
             for q in 0..npan {
@@ -162,11 +206,12 @@ fn gemm_nt_run(
             c[..m * ldc]
                 .par_chunks_mut(PAR_ROWS * ldc)
                 .enumerate()
-                .for_each_init(Vec::new, |abuf, (blk, cb)| {
-                    block(blk * PAR_ROWS, PAR_ROWS, cb, abuf)
-                });
+                .for_each_init(
+                    || Scratch::take(0),
+                    |abuf, (blk, cb)| block(blk * PAR_ROWS, PAR_ROWS, cb, abuf),
+                );
         } else {
-            let mut abuf = Vec::new();
+            let mut abuf = Scratch::take(0);
             let mut ic = 0;
             while ic < m {
                 block(ic, MC, &mut c[ic * ldc..], &mut abuf);
@@ -466,18 +511,19 @@ pub(crate) fn packed_add_nn(
     let fma = has_avx2_fma();
     let npan = rows.div_ceil(NR);
     let width = npan * NR;
-    let mut cbuf = vec![0.0; width * KC.min(kq)];
-    let mut ybuf = Vec::new();
+    let (mut cscratch, mut yscratch) = (Scratch::take(1), Scratch::take(0));
     let mut qc = 0;
     while qc < kq {
         let qk = KC.min(kq - qc);
         // C's rows as the B micro-panels (P's rows are C's rows), Z's columns as the A ones.
-        pack::<NR>(&mut cbuf[..width * qk], (c, ldc), rows, (qc, qk), 1.0);
+        let cbuf = cscratch.get(width * qk);
+        pack::<NR>(cbuf, (c, ldc), rows, (qc, qk), 1.0);
+        let cbuf = &*cbuf;
         let mut pc = 0;
         while pc < k {
             let kc = KC.min(k - pc);
-            ybuf.resize(kc.div_ceil(MR) * MR * qk, 0.0);
-            pack_t::<MR>(&mut ybuf, (&z[pc..], ldz), kc, (qc, qk), 1.0);
+            let ybuf = yscratch.get(kc.div_ceil(MR) * MR * qk);
+            pack_t::<MR>(ybuf, (&z[pc..], ldz), kc, (qc, qk), 1.0);
             // This slice of P: panel after panel, each `kc x NR` row-major (row t holds
             // the panel's NR rows of P at column pc + t).
             let slice = &mut p.data[width * pc..width * (pc + kc)];
