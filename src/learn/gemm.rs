@@ -83,7 +83,11 @@ struct Scratch {
 }
 
 impl Scratch {
-    /// Slot 0 holds A panels, slot 1 B panels.
+    /// The slot of A panels.
+    const A: usize = 0;
+    /// The slot of B panels.
+    const B: usize = 1;
+
     fn take(slot: usize) -> Scratch {
         Scratch {
             slot,
@@ -137,37 +141,23 @@ fn gemm_nt_run(
     }
     assert!(c.len() >= (m - 1) * ldc + n && ldc >= n);
     let npan = n.div_ceil(NR);
-    let mut bbuf = Scratch::take(1);
+    let mut bbuf = Scratch::take(Scratch::B);
     let fma = has_avx2_fma();
     let mut pc = 0;
     while pc < k {
         let kc = KC.min(k - pc);
         let bp: &[f64] = match b {
-            Operand::Rows(b, ldb) => {
+            Operand::Rows(..) | Operand::Cols(..) => {
                 let dst = bbuf.get(npan * NR * kc);
                 if parallel && n * kc >= PAR_PACK {
                     dst.par_chunks_mut(NR * kc)
                         .enumerate()
                         .for_each(|(q, panel)| {
                             let rows = NR.min(n - q * NR);
-                            pack::<NR>(panel, (&b[q * NR * ldb..], ldb), rows, (pc, kc), 1.0)
+                            b.pack_rows(panel, (q * NR, rows), (pc, kc), 1.0)
                         });
                 } else {
-                    pack::<NR>(dst, (b, ldb), n, (pc, kc), 1.0);
-                }
-                dst
-            }
-            Operand::Cols(b, ldb) => {
-                let dst = bbuf.get(npan * NR * kc);
-                if parallel && n * kc >= PAR_PACK {
-                    dst.par_chunks_mut(NR * kc)
-                        .enumerate()
-                        .for_each(|(q, panel)| {
-                            let rows = NR.min(n - q * NR);
-                            pack_t::<NR>(panel, (&b[q * NR..], ldb), rows, (pc, kc), 1.0)
-                        });
-                } else {
-                    pack_t::<NR>(dst, (b, ldb), n, (pc, kc), 1.0);
+                    b.pack_rows(dst, (0, n), (pc, kc), 1.0);
                 }
                 dst
             }
@@ -179,14 +169,9 @@ fn gemm_nt_run(
             let width = mc.div_ceil(MR) * MR;
             let ap: &[f64] = match a {
                 Operand::Packed(p, at) => &p.slice(pc, kc)[(at + ic) * kc..(at + ic + width) * kc],
-                Operand::Rows(a, lda) => {
+                Operand::Rows(..) | Operand::Cols(..) => {
                     let dst = abuf.get(width * kc);
-                    pack::<MR>(dst, (&a[ic * lda..], lda), mc, (pc, kc), alpha);
-                    dst
-                }
-                Operand::Cols(a, lda) => {
-                    let dst = abuf.get(width * kc);
-                    pack_t::<MR>(dst, (&a[ic..], lda), mc, (pc, kc), alpha);
+                    a.pack_rows(dst, (ic, mc), (pc, kc), alpha);
                     dst
                 }
             };
@@ -207,11 +192,11 @@ fn gemm_nt_run(
                 .par_chunks_mut(PAR_ROWS * ldc)
                 .enumerate()
                 .for_each_init(
-                    || Scratch::take(0),
+                    || Scratch::take(Scratch::A),
                     |abuf, (blk, cb)| block(blk * PAR_ROWS, PAR_ROWS, cb, abuf),
                 );
         } else {
-            let mut abuf = Scratch::take(0);
+            let mut abuf = Scratch::take(Scratch::A);
             let mut ic = 0;
             while ic < m {
                 block(ic, MC, &mut c[ic * ldc..], &mut abuf);
@@ -223,12 +208,15 @@ fn gemm_nt_run(
 }
 
 /// Packs `rows` rows of a strided operand, columns `pc..pc + kc`, scaled by `alpha`, into
-/// micro-panels of `W` rows, each stored k-major (`W` values per t) and zero-padded. Each
-/// source row is read once, contiguously (a panel, at most 16 KiB, stays in L1 while its
-/// columns are written).
+/// micro-panels of `W` rows, each stored k-major (`W` values per t) and zero-padded. The
+/// operand is `src` itself (row i of the operand is row i of `src`, row stride `ld`) or,
+/// with `cols`, its transpose (row i of the operand is column i of `src`). Either way the
+/// source is read contiguously: a row per panel row, or for the transpose a row of `src`
+/// per t (each panel's `W` values for one t are adjacent there). A panel, at most 16 KiB,
+/// stays in L1 while it is written.
 fn pack<const W: usize>(
     dst: &mut [f64],
-    (src, ld): (&[f64], usize),
+    (src, ld, cols): (&[f64], usize, bool),
     rows: usize,
     (pc, kc): (usize, usize),
     alpha: f64,
@@ -242,40 +230,20 @@ fn pack<const W: usize>(
         if live < W {
             panel.fill(0.0);
         }
-        for r in 0..live {
-            let i = p * W + r;
-            let s = &src[i * ld + pc..i * ld + pc + kc];
-            for (out, &v) in panel.chunks_exact_mut(W).zip(s) {
-                out[r] = alpha * v;
+        if cols {
+            for (t, out) in panel.chunks_exact_mut(W).enumerate() {
+                let s = &src[(pc + t) * ld + p * W..(pc + t) * ld + p * W + live];
+                for (o, &v) in out.iter_mut().zip(s) {
+                    *o = alpha * v;
+                }
             }
-        }
-    }
-}
-
-/// [`pack`] for an operand given by its transpose: the operand's row i is column i of the
-/// row-major `src` (row stride `ld`), so column t of the operand is row t of `src`, and each
-/// panel's `W` values for one t are read contiguously. The same values as packing the
-/// transposed matrix with [`pack`].
-fn pack_t<const W: usize>(
-    dst: &mut [f64],
-    (src, ld): (&[f64], usize),
-    rows: usize,
-    (pc, kc): (usize, usize),
-    alpha: f64,
-) {
-    for (p, panel) in dst
-        .chunks_exact_mut(W * kc)
-        .take(rows.div_ceil(W))
-        .enumerate()
-    {
-        let live = W.min(rows - p * W);
-        if live < W {
-            panel.fill(0.0);
-        }
-        for (t, out) in panel.chunks_exact_mut(W).enumerate() {
-            let s = &src[(pc + t) * ld + p * W..(pc + t) * ld + p * W + live];
-            for (o, &v) in out.iter_mut().zip(s) {
-                *o = alpha * v;
+        } else {
+            for r in 0..live {
+                let i = p * W + r;
+                let s = &src[i * ld + pc..i * ld + pc + kc];
+                for (out, &v) in panel.chunks_exact_mut(W).zip(s) {
+                    out[r] = alpha * v;
+                }
             }
         }
     }
@@ -425,22 +393,10 @@ pub(crate) type PackedB = Packed<NR>;
 impl<const W: usize> Packed<W> {
     /// Packs the row-major `rows x k` matrix `src` (row stride `ld`).
     pub(crate) fn new(src: &[f64], rows: usize, k: usize, ld: usize) -> Self {
-        assert!(rows == 0 || k == 0 || (src.len() >= (rows - 1) * ld + k && ld >= k));
-        let width = Self::width(rows);
-        let mut data = vec![0.0; width * k];
-        let mut pc = 0;
-        while pc < k {
-            let kc = KC.min(k - pc);
-            pack::<W>(
-                &mut data[width * pc..width * (pc + kc)],
-                (src, ld),
-                rows,
-                (pc, kc),
-                1.0,
-            );
-            pc += kc;
-        }
-        Packed { rows, k, data }
+        let data = vec![0.0; Self::width(rows) * k];
+        let mut packed = Packed { rows, k, data };
+        packed.repack(src, ld);
+        packed
     }
 
     /// Rows of `rows` rounded up to whole micro-panels.
@@ -464,7 +420,7 @@ impl<const W: usize> Packed<W> {
         while pc < k {
             let kc = KC.min(k - pc);
             let dst = &mut self.data[width * pc..width * (pc + kc)];
-            pack::<W>(dst, (src, ld), rows, (pc, kc), 1.0);
+            pack::<W>(dst, (src, ld, false), rows, (pc, kc), 1.0);
             pc += kc;
         }
     }
@@ -511,19 +467,19 @@ pub(crate) fn packed_add_nn(
     let fma = has_avx2_fma();
     let npan = rows.div_ceil(NR);
     let width = npan * NR;
-    let (mut cscratch, mut yscratch) = (Scratch::take(1), Scratch::take(0));
+    let (mut cscratch, mut yscratch) = (Scratch::take(Scratch::B), Scratch::take(Scratch::A));
     let mut qc = 0;
     while qc < kq {
         let qk = KC.min(kq - qc);
         // C's rows as the B micro-panels (P's rows are C's rows), Z's columns as the A ones.
         let cbuf = cscratch.get(width * qk);
-        pack::<NR>(cbuf, (c, ldc), rows, (qc, qk), 1.0);
+        pack::<NR>(cbuf, (c, ldc, false), rows, (qc, qk), 1.0);
         let cbuf = &*cbuf;
         let mut pc = 0;
         while pc < k {
             let kc = KC.min(k - pc);
             let ybuf = yscratch.get(kc.div_ceil(MR) * MR * qk);
-            pack_t::<MR>(ybuf, (&z[pc..], ldz), kc, (qc, qk), 1.0);
+            pack::<MR>(ybuf, (&z[pc..], ldz, true), kc, (qc, qk), 1.0);
             // This slice of P: panel after panel, each `kc x NR` row-major (row t holds
             // the panel's NR rows of P at column pc + t).
             let slice = &mut p.data[width * pc..width * (pc + kc)];
@@ -552,6 +508,26 @@ pub(crate) enum Operand<'a, const W: usize> {
     Cols(&'a [f64], usize),
     /// The rows of a packed operand from the given one on (a multiple of `W`).
     Packed(&'a Packed<W>, usize),
+}
+
+impl<const W: usize> Operand<'_, W> {
+    /// Packs the operand's rows `from..from + rows`, columns `pc..pc + kc`, scaled by
+    /// `alpha` ([`pack`]); a packed operand is read where it lies instead.
+    fn pack_rows(
+        &self,
+        dst: &mut [f64],
+        (from, rows): (usize, usize),
+        (pc, kc): (usize, usize),
+        alpha: f64,
+    ) {
+        match *self {
+            Operand::Rows(x, ld) => {
+                pack::<W>(dst, (&x[from * ld..], ld, false), rows, (pc, kc), alpha)
+            }
+            Operand::Cols(x, ld) => pack::<W>(dst, (&x[from..], ld, true), rows, (pc, kc), alpha),
+            Operand::Packed(..) => unreachable!("a packed operand is not packed again"),
+        }
+    }
 }
 
 /// `out = A B^T` (`m x n`, contiguous) for operands of inner dimension `k`, either packed
@@ -609,6 +585,8 @@ mod tests {
         // Every corner shape: the masked register path must add the tile's sums to exactly
         // the live values (the buffered path's additions) and leave the rest untouched.
         if !has_avx2_fma() {
+            // Without AVX2 + FMA every tile goes through the buffer: nothing to compare.
+            eprintln!("edge_tiles_add_in_registers_as_through_a_buffer: no AVX2 + FMA, skipped");
             return;
         }
         let mut s = SplitMix64::new(13);
