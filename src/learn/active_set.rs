@@ -395,14 +395,15 @@ pub(crate) fn projected_search(
     None
 }
 
-/// The active-set method alone (module doc), from `a = 0`, within `budget` products,
-/// stopping when the relative duality gap is at most `tol`. `iterations` counts products
-/// (one product with A and one with `A^T` each).
+/// The active-set method alone (module doc), from `a = 0` or the feasible duals `start`,
+/// within `budget` products, stopping when the relative duality gap is at most `tol`.
+/// `iterations` counts products (one product with A and one with `A^T` each).
 pub(crate) fn active_set_hinge(
     d: &EnvDesign,
     lambda: f64,
     tol: f64,
     budget: usize,
+    start: Option<&[f64]>,
 ) -> ActiveSetRun {
     let (n, l, r) = (d.n, d.l, d.r);
     let p = l * r;
@@ -411,6 +412,7 @@ pub(crate) fn active_set_hinge(
         objective: f64::INFINITY,
         iterations: 0,
         converged: false,
+        dual: Vec::new(),
     };
     if n == 0 || r == 0 || lambda.is_nan() || lambda <= 0.0 {
         return ActiveSetRun::none(out, n * l);
@@ -420,7 +422,7 @@ pub(crate) fn active_set_hinge(
     let mut work = 0.0;
     let mut target = vec![0.0; n * l];
     let (mut ga, mut w, mut sc) = (vec![0.0; p], vec![0.0; p], vec![0.0; n * l]);
-    let mut a = vec![0.0; n * l];
+    let mut a = start.map_or_else(|| vec![0.0; n * l], <[f64]>::to_vec);
     let (mut primal, mut gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
     work += unit;
     out.objective = primal;
@@ -461,6 +463,9 @@ pub(crate) fn active_set_hinge(
         }
     }
     out.iterations = products(work, unit);
+    if out.converged {
+        out.dual = a.clone();
+    }
     ActiveSetRun {
         solution: out,
         a,

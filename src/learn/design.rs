@@ -156,6 +156,8 @@ pub(crate) struct Reduced<D> {
     pub q: Vec<f64>,
     /// Full feature dimension d' (Env: d + 1 for the bias).
     pub full_dim: usize,
+    /// The environment of each design row (the active ones of the rows it was built on).
+    pub rows: Vec<usize>,
 }
 
 /// Rows (of `rows`) whose marginal losses are not all zero, with their loss rows.
@@ -282,6 +284,7 @@ impl Reduced<EnvDesign> {
             },
             q: b.q,
             full_dim: dp,
+            rows: act,
         }
     }
 }
@@ -303,6 +306,7 @@ impl Reduced<PairDesign> {
             },
             q: b.q,
             full_dim: d,
+            rows: act,
         }
     }
 }

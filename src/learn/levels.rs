@@ -25,7 +25,7 @@ use super::data::{
 };
 use super::design::{centre, scale_bias, Design, EnvDesign, PairDesign, Reduced};
 use super::scorer::Scorer;
-use super::solvers::{solve, SolverOpts, Surrogate};
+use super::solvers::{solve, solve_from, SolverOpts, Surrogate};
 use super::{LearnError, Result};
 
 /// A fitted scorer and how the solver ended.
@@ -92,6 +92,45 @@ pub struct LevelFit {
     pub oof_predictions: Vec<u32>,
 }
 
+/// A solve of [`AnyReduced`]: full-space weights, the certificate, and the hinge duals.
+pub(crate) struct ReducedFit {
+    pub w: Vec<f64>,
+    pub objective: f64,
+    pub iterations: usize,
+    pub converged: bool,
+    /// The hinge solver's final feasible duals, per environment (None when it has none).
+    pub duals: Option<PairDuals>,
+}
+
+/// Feasible hinge duals of a fit, keyed by environment: `a[p * l + j]` for the
+/// environment `rows[p]` and element j.
+pub(crate) struct PairDuals {
+    rows: Vec<usize>,
+    a: Vec<f64>,
+}
+
+impl PairDuals {
+    /// The duals of the environments `rows` (in that order; `l` per row), for a fit on
+    /// them with the same losses: a feasible start, 0 for an environment these duals do
+    /// not have. None when the element count differs.
+    pub(crate) fn on(&self, rows: &[usize], l: usize) -> Option<Vec<f64>> {
+        if self.rows.is_empty() || self.a.len() != self.rows.len() * l {
+            return None;
+        }
+        let mut at = std::collections::HashMap::with_capacity(self.rows.len());
+        for (p, &i) in self.rows.iter().enumerate() {
+            at.insert(i, p);
+        }
+        let mut out = vec![0.0; rows.len() * l];
+        for (q, i) in rows.iter().enumerate() {
+            if let Some(&p) = at.get(i) {
+                out[q * l..(q + 1) * l].copy_from_slice(&self.a[p * l..(p + 1) * l]);
+            }
+        }
+        Some(out)
+    }
+}
+
 /// The reduced problem of either feature case (a few per level, built once each: the
 /// Env variant's size, its packed coordinates' handles, does not matter).
 #[allow(clippy::large_enum_variant)]
@@ -136,33 +175,46 @@ impl AnyReduced {
         lambda: f64,
         opts: &SolverOpts,
         bias: f64,
-    ) -> (Vec<f64>, f64, usize, bool) {
-        let (mut w, objective, iterations, converged) = self.solve(sur, lambda, opts);
+        start: Option<&PairDuals>,
+    ) -> ReducedFit {
+        let mut fit = self.solve(sur, lambda, opts, start);
         if let AnyReduced::Env(r) = self {
             if bias != 1.0 {
-                scale_bias(&mut w, r.full_dim, bias);
+                scale_bias(&mut fit.w, r.full_dim, bias);
             }
         }
-        (w, objective, iterations, converged)
+        fit
     }
 
-    /// Solves and returns full-space weights (Env weights centred exactly).
-    fn solve(
+    /// Solves (warm-started from `start`'s duals of the same pairs, where the solver uses
+    /// them) and returns full-space weights (Env weights centred exactly).
+    pub(crate) fn solve(
         &self,
         sur: Surrogate,
         lambda: f64,
         opts: &SolverOpts,
-    ) -> (Vec<f64>, f64, usize, bool) {
-        let sol = match self {
-            AnyReduced::Env(r) => solve(&r.design, sur, lambda, opts),
-            AnyReduced::Pair(r) => solve(&r.design, sur, lambda, opts),
+        start: Option<&PairDuals>,
+    ) -> ReducedFit {
+        let (sol, rows) = match self {
+            AnyReduced::Env(r) => {
+                let a = start.and_then(|p| p.on(&r.rows, r.design.l()));
+                (
+                    solve_from(&r.design, sur, lambda, opts, a.as_deref()),
+                    &r.rows,
+                )
+            }
+            AnyReduced::Pair(r) => (solve(&r.design, sur, lambda, opts), &r.rows),
         };
-        (
-            self.full_weights(&sol.w),
-            sol.objective,
-            sol.iterations,
-            sol.converged,
-        )
+        ReducedFit {
+            w: self.full_weights(&sol.w),
+            objective: sol.objective,
+            iterations: sol.iterations,
+            converged: sol.converged,
+            duals: (!sol.dual.is_empty()).then(|| PairDuals {
+                rows: rows.clone(),
+                a: sol.dual,
+            }),
+        }
     }
 
     /// Maps reduced weights back to the full feature space (Env weights centred exactly).
@@ -253,12 +305,12 @@ pub fn fit_standardized(
         });
     }
     let red = AnyReduced::build(phi, std, losses, l, rows);
-    let (w, objective, iterations, converged) = red.solve(surrogate, lambda, opts);
+    let fit = red.solve(surrogate, lambda, opts, None);
     Ok(Fit {
-        scorer: Scorer::new(phi.kind(), l, std.clone(), w)?,
-        objective,
-        iterations,
-        converged,
+        scorer: Scorer::new(phi.kind(), l, std.clone(), fit.w)?,
+        objective: fit.objective,
+        iterations: fit.iterations,
+        converged: fit.converged,
     })
 }
 
@@ -467,13 +519,13 @@ pub fn train_level_cv(
     let jobs: Vec<(usize, f64)> = (0..candidates.len())
         .flat_map(|c| lambdas.iter().map(move |&lambda| (c, lambda)))
         .collect();
-    let fits: Vec<Result<(Scorer, LambdaResult)>> = jobs
+    let fits: Vec<Result<(Scorer, LambdaResult, Option<PairDuals>)>> = jobs
         .par_iter()
         .map(|&(c, lambda)| {
             let (mode, _, bias) = candidates[c];
-            let (w, objective, iterations, converged) =
-                reds[c].solve_unbiased(surrogate, lambda, opts, bias);
-            let scorer = Scorer::new(phi.kind(), l, std.clone(), w)?;
+            let fit = reds[c].solve_unbiased(surrogate, lambda, opts, bias, None);
+            let (objective, iterations, converged) = (fit.objective, fit.iterations, fit.converged);
+            let scorer = Scorer::new(phi.kind(), l, std.clone(), fit.w)?;
             let pred = scorer.predict(phi, val_rows)?;
             let validation_loss = list_loss_with(costs, l, &m_full, &pred, val_rows);
             Ok((
@@ -487,14 +539,17 @@ pub fn train_level_cv(
                     iterations,
                     converged,
                 },
+                fit.duals,
             ))
         })
         .collect();
     drop(reds);
+    let mut duals = Vec::new();
     for f in fits {
-        let (s, r) = f?;
+        let (s, r, a) = f?;
         scorers.push(s);
         per.push(r);
+        duals.push(a);
     }
     // `choose` prefers the earlier of equal candidates within a lambda and the larger lambda;
     // listing in-sample first (and the bias candidates in the order given) makes it the
@@ -502,6 +557,7 @@ pub fn train_level_cv(
     let k = choose(&per);
     let chosen = per[k].clone();
     let scorer = scorers.swap_remove(k);
+    let chosen_duals = duals.swap_remove(k);
     let all: Vec<usize> = (0..n).collect();
     let predictions = argmax_predict(&scorer.scores(phi, &all)?, l);
     let mut oof_predictions = predictions.clone();
@@ -528,8 +584,11 @@ pub fn train_level_cv(
                     .collect();
                 let std_f = Standardizer::fit(phi, &rows_in)?;
                 let red = AnyReduced::build_biased(phi, &std_f, losses, l, &rows_in, chosen.bias);
-                let (w, _, _, _) = red.solve_unbiased(surrogate, chosen.lambda, opts, chosen.bias);
-                let s = Scorer::new(phi.kind(), l, std_f, w)?;
+                // From the chosen fit's duals of the same pairs: the fold's problem drops a
+                // fifth of the environments, so its optimum is near theirs.
+                let start = chosen_duals.as_ref();
+                let fit = red.solve_unbiased(surrogate, chosen.lambda, opts, chosen.bias, start);
+                let s = Scorer::new(phi.kind(), l, std_f, fit.w)?;
                 let pred = s.predict(phi, &held)?;
                 Ok(held.into_iter().zip(pred).collect())
             })

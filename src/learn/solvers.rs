@@ -129,6 +129,10 @@ pub(crate) struct Solution {
     pub objective: f64,
     pub iterations: usize,
     pub converged: bool,
+    /// The feasible dual point (`rows x l`, `0 <= a <= l`) of the hinge solver's last
+    /// certificate, a start for a related fit ([`solve_from`]); empty for the square
+    /// surrogate, the subgradient method and Newton-CG's primal-only exits.
+    pub dual: Vec<f64>,
 }
 
 /// `J(w)` and, when asked, the scores it used.
@@ -173,6 +177,21 @@ fn objective_grad<D: Design>(
 
 /// Dispatches to the solver `opts` names.
 pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &SolverOpts) -> Solution {
+    solve_from(d, sur, lambda, opts, None)
+}
+
+/// [`solve`] warm-started from the feasible hinge duals `start` (`rows x l`, each in
+/// `[0, l_ij]`) of a related problem, such as the same pairs' duals in a fit on more
+/// environments: the fast hinge solver on phi(x) then runs dual block ascent from them
+/// first ([`hinge_warm`]). Ignored by the other solvers. The optimum is unique, so the
+/// start changes only the path (and the certified point within the tolerance).
+pub(crate) fn solve_from<D: Design>(
+    d: &D,
+    sur: Surrogate,
+    lambda: f64,
+    opts: &SolverOpts,
+    start: Option<&[f64]>,
+) -> Solution {
     if d.dim() == 0 || d.rows() == 0 {
         let w = vec![0.0; d.dim()];
         let mut s = vec![0.0; d.rows() * d.l()];
@@ -182,12 +201,18 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
             objective,
             iterations: 0,
             converged: true,
+            dual: Vec::new(),
         };
     }
-    match (opts.kind, sur) {
-        (SolverKind::Subgradient, _) => subgradient(d, sur, lambda, opts),
-        (SolverKind::Fast, Surrogate::Square) => pcg_square(d, lambda, opts),
-        (SolverKind::Fast, Surrogate::Hinge) => hinge_fast(d, lambda, opts),
+    let m = d.rows() * d.l();
+    let warm = start
+        .filter(|a| a.len() == m)
+        .and_then(|a| d.as_env().map(|env| (env, a)));
+    match (opts.kind, sur, warm) {
+        (SolverKind::Subgradient, _, _) => subgradient(d, sur, lambda, opts),
+        (SolverKind::Fast, Surrogate::Square, _) => pcg_square(d, lambda, opts),
+        (SolverKind::Fast, Surrogate::Hinge, Some((env, a))) => hinge_warm(d, env, lambda, opts, a),
+        (SolverKind::Fast, Surrogate::Hinge, None) => hinge_fast(d, lambda, opts),
     }
 }
 
@@ -226,6 +251,7 @@ fn subgradient<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &SolverOpts)
         objective: best,
         iterations: it,
         converged,
+        dual: Vec::new(),
     }
 }
 
@@ -316,6 +342,7 @@ fn pcg_square<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         objective,
         iterations: iterations + 1,
         converged,
+        dual: Vec::new(),
     };
     if cg.converged || cg.iterations >= opts.max_iter {
         return cg;
@@ -352,6 +379,7 @@ pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize)
             w,
             iterations: 0,
             converged: false,
+            dual: Vec::new(),
         };
     }
     let dg: Vec<f64> = losses
@@ -371,6 +399,7 @@ pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize)
             objective,
             iterations: products(factor_work, unit),
             converged: false,
+            dual: Vec::new(),
         };
     };
     let mut work = factor_work;
@@ -425,6 +454,7 @@ pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize)
         objective,
         iterations: products(work, unit),
         converged,
+        dual: Vec::new(),
     }
 }
 
@@ -570,6 +600,7 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> (Solution, 
         objective,
         iterations: hv,
         converged,
+        dual: if converged { a } else { Vec::new() },
     };
     (solution, hopeless)
 }
@@ -620,7 +651,13 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let Some(env) = d.as_env() else {
         return hinge_chain(d, lambda, opts);
     };
-    let run = active_set_hinge(env, lambda, opts.tol, opts.max_iter.min(ACTIVE_SET_BUDGET));
+    let run = active_set_hinge(
+        env,
+        lambda,
+        opts.tol,
+        opts.max_iter.min(ACTIVE_SET_BUDGET),
+        None,
+    );
     let act = run.solution;
     if act.converged || act.iterations >= opts.max_iter {
         return act;
@@ -634,6 +671,36 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
         ..*opts
     };
     hand_over(act, hinge_chain(d, lambda, &rest))
+}
+
+/// The fast hinge solver on phi(x) from the feasible duals `start` of a related problem
+/// ([`solve_from`]): the active-set method from them first (from a start whose split is
+/// the optimum's it lands on the optimum in one step; it stops at once where its steps
+/// would cost too much), then the end of the cold chain from its duals ([`bcd_then_ipm`]:
+/// dual block ascent, which gives up early when its rate is hopeless, then the
+/// interior-point method). Newton-CG and ADMM, which start from primal points, are left
+/// out: a good dual start is what they would lack.
+fn hinge_warm<D: Design>(
+    d: &D,
+    env: &EnvDesign,
+    lambda: f64,
+    opts: &SolverOpts,
+    start: &[f64],
+) -> Solution {
+    // Clipped into the box (a start from other losses, or rounding, could leave it).
+    let losses = d.losses();
+    let start: Vec<f64> = start
+        .iter()
+        .zip(losses)
+        .map(|(&a, &l)| if l > 0.0 { a.clamp(0.0, l) } else { 0.0 })
+        .collect();
+    let budget = opts.max_iter.min(ACTIVE_SET_BUDGET);
+    let run = active_set_hinge(env, lambda, opts.tol, budget, Some(&start));
+    let act = run.solution;
+    if act.converged || act.iterations >= opts.max_iter {
+        return act;
+    }
+    bcd_then_ipm(d, lambda, opts, act, Some(&run.a))
 }
 
 /// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x)) and
@@ -813,14 +880,27 @@ pub(crate) fn bcd_hinge(
     // From the given feasible duals (their U costs one product pair), or from 0.
     let mut a = vec![0.0; m];
     let mut work = 0.0;
+    let mut at_start = None;
     if let Some(a0) = start {
         a.copy_from_slice(a0);
-        dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
+        at_start = Some(dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc));
         work += unit;
     }
     // U (`l x r`) kept packed for the product kernel (as the B of the batches' scores
     // `Z_b U^T`, and updated in that layout), so that no batch packs it again.
     let mut u = PackedB::new(&w, l, r, r);
+    if let Some((primal, gap)) = at_start {
+        if gap <= tol * primal.abs().max(f64::MIN_POSITIVE) {
+            // The start is already certified (a warm start from a nearby optimum).
+            return Solution {
+                w,
+                objective: primal,
+                iterations: products(work, unit),
+                converged: true,
+                dual: a,
+            };
+        }
+    }
     let mut best_w = vec![0.0; p];
     let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut sc);
     let mut scratch = BatchScratch::new(l, r);
@@ -905,6 +985,7 @@ pub(crate) fn bcd_hinge(
         objective: best,
         iterations: products(work, unit),
         converged,
+        dual: a,
     }
 }
 
@@ -1270,6 +1351,7 @@ pub(crate) fn admm_hinge<D: Design>(
         objective: best,
         iterations: used,
         converged,
+        dual: a,
     }
 }
 
@@ -1491,6 +1573,7 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
         objective: best,
         iterations: products(work, unit),
         converged,
+        dual: a,
     }
 }
 

@@ -1576,7 +1576,7 @@ fn active_set_hinge_matches_the_independent_optimum() {
         };
         assert_eq!(r.design.r, r.design.n, "the test problems have d > n");
         for &lambda in &[0.001, 0.01, 0.1, 1.0, 10.0] {
-            let sol = active_set_hinge(&r.design, lambda, TOL, 1_000_000).solution;
+            let sol = active_set_hinge(&r.design, lambda, TOL, 1_000_000, None).solution;
             if !sol.converged {
                 assert!(
                     !must || lambda > 0.01,
@@ -1672,4 +1672,105 @@ fn active_set_face_solvers_agree() {
             }
         }
     }
+}
+
+/// A fold's fit (a fifth of the environments left out) warm-started from the full fit's
+/// duals of the same pairs (`train_level_cv`'s fold fits): the same certified optimum as
+/// from scratch, checked against the independent dual bracket, in fewer products over the
+/// grid; and a fit restarted from its own duals certifies within a few products.
+#[test]
+fn warm_started_fold_fits_reach_the_cold_optimum_sooner() {
+    use super::levels::AnyReduced;
+    // Certified to 1e-9, so that the independent bracket can check the optimum itself.
+    let opts = SolverOpts {
+        tol: 1e-9,
+        max_iter: 1_000_000,
+        ..SolverOpts::default()
+    };
+    let (mut warm_products, mut cold_products) = (0, 0);
+    for p in [
+        Problem::random(31, FeatureKind::Env, 40, 6, 8),
+        // d > n, as in cases C and D.
+        Problem::random(32, FeatureKind::Env, 30, 5, 45),
+    ] {
+        let phi = p.phi();
+        let losses = p.losses();
+        let rows: Vec<usize> = (0..p.n).collect();
+        let rows_in: Vec<usize> = rows.iter().copied().filter(|i| i % 5 != 2).collect();
+        let std = Standardizer::fit(&phi, &rows).unwrap();
+        let std_f = Standardizer::fit(&phi, &rows_in).unwrap();
+        let full = AnyReduced::build(&phi, &std, &losses, p.l, &rows);
+        let fold = AnyReduced::build(&phi, &std_f, &losses, p.l, &rows_in);
+        let (xr, dp) = design_rows(&phi, p.l, &rows_in);
+        let lr = row_losses(&losses, p.l, &rows_in);
+        for &lambda in &[0.01, 1.0, 100.0] {
+            let f = full.solve(Surrogate::Hinge, lambda, &opts, None);
+            assert!(f.converged, "lambda {lambda}: full fit");
+            let own = full.solve(Surrogate::Hinge, lambda, &opts, f.duals.as_ref());
+            // (At once when a dual method certified; ADMM's and Newton-CG's certificates
+            // pair their duals with their own primal point, not with w(a).)
+            assert!(
+                own.converged && own.iterations <= f.iterations.min(40),
+                "lambda {lambda}: {} products from its own duals, {} from scratch",
+                own.iterations,
+                f.iterations
+            );
+            let cold = fold.solve(Surrogate::Hinge, lambda, &opts, None);
+            let warm = fold.solve(Surrogate::Hinge, lambda, &opts, f.duals.as_ref());
+            assert!(
+                cold.converged && warm.converged,
+                "lambda {lambda}: fold fits"
+            );
+            let j =
+                independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &warm.w, warm.objective);
+            // Both within the relative certificate of the optimum.
+            assert!(
+                (j - cold.objective).abs() <= 2e-9 * j,
+                "lambda {lambda}: warm {j} vs cold {}",
+                cold.objective
+            );
+            // Strong convexity: lambda/2 |w - w*|^2 <= J(w) - J* <= 1e-9 J for each.
+            let dw2: f64 = warm
+                .w
+                .iter()
+                .zip(&cold.w)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum();
+            assert!(
+                lambda / 2.0 * dw2 <= 4e-9 * j,
+                "lambda {lambda}: weights {dw2} apart"
+            );
+            warm_products += warm.iterations;
+            cold_products += cold.iterations;
+        }
+    }
+    assert!(
+        warm_products < cold_products,
+        "warm starts took {warm_products} products, cold {cold_products}"
+    );
+}
+
+/// Duals are carried by environment: a subset in another order gets each environment's
+/// own duals, and an environment they lack starts at 0.
+#[test]
+fn fold_starts_carry_each_environments_duals() {
+    use super::levels::AnyReduced;
+    let p = Problem::random(33, FeatureKind::Env, 12, 3, 4);
+    let phi = p.phi();
+    let losses = p.losses();
+    let rows: Vec<usize> = (0..8).collect();
+    let std = Standardizer::fit(&phi, &rows).unwrap();
+    let full = AnyReduced::build(&phi, &std, &losses, p.l, &rows);
+    let f = full.solve(Surrogate::Hinge, 0.1, &SolverOpts::default(), None);
+    let duals = f.duals.expect("hinge duals");
+    let a = duals.on(&[5, 2, 10], p.l).unwrap();
+    let of = |i: usize| duals.on(&[i], p.l).unwrap();
+    assert_eq!(&a[..p.l], &of(5)[..]);
+    assert_eq!(&a[p.l..2 * p.l], &of(2)[..]);
+    assert_eq!(&a[2 * p.l..], &vec![0.0; p.l][..]);
+    assert!(of(5)
+        .iter()
+        .zip(&losses[5 * p.l..6 * p.l])
+        .all(|(&x, &lo)| (0.0..=lo).contains(&x)));
+    assert!(duals.on(&[1], p.l + 1).is_none());
 }

@@ -252,7 +252,11 @@ impl StageImpl for TrainLevel {
         //    fallen below the objective (the certified point can differ).
         // 21: block ascent's batches read `z_q . z_i` from the design's Gram matrix
         //    instead of recomputing them (rounding differs).
-        21
+        // 22: phi(x) hinge fold fits (out-of-fold predictions) start from the chosen
+        //    full-data fit's duals of the same pairs, by block ascent (about half the
+        //    products on case D; the same optima to the certificate, a different certified
+        //    point, so out-of-fold predictions at near-ties may differ).
+        22
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
