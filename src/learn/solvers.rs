@@ -664,7 +664,7 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     }
     if run.free_fraction >= ACTIVE_SET_INTERPOLATING {
         // Most pairs at the kink: block ascent with jumps from the active set's duals.
-        return bcd_then_ipm(d, lambda, opts, act, Some(&run.a));
+        return bcd_then_ipm(d, lambda, opts, act, Some(&run.a), false);
     }
     let rest = SolverOpts {
         max_iter: opts.max_iter - act.iterations,
@@ -678,8 +678,9 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// the optimum's it lands on the optimum in one step; it stops at once where its steps
 /// would cost too much), then the end of the cold chain from its duals ([`bcd_then_ipm`]:
 /// dual block ascent, which gives up early when its rate is hopeless, then the
-/// interior-point method). Newton-CG and ADMM, which start from primal points, are left
-/// out: a good dual start is what they would lack.
+/// interior-point method from the best duals so far, [`ipm_hinge_from`]). Newton-CG and
+/// ADMM, which start from primal points, are left out: a good dual start is what they
+/// would lack.
 fn hinge_warm<D: Design>(
     d: &D,
     env: &EnvDesign,
@@ -700,7 +701,7 @@ fn hinge_warm<D: Design>(
     if act.converged || act.iterations >= opts.max_iter {
         return act;
     }
-    bcd_then_ipm(d, lambda, opts, act, Some(&run.a))
+    bcd_then_ipm(d, lambda, opts, act, Some(&run.a), true)
 }
 
 /// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x)) and
@@ -736,19 +737,21 @@ fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             return best;
         }
     }
-    bcd_then_ipm(d, lambda, opts, best, None)
+    bcd_then_ipm(d, lambda, opts, best, None, false)
 }
 
 /// The end of both hinge chains, after `best`: on the Env design dual block coordinate
 /// ascent (cheap passes, whatever the number of pairs at the kink; from `start` when
 /// given), then the interior-point method, which certifies where the first-order methods
-/// ran out, within the rest of the budget (and at most IPM_MAX_ITERS iterations).
+/// ran out, within the rest of the budget (and at most IPM_MAX_ITERS iterations); with
+/// `warm_ipm` (a warm-started fit, [`hinge_warm`]), from the best stage's duals.
 fn bcd_then_ipm<D: Design>(
     d: &D,
     lambda: f64,
     opts: &SolverOpts,
     mut best: Solution,
     start: Option<&[f64]>,
+    warm_ipm: bool,
 ) -> Solution {
     if let Some(env) = d.as_env() {
         if best.iterations < opts.max_iter {
@@ -763,7 +766,12 @@ fn bcd_then_ipm<D: Design>(
         return best;
     }
     let budget = opts.max_iter - best.iterations;
-    hand_over(best, ipm_hinge(d, lambda, opts.tol, budget))
+    let ipm = if warm_ipm && !best.dual.is_empty() {
+        ipm_hinge_from(d, lambda, opts.tol, budget, Some(&best.dual))
+    } else {
+        ipm_hinge(d, lambda, opts.tol, budget)
+    };
+    hand_over(best, ipm)
 }
 
 /// The primal point of a dual-feasible `a` (`0 <= a <= l`): `w = -A^T a / lambda` (into `w`,
@@ -1431,6 +1439,34 @@ fn kkt_solve_refined<D: Design>(
 /// is below `tol * J(w)`. Work is reported in products: the factorisation and solves are
 /// converted by their multiply-add counts ([`Design::kkt_work`]).
 pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) -> Solution {
+    ipm_hinge_from(d, lambda, tol, budget, None)
+}
+
+/// How far inside the box [`ipm_hinge_from`] moves a warm start: each dual into
+/// `[delta l, (1 - delta) l]`.
+const IPM_WARM_INTERIOR: f64 = 1e-3;
+
+/// A warm start's complementarity target: the slacks start at `mu0 / a` (lower) and
+/// `mu0 / (l - a)` (upper) above the gradient's part, `mu0` this fraction of the mean
+/// positive loss. With [`IPM_WARM_INTERIOR`], chosen on case C's level-1 fold fits at
+/// lambda = 0.1 (from the chosen fit's duals, after block ascent gave up) among
+/// (delta, mu0) in {(1e-2, 1e-2), (1e-3, 1e-3), (1e-4, 1e-4), (1e-3, 1e-2)}: 28,367
+/// products for the five against 40,426 from the cold start (the other pairs: 35,044,
+/// 33,926 and 29,609).
+const IPM_WARM_MU: f64 = 1e-2;
+
+/// [`ipm_hinge`] from the feasible duals `start` of a related problem (the certified
+/// duals of a nearby fit, or block ascent's): moved into the box's interior by
+/// [`IPM_WARM_INTERIOR`], with slacks near complementarity ([`IPM_WARM_MU`]) instead of
+/// the cold start's. The iterates and the certificate are the cold method's, so only the
+/// path changes.
+pub(crate) fn ipm_hinge_from<D: Design>(
+    d: &D,
+    lambda: f64,
+    tol: f64,
+    budget: usize,
+    start: Option<&[f64]>,
+) -> Solution {
     let (m, p) = (d.rows() * d.l(), d.dim());
     let losses = d.losses();
     let vars: Vec<usize> = (0..m).filter(|&k| losses[k] > 0.0).collect();
@@ -1457,6 +1493,13 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
     };
     for &k in &vars {
         a[k] = theta * losses[k];
+    }
+    let mu0 = IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv;
+    if let Some(a0) = start {
+        for &k in &vars {
+            let lo = IPM_WARM_INTERIOR * losses[k];
+            a[k] = a0[k].clamp(lo, losses[k] - lo);
+        }
     }
     let (mut zl, mut zh) = (vec![0.0; m], vec![0.0; m]);
     let mut best_w = vec![0.0; p];
@@ -1488,8 +1531,13 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
             // Dual slacks that make the stationarity residual zero, shifted to be positive.
             for &k in &vars {
                 let g = -(1.0 + s[k]);
-                zl[k] = g.max(0.0) + 1.0;
-                zh[k] = (-g).max(0.0) + 1.0;
+                if start.is_some() {
+                    zl[k] = g.max(0.0) + mu0 / a[k];
+                    zh[k] = (-g).max(0.0) + mu0 / (losses[k] - a[k]);
+                } else {
+                    zl[k] = g.max(0.0) + 1.0;
+                    zh[k] = (-g).max(0.0) + 1.0;
+                }
             }
             first = false;
         }

@@ -1774,3 +1774,72 @@ fn fold_starts_carry_each_environments_duals() {
         .all(|(&x, &lo)| (0.0..=lo).contains(&x)));
     assert!(duals.on(&[1], p.l + 1).is_none());
 }
+
+/// The interior-point method from the duals `solvers::hinge_warm` hands it (a fold's fit
+/// started from the full fit's duals, after block ascent ran from them and stopped): the
+/// cold start's optimum, checked against the independent dual bracket, in fewer
+/// interior-point products, on ill-conditioned features like case C's, where the
+/// first-order methods leave the certificate to it. (From the full fit's duals directly
+/// it takes more products than from the cold start on this problem: block ascent's passes
+/// on the fold's own problem are what make the start good. Not every fit gains: on a
+/// larger problem of this kind, 120 x 90, lambda = 10 took 913 products warm against 631
+/// cold, while lambda = 0.001 and 0.1 took 866 and 689 against 1,049 and 811.)
+#[test]
+fn interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner() {
+    use super::levels::AnyReduced;
+    use super::solvers::{bcd_hinge, ipm_hinge, ipm_hinge_from};
+    const TOL: f64 = 1e-9;
+    let p = ill_conditioned(41, 40, 5, 60);
+    let phi = p.phi();
+    let losses = p.losses();
+    let rows: Vec<usize> = (0..p.n).collect();
+    let rows_in: Vec<usize> = rows.iter().copied().filter(|i| i % 5 != 3).collect();
+    let std = Standardizer::fit(&phi, &rows).unwrap();
+    let std_f = Standardizer::fit(&phi, &rows_in).unwrap();
+    let AnyReduced::Env(full) = AnyReduced::build(&phi, &std, &losses, p.l, &rows) else {
+        panic!("phi(x) builds the Env design");
+    };
+    let AnyReduced::Env(fold) = AnyReduced::build(&phi, &std_f, &losses, p.l, &rows_in) else {
+        panic!("phi(x) builds the Env design");
+    };
+    let (xr, dp) = design_rows(&phi, p.l, &rows_in);
+    let lr = row_losses(&losses, p.l, &rows_in);
+    let (mut warm_products, mut cold_products) = (0, 0);
+    for &lambda in &[0.001, 0.1, 10.0] {
+        let f = ipm_hinge(&full.design, lambda, TOL, usize::MAX);
+        assert!(f.converged, "lambda {lambda}: full fit");
+        // The full fit's duals of the fold's environments, in the fold design's row order.
+        let start: Vec<f64> = fold
+            .rows
+            .iter()
+            .flat_map(|i| {
+                let q = full
+                    .rows
+                    .iter()
+                    .position(|k| k == i)
+                    .expect("fold rows are full rows");
+                f.dual[q * p.l..(q + 1) * p.l].to_vec()
+            })
+            .collect();
+        let bcd = bcd_hinge(&fold.design, lambda, TOL, 100, Some(&start));
+        let cold = ipm_hinge(&fold.design, lambda, TOL, usize::MAX);
+        let warm = ipm_hinge_from(&fold.design, lambda, TOL, usize::MAX, Some(&bcd.dual));
+        assert!(
+            cold.converged && warm.converged,
+            "lambda {lambda}: fold fits"
+        );
+        let w = fold.full_weights(&warm.w);
+        let j = independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &w, warm.objective);
+        assert!(
+            (j - cold.objective).abs() <= 2.0 * TOL * j,
+            "lambda {lambda}: warm {j} vs cold {}",
+            cold.objective
+        );
+        warm_products += warm.iterations;
+        cold_products += cold.iterations;
+    }
+    assert!(
+        warm_products < cold_products,
+        "warm starts took {warm_products} products, cold {cold_products}"
+    );
+}

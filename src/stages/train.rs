@@ -256,7 +256,10 @@ impl StageImpl for TrainLevel {
         //    full-data fit's duals of the same pairs, by block ascent (about half the
         //    products on case D; the same optima to the certificate, a different certified
         //    point, so out-of-fold predictions at near-ties may differ).
-        22
+        // 23: the interior-point method of such a warm-started fold fit starts from the
+        //    best duals so far (block ascent's), moved just inside the box (the certified
+        //    point can differ).
+        23
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
