@@ -129,9 +129,11 @@ pub(crate) struct Solution {
     pub objective: f64,
     pub iterations: usize,
     pub converged: bool,
-    /// The feasible dual point (`rows x l`, `0 <= a <= l`) of the hinge solver's last
-    /// certificate, a start for a related fit ([`solve_from`]); empty for the square
-    /// surrogate, the subgradient method and Newton-CG's primal-only exits.
+    /// The hinge solver's final feasible dual point (`rows x l`, `0 <= a <= l`; for a
+    /// certified fit of block ascent, the active-set or the interior-point method, the
+    /// certificate's), a start for a related fit ([`solve_from`]); empty for the square
+    /// surrogate, the subgradient method, and Newton-CG and the active-set method when they
+    /// did not certify.
     pub dual: Vec<f64>,
 }
 
@@ -182,9 +184,10 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
 
 /// [`solve`] warm-started from the feasible hinge duals `start` (`rows x l`, each in
 /// `[0, l_ij]`) of a related problem, such as the same pairs' duals in a fit on more
-/// environments: the fast hinge solver on phi(x) then runs dual block ascent from them
-/// first ([`hinge_warm`]). Ignored by the other solvers. The optimum is unique, so the
-/// start changes only the path (and the certified point within the tolerance).
+/// environments: the fast hinge solver on phi(x) then starts its dual methods from them
+/// ([`hinge_warm`]). Ignored by the other solvers, and when its length is not the
+/// design's pairs'. The optimum is unique, so the start changes only the path (and the
+/// certified point within the tolerance).
 pub(crate) fn solve_from<D: Design>(
     d: &D,
     sur: Surrogate,
@@ -894,9 +897,6 @@ pub(crate) fn bcd_hinge(
         at_start = Some(dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc));
         work += unit;
     }
-    // U (`l x r`) kept packed for the product kernel (as the B of the batches' scores
-    // `Z_b U^T`, and updated in that layout), so that no batch packs it again.
-    let mut u = PackedB::new(&w, l, r, r);
     if let Some((primal, gap)) = at_start {
         if gap <= tol * primal.abs().max(f64::MIN_POSITIVE) {
             // The start is already certified (a warm start from a nearby optimum).
@@ -909,6 +909,9 @@ pub(crate) fn bcd_hinge(
             };
         }
     }
+    // U (`l x r`) kept packed for the product kernel (as the B of the batches' scores
+    // `Z_b U^T`, and updated in that layout), so that no batch packs it again.
+    let mut u = PackedB::new(&w, l, r, r);
     let mut best_w = vec![0.0; p];
     let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut sc);
     let mut scratch = BatchScratch::new(l, r);
