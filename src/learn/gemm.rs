@@ -141,14 +141,18 @@ fn gemm_nt_run(
     }
     assert!(c.len() >= (m - 1) * ldc + n && ldc >= n);
     let npan = n.div_ceil(NR);
-    let mut bbuf = Scratch::take(Scratch::B);
+    // Taken only when B needs packing, so the slot stays free for nested products otherwise.
+    let mut bbuf = match b {
+        Operand::Packed(..) => None,
+        Operand::Rows(..) | Operand::Cols(..) => Some(Scratch::take(Scratch::B)),
+    };
     let fma = has_avx2_fma();
     let mut pc = 0;
     while pc < k {
         let kc = KC.min(k - pc);
         let bp: &[f64] = match b {
             Operand::Rows(..) | Operand::Cols(..) => {
-                let dst = bbuf.get(npan * NR * kc);
+                let dst = bbuf.as_mut().expect("taken for B").get(npan * NR * kc);
                 if parallel && n * kc >= PAR_PACK {
                     dst.par_chunks_mut(NR * kc)
                         .enumerate()
@@ -467,7 +471,7 @@ pub(crate) fn packed_add_nn(
     let fma = has_avx2_fma();
     let npan = rows.div_ceil(NR);
     let width = npan * NR;
-    let (mut cscratch, mut yscratch) = (Scratch::take(Scratch::B), Scratch::take(Scratch::A));
+    let (mut cscratch, mut zscratch) = (Scratch::take(Scratch::B), Scratch::take(Scratch::A));
     let mut qc = 0;
     while qc < kq {
         let qk = KC.min(kq - qc);
@@ -478,8 +482,8 @@ pub(crate) fn packed_add_nn(
         let mut pc = 0;
         while pc < k {
             let kc = KC.min(k - pc);
-            let ybuf = yscratch.get(kc.div_ceil(MR) * MR * qk);
-            pack::<MR>(ybuf, (&z[pc..], ldz, true), kc, (qc, qk), 1.0);
+            let zbuf = zscratch.get(kc.div_ceil(MR) * MR * qk);
+            pack::<MR>(zbuf, (&z[pc..], ldz, true), kc, (qc, qk), 1.0);
             // This slice of P: panel after panel, each `kc x NR` row-major (row t holds
             // the panel's NR rows of P at column pc + t).
             let slice = &mut p.data[width * pc..width * (pc + kc)];
@@ -488,8 +492,8 @@ pub(crate) fn packed_add_nn(
                 let cq = &cbuf[q * NR * qk..(q + 1) * NR * qk];
                 for i in 0..kc.div_ceil(MR) {
                     let mr = MR.min(kc - i * MR);
-                    let yq = &ybuf[i * MR * qk..(i + 1) * MR * qk];
-                    tile_acc(fma, qk, yq, cq, (&mut block[i * MR * NR..], NR), (mr, nr));
+                    let zq = &zbuf[i * MR * qk..(i + 1) * MR * qk];
+                    tile_acc(fma, qk, zq, cq, (&mut block[i * MR * NR..], NR), (mr, nr));
                 }
             }
             pc += kc;

@@ -25,7 +25,7 @@ use super::data::{
 };
 use super::design::{centre, scale_bias, Design, EnvDesign, PairDesign, Reduced};
 use super::scorer::Scorer;
-use super::solvers::{solve, solve_from, SolverOpts, Surrogate};
+use super::solvers::{solve, solve_from, Solution, SolverOpts, Surrogate};
 use super::{LearnError, Result};
 
 /// A fitted scorer and how the solver ended.
@@ -92,16 +92,6 @@ pub struct LevelFit {
     pub oof_predictions: Vec<u32>,
 }
 
-/// A solve of [`AnyReduced`]: full-space weights, the certificate, and the hinge duals.
-pub(crate) struct ReducedFit {
-    pub w: Vec<f64>,
-    pub objective: f64,
-    pub iterations: usize,
-    pub converged: bool,
-    /// The hinge solver's final feasible duals, per environment (None when it has none).
-    pub duals: Option<PairDuals>,
-}
-
 /// Feasible hinge duals of a fit, keyed by environment: `a[p * l + j]` for the
 /// environment `rows[p]` and element j.
 pub(crate) struct PairDuals {
@@ -110,6 +100,15 @@ pub(crate) struct PairDuals {
 }
 
 impl PairDuals {
+    /// The duals `a` (`Solution::dual`) of a fit whose design rows are the environments
+    /// `rows` ([`AnyReduced::rows`]); None when the solver left none.
+    pub(crate) fn new(rows: &[usize], a: Vec<f64>) -> Option<PairDuals> {
+        (!a.is_empty()).then(|| PairDuals {
+            rows: rows.to_vec(),
+            a,
+        })
+    }
+
     /// The duals of the environments `rows` (in that order; `l` per row), for a fit on
     /// them with the same losses: a feasible start, 0 for an environment these duals do
     /// not have. None when the element count differs.
@@ -176,44 +175,42 @@ impl AnyReduced {
         opts: &SolverOpts,
         bias: f64,
         start: Option<&PairDuals>,
-    ) -> ReducedFit {
-        let mut fit = self.solve(sur, lambda, opts, start);
+    ) -> Solution {
+        let mut sol = self.solve(sur, lambda, opts, start);
         if let AnyReduced::Env(r) = self {
             if bias != 1.0 {
-                scale_bias(&mut fit.w, r.full_dim, bias);
+                scale_bias(&mut sol.w, r.full_dim, bias);
             }
         }
-        fit
+        sol
     }
 
     /// Solves (warm-started from `start`'s duals of the same pairs, where the solver uses
-    /// them) and returns full-space weights (Env weights centred exactly).
+    /// them); the solution's weights are full-space (Env weights centred exactly), its
+    /// duals those of the design's rows ([`AnyReduced::rows`]).
     pub(crate) fn solve(
         &self,
         sur: Surrogate,
         lambda: f64,
         opts: &SolverOpts,
         start: Option<&PairDuals>,
-    ) -> ReducedFit {
-        let (sol, rows) = match self {
+    ) -> Solution {
+        let mut sol = match self {
             AnyReduced::Env(r) => {
                 let a = start.and_then(|p| p.on(&r.rows, r.design.l()));
-                (
-                    solve_from(&r.design, sur, lambda, opts, a.as_deref()),
-                    &r.rows,
-                )
+                solve_from(&r.design, sur, lambda, opts, a.as_deref())
             }
-            AnyReduced::Pair(r) => (solve(&r.design, sur, lambda, opts), &r.rows),
+            AnyReduced::Pair(r) => solve(&r.design, sur, lambda, opts),
         };
-        ReducedFit {
-            w: self.full_weights(&sol.w),
-            objective: sol.objective,
-            iterations: sol.iterations,
-            converged: sol.converged,
-            duals: (!sol.dual.is_empty()).then(|| PairDuals {
-                rows: rows.clone(),
-                a: sol.dual,
-            }),
+        sol.w = self.full_weights(&sol.w);
+        sol
+    }
+
+    /// The environment of each design row.
+    pub(crate) fn rows(&self) -> &[usize] {
+        match self {
+            AnyReduced::Env(r) => &r.rows,
+            AnyReduced::Pair(r) => &r.rows,
         }
     }
 
@@ -305,12 +302,12 @@ pub fn fit_standardized(
         });
     }
     let red = AnyReduced::build(phi, std, losses, l, rows);
-    let fit = red.solve(surrogate, lambda, opts, None);
+    let sol = red.solve(surrogate, lambda, opts, None);
     Ok(Fit {
-        scorer: Scorer::new(phi.kind(), l, std.clone(), fit.w)?,
-        objective: fit.objective,
-        iterations: fit.iterations,
-        converged: fit.converged,
+        scorer: Scorer::new(phi.kind(), l, std.clone(), sol.w)?,
+        objective: sol.objective,
+        iterations: sol.iterations,
+        converged: sol.converged,
     })
 }
 
@@ -523,9 +520,15 @@ pub fn train_level_cv(
         .par_iter()
         .map(|&(c, lambda)| {
             let (mode, _, bias) = candidates[c];
-            let fit = reds[c].solve_unbiased(surrogate, lambda, opts, bias, None);
-            let (objective, iterations, converged) = (fit.objective, fit.iterations, fit.converged);
-            let scorer = Scorer::new(phi.kind(), l, std.clone(), fit.w)?;
+            let sol = reds[c].solve_unbiased(surrogate, lambda, opts, bias, None);
+            let (objective, iterations, converged) = (sol.objective, sol.iterations, sol.converged);
+            // The duals start the fold fits; kept only when there are folds to fit.
+            let duals = if cv.folds >= 2 {
+                PairDuals::new(reds[c].rows(), sol.dual)
+            } else {
+                None
+            };
+            let scorer = Scorer::new(phi.kind(), l, std.clone(), sol.w)?;
             let pred = scorer.predict(phi, val_rows)?;
             let validation_loss = list_loss_with(costs, l, &m_full, &pred, val_rows);
             Ok((
@@ -539,7 +542,7 @@ pub fn train_level_cv(
                     iterations,
                     converged,
                 },
-                fit.duals,
+                duals,
             ))
         })
         .collect();
@@ -587,8 +590,8 @@ pub fn train_level_cv(
                 // From the chosen fit's duals of the same pairs: the fold's problem drops a
                 // fifth of the environments, so its optimum is near theirs.
                 let start = chosen_duals.as_ref();
-                let fit = red.solve_unbiased(surrogate, chosen.lambda, opts, chosen.bias, start);
-                let s = Scorer::new(phi.kind(), l, std_f, fit.w)?;
+                let sol = red.solve_unbiased(surrogate, chosen.lambda, opts, chosen.bias, start);
+                let s = Scorer::new(phi.kind(), l, std_f, sol.w)?;
                 let pred = s.predict(phi, &held)?;
                 Ok(held.into_iter().zip(pred).collect())
             })

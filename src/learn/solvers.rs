@@ -1454,15 +1454,17 @@ const IPM_WARM_INTERIOR: f64 = 1e-3;
 /// positive loss. With [`IPM_WARM_INTERIOR`], chosen on case C's level-1 fold fits at
 /// lambda = 0.1 (from the chosen fit's duals, after block ascent gave up) among
 /// (delta, mu0) in {(1e-2, 1e-2), (1e-3, 1e-3), (1e-4, 1e-4), (1e-3, 1e-2)}: 28,367
-/// products for the five against 40,426 from the cold start (the other pairs: 35,044,
-/// 33,926 and 29,609).
+/// interior-point products for the five against 40,426 from the cold start (the other
+/// pairs: 35,044, 33,926 and 29,609).
 const IPM_WARM_MU: f64 = 1e-2;
 
-/// [`ipm_hinge`] from the feasible duals `start` of a related problem (the certified
-/// duals of a nearby fit, or block ascent's): moved into the box's interior by
-/// [`IPM_WARM_INTERIOR`], with slacks near complementarity ([`IPM_WARM_MU`]) instead of
-/// the cold start's. The iterates and the certificate are the cold method's, so only the
-/// path changes.
+/// [`ipm_hinge`] from the feasible duals `start` of a related problem, moved into the
+/// box's interior by [`IPM_WARM_INTERIOR`], with slacks near complementarity
+/// ([`IPM_WARM_MU`]) instead of the cold start (whose scaling product it skips). The
+/// iterates and the certificate are the cold method's, so only the path changes.
+/// [`hinge_warm`] hands it block ascent's duals on the fit's own problem: straight from a
+/// nearby fit's certified duals it took more products than the cold start on the test
+/// problem (`interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner`).
 pub(crate) fn ipm_hinge_from<D: Design>(
     d: &D,
     lambda: f64,
@@ -1477,31 +1479,34 @@ pub(crate) fn ipm_hinge_from<D: Design>(
     let (factor_work, solve_work, unit) = d.kkt_work();
     let mut work = 0.0;
     let (mut ga, mut w, mut s) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
-    // Start: a = theta l, theta scaled so the largest score of w(a) is IPM_START_SCORE.
     let mut a = vec![0.0; m];
-    for &k in &vars {
-        a[k] = losses[k];
-    }
-    d.adjoint(&a, &mut ga);
-    d.scores(&ga, &mut s);
-    work += unit;
-    let smax = vars
-        .iter()
-        .map(|&k| (s[k] / lambda).abs())
-        .fold(0.0, f64::max);
-    let theta = if smax > 0.0 {
-        (IPM_START_SCORE / smax).clamp(1e-6, 0.5)
-    } else {
-        0.5
-    };
-    for &k in &vars {
-        a[k] = theta * losses[k];
-    }
-    let mu0 = IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv;
+    // The warm slacks' distance from complementarity (unused by the cold start).
+    let mut mu0 = 0.0;
     if let Some(a0) = start {
         for &k in &vars {
             let lo = IPM_WARM_INTERIOR * losses[k];
             a[k] = a0[k].clamp(lo, losses[k] - lo);
+        }
+        mu0 = IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv;
+    } else {
+        // Cold: a = theta l, theta scaled so the largest score of w(a) is IPM_START_SCORE.
+        for &k in &vars {
+            a[k] = losses[k];
+        }
+        d.adjoint(&a, &mut ga);
+        d.scores(&ga, &mut s);
+        work += unit;
+        let smax = vars
+            .iter()
+            .map(|&k| (s[k] / lambda).abs())
+            .fold(0.0, f64::max);
+        let theta = if smax > 0.0 {
+            (IPM_START_SCORE / smax).clamp(1e-6, 0.5)
+        } else {
+            0.5
+        };
+        for &k in &vars {
+            a[k] = theta * losses[k];
         }
     }
     let (mut zl, mut zh) = (vec![0.0; m], vec![0.0; m]);

@@ -1674,13 +1674,42 @@ fn active_set_face_solvers_agree() {
     }
 }
 
+/// A full-data problem and one of its folds (every environment with `i % 5 == held` left
+/// out), each standardised and reduced on its own rows, as `train_level_cv` builds them;
+/// with the fold's independently standardised rows and losses for the dual bracket.
+struct FoldCase {
+    full: super::levels::AnyReduced,
+    fold: super::levels::AnyReduced,
+    xr: Vec<Vec<f64>>,
+    dp: usize,
+    lr: Vec<f64>,
+}
+
+fn fold_case(p: &Problem, held: usize) -> FoldCase {
+    use super::levels::AnyReduced;
+    let phi = p.phi();
+    let losses = p.losses();
+    let rows: Vec<usize> = (0..p.n).collect();
+    let rows_in: Vec<usize> = rows.iter().copied().filter(|i| i % 5 != held).collect();
+    let std = Standardizer::fit(&phi, &rows).unwrap();
+    let std_f = Standardizer::fit(&phi, &rows_in).unwrap();
+    let (xr, dp) = design_rows(&phi, p.l, &rows_in);
+    FoldCase {
+        full: AnyReduced::build(&phi, &std, &losses, p.l, &rows),
+        fold: AnyReduced::build(&phi, &std_f, &losses, p.l, &rows_in),
+        xr,
+        dp,
+        lr: row_losses(&losses, p.l, &rows_in),
+    }
+}
+
 /// A fold's fit (a fifth of the environments left out) warm-started from the full fit's
 /// duals of the same pairs (`train_level_cv`'s fold fits): the same certified optimum as
 /// from scratch, checked against the independent dual bracket, in fewer products over the
 /// grid; and a fit restarted from its own duals certifies within a few products.
 #[test]
 fn warm_started_fold_fits_reach_the_cold_optimum_sooner() {
-    use super::levels::AnyReduced;
+    use super::levels::PairDuals;
     // Certified to 1e-9, so that the independent bracket can check the optimum itself.
     let opts = SolverOpts {
         tol: 1e-9,
@@ -1693,20 +1722,14 @@ fn warm_started_fold_fits_reach_the_cold_optimum_sooner() {
         // d > n, as in cases C and D.
         Problem::random(32, FeatureKind::Env, 30, 5, 45),
     ] {
-        let phi = p.phi();
-        let losses = p.losses();
-        let rows: Vec<usize> = (0..p.n).collect();
-        let rows_in: Vec<usize> = rows.iter().copied().filter(|i| i % 5 != 2).collect();
-        let std = Standardizer::fit(&phi, &rows).unwrap();
-        let std_f = Standardizer::fit(&phi, &rows_in).unwrap();
-        let full = AnyReduced::build(&phi, &std, &losses, p.l, &rows);
-        let fold = AnyReduced::build(&phi, &std_f, &losses, p.l, &rows_in);
-        let (xr, dp) = design_rows(&phi, p.l, &rows_in);
-        let lr = row_losses(&losses, p.l, &rows_in);
+        let c = fold_case(&p, 2);
         for &lambda in &[0.01, 1.0, 100.0] {
-            let f = full.solve(Surrogate::Hinge, lambda, &opts, None);
+            let f = c.full.solve(Surrogate::Hinge, lambda, &opts, None);
             assert!(f.converged, "lambda {lambda}: full fit");
-            let own = full.solve(Surrogate::Hinge, lambda, &opts, f.duals.as_ref());
+            let duals = PairDuals::new(c.full.rows(), f.dual);
+            let own = c
+                .full
+                .solve(Surrogate::Hinge, lambda, &opts, duals.as_ref());
             // (At once when a dual method certified; ADMM's and Newton-CG's certificates
             // pair their duals with their own primal point, not with w(a).)
             assert!(
@@ -1715,14 +1738,24 @@ fn warm_started_fold_fits_reach_the_cold_optimum_sooner() {
                 own.iterations,
                 f.iterations
             );
-            let cold = fold.solve(Surrogate::Hinge, lambda, &opts, None);
-            let warm = fold.solve(Surrogate::Hinge, lambda, &opts, f.duals.as_ref());
+            let cold = c.fold.solve(Surrogate::Hinge, lambda, &opts, None);
+            let warm = c
+                .fold
+                .solve(Surrogate::Hinge, lambda, &opts, duals.as_ref());
             assert!(
                 cold.converged && warm.converged,
                 "lambda {lambda}: fold fits"
             );
-            let j =
-                independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &warm.w, warm.objective);
+            let j = independent_hinge_check(
+                p.kind,
+                &c.xr,
+                &c.lr,
+                p.l,
+                c.dp,
+                lambda,
+                &warm.w,
+                warm.objective,
+            );
             // Both within the relative certificate of the optimum.
             assert!(
                 (j - cold.objective).abs() <= 2e-9 * j,
@@ -1751,10 +1784,11 @@ fn warm_started_fold_fits_reach_the_cold_optimum_sooner() {
 }
 
 /// Duals are carried by environment: a subset in another order gets each environment's
-/// own duals, and an environment they lack starts at 0.
+/// own duals (as the solver left them for its design rows), and an environment they lack
+/// starts at 0.
 #[test]
 fn fold_starts_carry_each_environments_duals() {
-    use super::levels::AnyReduced;
+    use super::levels::{AnyReduced, PairDuals};
     let p = Problem::random(33, FeatureKind::Env, 12, 3, 4);
     let phi = p.phi();
     let losses = p.losses();
@@ -1762,17 +1796,27 @@ fn fold_starts_carry_each_environments_duals() {
     let std = Standardizer::fit(&phi, &rows).unwrap();
     let full = AnyReduced::build(&phi, &std, &losses, p.l, &rows);
     let f = full.solve(Surrogate::Hinge, 0.1, &SolverOpts::default(), None);
-    let duals = f.duals.expect("hinge duals");
+    // The solver's duals of environment i, by its design row.
+    let of = |i: usize| {
+        let q = full
+            .rows()
+            .iter()
+            .position(|&k| k == i)
+            .expect("an active row");
+        f.dual[q * p.l..(q + 1) * p.l].to_vec()
+    };
+    let (of5, of2) = (of(5), of(2));
+    let duals = PairDuals::new(full.rows(), f.dual.clone()).expect("hinge duals");
     let a = duals.on(&[5, 2, 10], p.l).unwrap();
-    let of = |i: usize| duals.on(&[i], p.l).unwrap();
-    assert_eq!(&a[..p.l], &of(5)[..]);
-    assert_eq!(&a[p.l..2 * p.l], &of(2)[..]);
+    assert_eq!(&a[..p.l], &of5[..]);
+    assert_eq!(&a[p.l..2 * p.l], &of2[..]);
     assert_eq!(&a[2 * p.l..], &vec![0.0; p.l][..]);
-    assert!(of(5)
+    assert!(of5
         .iter()
         .zip(&losses[5 * p.l..6 * p.l])
         .all(|(&x, &lo)| (0.0..=lo).contains(&x)));
     assert!(duals.on(&[1], p.l + 1).is_none());
+    assert!(PairDuals::new(full.rows(), Vec::new()).is_none());
 }
 
 /// The interior-point method from the duals `solvers::hinge_warm` hands it (a fold's fit
@@ -1786,41 +1830,22 @@ fn fold_starts_carry_each_environments_duals() {
 /// cold, while lambda = 0.001 and 0.1 took 866 and 689 against 1,049 and 811.)
 #[test]
 fn interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner() {
-    use super::levels::AnyReduced;
+    use super::levels::{AnyReduced, PairDuals};
     use super::solvers::{bcd_hinge, ipm_hinge, ipm_hinge_from};
     const TOL: f64 = 1e-9;
     let p = ill_conditioned(41, 40, 5, 60);
-    let phi = p.phi();
-    let losses = p.losses();
-    let rows: Vec<usize> = (0..p.n).collect();
-    let rows_in: Vec<usize> = rows.iter().copied().filter(|i| i % 5 != 3).collect();
-    let std = Standardizer::fit(&phi, &rows).unwrap();
-    let std_f = Standardizer::fit(&phi, &rows_in).unwrap();
-    let AnyReduced::Env(full) = AnyReduced::build(&phi, &std, &losses, p.l, &rows) else {
+    let c = fold_case(&p, 3);
+    let (AnyReduced::Env(full), AnyReduced::Env(fold)) = (&c.full, &c.fold) else {
         panic!("phi(x) builds the Env design");
     };
-    let AnyReduced::Env(fold) = AnyReduced::build(&phi, &std_f, &losses, p.l, &rows_in) else {
-        panic!("phi(x) builds the Env design");
-    };
-    let (xr, dp) = design_rows(&phi, p.l, &rows_in);
-    let lr = row_losses(&losses, p.l, &rows_in);
     let (mut warm_products, mut cold_products) = (0, 0);
     for &lambda in &[0.001, 0.1, 10.0] {
         let f = ipm_hinge(&full.design, lambda, TOL, usize::MAX);
         assert!(f.converged, "lambda {lambda}: full fit");
         // The full fit's duals of the fold's environments, in the fold design's row order.
-        let start: Vec<f64> = fold
-            .rows
-            .iter()
-            .flat_map(|i| {
-                let q = full
-                    .rows
-                    .iter()
-                    .position(|k| k == i)
-                    .expect("fold rows are full rows");
-                f.dual[q * p.l..(q + 1) * p.l].to_vec()
-            })
-            .collect();
+        let start = PairDuals::new(&full.rows, f.dual)
+            .and_then(|d| d.on(&fold.rows, p.l))
+            .expect("interior-point duals");
         let bcd = bcd_hinge(&fold.design, lambda, TOL, 100, Some(&start));
         let cold = ipm_hinge(&fold.design, lambda, TOL, usize::MAX);
         let warm = ipm_hinge_from(&fold.design, lambda, TOL, usize::MAX, Some(&bcd.dual));
@@ -1829,7 +1854,8 @@ fn interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner() {
             "lambda {lambda}: fold fits"
         );
         let w = fold.full_weights(&warm.w);
-        let j = independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &w, warm.objective);
+        let j =
+            independent_hinge_check(p.kind, &c.xr, &c.lr, p.l, c.dp, lambda, &w, warm.objective);
         assert!(
             (j - cold.objective).abs() <= 2.0 * TOL * j,
             "lambda {lambda}: warm {j} vs cold {}",

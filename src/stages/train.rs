@@ -253,9 +253,10 @@ impl StageImpl for TrainLevel {
         // 21: block ascent's batches read `z_q . z_i` from the design's Gram matrix
         //    instead of recomputing them (rounding differs).
         // 22: phi(x) hinge fold fits (out-of-fold predictions) start from the chosen
-        //    full-data fit's duals of the same pairs, by block ascent (about half the
-        //    products on case D; the same optima to the certificate, a different certified
-        //    point, so out-of-fold predictions at near-ties may differ).
+        //    full-data fit's duals of the same pairs (the active-set method, then block
+        //    ascent, from them; 40% fewer products on case D's level 1; the same optima to
+        //    the certificate, a different certified point, so out-of-fold predictions at
+        //    near-ties may differ).
         // 23: the interior-point method of such a warm-started fold fit starts from the
         //    best duals so far (block ascent's), moved just inside the box (the certified
         //    point can differ).
