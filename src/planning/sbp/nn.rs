@@ -84,9 +84,41 @@ fn select_k(k: usize, out: &mut Vec<(f64, u32)>) {
     if k == 0 {
         out.clear();
     } else if k < out.len() {
-        out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
-        out.truncate(k);
+        // The k-th smallest distance by a selection over the distances' bits alone (an
+        // integer order for non-negative distances), then one pass keeps what lies below
+        // it and, of the points at it, those of lowest index: the same set as selecting
+        // by `(distance, index)`, at the cost of a plain integer selection.
+        SELECT_BITS.with(|cell| {
+            let mut bits = cell.take();
+            bits.clear();
+            bits.extend(out.iter().map(|&(d, _)| d.to_bits()));
+            let t = *bits.select_nth_unstable(k - 1).1;
+            let below = bits.iter().filter(|&&b| b < t).count();
+            let at = bits.iter().filter(|&&b| b == t).count();
+            // Of the `at` points at the k-th distance, the `k - below` of lowest index.
+            if below + at == k {
+                out.retain(|&(d, _)| d.to_bits() <= t);
+            } else {
+                let mut tied: Vec<u32> = out
+                    .iter()
+                    .filter(|&&(d, _)| d.to_bits() == t)
+                    .map(|&(_, i)| i)
+                    .collect();
+                tied.sort_unstable();
+                tied.truncate(k - below);
+                out.retain(|&(d, i)| {
+                    let b = d.to_bits();
+                    b < t || (b == t && tied.binary_search(&i).is_ok())
+                });
+            }
+            cell.set(bits);
+        });
     }
+}
+
+thread_local! {
+    /// [`select_k`]'s buffer of distance bits, reused by every query on this thread.
+    static SELECT_BITS: std::cell::Cell<Vec<u64>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// Brute force over a flat array of points: the oracle for [`KdTree`].
@@ -213,13 +245,11 @@ impl<const D: usize> KdTree<D> {
     /// Every point within squared distance `r2` (inclusive), unsorted, appended to `out`.
     fn within(&self, q: &[f64; D], r2: f64, out: &mut Vec<(f64, u32)>) {
         if self.tree.size() > 0 {
-            let found = self
-                .tree
+            self.tree
                 .query(q)
                 .within::<SquaredEuclidean<f64>>(r2)
                 .unsorted()
-                .execute();
-            out.extend(found.iter().map(|r| (r.distance, r.item)));
+                .visit(|r| out.push((r.distance, r.item)));
         }
         self.overflow.within(q, r2, out);
     }
@@ -356,18 +386,18 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         if k.saturating_mul(4) >= self.all.len() {
             // The flat copy, as `nearest_k_set` reads it for large neighbourhoods.
             out.clear();
-            self.all.distances(q, out);
             if small_ball {
-                out.retain(|&(d, _)| d <= r2);
+                self.all.within(q, r2, out);
                 select_k(k, out);
                 if out.len() == k {
                     self.remember_radius(out);
                 }
-            } else {
-                select_k(k, out);
-                self.remember_radius(out);
-                out.retain(|&(d, _)| d <= r2);
+                return;
             }
+            self.all.distances(q, out);
+            select_k(k, out);
+            self.remember_radius(out);
+            out.retain(|&(d, _)| d <= r2);
             return;
         }
         if !small_ball {
@@ -448,6 +478,31 @@ mod tests {
             if i % every == 0 {
                 let q = [rng.range(0.0, 2000.0), rng.range(0.0, 2000.0)];
                 check(i, &kd, &lin, q);
+            }
+        }
+    }
+
+    #[test]
+    fn selection_keeps_the_k_smallest_with_ties_broken_by_index() {
+        // Against a full sort by (distance, index), with many exact ties (distances from a
+        // few values) in random order, and every k from 0 to past the length.
+        let mut rng = Rng::derive(12, "select-k", &[]);
+        for trial in 0..300 {
+            let n = 1 + (trial % 70);
+            let values = 1 + trial % 5;
+            let mut items: Vec<(f64, u32)> = (0..n as u32)
+                .map(|i| ((rng.below(values as u64) as f64) * 2.5, i * 7 % 101))
+                .collect();
+            for i in (1..items.len()).rev() {
+                items.swap(i, rng.below(i as u64 + 1) as usize);
+            }
+            let mut sorted = items.clone();
+            sort_results(&mut sorted);
+            for k in 0..=n + 1 {
+                let mut got = items.clone();
+                select_k(k, &mut got);
+                sort_results(&mut got);
+                assert_eq!(got, sorted[..k.min(n)], "trial {trial}, k = {k}");
             }
         }
     }
