@@ -84,41 +84,9 @@ fn select_k(k: usize, out: &mut Vec<(f64, u32)>) {
     if k == 0 {
         out.clear();
     } else if k < out.len() {
-        // The k-th smallest distance by a selection over the distances' bits alone (an
-        // integer order for non-negative distances), then one pass keeps what lies below
-        // it and, of the points at it, those of lowest index: the same set as selecting
-        // by `(distance, index)`, at the cost of a plain integer selection.
-        SELECT_BITS.with(|cell| {
-            let mut bits = cell.take();
-            bits.clear();
-            bits.extend(out.iter().map(|&(d, _)| d.to_bits()));
-            let t = *bits.select_nth_unstable(k - 1).1;
-            let below = bits.iter().filter(|&&b| b < t).count();
-            let at = bits.iter().filter(|&&b| b == t).count();
-            // Of the `at` points at the k-th distance, the `k - below` of lowest index.
-            if below + at == k {
-                out.retain(|&(d, _)| d.to_bits() <= t);
-            } else {
-                let mut tied: Vec<u32> = out
-                    .iter()
-                    .filter(|&&(d, _)| d.to_bits() == t)
-                    .map(|&(_, i)| i)
-                    .collect();
-                tied.sort_unstable();
-                tied.truncate(k - below);
-                out.retain(|&(d, i)| {
-                    let b = d.to_bits();
-                    b < t || (b == t && tied.binary_search(&i).is_ok())
-                });
-            }
-            cell.set(bits);
-        });
+        out.select_nth_unstable_by_key(k - 1, |&(d, i)| order_key(d, i));
+        out.truncate(k);
     }
-}
-
-thread_local! {
-    /// [`select_k`]'s buffer of distance bits, reused by every query on this thread.
-    static SELECT_BITS: std::cell::Cell<Vec<u64>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// Brute force over a flat array of points: the oracle for [`KdTree`].
@@ -386,18 +354,18 @@ impl<const D: usize> NearestNeighbors<D> for KdTree<D> {
         if k.saturating_mul(4) >= self.all.len() {
             // The flat copy, as `nearest_k_set` reads it for large neighbourhoods.
             out.clear();
+            self.all.distances(q, out);
             if small_ball {
-                self.all.within(q, r2, out);
+                out.retain(|&(d, _)| d <= r2);
                 select_k(k, out);
                 if out.len() == k {
                     self.remember_radius(out);
                 }
-                return;
+            } else {
+                select_k(k, out);
+                self.remember_radius(out);
+                out.retain(|&(d, _)| d <= r2);
             }
-            self.all.distances(q, out);
-            select_k(k, out);
-            self.remember_radius(out);
-            out.retain(|&(d, _)| d <= r2);
             return;
         }
         if !small_ball {
