@@ -34,6 +34,16 @@
 //!   (both give identical plans; only the speed differs). (A uniform grid of buckets was
 //!   measured too: faster than kiddo only for LBT-RRT, 73 against 82 ms a plan at 134k
 //!   checks, and far slower for RRT* Tunnel's clustered samples, so it went.)
+//!
+//! On a shared machine whose speed drifts (the same binary measured 5.3-7.1 ms a plan within
+//! an hour on December 24), compare builds by alternating them several times and reading the
+//! least time of each, and count instructions for a steadier second figure:
+//! `LP_PLANNERS_BUDGET_KIND=calibrated LP_PLANNERS_N=2 valgrind --tool=cachegrind
+//! --cache-sim=no target/release/deps/planners-<hash>` (about a minute; `cg_annotate` then
+//! splits the count by function). Instruction counts miss branch and cache effects: a change
+//! that cut them by 1.6% (the k-nearest selection on distance bits) gave no wall-clock gain,
+//! so they rank candidates and the alternated times decide. Compare plans, not only times:
+//! `LP_PLANNERS_OUT` of two builds must agree line for line outside the `time` fields.
 
 use std::collections::BTreeMap;
 use std::io::Write;
