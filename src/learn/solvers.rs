@@ -654,26 +654,7 @@ fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let Some(env) = d.as_env() else {
         return hinge_chain(d, lambda, opts);
     };
-    let run = active_set_hinge(
-        env,
-        lambda,
-        opts.tol,
-        opts.max_iter.min(ACTIVE_SET_BUDGET),
-        None,
-    );
-    let act = run.solution;
-    if act.converged || act.iterations >= opts.max_iter {
-        return act;
-    }
-    if run.free_fraction >= ACTIVE_SET_INTERPOLATING {
-        // Most pairs at the kink: block ascent with jumps from the active set's duals.
-        return bcd_then_ipm(d, lambda, opts, act, Some(&run.a), false);
-    }
-    let rest = SolverOpts {
-        max_iter: opts.max_iter - act.iterations,
-        ..*opts
-    };
-    hand_over(act, hinge_chain(d, lambda, &rest))
+    active_set_then(d, env, lambda, opts, None)
 }
 
 /// The fast hinge solver on phi(x) from the feasible duals `start` of a related problem
@@ -698,13 +679,37 @@ fn hinge_warm<D: Design>(
         .zip(losses)
         .map(|(&a, &l)| if l > 0.0 { a.clamp(0.0, l) } else { 0.0 })
         .collect();
+    active_set_then(d, env, lambda, opts, Some(&start))
+}
+
+/// The active-set method on phi(x) (from `start` when given, else from 0) and what
+/// follows it when it does not certify: for a warm start, and for a cold one that left
+/// most pairs at the kink, block ascent from its duals and then the interior-point method
+/// ([`bcd_then_ipm`]; the warm one from the best duals so far); otherwise the cold chain
+/// ([`hinge_chain`]).
+fn active_set_then<D: Design>(
+    d: &D,
+    env: &EnvDesign,
+    lambda: f64,
+    opts: &SolverOpts,
+    start: Option<&[f64]>,
+) -> Solution {
     let budget = opts.max_iter.min(ACTIVE_SET_BUDGET);
-    let run = active_set_hinge(env, lambda, opts.tol, budget, Some(&start));
+    let run = active_set_hinge(env, lambda, opts.tol, budget, start);
     let act = run.solution;
     if act.converged || act.iterations >= opts.max_iter {
         return act;
     }
-    bcd_then_ipm(d, lambda, opts, act, Some(&run.a), true)
+    let warm = start.is_some();
+    if warm || run.free_fraction >= ACTIVE_SET_INTERPOLATING {
+        // Most pairs at the kink (cold): block ascent with jumps from the active set's duals.
+        return bcd_then_ipm(d, lambda, opts, act, Some(&run.a), warm);
+    }
+    let rest = SolverOpts {
+        max_iter: opts.max_iter - act.iterations,
+        ..*opts
+    };
+    hand_over(act, hinge_chain(d, lambda, &rest))
 }
 
 /// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x)) and
@@ -891,13 +896,10 @@ pub(crate) fn bcd_hinge(
     // From the given feasible duals (their U costs one product pair), or from 0.
     let mut a = vec![0.0; m];
     let mut work = 0.0;
-    let mut at_start = None;
     if let Some(a0) = start {
         a.copy_from_slice(a0);
-        at_start = Some(dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc));
+        let (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut sc);
         work += unit;
-    }
-    if let Some((primal, gap)) = at_start {
         if gap <= tol * primal.abs().max(f64::MIN_POSITIVE) {
             // The start is already certified (a warm start from a nearby optimum).
             return Solution {
@@ -1480,14 +1482,14 @@ pub(crate) fn ipm_hinge_from<D: Design>(
     let mut work = 0.0;
     let (mut ga, mut w, mut s) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
     let mut a = vec![0.0; m];
-    // The warm slacks' distance from complementarity (unused by the cold start).
-    let mut mu0 = 0.0;
+    // A warm start's slacks' distance from complementarity.
+    let mut warm_mu = None;
     if let Some(a0) = start {
         for &k in &vars {
             let lo = IPM_WARM_INTERIOR * losses[k];
             a[k] = a0[k].clamp(lo, losses[k] - lo);
         }
-        mu0 = IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv;
+        warm_mu = Some(IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv);
     } else {
         // Cold: a = theta l, theta scaled so the largest score of w(a) is IPM_START_SCORE.
         for &k in &vars {
@@ -1539,13 +1541,12 @@ pub(crate) fn ipm_hinge_from<D: Design>(
             // Dual slacks that make the stationarity residual zero, shifted to be positive.
             for &k in &vars {
                 let g = -(1.0 + s[k]);
-                if start.is_some() {
-                    zl[k] = g.max(0.0) + mu0 / a[k];
-                    zh[k] = (-g).max(0.0) + mu0 / (losses[k] - a[k]);
-                } else {
-                    zl[k] = g.max(0.0) + 1.0;
-                    zh[k] = (-g).max(0.0) + 1.0;
-                }
+                let (lo, hi) = match warm_mu {
+                    Some(mu0) => (mu0 / a[k], mu0 / (losses[k] - a[k])),
+                    None => (1.0, 1.0),
+                };
+                zl[k] = g.max(0.0) + lo;
+                zh[k] = (-g).max(0.0) + hi;
             }
             first = false;
         }

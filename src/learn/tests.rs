@@ -1788,35 +1788,33 @@ fn warm_started_fold_fits_reach_the_cold_optimum_sooner() {
 /// starts at 0.
 #[test]
 fn fold_starts_carry_each_environments_duals() {
-    use super::levels::{AnyReduced, PairDuals};
+    use super::levels::PairDuals;
     let p = Problem::random(33, FeatureKind::Env, 12, 3, 4);
-    let phi = p.phi();
     let losses = p.losses();
-    let rows: Vec<usize> = (0..8).collect();
-    let std = Standardizer::fit(&phi, &rows).unwrap();
-    let full = AnyReduced::build(&phi, &std, &losses, p.l, &rows);
-    let f = full.solve(Surrogate::Hinge, 0.1, &SolverOpts::default(), None);
+    // Duals of a fit without environments 0, 5 and 10 (the fold of `fold_case`).
+    let fit = fold_case(&p, 0).fold;
+    let f = fit.solve(Surrogate::Hinge, 0.1, &SolverOpts::default(), None);
     // The solver's duals of environment i, by its design row.
     let of = |i: usize| {
-        let q = full
+        let q = fit
             .rows()
             .iter()
             .position(|&k| k == i)
             .expect("an active row");
         f.dual[q * p.l..(q + 1) * p.l].to_vec()
     };
-    let (of5, of2) = (of(5), of(2));
-    let duals = PairDuals::new(full.rows(), f.dual.clone()).expect("hinge duals");
-    let a = duals.on(&[5, 2, 10], p.l).unwrap();
-    assert_eq!(&a[..p.l], &of5[..]);
+    let (of6, of2) = (of(6), of(2));
+    let duals = PairDuals::new(fit.rows(), f.dual.clone()).expect("hinge duals");
+    let a = duals.on(&[6, 2, 10], p.l).unwrap();
+    assert_eq!(&a[..p.l], &of6[..]);
     assert_eq!(&a[p.l..2 * p.l], &of2[..]);
     assert_eq!(&a[2 * p.l..], &vec![0.0; p.l][..]);
-    assert!(of5
+    assert!(of6
         .iter()
-        .zip(&losses[5 * p.l..6 * p.l])
+        .zip(&losses[6 * p.l..7 * p.l])
         .all(|(&x, &lo)| (0.0..=lo).contains(&x)));
     assert!(duals.on(&[1], p.l + 1).is_none());
-    assert!(PairDuals::new(full.rows(), Vec::new()).is_none());
+    assert!(PairDuals::new(fit.rows(), Vec::new()).is_none());
 }
 
 /// The interior-point method from the duals `solvers::hinge_warm` hands it (a fold's fit
