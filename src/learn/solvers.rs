@@ -751,9 +751,11 @@ fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
 /// The end of both hinge chains, after `best`: on the Env design dual block coordinate
 /// ascent (cheap passes, whatever the number of pairs at the kink; from `start` when
 /// given), then the interior-point method, which certifies where the first-order methods
-/// ran out, within the rest of the budget (and at most IPM_MAX_ITERS iterations); with
-/// `warm_ipm` (a warm-started fit, [`hinge_warm`]), from the best stage's duals.
-fn bcd_then_ipm<D: Design>(
+/// ran out, within the rest of the budget (and at most IPM_MAX_ITERS iterations), from
+/// the best stage's duals with `warm_ipm` (a warm-started fit, [`hinge_warm`]) or when
+/// their certificate is already within [`IPM_WARM_GAP`] ([`close_duals`]), else from its
+/// cold start.
+pub(crate) fn bcd_then_ipm<D: Design>(
     d: &D,
     lambda: f64,
     opts: &SolverOpts,
@@ -773,13 +775,34 @@ fn bcd_then_ipm<D: Design>(
     if best.iterations >= opts.max_iter {
         return best;
     }
-    let budget = opts.max_iter - best.iterations;
-    let ipm = if warm_ipm && !best.dual.is_empty() {
+    let warm = !best.dual.is_empty() && (warm_ipm || close_duals(d, lambda, &mut best));
+    let budget = opts.max_iter.saturating_sub(best.iterations);
+    let ipm = if warm {
         ipm_hinge_from(d, lambda, opts.tol, budget, Some(&best.dual))
     } else {
         ipm_hinge(d, lambda, opts.tol, budget)
     };
     hand_over(best, ipm)
+}
+
+/// The relative duality gap below which a cold fit's interior-point method starts from the
+/// duals of the stages before it ([`ipm_hinge_from`]) instead of its cold start. Chosen on
+/// case C's level-1 hinge fits (`train_levels` on C's paper-size artifacts): there the
+/// duals that block ascent hands over have a relative gap of 0.996-1.009 at lambda <= 1,
+/// 0.099 at 10 and 0.002 at 100, and starting from them took 7,519, 3,995 and 4,417
+/// interior-point-chain products at lambda = 1, 10 and 100 against 8,955, 7,233 and 6,961
+/// from the cold start, but 20,881, 16,912 and 13,657 against 17,207, 13,984 and 11,490 at
+/// lambda = 0.001, 0.01 and 0.1. A gap of half the objective separates the two.
+const IPM_WARM_GAP: f64 = 0.5;
+
+/// Whether `best`'s duals are certified within [`IPM_WARM_GAP`] of its primal point `w(a)`
+/// (one product pair, counted in `best.iterations`).
+pub(crate) fn close_duals<D: Design>(d: &D, lambda: f64, best: &mut Solution) -> bool {
+    let (m, p) = (d.rows() * d.l(), d.dim());
+    let (mut ga, mut w, mut s) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
+    let (primal, gap) = dual_certificate(d, lambda, &best.dual, &mut ga, &mut w, &mut s);
+    best.iterations += 1;
+    gap <= IPM_WARM_GAP * primal
 }
 
 /// The primal point of a dual-feasible `a` (`0 <= a <= l`): `w = -A^T a / lambda` (into `w`,

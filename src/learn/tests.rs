@@ -1867,3 +1867,76 @@ fn interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner() {
         "warm starts took {warm_products} products, cold {cold_products}"
     );
 }
+
+/// A cold fit's interior-point method starts from the earlier stages' duals only when their
+/// certificate is within `IPM_WARM_GAP` (`close_duals`). On phi(x, xi), where no block
+/// ascent runs before it: duals near the optimum take the warm path (certified, the cold
+/// optimum to the certificate, in fewer products over the grid), and zero duals (relative
+/// gap 1) the cold one, bit for bit, one product later (the check).
+#[test]
+fn interior_point_starts_from_close_duals_only() {
+    use super::design::Design;
+    use super::levels::AnyReduced;
+    use super::solvers::{bcd_then_ipm, close_duals, ipm_hinge, Solution};
+    const TOL: f64 = 1e-9;
+    const BUDGET: usize = 1_000_000;
+    let p = Problem::random(5, FeatureKind::Pair, 30, 5, 8);
+    let phi = p.phi();
+    let losses = p.losses();
+    let rows: Vec<usize> = (0..p.n).collect();
+    let std = Standardizer::fit(&phi, &rows).unwrap();
+    let AnyReduced::Pair(red) = AnyReduced::build(&phi, &std, &losses, p.l, &rows) else {
+        panic!("phi(x, xi) builds the Pair design");
+    };
+    let d = &red.design;
+    let opts = SolverOpts {
+        tol: TOL,
+        max_iter: BUDGET,
+        ..Default::default()
+    };
+    let start = |dual: Vec<f64>| Solution {
+        w: vec![0.0; d.dim()],
+        objective: f64::INFINITY,
+        iterations: 0,
+        converged: false,
+        dual,
+    };
+    let (mut warm_products, mut cold_products) = (0, 0);
+    for &lambda in &[0.1, 1.0, 10.0, 100.0] {
+        let cold = ipm_hinge(d, lambda, TOL, BUDGET - 1);
+        assert!(cold.converged, "lambda {lambda}: cold fit");
+        // The optimum's duals, moved a hundredth of the way to the middle of their boxes.
+        let near: Vec<f64> = cold
+            .dual
+            .iter()
+            .zip(d.losses())
+            .map(|(&a, &l)| 0.99 * a + 0.005 * l)
+            .collect();
+        assert!(
+            close_duals(d, lambda, &mut start(near.clone())),
+            "lambda {lambda}"
+        );
+        let warm = bcd_then_ipm(d, lambda, &opts, start(near), None, false);
+        assert!(warm.converged, "lambda {lambda}: warm fit");
+        assert!(
+            (warm.objective - cold.objective).abs() <= 2.0 * TOL * cold.objective,
+            "lambda {lambda}: warm {} vs cold {}",
+            warm.objective,
+            cold.objective
+        );
+        warm_products += warm.iterations;
+        cold_products += cold.iterations;
+        let zero = vec![0.0; cold.dual.len()];
+        assert!(
+            !close_duals(d, lambda, &mut start(zero.clone())),
+            "lambda {lambda}"
+        );
+        let again = bcd_then_ipm(d, lambda, &opts, start(zero), None, false);
+        assert_eq!(again.objective.to_bits(), cold.objective.to_bits());
+        assert_eq!(again.iterations, cold.iterations + 1);
+    }
+    assert!(
+        warm_products < cold_products,
+        "warm starts took {warm_products} products, cold {cold_products}"
+    );
+}

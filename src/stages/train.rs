@@ -260,7 +260,10 @@ impl StageImpl for TrainLevel {
         // 23: the interior-point method of such a warm-started fold fit starts from the
         //    best duals so far (block ascent's), moved just inside the box (the certified
         //    point can differ).
-        23
+        // 24: a cold fit's interior-point method also starts from the earlier stages'
+        //    duals when their relative gap is below one half (the certified point can
+        //    differ).
+        24
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
