@@ -1394,9 +1394,19 @@ pub(crate) fn admm_hinge<D: Design>(
 /// Interior-point iterations [`ipm_hinge`] may take (it needs 20-40 on every problem seen).
 pub(crate) const IPM_MAX_ITERS: usize = 80;
 
-/// The interior-point start's scale (see [`ipm_hinge`]): on case C's features, scores of
-/// 1, 10, 100 and 1000 at the start took 28, 27, 26 and 25 iterations at lambda = 0.01.
-const IPM_START_SCORE: f64 = 100.0;
+/// The cold interior-point start (see [`ipm_hinge_from`]): every dual in the middle of its
+/// box, `a = l / 2`, and both slacks shifted by this fraction of the largest gradient
+/// `|1 + s_k|` there, so that no complementarity product starts near zero. It replaces a
+/// start at `a = theta l` with `theta` scaled so that the largest score of `w(a)` was 100
+/// and slacks shifted by 1: at small lambda `theta` was tiny, the slacks' directions
+/// (`dz = (r - z da) / a`) huge, and the first 26 of 47 iterations at lambda = 0.001 on case
+/// C's level 1 took steps below 0.07 (20,000 slacks and thousands of duals blocking a
+/// step of 0.01 at the first). Whole level-1 hinge fits on C (`train_levels` with C's
+/// artifacts) at lambda = 0.001, 0.01, 0.1 and 1: 17,208, 13,985, 11,491 and 8,956 products
+/// with the old start; with this one and a shift of 0.01, 0.03, 0.1, 0.3 and 1 (0.001: 0.01,
+/// 0.1 and 1 only): 15,864 / -, 12,668, 11,541, 7,911 / 15,180, 12,614, 10,097, 7,907 /
+/// -, 12,990, 11,161, 8,595 / 15,225, 13,008, 11,514, 8,626.
+const IPM_COLD_SHIFT: f64 = 0.1;
 
 /// Work in units of one product with A and one with `A^T` (how `iterations` counts).
 pub(crate) fn products(work: f64, unit: f64) -> usize {
@@ -1485,7 +1495,7 @@ const IPM_WARM_MU: f64 = 1e-2;
 
 /// [`ipm_hinge`] from the feasible duals `start` of a related problem, moved into the
 /// box's interior by [`IPM_WARM_INTERIOR`], with slacks near complementarity
-/// ([`IPM_WARM_MU`]) instead of the cold start (whose scaling product it skips). The
+/// ([`IPM_WARM_MU`]) instead of the cold start ([`IPM_COLD_SHIFT`]). The
 /// iterates and the certificate are the cold method's, so only the path changes.
 /// [`hinge_warm`] hands it block ascent's duals on the fit's own problem: straight from a
 /// nearby fit's certified duals it took more products than the cold start on the test
@@ -1514,24 +1524,9 @@ pub(crate) fn ipm_hinge_from<D: Design>(
         }
         warm_mu = Some(IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv);
     } else {
-        // Cold: a = theta l, theta scaled so the largest score of w(a) is IPM_START_SCORE.
+        // Cold: the middle of the box (the slacks' shift follows from the first scores).
         for &k in &vars {
-            a[k] = losses[k];
-        }
-        d.adjoint(&a, &mut ga);
-        d.scores(&ga, &mut s);
-        work += unit;
-        let smax = vars
-            .iter()
-            .map(|&k| (s[k] / lambda).abs())
-            .fold(0.0, f64::max);
-        let theta = if smax > 0.0 {
-            (IPM_START_SCORE / smax).clamp(1e-6, 0.5)
-        } else {
-            0.5
-        };
-        for &k in &vars {
-            a[k] = theta * losses[k];
+            a[k] = 0.5 * losses[k];
         }
     }
     let (mut zl, mut zh) = (vec![0.0; m], vec![0.0; m]);
@@ -1562,11 +1557,13 @@ pub(crate) fn ipm_hinge_from<D: Design>(
         // Gradient of the minimised -D: grad_k = -(1 + s_k).
         if first {
             // Dual slacks that make the stationarity residual zero, shifted to be positive.
+            let gmax = vars.iter().map(|&k| (1.0 + s[k]).abs()).fold(0.0, f64::max);
+            let cold = (IPM_COLD_SHIFT * gmax).max(1e-8);
             for &k in &vars {
                 let g = -(1.0 + s[k]);
                 let (lo, hi) = match warm_mu {
                     Some(mu0) => (mu0 / a[k], mu0 / (losses[k] - a[k])),
-                    None => (1.0, 1.0),
+                    None => (cold, cold),
                 };
                 zl[k] = g.max(0.0) + lo;
                 zh[k] = (-g).max(0.0) + hi;

@@ -263,7 +263,10 @@ impl StageImpl for TrainLevel {
         // 24: a cold fit's interior-point method also starts from the earlier stages'
         //    duals when their relative gap is below one half (the certified point can
         //    differ).
-        24
+        // 25: the interior-point method's cold start in the middle of the box with both
+        //    slacks shifted by a tenth of the largest gradient (the certified point can
+        //    differ).
+        25
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
