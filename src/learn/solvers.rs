@@ -793,8 +793,8 @@ pub(crate) fn bcd_then_ipm<D: Design>(
 /// interior-point-chain products at lambda = 1, 10 and 100 against 8,955, 7,233 and 6,961
 /// from the cold start, but 20,881, 16,912 and 13,657 against 17,207, 13,984 and 11,490 at
 /// lambda = 0.001, 0.01 and 0.1. A gap of half the objective separates the two. (Those
-/// cold figures are the old cold start's; against [`IPM_COLD_SHIFT`]'s, which took 15,180,
-/// 12,614, 10,097, 7,905, 5,824 and 4,843 at lambda = 0.001 .. 100, the rule still picks
+/// cold figures are the old cold start's; against [`IPM_COLD_SHIFT`]'s, which took 15,178,
+/// 12,612, 10,095, 7,905, 5,824 and 4,843 at lambda = 0.001 .. 100, the rule still picks
 /// the cheaper start everywhere but at lambda = 1, where the warm one is 5% cheaper.)
 const IPM_WARM_GAP: f64 = 0.5;
 
@@ -1403,9 +1403,11 @@ pub(crate) const IPM_MAX_ITERS: usize = 80;
 /// start at `a = theta l` with `theta` scaled so that the largest score of `w(a)` was 100
 /// and slacks shifted by 1: at small lambda `theta` was tiny, the slacks' directions
 /// (`dz = (r - z da) / a`) huge, and the first 26 of 47 iterations at lambda = 0.001 on case
-/// C's level 1 took steps below 0.07 (20,000 slacks and thousands of duals blocking a
-/// step of 0.01 at the first). Products of whole level-1 hinge fits on C (`train_levels`
-/// with C's artifacts) at lambda = 0.001, 0.01, 0.1 and 1 ("-": not run): the old start
+/// C's level 1 took steps below 0.07 (21,769 slacks and 2,696 duals blocking a step of
+/// 0.01 at the first). Products of whole level-1 hinge fits on C (`train_levels` with C's
+/// artifacts) at lambda = 0.001, 0.01, 0.1 and 1 ("-": not run; measured while the old
+/// start's scaling product was still computed, 2 more than the final 15,178, 12,612, 10,095
+/// and 7,905 at a shift of 0.1): the old start
 /// 17,208, 13,985, 11,491, 8,956; this one with a shift of 0.01: 15,864, -, -, -; 0.03: -,
 /// 12,668, 11,541, 7,911; 0.1: 15,180, 12,614, 10,097, 7,907; 0.3: -, 12,990, 11,161,
 /// 8,595; 1: 15,225, 13,008, 11,514, 8,626.

@@ -1624,11 +1624,7 @@ fn active_set_face_solvers_agree() {
         Problem::random(7, FeatureKind::Env, 30, 8, 50),
         ill_conditioned(5, 24, 5, 40),
     ] {
-        let phi = p.phi();
-        let losses = p.losses();
-        let rows: Vec<usize> = (0..p.n).collect();
-        let std = Standardizer::fit(&phi, &rows).unwrap();
-        let AnyReduced::Env(r) = AnyReduced::build(&phi, &std, &losses, p.l, &rows) else {
+        let AnyReduced::Env(r) = full_design(&p) else {
             unreachable!("an Env problem builds the Env design");
         };
         let d = &r.design;
@@ -1685,17 +1681,23 @@ struct FoldCase {
     lr: Vec<f64>,
 }
 
+/// The reduced design of every environment of `p`, standardised on all of them.
+fn full_design(p: &Problem) -> super::levels::AnyReduced {
+    let phi = p.phi();
+    let rows: Vec<usize> = (0..p.n).collect();
+    let std = Standardizer::fit(&phi, &rows).unwrap();
+    super::levels::AnyReduced::build(&phi, &std, &p.losses(), p.l, &rows)
+}
+
 fn fold_case(p: &Problem, held: usize) -> FoldCase {
     use super::levels::AnyReduced;
     let phi = p.phi();
     let losses = p.losses();
-    let rows: Vec<usize> = (0..p.n).collect();
-    let rows_in: Vec<usize> = rows.iter().copied().filter(|i| i % 5 != held).collect();
-    let std = Standardizer::fit(&phi, &rows).unwrap();
+    let rows_in: Vec<usize> = (0..p.n).filter(|i| i % 5 != held).collect();
     let std_f = Standardizer::fit(&phi, &rows_in).unwrap();
     let (xr, dp) = design_rows(&phi, p.l, &rows_in);
     FoldCase {
-        full: AnyReduced::build(&phi, &std, &losses, p.l, &rows),
+        full: full_design(p),
         fold: AnyReduced::build(&phi, &std_f, &losses, p.l, &rows_in),
         xr,
         dp,
@@ -1881,11 +1883,7 @@ fn interior_point_starts_from_close_duals_only() {
     const TOL: f64 = 1e-9;
     const BUDGET: usize = 1_000_000;
     let p = Problem::random(5, FeatureKind::Pair, 30, 5, 8);
-    let phi = p.phi();
-    let losses = p.losses();
-    let rows: Vec<usize> = (0..p.n).collect();
-    let std = Standardizer::fit(&phi, &rows).unwrap();
-    let AnyReduced::Pair(red) = AnyReduced::build(&phi, &std, &losses, p.l, &rows) else {
+    let AnyReduced::Pair(red) = full_design(&p) else {
         panic!("phi(x, xi) builds the Pair design");
     };
     let d = &red.design;
