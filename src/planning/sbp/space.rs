@@ -351,7 +351,14 @@ impl<'a, const D: usize, V: StateValidityChecker<D> + ?Sized> SpaceInformation<'
     /// OMPL's `validSegmentCount`: `ceil(|b - a| / longest_valid_segment)`.
     #[inline]
     pub fn valid_segment_count(&self, a: &[f64; D], b: &[f64; D]) -> u64 {
-        let n = (self.space.distance(a, b) / self.longest_valid_segment).ceil();
+        let q = self.space.distance(a, b) / self.longest_valid_segment;
+        // `q.ceil()` without the library call (the baseline target has no SSE4.1 rounding
+        // instruction): exact below 2^53, where every integer is a double.
+        if q < 9.0e15 {
+            let t = q as u64;
+            return if (t as f64) < q { t + 1 } else { t };
+        }
+        let n = q.ceil();
         if n >= u64::MAX as f64 {
             u64::MAX
         } else {
