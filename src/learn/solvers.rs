@@ -610,7 +610,7 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> (Solution, 
 
 /// Products [`hinge_fast`] gives the active-set method ([`active_set_hinge`], phi(x))
 /// before block ascent takes over from its duals or the rest of the chain from scratch.
-const ACTIVE_SET_BUDGET: usize = 250;
+pub(crate) const ACTIVE_SET_BUDGET: usize = 250;
 
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
@@ -652,7 +652,7 @@ const ADMM_BUDGET: usize = 700;
 /// interior-point method's cost does not depend on the conditioning at all.
 fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
     let Some(env) = d.as_env() else {
-        return hinge_chain(d, lambda, opts);
+        return hinge_chain(d, lambda, opts, true);
     };
     active_set_then(d, env, lambda, opts, None)
 }
@@ -686,7 +686,13 @@ fn hinge_warm<D: Design>(
 /// follows it when it does not certify: for a warm start, and for a cold one that left
 /// most pairs at the kink, block ascent from its duals and then the interior-point method
 /// ([`bcd_then_ipm`]; the warm one from the best duals so far); otherwise the cold chain
-/// ([`hinge_chain`]).
+/// ([`hinge_chain`]), after, when the Gram matrix is invertible (the active set's face
+/// solves exist), block ascent from the active set's duals for up to [`BCD_FIRST_BUDGET`]
+/// products (the chain then leaves its own block ascent out). Those duals are a good start
+/// even outside the interpolating regime: on case D at paper size (`train_level` version
+/// 26) the hinge products per level went from 6,828, 10,843 and 9,791 to 6,272, 6,692 and
+/// 6,054, every fit certified, at the cost of 26,321 -> 28,003 and 16,413 -> 17,973 on
+/// case C's levels 2 and 3 (its level 1, with a singular Gram matrix, is unchanged).
 fn active_set_then<D: Design>(
     d: &D,
     env: &EnvDesign,
@@ -705,16 +711,31 @@ fn active_set_then<D: Design>(
         // Most pairs at the kink (cold): block ascent with jumps from the active set's duals.
         return bcd_then_ipm(d, lambda, opts, act, Some(&run.a), warm);
     }
+    let mut best = act;
+    let mut chain_bcd = true;
+    if env.inverse_gram().is_some() {
+        // K invertible (the active set's face solves exist): block ascent from its duals
+        // goes first, which its rate rule stops early where it is hopeless; the chain then
+        // goes on without a second block ascent.
+        let budget = (opts.max_iter - best.iterations).min(BCD_FIRST_BUDGET);
+        best = hand_over(best, bcd_hinge(env, lambda, opts.tol, budget, Some(&run.a)));
+        if best.converged || best.iterations >= opts.max_iter {
+            return best;
+        }
+        chain_bcd = false;
+    }
     let rest = SolverOpts {
-        max_iter: opts.max_iter - act.iterations,
+        max_iter: opts.max_iter - best.iterations,
         ..*opts
     };
-    hand_over(act, hinge_chain(d, lambda, &rest))
+    let chain = hinge_chain(d, lambda, &rest, chain_bcd);
+    hand_over(best, chain)
 }
 
-/// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x)) and
-/// the interior-point method, each from the best point of the ones before.
-fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+/// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x); left
+/// out without `with_bcd`) and the interior-point method, each from the best point of the
+/// ones before.
+fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts, with_bcd: bool) -> Solution {
     let (newton, hopeless) = newton_hinge(
         d,
         lambda,
@@ -745,7 +766,11 @@ fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
             return best;
         }
     }
-    bcd_then_ipm(d, lambda, opts, best, None, false)
+    if with_bcd {
+        bcd_then_ipm(d, lambda, opts, best, None, false)
+    } else {
+        then_ipm(d, lambda, opts, best, false)
+    }
 }
 
 /// The end of both hinge chains, after `best`: on the Env design dual block coordinate
@@ -772,6 +797,17 @@ pub(crate) fn bcd_then_ipm<D: Design>(
             }
         }
     }
+    then_ipm(d, lambda, opts, best, warm_ipm)
+}
+
+/// The interior-point end of [`bcd_then_ipm`], after `best`.
+fn then_ipm<D: Design>(
+    d: &D,
+    lambda: f64,
+    opts: &SolverOpts,
+    mut best: Solution,
+    warm_ipm: bool,
+) -> Solution {
     if best.iterations >= opts.max_iter {
         return best;
     }
@@ -863,6 +899,17 @@ const BCD_CHECK: usize = 10;
 /// certifies within 2,695 products in all (Newton-CG's and ADMM's included); on case C's
 /// it had not certified after 10,000 of its own at lambda <= 100.
 const BCD_BUDGET: usize = 10_000;
+
+/// Products a cold fit's block ascent from the active set's duals gets, when the active set
+/// stopped short of the interpolating regime on an invertible Gram matrix, before the
+/// Newton-CG chain takes over ([`active_set_then`]). Where block ascent converges it
+/// finishes well within it (on case D, `train_level` version 26, all 43 such fits at paper
+/// size certified within 875 products in all), and where it crawls (case C's levels 2 and
+/// 3 at lambda = 1 to 100, up to 1,839) the chain, which certifies those in a few hundred,
+/// takes over sooner: C's level-2 and level-3 hinge products were 28,003 and 17,973 with
+/// 1,000, against 29,068 and 18,332 with [`BCD_BUDGET`]; 500 cut one of D's level-1 fits,
+/// which the chain then took to 35,205 products for the level (6,272 with 1,000).
+pub(crate) const BCD_FIRST_BUDGET: usize = 1000;
 
 /// Passes after which [`bcd_hinge`] extrapolates its gap's linear rate over the last half of
 /// them (at most a quarter of its budget) and stops when the target is out of the budget's

@@ -1938,3 +1938,70 @@ fn interior_point_starts_from_close_duals_only() {
         "warm starts took {warm_products} products, cold {cold_products}"
     );
 }
+
+#[test]
+fn block_ascent_follows_the_active_set_outside_the_interpolating_regime() {
+    // On phi(x) with an invertible Gram matrix (d > n), a cold fit that the active set
+    // leaves uncertified outside the interpolating regime (large lambda) goes to block
+    // ascent from the active set's duals before the Newton-CG chain: where that certifies
+    // within its budget, the fit is exactly that run (bit for bit, its products counted on
+    // from the active set's), and either way the fit is certified at the interior-point
+    // optimum.
+    use super::active_set::{active_set_hinge, ACTIVE_SET_INTERPOLATING};
+    use super::levels::AnyReduced;
+    use super::solvers::{bcd_hinge, ipm_hinge, solve, ACTIVE_SET_BUDGET, BCD_FIRST_BUDGET};
+    const TOL: f64 = 1e-9;
+    let opts = SolverOpts {
+        tol: TOL,
+        max_iter: 1_000_000,
+        ..Default::default()
+    };
+    let (mut outside, mut by_block_ascent) = (0, 0);
+    for p in [
+        Problem::random(7, FeatureKind::Env, 30, 8, 50),
+        Problem::random(8, FeatureKind::Env, 60, 12, 90),
+        Problem::random(11, FeatureKind::Env, 40, 10, 70),
+    ] {
+        let AnyReduced::Env(r) = full_design(&p) else {
+            panic!("phi(x) builds the Env design");
+        };
+        let d = &r.design;
+        assert_eq!(d.r, d.n, "the test problems have d > n");
+        for &lambda in &[1.0, 10.0, 100.0, 1000.0] {
+            let fit = solve(d, Surrogate::Hinge, lambda, &opts);
+            assert!(fit.converged, "lambda {lambda}: not certified");
+            let ipm = ipm_hinge(d, lambda, TOL, usize::MAX);
+            assert!(ipm.converged, "lambda {lambda}: interior point");
+            assert!(
+                (fit.objective - ipm.objective).abs() <= 2.0 * TOL * ipm.objective,
+                "lambda {lambda}: {} vs interior point {}",
+                fit.objective,
+                ipm.objective
+            );
+            let run = active_set_hinge(d, lambda, TOL, ACTIVE_SET_BUDGET, None);
+            if run.solution.converged || run.free_fraction >= ACTIVE_SET_INTERPOLATING {
+                continue;
+            }
+            outside += 1;
+            let spent = run.solution.iterations;
+            let bcd = bcd_hinge(d, lambda, TOL, BCD_FIRST_BUDGET, Some(&run.a));
+            if bcd.converged {
+                by_block_ascent += 1;
+                assert_eq!(
+                    fit.objective.to_bits(),
+                    bcd.objective.to_bits(),
+                    "lambda {lambda}"
+                );
+                assert_eq!(fit.iterations, spent + bcd.iterations, "lambda {lambda}");
+            }
+        }
+    }
+    assert!(
+        outside >= 4,
+        "only {outside} fits outside the interpolating regime"
+    );
+    assert!(
+        by_block_ascent >= 2,
+        "only {by_block_ascent} certified by block ascent first"
+    );
+}

@@ -266,7 +266,10 @@ impl StageImpl for TrainLevel {
         // 25: the interior-point method's cold start in the middle of the box with both
         //    slacks shifted by a tenth of the largest gradient (the certified point can
         //    differ).
-        25
+        // 26: on an invertible Gram matrix, a cold fit that the active set leaves outside
+        //    the interpolating regime goes to block ascent from its duals (up to 1,000
+        //    products) before the Newton-CG chain (the certified point can differ).
+        26
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
