@@ -37,11 +37,14 @@
 //! to the first point whose dual value rises. The dual value therefore rises at every
 //! step, and once the split is the optimum's, the full step lands on the optimum exactly.
 //!
-//! It is used twice in the certified chain (`solvers::hinge_fast`): alone first
-//! ([`active_set_hinge`], from `a = 0`, which certifies case D's level-1 fits at lambda <=
-//! 0.01 in about 200 products), and as a periodic jump inside dual block ascent
-//! (`solvers::bcd_hinge`), where the split of the ascent's iterate is usually right long
-//! before the ascent converges. Every point is certified by the same duality gap as the
+//! It is used in two places in the certified chain (`solvers::hinge_fast`): as a periodic
+//! jump inside dual block ascent (`solvers::bcd_hinge`), where the split of the ascent's
+//! iterate is usually right long before the ascent converges, and alone
+//! ([`active_set_hinge`]) first for a warm-started fit and for a cold one on a singular
+//! Gram matrix. (Until `train_level` version 27 it also went first from `a = 0` on an
+//! invertible one, certifying case D's level-1 fits at lambda <= 0.01 in about 200
+//! products; block ascent from zero with its jumps now does that in fewer, see
+//! `solvers::active_set_then`.) Every point is certified by the same duality gap as the
 //! other solvers and the best is kept; it gives up when a step would cost more than
 //! [`ACTIVE_SET_MAX_STEP`] products (large lambda: most pairs at their upper bound, the
 //! `G_j` grow to n), after [`ACTIVE_SET_MAX_ITERS`] steps, or when the arc finds no ascent.

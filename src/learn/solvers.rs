@@ -682,17 +682,33 @@ fn hinge_warm<D: Design>(
     active_set_then(d, env, lambda, opts, Some(&start))
 }
 
-/// The active-set method on phi(x) (from `start` when given, else from 0) and what
-/// follows it when it does not certify: for a warm start, and for a cold one that left
-/// most pairs at the kink, block ascent from its duals and then the interior-point method
-/// ([`bcd_then_ipm`]; the warm one from the best duals so far); otherwise the cold chain
-/// ([`hinge_chain`]), after, when the Gram matrix is invertible (the active set's face
-/// solves exist), block ascent from the active set's duals for up to [`BCD_FIRST_BUDGET`]
-/// products (the chain then leaves its own block ascent out). Those duals are a good start
-/// even outside the interpolating regime: on case D at paper size (`train_level` version
-/// 26) the hinge products per level went from 6,828, 10,843 and 9,791 to 6,272, 6,692 and
-/// 6,054, every fit certified, at the cost of 26,321 -> 28,003 and 16,413 -> 17,973 on
-/// case C's levels 2 and 3 (its level 1, with a singular Gram matrix, is unchanged).
+/// The hinge solver on phi(x) from `start` (a warm start) or from 0 (cold).
+///
+/// A cold fit on an invertible Gram matrix starts with block ascent from zero, for up to
+/// [`BCD_FIRST_BUDGET`] products: its periodic active-set jumps do what the active set's
+/// first steps would. When it does not certify, the Newton-CG chain ([`hinge_chain`])
+/// follows without a second block ascent.
+///
+/// Otherwise the active-set method runs first ([`active_set_hinge`]). When it does not
+/// certify, what follows depends on the start:
+/// - a warm start, or a cold one that left most pairs at the kink: block ascent from its
+///   duals, then the interior-point method ([`bcd_then_ipm`]; a warm fit's from the best
+///   duals so far);
+/// - any other cold start (a singular Gram matrix, where only the active set's free-pair
+///   face solve exists): the chain ([`hinge_chain`]).
+///
+/// Measured on the paper-size artifacts (hinge products of the lambdas tables, levels
+/// 1 / 2 / 3; every fit certified, the same reports except product counts):
+///
+/// | case | what followed the active set | products |
+/// |---|---|---|
+/// | D | the chain (version 25) | 6,828 / 10,843 / 9,791 |
+/// | D | block ascent from the active set's duals, then the chain (version 26) | 6,272 / 6,692 / 6,054 |
+/// | D | no active set: block ascent from zero first (version 27) | 5,107 / 4,710 / 3,820 |
+///
+/// On C, levels 2 and 3 (level 1, with a singular Gram matrix, unchanged) took 26,321 /
+/// 16,413 with version 25, 28,003 / 17,973 with version 26 and 27,538 / 19,944 with
+/// version 27; they are cheap products there (levels 2 and 3 took 18-19 and 6-7 s).
 fn active_set_then<D: Design>(
     d: &D,
     env: &EnvDesign,
@@ -700,6 +716,18 @@ fn active_set_then<D: Design>(
     opts: &SolverOpts,
     start: Option<&[f64]>,
 ) -> Solution {
+    if start.is_none() && env.inverse_gram().is_some() {
+        let budget = opts.max_iter.min(BCD_FIRST_BUDGET);
+        let bcd = bcd_hinge(env, lambda, opts.tol, budget, None);
+        if bcd.converged || bcd.iterations >= opts.max_iter {
+            return bcd;
+        }
+        let rest = SolverOpts {
+            max_iter: opts.max_iter - bcd.iterations,
+            ..*opts
+        };
+        return hand_over(bcd, hinge_chain(d, lambda, &rest, false));
+    }
     let budget = opts.max_iter.min(ACTIVE_SET_BUDGET);
     let run = active_set_hinge(env, lambda, opts.tol, budget, start);
     let act = run.solution;
@@ -711,25 +739,11 @@ fn active_set_then<D: Design>(
         // Most pairs at the kink (cold): block ascent with jumps from the active set's duals.
         return bcd_then_ipm(d, lambda, opts, act, Some(&run.a), warm);
     }
-    let mut best = act;
-    let mut chain_bcd = true;
-    if env.inverse_gram().is_some() {
-        // K invertible (the active set's face solves exist): block ascent from its duals
-        // goes first, which its rate rule stops early where it is hopeless; the chain then
-        // goes on without a second block ascent.
-        let budget = (opts.max_iter - best.iterations).min(BCD_FIRST_BUDGET);
-        best = hand_over(best, bcd_hinge(env, lambda, opts.tol, budget, Some(&run.a)));
-        if best.converged || best.iterations >= opts.max_iter {
-            return best;
-        }
-        chain_bcd = false;
-    }
     let rest = SolverOpts {
-        max_iter: opts.max_iter - best.iterations,
+        max_iter: opts.max_iter - act.iterations,
         ..*opts
     };
-    let chain = hinge_chain(d, lambda, &rest, chain_bcd);
-    hand_over(best, chain)
+    hand_over(act, hinge_chain(d, lambda, &rest, true))
 }
 
 /// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x); left
@@ -900,15 +914,15 @@ const BCD_CHECK: usize = 10;
 /// it had not certified after 10,000 of its own at lambda <= 100.
 const BCD_BUDGET: usize = 10_000;
 
-/// Products a cold fit's block ascent from the active set's duals gets, when the active set
-/// stopped short of the interpolating regime on an invertible Gram matrix, before the
+/// Products a cold fit's block ascent gets on an invertible Gram matrix before the
 /// Newton-CG chain takes over ([`active_set_then`]). Where block ascent converges it
-/// finishes well within it (on case D, `train_level` version 26, all 43 such fits at paper
-/// size certified within 875 products in all), and where it crawls (case C's levels 2 and
-/// 3 at lambda = 1 to 100, up to 1,839) the chain, which certifies those in a few hundred,
-/// takes over sooner: C's level-2 and level-3 hinge products were 28,003 and 17,973 with
-/// 1,000, against 29,068 and 18,332 with [`BCD_BUDGET`]; 500 cut one of D's level-1 fits,
-/// which the chain then took to 35,205 products for the level (6,272 with 1,000).
+/// finishes well within it (on case D at paper size, `train_level` version 26, all 43
+/// such fits after the active set certified within 875 products in all), and where it
+/// crawls (case C's levels 2 and 3 at lambda = 1 to 100, up to 1,839) the chain, which
+/// certifies those in a few hundred, takes over sooner. With version 26's order (after the
+/// active set), C's level-2 and level-3 hinge products were 28,003 and 17,973 with 1,000,
+/// against 29,068 and 18,332 with [`BCD_BUDGET`]; 500 cut one of D's level-1 fits, which
+/// the chain then took to 35,205 products for the level (6,272 with 1,000).
 pub(crate) const BCD_FIRST_BUDGET: usize = 1000;
 
 /// Passes after which [`bcd_hinge`] extrapolates its gap's linear rate over the last half of

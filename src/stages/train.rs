@@ -269,7 +269,9 @@ impl StageImpl for TrainLevel {
         // 26: on an invertible Gram matrix, a cold fit that the active set leaves outside
         //    the interpolating regime goes to block ascent from its duals (up to 1,000
         //    products) before the Newton-CG chain (the certified point can differ).
-        26
+        // 27: on an invertible Gram matrix a cold hinge fit starts with that block ascent,
+        //    from zero, instead of the active set (the certified point can differ).
+        27
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
