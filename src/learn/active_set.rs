@@ -72,10 +72,12 @@ const ACTIVE_SET_MAX_ITERS: usize = 40;
 pub(crate) const ACTIVE_SET_MAX_STEP: f64 = 60.0;
 
 /// The free fraction below which the fit is not interpolating: [`active_set_hinge`] stops
-/// there, and `solvers::hinge_fast` hands its duals to block ascent only above it. On case
-/// D's level-1 problem (56,727 positive-loss pairs) the fraction at the optimum is 0.88 at
-/// lambda = 0.1 and 0.80 at 1, where block ascent from the active set's duals certifies in
-/// 76 and 130 products, and 0.65 at 10, where Newton-CG and ADMM are faster.
+/// there, and a cold fit's active set (`solvers::active_set_then`: since `train_level`
+/// version 27 only on a singular Gram matrix) hands its duals to block ascent only above
+/// it. Chosen with version 10 on case D's level-1 problem (56,727 positive-loss pairs),
+/// whose cold fits now start with block ascent instead: the fraction at the optimum is 0.88
+/// at lambda = 0.1 and 0.80 at 1, where block ascent from the active set's duals certified
+/// in 76 and 130 products, and 0.65 at 10, where Newton-CG and ADMM were faster.
 pub(crate) const ACTIVE_SET_INTERPOLATING: f64 = 0.75;
 
 /// Accepted steps after which [`ActiveSetRun::free_fraction`] describes the split.

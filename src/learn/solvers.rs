@@ -608,9 +608,10 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> (Solution, 
     (solution, hopeless)
 }
 
-/// Products [`hinge_fast`] gives the active-set method ([`active_set_hinge`], phi(x))
-/// before block ascent takes over from its duals or the rest of the chain from scratch.
-pub(crate) const ACTIVE_SET_BUDGET: usize = 250;
+/// Products [`active_set_then`] gives the active-set method ([`active_set_hinge`], phi(x):
+/// warm-started fits, and cold ones on a singular Gram matrix) before block ascent takes
+/// over from its duals or the rest of the chain from scratch.
+const ACTIVE_SET_BUDGET: usize = 250;
 
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
@@ -635,13 +636,11 @@ const ADMM_BUDGET: usize = 700;
 /// gap, each taking over when the one before runs out of its budget or gives up early
 /// (Newton-CG after [`NEWTON_PROBE`] products without finding its basin, ADMM when stalled
 /// or when its rate cannot reach the tolerance in its budget, block ascent when its rate is
-/// hopeless). On phi(x) the
-/// primal-dual active-set method ([`active_set_hinge`], up to [`ACTIVE_SET_BUDGET`]
-/// products) goes first: it is exact in a few cheap iterations when most pairs end at the
-/// hinge's kink (small lambda), and stops when its split leaves too few of them free or a
-/// step grows too costly (at lambda = 10 on case D it spends about its whole budget
-/// first). When it stopped with most pairs free, block ascent goes on from its duals and
-/// then the interior-point method; otherwise Newton-CG
+/// hopeless). On phi(x) the first stage is block ascent from zero when the Gram matrix is
+/// invertible, and otherwise the primal-dual active-set method ([`active_set_hinge`], up to
+/// [`ACTIVE_SET_BUDGET`] products), exact in a few cheap iterations when most pairs end at
+/// the hinge's kink (small lambda); see [`active_set_then`] for what follows each. The
+/// chain proper is Newton-CG
 /// ([`newton_hinge`], up to [`NEWTON_BUDGET`] products), ADMM ([`admm_hinge`]) from
 /// Newton's best point (up to [`ADMM_BUDGET`]), on phi(x) dual block coordinate ascent
 /// ([`bcd_hinge`], up to [`BCD_BUDGET`]), and the interior-point method ([`ipm_hinge`])
@@ -708,7 +707,7 @@ fn hinge_warm<D: Design>(
 ///
 /// On C, levels 2 and 3 (level 1, with a singular Gram matrix, unchanged) took 26,321 /
 /// 16,413 with version 25, 28,003 / 17,973 with version 26 and 27,538 / 19,944 with
-/// version 27; they are cheap products there (levels 2 and 3 took 18-19 and 6-7 s).
+/// version 27; they are cheap products there (levels 2 and 3 took 17-19 and 6-7 s).
 fn active_set_then<D: Design>(
     d: &D,
     env: &EnvDesign,

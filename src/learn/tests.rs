@@ -1954,7 +1954,7 @@ fn cold_fits_on_an_invertible_gram_matrix_start_with_block_ascent() {
         max_iter: 1_000_000,
         ..Default::default()
     };
-    let (mut fits, mut by_block_ascent) = (0, 0);
+    let (mut versus_ipm, mut by_block_ascent) = (0, 0);
     for p in [
         Problem::random(7, FeatureKind::Env, 30, 8, 50),
         Problem::random(8, FeatureKind::Env, 60, 12, 90),
@@ -1976,8 +1976,8 @@ fn cold_fits_on_an_invertible_gram_matrix_start_with_block_ascent() {
                     fit.objective,
                     ipm.objective
                 );
+                versus_ipm += 1;
             }
-            fits += 1;
             let bcd = bcd_hinge(d, lambda, TOL, BCD_FIRST_BUDGET, None);
             if bcd.converged {
                 by_block_ascent += 1;
@@ -1990,7 +1990,10 @@ fn cold_fits_on_an_invertible_gram_matrix_start_with_block_ascent() {
             }
         }
     }
-    assert_eq!(fits, 21);
+    assert!(
+        versus_ipm >= 15,
+        "only {versus_ipm} of 21 fits compared with the interior point"
+    );
     assert!(
         by_block_ascent >= 10,
         "only {by_block_ascent} certified by block ascent first"
