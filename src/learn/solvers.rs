@@ -1500,10 +1500,21 @@ fn kkt_apply<D: Design>(
     }
 }
 
-/// `N^-1 b` from the factorisation, with `refine` steps of iterative refinement against the
-/// exact operator (each one product pair and one more solve).
+/// Relative residual `||b - N x|| / ||b||` of [`kkt_solve_refined`]'s solve at or below
+/// which it is not refined. On case C's level-1 hinge fit at lambda = 0.1 (`train_level`
+/// version 27) the unrefined solves' residuals were 1e-15 to 3e-10 at every interior-point
+/// iteration, so the refinement step bought nothing there; it costs a second solve, whose
+/// passes over all the per-element inverses are memory-bound (the solves' `symv_lower` was
+/// 23% of the first 70 s of C's retrain in a profile, half of it refinement).
+const KKT_REFINE_TOL: f64 = 1e-8;
+
+/// `N^-1 b` from the factorisation, with up to `refine` steps of iterative refinement
+/// against the exact operator, each taken only while the residual is above
+/// [`KKT_REFINE_TOL`] `||b||`. Returns the work in multiply-adds (`work` is
+/// [`Design::kkt_work`]'s solve and product-pair counts): one solve, then per residual one
+/// product pair and, for each step taken, one more solve.
 #[allow(clippy::too_many_arguments)]
-fn kkt_solve_refined<D: Design>(
+pub(crate) fn kkt_solve_refined<D: Design>(
     d: &D,
     k: &D::Kkt,
     dg: &[f64],
@@ -1511,20 +1522,29 @@ fn kkt_solve_refined<D: Design>(
     b: &[f64],
     x: &mut [f64],
     refine: usize,
-) {
+    (solve_work, unit): (f64, f64),
+) -> f64 {
     let (m, p) = (d.rows() * d.l(), d.dim());
     d.kkt_solve(k, b, x);
+    let mut work = solve_work;
     let (mut res, mut ga, mut dx) = (vec![0.0; m], vec![0.0; p], vec![0.0; m]);
+    let limit = KKT_REFINE_TOL * dot(b, b).sqrt();
     for _ in 0..refine {
         kkt_apply(d, dg, lambda, x, &mut ga, &mut res);
+        work += unit;
         for (rk, bk) in res.iter_mut().zip(b) {
             *rk = bk - *rk;
         }
+        if dot(&res, &res).sqrt() <= limit {
+            break;
+        }
         d.kkt_solve(k, &res, &mut dx);
+        work += solve_work;
         for (xk, dk) in x.iter_mut().zip(&dx) {
             *xk += dk;
         }
     }
+    work
 }
 
 /// A primal-dual interior-point method (Mehrotra's predictor-corrector, with Gondzio's
@@ -1664,8 +1684,7 @@ pub(crate) fn ipm_hinge_from<D: Design>(
                 rh[k] = sigma_mu - ub * zh[k] - ch;
                 rhs[k] = -rd + rl[k] / a[k] - rh[k] / ub;
             }
-            kkt_solve_refined(d, &kkt, &dg, lambda, &rhs, &mut da, 1);
-            work += 2.0 * solve_work + unit;
+            work += kkt_solve_refined(d, &kkt, &dg, lambda, &rhs, &mut da, 1, (solve_work, unit));
             let tmax = slack_steps(
                 (&vars, losses),
                 (&a, &zl, &zh),
@@ -1675,15 +1694,14 @@ pub(crate) fn ipm_hinge_from<D: Design>(
             if corrector {
                 step = (0.99 * tmax).min(1.0);
                 work += gondzio_correctors(
-                    (d, &kkt, &dg, lambda),
+                    (d, &kkt, &dg, lambda, (solve_work, unit)),
                     (&vars, losses),
                     (&a, &zl, &zh),
                     sigma_mu,
                     (&mut rl, &mut rh, &mut rhs),
                     (&mut da, &mut dzl, &mut dzh),
                     &mut step,
-                ) as f64
-                    * (2.0 * solve_work + unit);
+                );
                 break;
             }
             let mut mu_aff = 0.0;
@@ -1726,24 +1744,25 @@ pub(crate) fn ipm_hinge_from<D: Design>(
 /// re-solve with the same factorisation, and keep the corrected direction while it
 /// lengthens the step by at least a tenth of the aimed lengthening. `rl`, `rh` and `da`,
 /// `dzl`, `dzh` end as the kept direction's; `rhs` is left shifted (the next iteration
-/// rebuilds it). Returns the solves spent. A corrector costs one refined solve (a few
-/// products) where one interior-point iteration on case C counts about 353 (traced),
-/// nearly all of it the factorisation, so shorter step sequences pay for several.
+/// rebuilds it). Returns the work of its solves in multiply-adds (`kkt_work`: one solve's
+/// and one product pair's). A corrector costs one solve and its residual (a few products)
+/// where one interior-point iteration on case C counts about 353 (traced), nearly all of
+/// it the factorisation, so shorter step sequences pay for several.
 #[allow(clippy::too_many_arguments)]
 fn gondzio_correctors<D: Design>(
-    (d, kkt, dg, lambda): (&D, &D::Kkt, &[f64], f64),
+    (d, kkt, dg, lambda, kkt_work): (&D, &D::Kkt, &[f64], f64, (f64, f64)),
     (vars, losses): (&[usize], &[f64]),
     (a, zl, zh): (&[f64], &[f64], &[f64]),
     sigma_mu: f64,
     (rl, rh, rhs): (&mut [f64], &mut [f64], &mut [f64]),
     (da, dzl, dzh): (&mut [f64], &mut [f64], &mut [f64]),
     step: &mut f64,
-) -> usize {
+) -> f64 {
     let (lo, hi) = (0.1 * sigma_mu, 10.0 * sigma_mu);
     let m = da.len();
     let (mut nrl, mut nrh) = (vec![0.0; m], vec![0.0; m]);
     let (mut nda, mut ndzl, mut ndzh) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-    let mut solves = 0;
+    let mut work = 0.0;
     let correction = |v: f64| -> f64 {
         if v < lo {
             lo - v
@@ -1767,8 +1786,7 @@ fn gondzio_correctors<D: Design>(
             // The stationarity part of rhs is unchanged: shift by the complementarity parts.
             rhs[k] += (nrl[k] - rl[k]) / a[k] - (nrh[k] - rh[k]) / ub;
         }
-        kkt_solve_refined(d, kkt, dg, lambda, rhs, &mut nda, 1);
-        solves += 1;
+        work += kkt_solve_refined(d, kkt, dg, lambda, rhs, &mut nda, 1, kkt_work);
         let tmax = slack_steps(
             (vars, losses),
             (a, zl, zh),
@@ -1789,7 +1807,7 @@ fn gondzio_correctors<D: Design>(
             dzh[k] = ndzh[k];
         }
     }
-    solves
+    work
 }
 
 /// The bound multipliers' steps of an interior-point direction `da` (from the

@@ -1999,3 +1999,82 @@ fn cold_fits_on_an_invertible_gram_matrix_start_with_block_ascent() {
         "only {by_block_ascent} certified by block ascent first"
     );
 }
+
+/// The interior-point method's KKT solve is refined only when its residual is above
+/// `KKT_REFINE_TOL` of the right-hand side (`train_level` version 28): on both designs, at
+/// multipliers spanning ten orders of magnitude as late interior-point iterations have,
+/// the returned direction solves `N x = b` to that tolerance under `N` applied through the
+/// design's own products (`A A^T / lambda + diag(dg)`); where the first solve already
+/// does, no second solve is spent (the work is one solve and one residual), and where it
+/// does not, the refinement step is taken.
+#[test]
+fn kkt_solves_are_refined_only_when_their_residual_is_large() {
+    use super::design::Design;
+    use super::levels::AnyReduced;
+    use super::solvers::kkt_solve_refined;
+    fn check<D: Design>(d: &D, seed: u64) -> usize {
+        let (m, p) = (d.rows() * d.l(), d.dim());
+        let losses = d.losses();
+        let mut g = rng(seed);
+        let mut skipped = 0;
+        for &lambda in &[0.01, 1.0, 100.0] {
+            let dg: Vec<f64> = (0..m)
+                .map(|_| 10f64.powf(10.0 * g.next_f64() - 5.0))
+                .collect();
+            let b: Vec<f64> = (0..m)
+                .map(|k| {
+                    if losses[k] > 0.0 {
+                        g.next_f64() - 0.5
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let kkt = d.kkt(&dg, lambda).expect("positive definite");
+            let (solve_work, unit) = {
+                let (_, s, u) = d.kkt_work();
+                (s, u)
+            };
+            let mut x = vec![0.0; m];
+            let work = kkt_solve_refined(d, &kkt, &dg, lambda, &b, &mut x, 1, (solve_work, unit));
+            // N x through the design's products.
+            let (mut ga, mut nx) = (vec![0.0; p], vec![0.0; m]);
+            d.adjoint(&x, &mut ga);
+            d.scores(&ga, &mut nx);
+            let (mut res, mut bn) = (0.0, 0.0);
+            for k in 0..m {
+                if losses[k] > 0.0 {
+                    let r = b[k] - (nx[k] / lambda + dg[k] * x[k]);
+                    res += r * r;
+                    bn += b[k] * b[k];
+                }
+            }
+            assert!(
+                res.sqrt() <= 1e-8 * bn.sqrt(),
+                "lambda {lambda}: residual {} of {}",
+                res.sqrt(),
+                bn.sqrt()
+            );
+            assert!(work == solve_work + unit || work == 2.0 * solve_work + unit);
+            if work == solve_work + unit {
+                skipped += 1;
+            }
+        }
+        skipped
+    }
+    let env = Problem::random(7, FeatureKind::Env, 30, 6, 12);
+    let AnyReduced::Env(red) = full_design(&env) else {
+        panic!("phi(x) builds the Env design");
+    };
+    assert_eq!(check(&red.design, 1), 3, "phi(x): every solve unrefined");
+    let pair = Problem::random(8, FeatureKind::Pair, 30, 6, 12);
+    let AnyReduced::Pair(red) = full_design(&pair) else {
+        panic!("phi(x, xi) builds the Pair design");
+    };
+    // Here one of the three solves needs its refinement step (and gets it), two do not.
+    let skipped = check(&red.design, 2);
+    assert!(
+        (1..3).contains(&skipped),
+        "phi(x, xi): {skipped} of 3 unrefined"
+    );
+}

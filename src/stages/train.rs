@@ -271,7 +271,10 @@ impl StageImpl for TrainLevel {
         //    products) before the Newton-CG chain (the certified point can differ).
         // 27: on an invertible Gram matrix a cold hinge fit starts with that block ascent,
         //    from zero, instead of the active set (the certified point can differ).
-        27
+        // 28: the interior-point method refines a KKT solve only when its residual is
+        //    above 1e-8 of the right-hand side (on case C it never was; the iterates'
+        //    rounding differs, so the certified point can differ).
+        28
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
