@@ -8,7 +8,7 @@
 //! column-major so the Givens updates run along contiguous memory. Sizes are at most a few
 //! thousand, where O(n^3) with a small constant is fine.
 
-use super::gemm::{gemm_nt_acc, gemm_nt_acc_op, gemm_nt_op, Operand, PackedB};
+use super::gemm::{gemm_nt_acc, gemm_nt_acc_op, gemm_nt_op, Operand, PackedA, PackedB};
 
 /// `sum_k a_k b_k` with four independent accumulators (lets the compiler vectorise).
 #[inline]
@@ -539,12 +539,16 @@ pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
 /// `X^T` for `X = L^-1`, L lower triangular (row-major, as [`cholesky_blocked`] leaves it;
 /// the strict upper triangle is ignored); the result is upper triangular with a zero strict
 /// lower triangle. By block rows `J` of [`CHOL_BLOCK`]: the diagonal block `X_JJ = L_JJ^-1`
-/// by forward substitution, then `X_J,<J = -X_JJ (L_J,<J X_<J,<J)`, both products by
-/// [`gemm_nt_acc`], the first over the non-zero part of the triangular `X_<J,<J` only. About
-/// `n^3 / 6` multiply-adds. Row c of the result is column c of `L^-1`.
+/// by forward substitution, then `X_J,<J = -X_JJ (L_J,<J X_<J,<J)`, both by the packed
+/// product, the first over the non-zero part of the triangular `X_<J,<J` only, by slices of
+/// [`CHOL_BLOCK`] of its columns, each packed once when its block row is done (packed again
+/// for every block row, as before `train_level` version 29, the copies grew as
+/// `n^3 / CHOL_BLOCK`). About `n^3 / 6` multiply-adds. Row c of the result is column c of
+/// `L^-1`.
 fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
     let mut xt = vec![0.0; n * n];
     let (mut xii, mut mt) = (Vec::new(), Vec::new());
+    let mut slices: Vec<PackedA> = Vec::new();
     let mut i0 = 0;
     while i0 < n {
         let nb = CHOL_BLOCK.min(n - i0);
@@ -571,20 +575,19 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
         }
         if i0 > 0 {
             // mt[c][q] = (L_J,<J X_<J,<J)[q][c] = sum_{t >= c} X^T[c][t] L[i0 + q][t], by
-            // column blocks of X (t from the block's first column: X^T[c][t] = 0 for t < c).
+            // the finished slices of columns t of X^T (slice s: its rows c before the
+            // slice's end; X^T[c][t] = 0 for t < c), each packed once for all block rows.
             mt.clear();
             mt.resize(i0 * nb, 0.0);
-            let mut c0 = 0;
-            while c0 < i0 {
-                let c1 = (c0 + CHOL_BLOCK).min(i0);
-                gemm_nt_acc(
-                    (c1 - c0, nb, i0 - c0),
+            for (s, a) in slices.iter().enumerate() {
+                let s0 = s * CHOL_BLOCK;
+                gemm_nt_acc_op(
+                    (s0 + CHOL_BLOCK, nb, CHOL_BLOCK),
                     1.0,
-                    (&xt[c0 * n + c0..], n),
-                    (&low[i0 * n + c0..], n),
-                    (&mut mt[c0 * nb..], nb),
+                    Operand::Packed(a, 0),
+                    Operand::Rows(&low[i0 * n + s0..], n),
+                    (&mut mt, nb),
                 );
-                c0 = c1;
             }
             // X^T[c][i0 + q] = X[i0 + q][c] = -sum_p X_JJ[q][p] mt[c][p].
             gemm_nt_acc(
@@ -599,6 +602,11 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
             for c in 0..=q {
                 xt[(i0 + c) * n + i0 + q] = xii[q * nb + c];
             }
+        }
+        // This block's columns of X^T are final: packed as the next block rows' slice
+        // (every block but the last is CHOL_BLOCK wide).
+        if i0 + nb < n {
+            slices.push(PackedA::new(&xt[i0..], i0 + nb, nb, n));
         }
         i0 += nb;
     }
@@ -640,10 +648,9 @@ pub(crate) fn mirror_lower(a: &mut [f64], n: usize) {
 }
 
 /// `T T^T` for an upper triangular `n x n` row-major `T` (its strict lower triangle must be
-/// zero), exactly symmetric. By block rows `I` of [`CHOL_BLOCK`]: rows `I` against rows
-/// `0..end(I)`, over columns `start(I)..n` only (row `i` of T is zero before column `i`), by
-/// [`gemm_nt_acc`]; the lower triangle is kept and mirrored. About `n^3 / 6` multiply-adds,
-/// against `n^3` for the plain product.
+/// zero), exactly symmetric: [`upper_gram_lower`]'s lower triangle, mirrored. About
+/// `n^3 / 6` multiply-adds (row `i` of T is zero before column `i`), against `n^3` for the
+/// plain product.
 #[cfg(test)]
 fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
     let mut out = upper_gram_lower(t, n);
@@ -651,20 +658,37 @@ fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
     out
 }
 
-/// `upper_gram`'s lower triangle (its strict upper triangle is not the product's).
+/// Rows per product of [`upper_gram_lower`] (a multiple of the kernel's register tile
+/// height, so that a block starts at a micro-panel of the packed slice).
+const GRAM_ROWS: usize = 48;
+
+/// `upper_gram`'s lower triangle (its strict upper triangle is not the product's). By
+/// slices `S` of [`CHOL_BLOCK`] columns: each adds `T_iS . T_jS` for the rows with
+/// non-zeros there (those before the slice's end), packed once per slice as both operands,
+/// by blocks of [`GRAM_ROWS`] rows against the columns up to the block's end. (Before
+/// `train_level` version 29 it went by block rows, each packing all the rows above it
+/// again: copies growing as `n^3 / CHOL_BLOCK`, where these grow as `n^2`.)
 fn upper_gram_lower(t: &[f64], n: usize) -> Vec<f64> {
     let mut out = vec![0.0; n * n];
-    let mut i0 = 0;
-    while i0 < n {
-        let i1 = (i0 + CHOL_BLOCK).min(n);
-        gemm_nt_acc(
-            (i1 - i0, i1, n - i0),
-            1.0,
-            (&t[i0 * n + i0..], n),
-            (&t[i0..], n),
-            (&mut out[i0 * n..], n),
-        );
-        i0 = i1;
+    let mut pc = 0;
+    while pc < n {
+        let kc = CHOL_BLOCK.min(n - pc);
+        let rows = pc + kc;
+        let a = PackedA::new(&t[pc..], rows, kc, n);
+        let b = PackedB::new(&t[pc..], rows, kc, n);
+        let mut i0 = 0;
+        while i0 < rows {
+            let i1 = (i0 + GRAM_ROWS).min(rows);
+            gemm_nt_acc_op(
+                (i1 - i0, i1, kc),
+                1.0,
+                Operand::Packed(&a, i0),
+                Operand::Packed(&b, 0),
+                (&mut out[i0 * n..], n),
+            );
+            i0 = i1;
+        }
+        pc += kc;
     }
     out
 }
@@ -807,7 +831,7 @@ mod tests {
     #[test]
     fn spd_inverse_is_an_inverse() {
         let mut s = 11;
-        for &n in &[1usize, 2, 7, 40, 150] {
+        for &n in &[1usize, 2, 7, 40, 150, 301] {
             let g: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
             let mut a = vec![0.0; n * n];
             gemm_nt(&g, n, &g, n, n, &mut a);

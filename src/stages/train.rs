@@ -274,7 +274,9 @@ impl StageImpl for TrainLevel {
         // 28: the interior-point method refines a KKT solve only when its residual is
         //    above 1e-8 of the right-hand side (on case C it never was; the iterates'
         //    rounding differs, so the certified point can differ).
-        28
+        // 29: the per-element inverses' triangular inverse and T T^T by column slices,
+        //    each packed once (rounding differs, so the certified point can differ).
+        29
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
