@@ -24,6 +24,9 @@ use super::linalg::has_avx2_fma;
 
 /// Rows of the register tile.
 const MR: usize = 6;
+/// [`MR`], for callers that start pre-packed A operands at a row offset (which must be a
+/// multiple of it).
+pub(crate) const MR_ROWS: usize = MR;
 /// Columns of the register tile (two 256-bit vectors).
 const NR: usize = 8;
 /// Depth of one packed slice.

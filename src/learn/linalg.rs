@@ -617,9 +617,10 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
 /// factor ([`cholesky_blocked`]): `A^-1 = L^-T L^-1 = T T^T` with `T = (L^-1)^T` from
 /// [`lower_inverse_t`], the product `T T^T` by `upper_gram_lower`, then mirrored. Returns
 /// None when the factorisation
-/// finds a non-positive pivot. About `n^3 / 6` multiply-adds for each of the three (the
-/// solvers' work accounting, `Design::kkt_work`, still counts the `1.5 n^3` of the plain
-/// product, so that products compare across versions).
+/// finds a non-positive pivot. About `n^3 / 6` multiply-adds for each of the three (for
+/// `T T^T` a quarter more with its blocks' diagonal parts: 64.3 M at n = 675; the solvers'
+/// work accounting, `Design::kkt_work`, still counts the `1.5 n^3` of the plain product, so
+/// that products compare across versions).
 pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
     let mut out = spd_inverse_lower(a.to_vec(), n)?;
     mirror_lower(&mut out, n);
@@ -649,8 +650,8 @@ pub(crate) fn mirror_lower(a: &mut [f64], n: usize) {
 
 /// `T T^T` for an upper triangular `n x n` row-major `T` (its strict lower triangle must be
 /// zero), exactly symmetric: [`upper_gram_lower`]'s lower triangle, mirrored. About
-/// `n^3 / 6` multiply-adds (row `i` of T is zero before column `i`), against `n^3` for the
-/// plain product.
+/// `1.25 n^3 / 6` multiply-adds at n = 675 (row `i` of T is zero before column `i`),
+/// against `n^3` for the plain product.
 #[cfg(test)]
 fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
     let mut out = upper_gram_lower(t, n);
@@ -659,8 +660,9 @@ fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
 }
 
 /// Rows per product of [`upper_gram_lower`] (a multiple of the kernel's register tile
-/// height, so that a block starts at a micro-panel of the packed slice).
+/// height, `gemm::MR_ROWS`, so that a block starts at a micro-panel of the packed slice).
 const GRAM_ROWS: usize = 48;
+const _: () = assert!(GRAM_ROWS.is_multiple_of(super::gemm::MR_ROWS));
 
 /// `upper_gram`'s lower triangle (its strict upper triangle is not the product's). By
 /// slices `S` of [`CHOL_BLOCK`] columns: each adds `T_iS . T_jS` for the rows with
@@ -831,7 +833,7 @@ mod tests {
     #[test]
     fn spd_inverse_is_an_inverse() {
         let mut s = 11;
-        for &n in &[1usize, 2, 7, 40, 150, 301] {
+        for &n in &[0usize, 1, 2, 7, 40, 128, 129, 150, 301] {
             let g: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
             let mut a = vec![0.0; n * n];
             gemm_nt(&g, n, &g, n, n, &mut a);

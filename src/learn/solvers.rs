@@ -1506,7 +1506,7 @@ fn kkt_apply<D: Design>(
 /// iteration, so the refinement step bought nothing there; it costs a second solve, whose
 /// passes over all the per-element inverses are memory-bound (the solves' `symv_lower` was
 /// 23% of the first 70 s of C's retrain in a profile, half of it refinement).
-const KKT_REFINE_TOL: f64 = 1e-8;
+pub(crate) const KKT_REFINE_TOL: f64 = 1e-8;
 
 /// `N^-1 b` from the factorisation, with up to `refine` steps of iterative refinement
 /// against the exact operator, each taken only while the residual is above
@@ -1745,9 +1745,10 @@ pub(crate) fn ipm_hinge_from<D: Design>(
 /// lengthens the step by at least a tenth of the aimed lengthening. `rl`, `rh` and `da`,
 /// `dzl`, `dzh` end as the kept direction's; `rhs` is left shifted (the next iteration
 /// rebuilds it). Returns the work of its solves in multiply-adds (`kkt_work`: one solve's
-/// and one product pair's). A corrector costs one solve and its residual (a few products)
-/// where one interior-point iteration on case C counts about 353 (traced), nearly all of
-/// it the factorisation, so shorter step sequences pay for several.
+/// and one product pair's). A corrector costs one solve and its residual, and a second
+/// solve where that residual needs refinement (a few products), where one interior-point
+/// iteration on case C counts about 353 (traced), nearly all of it the factorisation, so
+/// shorter step sequences pay for several.
 #[allow(clippy::too_many_arguments)]
 fn gondzio_correctors<D: Design>(
     (d, kkt, dg, lambda, kkt_work): (&D, &D::Kkt, &[f64], f64, (f64, f64)),

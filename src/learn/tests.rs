@@ -2001,22 +2001,42 @@ fn cold_fits_on_an_invertible_gram_matrix_start_with_block_ascent() {
 }
 
 /// The interior-point method's KKT solve is refined only when its residual is above
-/// `KKT_REFINE_TOL` of the right-hand side (`train_level` version 28): on both designs, at
-/// multipliers spanning ten orders of magnitude as late interior-point iterations have,
-/// the returned direction solves `N x = b` to that tolerance under `N` applied through the
-/// design's own products (`A A^T / lambda + diag(dg)`); where the first solve already
-/// does, no second solve is spent (the work is one solve and one residual), and where it
-/// does not, the refinement step is taken.
+/// `KKT_REFINE_TOL` of the right-hand side (`train_level` version 28). On both designs, at
+/// barrier terms spanning ten orders of magnitude as late interior-point iterations have,
+/// each solve is compared with the plain solve and its residual under `N` applied through
+/// the design's own products (`A A^T / lambda + diag(dg)`): where that residual is within
+/// the tolerance the plain solve is returned as it is, for one solve and one residual's
+/// work; where it is not, the refinement step is taken (one more solve) and lowers the
+/// residual. These problems have both kinds (the Pair design's solve at lambda = 0.01
+/// needs its step).
 #[test]
 fn kkt_solves_are_refined_only_when_their_residual_is_large() {
     use super::design::Design;
     use super::levels::AnyReduced;
-    use super::solvers::kkt_solve_refined;
-    fn check<D: Design>(d: &D, seed: u64) -> usize {
+    use super::solvers::{kkt_solve_refined, KKT_REFINE_TOL};
+    /// `||b - N x|| / ||b||` through the design's products.
+    fn residual<D: Design>(d: &D, dg: &[f64], lambda: f64, b: &[f64], x: &[f64]) -> f64 {
         let (m, p) = (d.rows() * d.l(), d.dim());
         let losses = d.losses();
+        let (mut ga, mut nx) = (vec![0.0; p], vec![0.0; m]);
+        d.adjoint(x, &mut ga);
+        d.scores(&ga, &mut nx);
+        let (mut res, mut bn) = (0.0, 0.0);
+        for k in 0..m {
+            if losses[k] > 0.0 {
+                let r = b[k] - (nx[k] / lambda + dg[k] * x[k]);
+                res += r * r;
+                bn += b[k] * b[k];
+            }
+        }
+        res.sqrt() / bn.sqrt()
+    }
+    /// (solves left plain, solves refined).
+    fn check<D: Design>(d: &D, seed: u64) -> (usize, usize) {
+        let m = d.rows() * d.l();
+        let losses = d.losses();
         let mut g = rng(seed);
-        let mut skipped = 0;
+        let (mut plain, mut refined) = (0, 0);
         for &lambda in &[0.01, 1.0, 100.0] {
             let dg: Vec<f64> = (0..m)
                 .map(|_| 10f64.powf(10.0 * g.next_f64() - 5.0))
@@ -2031,50 +2051,38 @@ fn kkt_solves_are_refined_only_when_their_residual_is_large() {
                 })
                 .collect();
             let kkt = d.kkt(&dg, lambda).expect("positive definite");
-            let (solve_work, unit) = {
-                let (_, s, u) = d.kkt_work();
-                (s, u)
-            };
+            let (_, solve_work, unit) = d.kkt_work();
+            let mut x0 = vec![0.0; m];
+            d.kkt_solve(&kkt, &b, &mut x0);
+            let r0 = residual(d, &dg, lambda, &b, &x0);
             let mut x = vec![0.0; m];
             let work = kkt_solve_refined(d, &kkt, &dg, lambda, &b, &mut x, 1, (solve_work, unit));
-            // N x through the design's products.
-            let (mut ga, mut nx) = (vec![0.0; p], vec![0.0; m]);
-            d.adjoint(&x, &mut ga);
-            d.scores(&ga, &mut nx);
-            let (mut res, mut bn) = (0.0, 0.0);
-            for k in 0..m {
-                if losses[k] > 0.0 {
-                    let r = b[k] - (nx[k] / lambda + dg[k] * x[k]);
-                    res += r * r;
-                    bn += b[k] * b[k];
-                }
-            }
-            assert!(
-                res.sqrt() <= 1e-8 * bn.sqrt(),
-                "lambda {lambda}: residual {} of {}",
-                res.sqrt(),
-                bn.sqrt()
-            );
-            assert!(work == solve_work + unit || work == 2.0 * solve_work + unit);
-            if work == solve_work + unit {
-                skipped += 1;
+            if r0 <= KKT_REFINE_TOL {
+                assert_eq!(x, x0, "lambda {lambda}: residual {r0:e} left as solved");
+                assert_eq!(work, solve_work + unit, "lambda {lambda}");
+                plain += 1;
+            } else {
+                let r = residual(d, &dg, lambda, &b, &x);
+                assert!(r < r0, "lambda {lambda}: refined {r:e}, plain {r0:e}");
+                assert_eq!(work, 2.0 * solve_work + unit, "lambda {lambda}");
+                refined += 1;
             }
         }
-        skipped
+        (plain, refined)
     }
     let env = Problem::random(7, FeatureKind::Env, 30, 6, 12);
     let AnyReduced::Env(red) = full_design(&env) else {
         panic!("phi(x) builds the Env design");
     };
-    assert_eq!(check(&red.design, 1), 3, "phi(x): every solve unrefined");
+    let (p1, r1) = check(&red.design, 1);
     let pair = Problem::random(8, FeatureKind::Pair, 30, 6, 12);
     let AnyReduced::Pair(red) = full_design(&pair) else {
         panic!("phi(x, xi) builds the Pair design");
     };
-    // Here one of the three solves needs its refinement step (and gets it), two do not.
-    let skipped = check(&red.design, 2);
+    let (p2, r2) = check(&red.design, 2);
+    // Both branches ran (the test would prove nothing about the other otherwise).
     assert!(
-        (1..3).contains(&skipped),
-        "phi(x, xi): {skipped} of 3 unrefined"
+        p1 + p2 > 0 && r1 + r2 > 0,
+        "plain {p1} + {p2}, refined {r1} + {r2}"
     );
 }

@@ -272,8 +272,8 @@ impl StageImpl for TrainLevel {
         // 27: on an invertible Gram matrix a cold hinge fit starts with that block ascent,
         //    from zero, instead of the active set (the certified point can differ).
         // 28: the interior-point method refines a KKT solve only when its residual is
-        //    above 1e-8 of the right-hand side (on case C it never was; the iterates'
-        //    rounding differs, so the certified point can differ).
+        //    above 1e-8 of the right-hand side (on C's level-1 fit at lambda = 0.1 it never
+        //    was; the iterates' rounding differs, so the certified point can differ).
         // 29: the per-element inverses' triangular inverse and T T^T by column slices,
         //    each packed once (rounding differs, so the certified point can differ).
         29
