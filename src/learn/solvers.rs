@@ -1480,7 +1480,7 @@ pub(crate) fn products(work: f64, unit: f64) -> usize {
 
 /// `x -> N x = A A^T x / lambda + dg x` on the pairs with a positive loss (the exact
 /// operator whose inverse [`Design::kkt`] factors; used for iterative refinement).
-fn kkt_apply<D: Design>(
+pub(crate) fn kkt_apply<D: Design>(
     d: &D,
     dg: &[f64],
     lambda: f64,
@@ -1508,43 +1508,34 @@ fn kkt_apply<D: Design>(
 /// 23% of the first 70 s of C's retrain in a profile, half of it refinement).
 pub(crate) const KKT_REFINE_TOL: f64 = 1e-8;
 
-/// `N^-1 b` from the factorisation, with up to `refine` steps of iterative refinement
-/// against the exact operator, each taken only while the residual is above
-/// [`KKT_REFINE_TOL`] `||b||`. Returns the work in multiply-adds (`work` is
-/// [`Design::kkt_work`]'s solve and product-pair counts): one solve, then per residual one
-/// product pair and, for each step taken, one more solve.
-#[allow(clippy::too_many_arguments)]
+/// `N^-1 b` from the factorisation, with one step of iterative refinement against the
+/// exact operator when the solve's residual is above [`KKT_REFINE_TOL`] `||b||`. Returns
+/// the work in multiply-adds (`work` is [`Design::kkt_work`]'s solve and product-pair
+/// counts): one solve and the residual's product pair, and one more solve when refined.
 pub(crate) fn kkt_solve_refined<D: Design>(
     d: &D,
     k: &D::Kkt,
-    dg: &[f64],
-    lambda: f64,
+    (dg, lambda): (&[f64], f64),
     b: &[f64],
     x: &mut [f64],
-    refine: usize,
     (solve_work, unit): (f64, f64),
 ) -> f64 {
     let (m, p) = (d.rows() * d.l(), d.dim());
     d.kkt_solve(k, b, x);
-    let mut work = solve_work;
-    let (mut res, mut ga, mut dx) = (vec![0.0; m], vec![0.0; p], vec![0.0; m]);
-    let limit = KKT_REFINE_TOL * dot(b, b).sqrt();
-    for _ in 0..refine {
-        kkt_apply(d, dg, lambda, x, &mut ga, &mut res);
-        work += unit;
-        for (rk, bk) in res.iter_mut().zip(b) {
-            *rk = bk - *rk;
-        }
-        if dot(&res, &res).sqrt() <= limit {
-            break;
-        }
-        d.kkt_solve(k, &res, &mut dx);
-        work += solve_work;
-        for (xk, dk) in x.iter_mut().zip(&dx) {
-            *xk += dk;
-        }
+    let (mut res, mut ga) = (vec![0.0; m], vec![0.0; p]);
+    kkt_apply(d, dg, lambda, x, &mut ga, &mut res);
+    for (rk, bk) in res.iter_mut().zip(b) {
+        *rk = bk - *rk;
     }
-    work
+    if dot(&res, &res).sqrt() <= KKT_REFINE_TOL * dot(b, b).sqrt() {
+        return solve_work + unit;
+    }
+    let mut dx = vec![0.0; m];
+    d.kkt_solve(k, &res, &mut dx);
+    for (xk, dk) in x.iter_mut().zip(&dx) {
+        *xk += dk;
+    }
+    2.0 * solve_work + unit
 }
 
 /// A primal-dual interior-point method (Mehrotra's predictor-corrector, with Gondzio's
@@ -1684,7 +1675,7 @@ pub(crate) fn ipm_hinge_from<D: Design>(
                 rh[k] = sigma_mu - ub * zh[k] - ch;
                 rhs[k] = -rd + rl[k] / a[k] - rh[k] / ub;
             }
-            work += kkt_solve_refined(d, &kkt, &dg, lambda, &rhs, &mut da, 1, (solve_work, unit));
+            work += kkt_solve_refined(d, &kkt, (&dg, lambda), &rhs, &mut da, (solve_work, unit));
             let tmax = slack_steps(
                 (&vars, losses),
                 (&a, &zl, &zh),
@@ -1787,7 +1778,7 @@ fn gondzio_correctors<D: Design>(
             // The stationarity part of rhs is unchanged: shift by the complementarity parts.
             rhs[k] += (nrl[k] - rl[k]) / a[k] - (nrh[k] - rh[k]) / ub;
         }
-        work += kkt_solve_refined(d, kkt, dg, lambda, rhs, &mut nda, 1, kkt_work);
+        work += kkt_solve_refined(d, kkt, (dg, lambda), rhs, &mut nda, kkt_work);
         let tmax = slack_steps(
             (vars, losses),
             (a, zl, zh),

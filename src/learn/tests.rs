@@ -2013,23 +2013,14 @@ fn cold_fits_on_an_invertible_gram_matrix_start_with_block_ascent() {
 fn kkt_solves_are_refined_only_when_their_residual_is_large() {
     use super::design::Design;
     use super::levels::AnyReduced;
-    use super::solvers::{kkt_solve_refined, KKT_REFINE_TOL};
-    /// `||b - N x|| / ||b||` through the design's products.
+    use super::linalg::dot;
+    use super::solvers::{kkt_apply, kkt_solve_refined, KKT_REFINE_TOL};
+    /// `||b - N x|| / ||b||`, N applied through the design's products.
     fn residual<D: Design>(d: &D, dg: &[f64], lambda: f64, b: &[f64], x: &[f64]) -> f64 {
-        let (m, p) = (d.rows() * d.l(), d.dim());
-        let losses = d.losses();
-        let (mut ga, mut nx) = (vec![0.0; p], vec![0.0; m]);
-        d.adjoint(x, &mut ga);
-        d.scores(&ga, &mut nx);
-        let (mut res, mut bn) = (0.0, 0.0);
-        for k in 0..m {
-            if losses[k] > 0.0 {
-                let r = b[k] - (nx[k] / lambda + dg[k] * x[k]);
-                res += r * r;
-                bn += b[k] * b[k];
-            }
-        }
-        res.sqrt() / bn.sqrt()
+        let (mut ga, mut nx) = (vec![0.0; d.dim()], vec![0.0; b.len()]);
+        kkt_apply(d, dg, lambda, x, &mut ga, &mut nx);
+        let res: f64 = b.iter().zip(&nx).map(|(bk, nk)| (bk - nk).powi(2)).sum();
+        res.sqrt() / dot(b, b).sqrt()
     }
     /// (solves left plain, solves refined).
     fn check<D: Design>(d: &D, seed: u64) -> (usize, usize) {
@@ -2056,7 +2047,7 @@ fn kkt_solves_are_refined_only_when_their_residual_is_large() {
             d.kkt_solve(&kkt, &b, &mut x0);
             let r0 = residual(d, &dg, lambda, &b, &x0);
             let mut x = vec![0.0; m];
-            let work = kkt_solve_refined(d, &kkt, &dg, lambda, &b, &mut x, 1, (solve_work, unit));
+            let work = kkt_solve_refined(d, &kkt, (&dg, lambda), &b, &mut x, (solve_work, unit));
             if r0 <= KKT_REFINE_TOL {
                 assert_eq!(x, x0, "lambda {lambda}: residual {r0:e} left as solved");
                 assert_eq!(work, solve_work + unit, "lambda {lambda}");
