@@ -862,14 +862,20 @@ mod tests {
         }
 
         #[test]
-        fn a_panic_while_decoding_is_an_error_and_prints_nothing() {
+        fn a_panic_while_decoding_is_an_error_with_the_panics_message() {
+            // A formatted panic carries a String, a literal one a &str: both are kept.
             let e = quiet_catch(|| -> Result<(), IoError> { panic!("boom {}", 7) }).unwrap_err();
             assert_eq!(
                 e.to_string(),
                 "corrupt file: the Parquet decoder failed (boom 7)"
             );
-            // Panics elsewhere still reach the previous hook (and unwind as usual).
-            assert!(std::panic::catch_unwind(|| panic!("elsewhere")).is_err());
+            let e = quiet_catch(|| -> Result<(), IoError> { panic!("plain") }).unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                "corrupt file: the Parquet decoder failed (plain)"
+            );
+            // No panic: the closure's own result, error or not.
+            assert_eq!(quiet_catch(|| Ok(5)).unwrap(), 5);
         }
 
         #[test]

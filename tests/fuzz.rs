@@ -1,7 +1,9 @@
 //! Property tests of the user-facing parsers (issue 9, item 9): configs,
 //! pipelines and `--set` overrides. Random text and random edits of real
 //! configs must never panic or hang, and every rejection must be a clear
-//! message naming the file. Fixed case counts keep CI's time bounded.
+//! message: it names the file (which `SpecError`'s display guarantees; checked
+//! all the same), says something, and shows no Rust debug text of a parsed value.
+//! Fixed case counts keep CI's time bounded.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -53,12 +55,34 @@ fn check(src: &str, sets: &[String]) {
         src.len()
     );
     if let Err(e) = r {
-        let shown = e.to_string();
-        assert!(
-            shown.starts_with("fuzz.yaml") || shown.starts_with("pipeline.yaml"),
-            "an error that names no file: {shown}"
-        );
-        assert!(!e.message.trim().is_empty(), "an empty message");
+        check_message(&e);
+    }
+}
+
+/// A rejection reads as a message: the file first, some words, and none of the debug
+/// forms of a YAML value or an option (which the fuzzer's inputs cannot produce: its
+/// edits use lower-case letters only, and random text has them with negligible odds).
+fn check_message(e: &SpecError) {
+    let shown = e.to_string();
+    assert!(
+        shown.starts_with("fuzz.yaml") || shown.starts_with("pipeline.yaml"),
+        "an error that names no file: {shown}"
+    );
+    assert!(
+        e.message.chars().filter(|c| c.is_alphabetic()).count() >= 3,
+        "a message without words: {shown:?}"
+    );
+    for debug in [
+        "Mapping {",
+        "Sequence [",
+        "String(\"",
+        "Number(",
+        "Tagged",
+        "Value::",
+        "Some(",
+        "None,",
+    ] {
+        assert!(!shown.contains(debug), "debug text {debug:?} in: {shown}");
     }
 }
 
@@ -122,7 +146,7 @@ proptest! {
         prop_assert!(t0.elapsed() < Duration::from_secs(2));
         match r {
             Err(_) => prop_assert!(false, "panicked on pipeline {:?}", src),
-            Ok(Err(e)) => prop_assert!(e.to_string().starts_with("pipeline.yaml") || e.to_string().starts_with("fuzz.yaml"), "{}", e),
+            Ok(Err(e)) => check_message(&e),
             Ok(Ok(())) => {}
         }
     }

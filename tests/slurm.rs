@@ -64,9 +64,15 @@ fn computed_lines(p: &Project) -> Vec<String> {
     lines
 }
 
-/// Every shard's "computed" line appears at most once in the logs.
-fn assert_no_shard_computed_twice(p: &Project) {
+/// Every shard's "computed" line appears at most once in the logs, and at least
+/// `at_least` shards left one (so that an empty or missing log cannot pass).
+fn assert_no_shard_computed_twice(p: &Project, at_least: usize) {
     let computed = computed_lines(p);
+    assert!(
+        computed.len() >= at_least,
+        "{} shards logged as computed, expected at least {at_least}: {computed:?}",
+        computed.len()
+    );
     let mut shards: Vec<&str> = computed
         .iter()
         .map(|l| l.split(" computed").next().unwrap_or(l))
@@ -169,7 +175,8 @@ fn issue12_killing_lp_while_the_array_runs_computes_no_shard_twice() {
         err.contains("submitted by an earlier run") || !err.contains("submitted Slurm job"),
         "{err}"
     );
-    assert_no_shard_computed_twice(&p);
+    // The costs stage's 4 shards at least.
+    assert_no_shard_computed_twice(&p, 4);
     p.assert_objects_complete();
     let q = Project::new("slurm-kill-ref");
     q.write("configs/s.yaml", SLOW);
@@ -250,6 +257,7 @@ fn issue12_an_array_whose_id_was_never_written_down_is_still_adopted() {
         "{}",
         again.stderr()
     );
-    assert_no_shard_computed_twice(&p);
+    // The costs stage's 4 shards at least.
+    assert_no_shard_computed_twice(&p, 4);
     p.assert_objects_complete();
 }

@@ -282,10 +282,15 @@ mod tests {
         let (r, c) = (((1.0 - cy) * 200.0) as usize, (cx * 200.0) as usize);
         assert_eq!(img.get(r, c), 1.0);
         assert_eq!(img.get(r, c + 30), 0.0);
-        // max-combination: painting a weaker shape on top changes nothing.
+        // max-combination: a half-strength rectangle over the whole frame leaves every
+        // pixel at the larger of the two (neither the sum nor the last painted).
         let before = img.clone();
-        img.fill_rect(0.0, 1.0, 0.0, 1.0, 0.0).unwrap();
-        assert_eq!(img, before);
+        img.fill_rect(0.0, 1.0, 0.0, 1.0, 0.5).unwrap();
+        for (after, was) in img.data.iter().zip(&before.data) {
+            assert_eq!(*after, was.max(0.5));
+        }
+        assert_eq!(img.get(r, c), 1.0);
+        assert_eq!(img.get(r, c + 30), 0.5);
         assert!(img.fill_disc(0.0, 0.0, -1.0, 1.0).is_err());
     }
 }

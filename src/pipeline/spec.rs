@@ -295,7 +295,16 @@ pub fn yaml_to_json(v: serde_yaml_ng::Value) -> Result<Value, String> {
                     Y::String(s) => s,
                     Y::Number(n) => n.to_string(),
                     Y::Bool(b) => b.to_string(),
-                    other => return Err(format!("mapping key {other:?} is not a string")),
+                    other => {
+                        let what = match other {
+                            Y::Null => "null".to_string(),
+                            Y::Sequence(_) => "a list".to_string(),
+                            Y::Mapping(_) => "a mapping".to_string(),
+                            Y::Tagged(t) => format!("tagged {}", t.tag),
+                            _ => "not plain text".to_string(),
+                        };
+                        return Err(format!("a mapping key is {what}; keys must be plain names"));
+                    }
                 };
                 out.insert(key, yaml_to_json(v)?);
             }
@@ -765,6 +774,22 @@ mod tests {
             .unwrap_err()
             .message
             .contains("larger than"));
+    }
+
+    #[test]
+    fn keys_that_are_not_names_are_refused_in_words() {
+        // A tagged key once came back as Rust debug text (found by tests/fuzz.rs).
+        let p = Path::new("c.yaml");
+        for (src, what) in [
+            ("domain: x\n!x lambdas: 1\n", "tagged !x"),
+            ("domain: x\n? [a, b]\n: 1\n", "a list"),
+            ("domain: x\n? {a: 1}\n: 1\n", "a mapping"),
+            ("domain: x\n~: 1\n", "null"),
+        ] {
+            let e = Config::parse(p, src.into(), &[], SECTIONS).unwrap_err();
+            let want = format!("a mapping key is {what}; keys must be plain names");
+            assert_eq!(e.message, want, "{src:?}");
+        }
     }
 
     #[test]

@@ -593,6 +593,11 @@ mod tests {
             }
             reasons.push(r.termination);
         }
+        // The relative-improvement rule was exercised (checked above when it fired).
+        assert!(
+            reasons.contains(&Termination::RelativeImprovement),
+            "{reasons:?}"
+        );
         let capped = ChompParams {
             max_iterations: 3,
             ..ChompParams::default()

@@ -841,6 +841,10 @@ fn parquet_decoder_panics_become_errors() {
         let mut bytes = write(&costs, codec, 7, seed % 3 != 0);
         bytes[at] = byte;
         let e = read_parquet_import(bytes).unwrap_err().to_string();
-        assert!(e.starts_with("corrupt file"), "{e}");
+        // The decoder's panic, caught (not one of the footer checks' own errors).
+        assert!(
+            e.starts_with("corrupt file: the Parquet decoder failed ("),
+            "{e}"
+        );
     }
 }

@@ -123,34 +123,64 @@ pub(crate) fn ring_around_start() -> DiscWorld {
 
 #[test]
 fn the_exact_path_is_collision_free_and_connects_start_to_goal() {
+    let mut checked = 0;
     for seed in 0..8 {
         let w = random_world(100 + seed, 40, 10.0, 150.0);
         let Some(sp) = w.shortest_path() else {
             continue;
         };
+        checked += 1;
         let poly = sp.polyline(&w, 0.01);
         assert_eq!(poly[0], w.start());
         let last = *poly.last().unwrap();
         assert!((last[0] - 2000.0).abs() < 1e-9 && (last[1] - 1000.0).abs() < 1e-9);
-        // Segments touch discs at most; arcs lie on the circles (chords cut in by r(1-cos)).
+        // Each piece starts where the one before ended (the first at the start), segments
+        // touch discs at most, and arcs, on their own circle, enter no other disc.
+        let near = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) < 1e-6;
+        let mut at = w.start();
+        let mut arcs = 0;
         for piece in &sp.pieces {
-            if let PathPiece::Segment { from, to } = piece {
-                for k in 0..=200 {
-                    let t = k as f64 / 200.0;
-                    let p = [
-                        from[0] + t * (to[0] - from[0]),
-                        from[1] + t * (to[1] - from[1]),
-                    ];
-                    assert!(w.clearance(&p) > -1e-6, "seed {seed}: {p:?}");
+            let points: Vec<[f64; 2]> = match *piece {
+                PathPiece::Segment { from, to } => {
+                    assert!(near(from, at), "seed {seed}: a gap before {from:?}");
+                    at = to;
+                    (0..=200)
+                        .map(|k| {
+                            let t = k as f64 / 200.0;
+                            [
+                                from[0] + t * (to[0] - from[0]),
+                                from[1] + t * (to[1] - from[1]),
+                            ]
+                        })
+                        .collect()
                 }
+                PathPiece::Arc { disc, from, sweep } => {
+                    arcs += 1;
+                    let [cx, cy, r] = w.discs()[disc];
+                    let on = |a: f64| [cx + r * a.cos(), cy + r * a.sin()];
+                    assert!(
+                        near(on(from), at),
+                        "seed {seed}: a gap before arc on {disc}"
+                    );
+                    at = on(from + sweep);
+                    (0..=200)
+                        .map(|k| on(from + sweep * k as f64 / 200.0))
+                        .collect()
+                }
+            };
+            for p in points {
+                assert!(w.clearance(&p) > -1e-6, "seed {seed}: {p:?}");
             }
         }
+        assert!(near(at, w.goal()), "seed {seed}: ends at {at:?}");
+        assert!(arcs > 0, "seed {seed}: no arc to check");
         let poly_len: f64 = poly
             .windows(2)
             .map(|s| ((s[1][0] - s[0][0]).powi(2) + (s[1][1] - s[0][1]).powi(2)).sqrt())
             .sum();
         assert!(poly_len <= sp.length + 1e-6 && poly_len > sp.length * (1.0 - 1e-4));
     }
+    assert!(checked >= 6, "only {checked} of 8 worlds have a path");
 }
 
 /// Shortest path on a 16-connected grid of spacing `h` whose nodes have clearance at least

@@ -573,18 +573,16 @@ where
 mod tests {
     use super::*;
 
-    /// Bellman-Ford over the live edges, the oracle for the dynamic shortest paths.
-    fn reference(g: &DynamicSssp) -> Vec<f64> {
-        let n = g.dist.len();
+    /// Bellman-Ford from vertex 0 over the test's own edge list `(from, to, weight)`,
+    /// kept apart from the structure's slab so that a wrong deletion, weight or end in
+    /// `DynamicSssp` cannot carry over into the oracle.
+    fn reference(n: usize, edges: &[(u32, u32, f64)]) -> Vec<f64> {
         let mut d = vec![f64::INFINITY; n];
         d[0] = 0.0;
         for _ in 0..n {
-            for e in 0..g.edges.len() {
-                if g.edges[e].alive {
-                    let (a, b) = (g.edges[e].from as usize, g.edges[e].to as usize);
-                    if d[a] + g.edges[e].w < d[b] {
-                        d[b] = d[a] + g.edges[e].w;
-                    }
+            for &(a, b, w) in edges {
+                if d[a as usize] + w < d[b as usize] {
+                    d[b as usize] = d[a as usize] + w;
                 }
             }
         }
@@ -599,14 +597,17 @@ mod tests {
         for _ in 0..n {
             g.add_vertex();
         }
-        let mut edges: Vec<(u32, u32)> = Vec::new();
+        // Every live edge, parallel ones included (`remove_edge` deletes all of v -> w).
+        let mut edges: Vec<(u32, u32, f64)> = Vec::new();
         let mut aff = Vec::new();
+        let (mut removed, mut reached) = (0, 0);
         for step in 0..600 {
             if step % 3 == 2 && !edges.is_empty() {
                 let k = rng.below(edges.len() as u64) as usize;
-                let (a, b) = edges.swap_remove(k);
-                edges.retain(|&e| e != (a, b));
+                let (a, b, _) = edges[k];
+                edges.retain(|&(x, y, _)| (x, y) != (a, b));
                 g.remove_edge(a, b, true, &mut aff);
+                removed += 1;
             } else {
                 let a = rng.below(n as u64) as u32;
                 let b = rng.below(n as u64) as u32;
@@ -615,16 +616,33 @@ mod tests {
                 }
                 let w = rng.range(0.1, 10.0);
                 g.add_edge(a, b, w, true, &mut aff);
-                edges.push((a, b));
+                edges.push((a, b, w));
             }
-            let want = reference(&g);
+            let want = reference(n, &edges);
             for (v, &y) in want.iter().enumerate() {
                 let x = g.dist[v];
                 assert!(
                     (x.is_infinite() && y.is_infinite()) || (x - y).abs() < 1e-9,
                     "step {step} vertex {v}: {x} vs {y}"
                 );
+                // The shortest-path tree: a reached vertex's parent reaches it by a live
+                // edge whose weight makes up the distance.
+                if v != 0 && x.is_finite() {
+                    reached += 1;
+                    let p = g.parent[v];
+                    let tight = edges.iter().any(|&(a, b, w)| {
+                        a == p && b as usize == v && (g.dist[p as usize] + w - x).abs() < 1e-9
+                    });
+                    assert!(
+                        tight,
+                        "step {step}: vertex {v}'s parent {p} is not on a live edge"
+                    );
+                }
             }
         }
+        assert!(
+            removed > 100 && reached > 1000,
+            "{removed} deletions, {reached} reached"
+        );
     }
 }

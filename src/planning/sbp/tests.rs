@@ -38,6 +38,25 @@ fn sagitta(r: f64, s: f64) -> f64 {
     r - (r * r - (s / 2.0).powi(2)).max(0.0).sqrt()
 }
 
+/// Checks that the motion `a -> b` is clear of the discs under a check 100 times finer than
+/// the validation resolution, up to the sagitta that resolution allows.
+fn check_edge(w: &DiscWorld, a: &[f64; 2], b: &[f64; 2], what: &str) {
+    let lvs = DEFAULT_RESOLUTION * w.space().maximum_extent();
+    let r_min = w.discs().iter().map(|d| d[2]).fold(f64::INFINITY, f64::min);
+    let tol = sagitta(r_min, lvs) + 1e-9;
+    let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    let n = ((len / (lvs / 100.0)).ceil() as usize).max(1);
+    for k in 0..=n {
+        let t = k as f64 / n as f64;
+        let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+        assert!(
+            w.clearance(&p) >= -tol,
+            "{what}: edge point {p:?} is {} inside a disc",
+            -w.clearance(&p)
+        );
+    }
+}
+
 /// Checks a solved result: starts at the start, ends at the goal, every state valid, every
 /// edge clear of the discs under a check 100 times finer than the validation resolution (up to
 /// the sagitta the resolution allows), the length consistent, and not shorter than the exact
@@ -56,28 +75,14 @@ fn check_path(w: &DiscWorld, r: &SolveResult<2>, exact: f64, what: &str) {
         w.goal(),
         "{what}: path does not end at the goal"
     );
-    let r_min = w.discs().iter().map(|d| d[2]).fold(f64::INFINITY, f64::min);
-    let tol = sagitta(r_min, lvs) + 1e-9;
     for s in &r.path {
         assert!(w.is_valid_brute(s), "{what}: invalid state {s:?}");
     }
     for e in r.path.windows(2) {
-        let len = ((e[1][0] - e[0][0]).powi(2) + (e[1][1] - e[0][1]).powi(2)).sqrt();
-        let n = ((len / (lvs / 100.0)).ceil() as usize).max(1);
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            let p = [
-                e[0][0] + t * (e[1][0] - e[0][0]),
-                e[0][1] + t * (e[1][1] - e[0][1]),
-            ];
-            assert!(
-                w.clearance(&p) >= -tol,
-                "{what}: edge point {p:?} is {} inside a disc",
-                -w.clearance(&p)
-            );
-        }
+        check_edge(w, &e[0], &e[1], what);
     }
     assert!((path_length(&r.path) - r.length).abs() < 1e-6 * r.length.max(1.0));
+    let r_min = w.discs().iter().map(|d| d[2]).fold(f64::INFINITY, f64::min);
     // Cutting a boundary arc by a chord of length s saves at most s^3 / (24 r^2) per chord.
     let slack = r.path.len() as f64 * lvs.powi(3) / (24.0 * r_min * r_min) + 1e-6;
     assert!(
@@ -398,22 +403,61 @@ fn wall_clock_budgets_stop() {
     }
 }
 
+/// The recorded edges of every one-tree family (RRT-Connect keeps two trees) form a tree
+/// rooted at the start: one parent per node, none for the start, every node up its parents
+/// to the start, every motion clear of the discs; a solution runs along them.
 #[test]
 fn recorded_edges_form_the_tree() {
     let w = world(8, 20, 10.0, 80.0);
-    let s = spec(50);
-    let opts = SolveOptions {
-        record_edges: true,
-        ..SolveOptions::checks(20_000)
-    };
-    let mut rng = Rng::derive(1, "t", &[]);
-    let r = s
-        .solve(&w.space(), &w, &w.problem(), &opts, &mut rng)
-        .unwrap();
-    assert!(!r.edges.is_empty());
-    for (a, b) in &r.edges {
-        assert!(w.is_valid_brute(a) && w.is_valid_brute(b));
+    let key = |s: &[f64; 2]| (s[0].to_bits(), s[1].to_bits());
+    let start = key(&w.start());
+    let mut solved = 0;
+    for i in (0..100).step_by(10).filter(|&i| i != 10) {
+        let s = spec(i);
+        let opts = SolveOptions {
+            record_edges: true,
+            ..SolveOptions::checks(20_000)
+        };
+        let mut rng = Rng::derive(1, "t", &[]);
+        let r = s
+            .solve(&w.space(), &w, &w.problem(), &opts, &mut rng)
+            .unwrap();
+        let what = s.name();
+        let mut parent = std::collections::HashMap::new();
+        for (a, b) in &r.edges {
+            assert!(
+                parent.insert(key(b), *a).is_none(),
+                "{what}: node {b:?} has two parents"
+            );
+            check_edge(&w, a, b, what);
+        }
+        assert!(parent.len() >= 10, "{what}: {} edges", parent.len());
+        assert!(
+            !parent.contains_key(&start),
+            "{what}: the start has a parent"
+        );
+        for &c in parent.keys() {
+            let (mut at, mut steps) = (c, 0);
+            while at != start {
+                let up = parent.get(&at);
+                at = key(up.unwrap_or_else(|| panic!("{what}: a second root above {c:?}")));
+                steps += 1;
+                assert!(steps <= parent.len(), "{what}: a cycle above {c:?}");
+            }
+        }
+        if r.solved {
+            solved += 1;
+            for e in r.path.windows(2) {
+                assert_eq!(
+                    parent.get(&key(&e[1])),
+                    Some(&e[0]),
+                    "{what}: path step {e:?}"
+                );
+            }
+        }
     }
+    // At 20,000 checks three of the nine find a path here; one is enough to check it.
+    assert!(solved >= 1, "no family solved");
 }
 
 /// The disc world without the motion validator's fast path.
