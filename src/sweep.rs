@@ -352,6 +352,19 @@ mod tests {
         let mut buf = vec![0; reader.output_buffer_size().unwrap()];
         let frame = reader.next_frame(&mut buf).unwrap();
         assert_eq!((frame.width, frame.height), (800, 500));
+        // A series without a mean draws as if it were absent, and a present one draws.
+        let without: Vec<SummaryRow> = rows
+            .iter()
+            .filter(|r| r.method != Method::Static)
+            .cloned()
+            .collect();
+        let mut partial = rows.clone();
+        for r in partial.iter_mut().filter(|r| r.method == Method::Static) {
+            r.mean = f64::NAN;
+        }
+        let drawn = loss_chart("t", 2, &without).unwrap().unwrap();
+        assert_eq!(loss_chart("t", 2, &partial).unwrap().unwrap(), drawn);
+        assert_ne!(png, drawn);
         // Rows without a mean are left out; with none at all there is no chart.
         for r in &mut rows {
             r.mean = f64::NAN;

@@ -228,12 +228,31 @@ fn the_figure_draws_one_panel_per_level() {
         &envs,
         &lib,
         0,
-        &[0, 1, 2],
+        &[0, 1, 1],
         2,
     )
     .unwrap()
     .unwrap();
-    assert!(c.width() >= 3 * 300);
+    // Three 300 x 330 panels in a row, 4 pixels apart and around.
+    assert_eq!((c.width(), c.height()), (3 * 300 + 4 * 4, 330 + 2 * 4));
+    // Panel k holds level k's path (its colour, exactly, at the bold line's core) and
+    // none of the other levels' colours. (The third level draws RRT* again: BIT* at its
+    // 3,000 checks finds no path here, and an unsolved panel has no bold line.)
+    for k in 0..3 {
+        let x0 = 4 + k * 304;
+        let count = |colour: crate::plot::Rgb| {
+            (x0..x0 + 300)
+                .flat_map(|x| (4..4 + 330).map(move |y| (x, y)))
+                .filter(|&(x, y)| c.get(x, y) == Some(colour))
+                .count()
+        };
+        let own = count(crate::plot::level_colour(k));
+        assert!(own >= 20, "panel {k}: {own} pixels of its colour");
+        for j in (0..3).filter(|&j| j != k) {
+            let other = count(crate::plot::level_colour(j));
+            assert_eq!(other, 0, "panel {k} has level {j}'s colour");
+        }
+    }
     assert!(
         Domain::figure(&Planners, &CostParams::default(), &envs, &lib, 0, &[7], 2)
             .unwrap()
