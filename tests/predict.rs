@@ -284,7 +284,7 @@ fn predict_refuses_bad_input_with_exit_2() {
         (
             "e.json",
             "[{\"obs\": [1,0,0,0], \"env_id\": 3}, {\"obs\": [0,1,0,0], \"env_id\": 3}]",
-            "env_id 3 is given twice",
+            "e.json: environment 2: env_id 3 is given twice (first at e.json: environment 1)",
         ),
         (
             "f.yaml",

@@ -158,11 +158,23 @@ impl<D: Domain> AnyDomain for D {
         let mut seen = std::collections::HashMap::new();
         for (r, &id) in ids.iter().enumerate() {
             if let Some(first) = seen.insert(id, r) {
-                return Err(DomainError::Data(format!(
-                    "env_id {id} is given twice (environments {} and {})",
-                    first + 1,
-                    r + 1
-                )));
+                // Where the two came from: their records when the table has one row per
+                // record, else the file (records of one environment per row, as case B's
+                // phi(x, xi) rows are, are one table row).
+                let msg = if t.n_rows() == envs.len() {
+                    format!(
+                        "{}: env_id {id} is given twice (first at {})",
+                        envs[r].at, envs[first].at
+                    )
+                } else {
+                    let file = envs.first().map_or("", |e| record_file(&e.at));
+                    format!(
+                        "{file}: env_id {id} is given twice (environments {} and {})",
+                        first + 1,
+                        r + 1
+                    )
+                };
+                return Err(DomainError::Data(msg));
             }
         }
         Ok(t)
@@ -232,4 +244,37 @@ pub fn lookup(name: &str) -> Option<Box<dyn AnyDomain>> {
 /// The names [`lookup`] accepts, in registration order.
 pub fn names() -> Vec<&'static str> {
     DOMAINS.iter().map(|(n, _)| *n).collect()
+}
+
+/// The file of an [`EnvRecord`]'s place: `file`, `file:LINE` (CSV), `file: row N`
+/// (Parquet) or `file: environment N` (a YAML or JSON list).
+fn record_file(at: &str) -> &str {
+    let number = |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_digit());
+    for sep in [": row ", ": environment ", ":"] {
+        if let Some((file, n)) = at.rsplit_once(sep) {
+            if number(n) {
+                return file;
+            }
+        }
+    }
+    at
+}
+
+#[cfg(test)]
+mod tests {
+    use super::record_file;
+
+    #[test]
+    fn a_records_place_gives_its_file() {
+        for (at, file) in [
+            ("e.csv:3", "e.csv"),
+            ("dir/e.parquet: row 12", "dir/e.parquet"),
+            ("e.yaml: environment 2", "e.yaml"),
+            ("e.yaml", "e.yaml"),
+            ("odd: name.yaml", "odd: name.yaml"),
+            ("v2:x.csv:4", "v2:x.csv"),
+        ] {
+            assert_eq!(record_file(at), file, "{at}");
+        }
+    }
 }
