@@ -245,8 +245,15 @@ fn append(dst: &mut Column, src: Column) -> Result<(), IoError> {
     })
 }
 
-/// Decodes Parquet bytes into a table and its key-value metadata.
+/// Decodes Parquet bytes into a table and its key-value metadata. A panic of the Parquet
+/// decoder (see [`quiet_catch`]) becomes an error: the store checks an artifact's bytes
+/// against its manifest's hash first, but a file replaced together with its hash is
+/// still the user's data.
 pub fn read_parquet(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)>), IoError> {
+    quiet_catch(|| read_parquet_unguarded(bytes))
+}
+
+fn read_parquet_unguarded(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)>), IoError> {
     let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))?;
     let meta: Vec<(String, String)> = builder
         .metadata()

@@ -466,6 +466,8 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
         "0",
     ])
     .fails(2, "--shards must be at least 1");
+    p.lp(&["run", "configs/s.yaml", "--shards", "18446744073709551615"])
+        .fails(2, "--shards is 18446744073709551615, more than the 10000");
     let no_slurm = Run(p
         .cmd(&["run", "configs/s.yaml", "--executor", "slurm"])
         .env("PATH", "/nonexistent")

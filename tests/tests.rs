@@ -396,6 +396,40 @@ fn status_show_dag_and_gc() {
     }
     p.lp(&["show", "nosuchstage", "--config", "configs/s.yaml"])
         .fails(2, "not a stage");
+    // A hand-edited manifest (which no hash covers) with keys and hashes shorter than
+    // the 12 characters `show` prints, or split inside a character: printed whole.
+    let costs = p
+        .keys("configs/s.yaml", &[])
+        .into_iter()
+        .find(|(stage, _, _)| stage == "costs")
+        .unwrap()
+        .1;
+    let manifest = p
+        .dir
+        .join("artifacts/objects")
+        .join(&costs)
+        .join("manifest.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    m["tables"][0]["data_hash"] = serde_json::json!("abc");
+    for input in m["inputs"].as_array_mut().unwrap() {
+        input[1] = serde_json::json!("a\u{20ac}\u{20ac}\u{20ac}\u{20ac}");
+    }
+    std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
+    let shown = p.lp(&["show", "costs", "--config", "configs/s.yaml"]);
+    assert!(
+        !shown.stderr().contains("internal error"),
+        "{}",
+        shown.stderr()
+    );
+    assert!(
+        shown.stdout().contains("data hash abc"),
+        "{}",
+        shown.stdout()
+    );
+    let euros = "a\u{20ac}\u{20ac}\u{20ac}\u{20ac}";
+    assert!(shown.stdout().contains(euros), "{}", shown.stdout());
+    shown.ok();
     // gc keeps what every recorded run uses; with --keep-runs latest, only what
     // the newest run of each config name uses.
     p.lp(&[

@@ -97,6 +97,14 @@ fn columns(
             }
             let mut out = Vec::new();
             for n in names {
+                // A sweep's points are runs; a point naming a sweep (a hand-edited file)
+                // would recurse without end.
+                if n.ends_with(".sweep") {
+                    return Err(usage(format!(
+                        "{}: point `{n}` names a sweep, not a run",
+                        data.display()
+                    )));
+                }
                 out.extend(columns(project, registry, store, &n)?);
             }
             return Ok(out);
@@ -165,6 +173,13 @@ pub fn cmd_compare(
     }
     if args.bootstrap == 0 {
         return Err(usage("--bootstrap must be at least 1"));
+    }
+    let most = lp::stages::MAX_BOOTSTRAP;
+    if args.bootstrap > most {
+        return Err(usage(format!(
+            "--bootstrap must be at most {most}, got {}",
+            args.bootstrap
+        )));
     }
     let store = project.store_read();
     let mut cols = Vec::new();

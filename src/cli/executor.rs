@@ -109,6 +109,12 @@ pub fn executor(
     if shards == Some(0) {
         return Err(usage("--shards must be at least 1"));
     }
+    if let Some(n) = shards.filter(|&n| n > lp::pipeline::shard::MAX_SHARDS) {
+        return Err(usage(format!(
+            "--shards is {n}, more than the {} a stage can be split into",
+            lp::pipeline::shard::MAX_SHARDS
+        )));
+    }
     match kind.as_str() {
         "local" => Ok(Box::new(Local {
             shards: shards.unwrap_or(1),

@@ -484,7 +484,7 @@ fn cmd_shard(
             job_file.display(),
             job.instance,
             &node.key[..12],
-            &job.stage_key[..12.min(job.stage_key.len())]
+            progress::short(&job.stage_key)
         )));
     }
     let n_threads = threads(jobs)?;

@@ -52,8 +52,10 @@ impl Reporter {
     }
 }
 
-fn short(key: &str) -> &str {
-    &key[..12.min(key.len())]
+/// The first 12 bytes of a key, as `lp status` shows it; the whole string when it is
+/// shorter or does not split there (a key read from a hand-edited file).
+pub(crate) fn short(key: &str) -> &str {
+    key.get(..12).unwrap_or(key)
 }
 
 impl Observer for Reporter {

@@ -5,6 +5,7 @@ use polars::prelude::{ParquetReader, SerReader};
 
 use lp::pipeline::store::Store;
 
+use super::progress::short;
 use super::{failed, usage, Failure};
 
 pub fn key_from_prefix(store: &Store, prefix: &str) -> Result<String, Failure> {
@@ -30,7 +31,7 @@ pub fn show(store: &Store, key: &str, table: Option<&str>, rows: usize) -> Resul
     if !store.exists(key) {
         return Err(usage(format!(
             "artifact {} is not computed yet (run `lp run` first)",
-            &key[..12.min(key.len())]
+            short(key)
         )));
     }
     let m = store.verify(key).map_err(failed)?;
@@ -63,7 +64,7 @@ pub fn show(store: &Store, key: &str, table: Option<&str>, rows: usize) -> Resul
         println!("note      {k}: {v}");
     }
     for (inst, k) in &m.inputs {
-        println!("input     {inst:<16} {}", &k[..12]);
+        println!("input     {inst:<16} {}", short(k));
     }
     for f in &m.files {
         println!("file      {} ({} bytes)", f.name, f.bytes);
@@ -77,7 +78,7 @@ pub fn show(store: &Store, key: &str, table: Option<&str>, rows: usize) -> Resul
             "table {} ({} rows, data hash {})",
             t.name,
             t.rows,
-            &t.data_hash[..12]
+            short(&t.data_hash)
         );
         let path = store.object_dir(key).join(&t.file);
         let file =

@@ -26,6 +26,11 @@ use super::stage::{Artifact, Output};
 use super::store::{write_synced, Store, StoreError};
 use crate::table::Table;
 
+/// The most shards a stage can be split into (`--shards`, `LP_SHARDS`, `executor.yaml`, a
+/// job file): far more than the cores of any cluster a stage is spread over, and few
+/// enough that the lists of shards an executor and `lp status` walk stay small.
+pub const MAX_SHARDS: usize = 10_000;
+
 /// The row ranges of `n` shards of `rows` rows: contiguous, in order, sizes differing by
 /// at most one. Empty shards (when `n > rows`) are empty ranges.
 pub fn ranges(rows: usize, n: usize) -> Vec<Range<usize>> {
@@ -111,8 +116,16 @@ impl Store {
 /// Reads a job file.
 pub fn read_job(path: &Path) -> Result<ShardJob, String> {
     let text = fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text)
-        .map_err(|e| format!("{}: not a shard job file ({e})", path.display()))
+    let job: ShardJob = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a shard job file ({e})", path.display()))?;
+    if !(1..=MAX_SHARDS).contains(&job.shards) {
+        return Err(format!(
+            "{}: not a shard job file (`shards` is {}, expected 1 to {MAX_SHARDS})",
+            path.display(),
+            job.shards
+        ));
+    }
+    Ok(job)
 }
 
 /// The input a shard receives: the shard input's main table cut to `range`.
@@ -158,6 +171,40 @@ pub fn merge(parts: &[Artifact]) -> Result<Output, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_job_file_with_too_many_shards_is_refused() {
+        let dir = std::env::temp_dir().join(format!("lp-shard-job-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("job.json");
+        let job = |shards: usize| ShardJob {
+            stage_key: "k".repeat(64),
+            instance: "costs".into(),
+            shards,
+            config: "/c.yaml".into(),
+            sets: Vec::new(),
+            root: "/".into(),
+            submitted: Vec::new(),
+        };
+        for (n, ok) in [
+            (1, true),
+            (MAX_SHARDS, true),
+            (0, false),
+            (MAX_SHARDS + 1, false),
+        ] {
+            fs::write(&path, serde_json::to_string(&job(n)).unwrap()).unwrap();
+            let got = read_job(&path);
+            assert_eq!(got.is_ok(), ok, "{n}: {got:?}");
+            if !ok {
+                let e = got.unwrap_err();
+                assert!(
+                    e.contains(&format!("`shards` is {n}, expected 1 to 10000")),
+                    "{e}"
+                );
+            }
+        }
+        fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn ranges_cover_the_rows_in_order() {

@@ -44,6 +44,9 @@ impl Default for EvaluateParams {
     }
 }
 
+/// The most bootstrap resamples `evaluate.bootstrap` (and `lp compare --bootstrap`) takes.
+pub const MAX_BOOTSTRAP: usize = 1_000_000;
+
 impl Params for EvaluateParams {
     fn validate(&self) -> Result<(), ParamError> {
         if self.bootstrap == 0 {
@@ -52,10 +55,10 @@ impl Params for EvaluateParams {
                 "must be at least 1 (resamples for the confidence intervals)",
             ));
         }
-        if self.bootstrap > 1_000_000 {
+        if self.bootstrap > MAX_BOOTSTRAP {
             return Err(ParamError::new(
                 "bootstrap",
-                format!("must be at most 1000000, got {}", self.bootstrap),
+                format!("must be at most {MAX_BOOTSTRAP}, got {}", self.bootstrap),
             ));
         }
         if !(self.confidence > 0.0 && self.confidence < 1.0) {

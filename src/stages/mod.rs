@@ -8,6 +8,7 @@
 pub mod data;
 mod domain_stages;
 mod evaluate;
+pub use evaluate::MAX_BOOTSTRAP;
 mod report;
 pub mod rows;
 mod split;

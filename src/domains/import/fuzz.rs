@@ -840,6 +840,14 @@ fn parquet_decoder_panics_become_errors() {
         };
         let mut bytes = write(&costs, codec, 7, seed % 3 != 0);
         bytes[at] = byte;
+        // The store's strict reader catches the same panic.
+        let strict = crate::io::read_parquet(bytes.clone())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            strict.starts_with("corrupt file: the Parquet decoder failed ("),
+            "{strict}"
+        );
         let e = read_parquet_import(bytes).unwrap_err().to_string();
         // The decoder's panic, caught (not one of the footer checks' own errors).
         assert!(

@@ -65,8 +65,11 @@ impl SampleParams {
 impl Params for SampleParams {
     fn validate(&self) -> Result<(), ParamError> {
         self.sizes().validate()?;
-        if self.n_groups < 1 {
-            return Err(ParamError::new("n_groups", "must be at least 1"));
+        if !(1..=MAX_GROUPS).contains(&self.n_groups) {
+            return Err(ParamError::new(
+                "n_groups",
+                format!("must be in 1..={MAX_GROUPS}, got {}", self.n_groups),
+            ));
         }
         if !self.group_weights.is_empty() && self.group_weights.len() != self.n_groups {
             return Err(ParamError::new(
@@ -114,10 +117,10 @@ impl Default for LibraryParams {
 
 impl Params for LibraryParams {
     fn validate(&self) -> Result<(), ParamError> {
-        if self.n_elements < 2 {
+        if !(2..=MAX_ELEMENTS).contains(&self.n_elements) {
             return Err(ParamError::new(
                 "n_elements",
-                format!("must be at least 2, got {}", self.n_elements),
+                format!("must be in 2..={MAX_ELEMENTS}, got {}", self.n_elements),
             ));
         }
         Ok(())
@@ -204,7 +207,23 @@ impl Default for FeatureParams {
     }
 }
 
-impl Params for FeatureParams {}
+impl Params for FeatureParams {
+    fn validate(&self) -> Result<(), ParamError> {
+        if self.extra_dims > MAX_EXTRA_DIMS {
+            return Err(ParamError::new(
+                "extra_dims",
+                format!("must be at most {MAX_EXTRA_DIMS}, got {}", self.extra_dims),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Upper bounds on the synthetic domain's sizes, far above any useful problem, so that
+/// the feature and weight buffers' sizes cannot overflow.
+const MAX_GROUPS: usize = 10_000;
+const MAX_ELEMENTS: usize = 100_000;
+const MAX_EXTRA_DIMS: usize = 1_000_000;
 
 /// Which group element `j` specialises in, if any.
 fn specialty(j: usize, n_groups: usize, n_elements: usize) -> Option<usize> {
@@ -453,6 +472,26 @@ impl Domain for Synthetic {
 mod tests {
     use super::*;
     use crate::domains::NoProgress;
+
+    #[test]
+    fn sizes_beyond_the_bounds_are_refused() {
+        let s = |n_groups| SampleParams {
+            n_groups,
+            ..SampleParams::default()
+        };
+        assert!(s(MAX_GROUPS).validate().is_ok());
+        let e = s(1 << 62).validate().unwrap_err();
+        assert_eq!(e.key(), "n_groups", "{e:?}");
+        let lib = |n_elements| LibraryParams { n_elements };
+        assert!(lib(MAX_ELEMENTS).validate().is_ok());
+        assert!(lib(MAX_ELEMENTS + 1).validate().is_err());
+        let f = |extra_dims| FeatureParams {
+            extra_dims,
+            ..FeatureParams::default()
+        };
+        assert!(f(MAX_EXTRA_DIMS).validate().is_ok());
+        assert!(f(1 << 61).validate().is_err());
+    }
 
     #[test]
     fn planted_structure_is_there() {
