@@ -336,6 +336,21 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         &["run", "configs/s.yaml", "--set", "sample.n_test=0"],
         "--set sample.n_test: must be at least 1",
     );
+    // Sizes whose sum overflows, or is merely huge: refused before anything is sampled.
+    for (n_train, shown) in [
+        ("18446744073709551615", "(18446744073709551615 + "),
+        ("20000000", "(20000000 + "),
+    ] {
+        quick(
+            &[
+                "run",
+                "configs/s.yaml",
+                "--set",
+                &format!("sample.n_train={n_train}"),
+            ],
+            shown,
+        );
+    }
     p.write(
         "configs/z.yaml",
         "domain: synthetic\nsample:\n  n_train: 10\n  n_validation: 5\n  n_test: 0\n",

@@ -33,6 +33,11 @@ pub enum DomainError {
     Table(#[from] TableError),
 }
 
+/// The most environments a generated domain samples (over 10,000 times the largest case
+/// study's 964): far beyond what its costs could be computed for, and below where its
+/// tables would no longer fit in memory.
+pub const MAX_ENVIRONMENTS: usize = 10_000_000;
+
 /// The split sizes of a generated domain; environments get contiguous blocks
 /// (draws are i.i.d., so a contiguous split is a random split).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -47,19 +52,25 @@ impl Sizes {
         self.n_train + self.n_validation + self.n_test
     }
 
-    /// Training needs environments, and env ids are u32. (The pipeline also
-    /// needs a validation and a test environment; it checks that itself, so a
-    /// library user may sample training environments only.)
+    /// Training needs environments, and at most [`MAX_ENVIRONMENTS`] in all (env ids are
+    /// u32, and every stage holds a row per environment). (The pipeline also needs a
+    /// validation and a test environment; it checks that itself, so a library user may
+    /// sample training environments only.)
     pub fn validate(&self) -> Result<(), ParamError> {
         if self.n_train == 0 {
             return Err(ParamError::new("n_train", "must be at least 1"));
         }
-        if self.total() > u32::MAX as usize {
+        let total = self
+            .n_train
+            .checked_add(self.n_validation)
+            .and_then(|t| t.checked_add(self.n_test));
+        if total.is_none_or(|t| t > MAX_ENVIRONMENTS) {
             return Err(ParamError::new(
                 "n_train",
                 format!(
-                    "the split sizes add up to {}, beyond u32 env ids",
-                    self.total()
+                    "the split sizes ({} + {} + {}) add up to more than {MAX_ENVIRONMENTS} \
+                     environments",
+                    self.n_train, self.n_validation, self.n_test
                 ),
             ));
         }
