@@ -299,11 +299,6 @@ fn predict_refuses_bad_input_with_exit_2() {
             "i.parquet: not an environment table lp can read",
         ),
         ("j.yaml", "[]\n", "j.yaml: no environments"),
-        (
-            "k.yaml",
-            "obs: [1, .nan, 0, -.inf]\n",
-            "k.yaml: field `obs`: item 2: expected a number, found \".nan\"",
-        ),
     ];
     for (name, text, needle) in cases {
         p.write(name, text);

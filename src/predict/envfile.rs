@@ -84,10 +84,7 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
     let v: Value = if json {
         serde_json::from_str(text).map_err(|e| format!("{name}: {e}"))?
     } else {
-        let mut y: serde_yaml_ng::Value =
-            serde_yaml_ng::from_str(text).map_err(|e| format!("{name}: {e}"))?;
-        spell_non_finite(&mut y);
-        serde_json::to_value(y).map_err(|e| format!("{name}: {e}"))?
+        serde_yaml_ng::from_str(text).map_err(|e| format!("{name}: {e}"))?
     };
     let one = |v: Value, at: String| match v {
         Value::Object(m) => Ok((at, m)),
@@ -103,31 +100,6 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
             .map(|(i, v)| one(v, format!("{name}: environment {}", i + 1)))
             .collect(),
         v => Ok(vec![one(v, name.to_string())?]),
-    }
-}
-
-/// YAML's `.nan`, `.inf` and `-.inf` as the strings they were written as: JSON has no such
-/// numbers (they would read as null), and the field checks then name the value the file
-/// holds (`expected a number, found ".nan"`).
-fn spell_non_finite(v: &mut serde_yaml_ng::Value) {
-    use serde_yaml_ng::Value as Y;
-    match v {
-        Y::Number(n) => {
-            if let Some(f) = n.as_f64().filter(|f| !f.is_finite()) {
-                let spelt = if f.is_nan() {
-                    ".nan"
-                } else if f > 0.0 {
-                    ".inf"
-                } else {
-                    "-.inf"
-                };
-                *v = Y::String(spelt.into());
-            }
-        }
-        Y::Sequence(items) => items.iter_mut().for_each(spell_non_finite),
-        Y::Mapping(m) => m.values_mut().for_each(spell_non_finite),
-        Y::Tagged(t) => spell_non_finite(&mut t.value),
-        Y::Null | Y::Bool(_) | Y::String(_) => {}
     }
 }
 
