@@ -336,20 +336,19 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         &["run", "configs/s.yaml", "--set", "sample.n_test=0"],
         "--set sample.n_test: must be at least 1",
     );
-    // Sizes whose sum overflows, or is merely huge: refused before anything is sampled.
-    for (n_train, shown) in [
-        ("18446744073709551615", "(18446744073709551615 + "),
-        ("20000000", "(20000000 + "),
+    // Sizes whose sum overflows, or is merely huge: refused before anything is sampled,
+    // keyed on the size that crosses the bound.
+    for (set, shown) in [
+        (
+            "sample.n_train=18446744073709551615",
+            "--set sample.n_train: is 18446744073709551615; the split sizes",
+        ),
+        (
+            "sample.n_test=20000000",
+            "--set sample.n_test: is 20000000; the split sizes",
+        ),
     ] {
-        quick(
-            &[
-                "run",
-                "configs/s.yaml",
-                "--set",
-                &format!("sample.n_train={n_train}"),
-            ],
-            shown,
-        );
+        quick(&["run", "configs/s.yaml", "--set", set], shown);
     }
     p.write(
         "configs/z.yaml",
@@ -483,6 +482,13 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
     .fails(2, "--shards must be at least 1");
     p.lp(&["run", "configs/s.yaml", "--shards", "18446744073709551615"])
         .fails(2, "--shards is 18446744073709551615, more than the 10000");
+    // The message names where the count came from.
+    let env_big = Run(p
+        .cmd(&["run", "configs/s.yaml"])
+        .env("LP_SHARDS", "20000")
+        .output()
+        .unwrap());
+    env_big.fails(2, "LP_SHARDS is 20000, more than the 10000");
     let no_slurm = Run(p
         .cmd(&["run", "configs/s.yaml", "--executor", "slurm"])
         .env("PATH", "/nonexistent")

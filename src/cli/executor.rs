@@ -87,14 +87,15 @@ pub fn executor(
     sets: &[String],
     root: &std::path::Path,
 ) -> Result<Box<dyn Executor>, Failure> {
-    let file = match settings_file() {
+    let (file, file_name) = match settings_file() {
         Some(p) if p.is_file() => {
             let text =
                 std::fs::read_to_string(&p).map_err(|e| usage(format!("{}: {e}", p.display())))?;
-            serde_yaml_ng::from_str::<FileSettings>(&text)
-                .map_err(|e| usage(format!("{}: {e}", p.display())))?
+            let f = serde_yaml_ng::from_str::<FileSettings>(&text)
+                .map_err(|e| usage(format!("{}: {e}", p.display())))?;
+            (f, p.display().to_string())
         }
-        _ => FileSettings::default(),
+        _ => (FileSettings::default(), String::new()),
     };
     let kind = args
         .executor
@@ -102,19 +103,24 @@ pub fn executor(
         .or_else(|| env("LP_EXECUTOR"))
         .or(file.executor)
         .unwrap_or_else(|| "local".into());
+    // The shard count and where it came from, for the messages.
     let shards = match args.shards {
-        Some(n) => Some(n),
-        None => env_num("LP_SHARDS")?.or(file.shards),
+        Some(n) => Some((n, "--shards".to_string())),
+        None => match env_num("LP_SHARDS")? {
+            Some(n) => Some((n, "LP_SHARDS".to_string())),
+            None => file.shards.map(|n| (n, format!("{file_name}: shards"))),
+        },
     };
-    if shards == Some(0) {
-        return Err(usage("--shards must be at least 1"));
+    if let Some((0, from)) = &shards {
+        return Err(usage(format!("{from} must be at least 1")));
     }
-    if let Some(n) = shards.filter(|&n| n > lp::pipeline::shard::MAX_SHARDS) {
+    let most = lp::pipeline::shard::MAX_SHARDS;
+    if let Some((n, from)) = shards.as_ref().filter(|(n, _)| *n > most) {
         return Err(usage(format!(
-            "--shards is {n}, more than the {} a stage can be split into",
-            lp::pipeline::shard::MAX_SHARDS
+            "{from} is {n}, more than the {most} a stage can be split into"
         )));
     }
+    let shards = shards.map(|(n, _)| n);
     match kind.as_str() {
         "local" => Ok(Box::new(Local {
             shards: shards.unwrap_or(1),

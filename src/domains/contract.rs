@@ -33,9 +33,10 @@ pub enum DomainError {
     Table(#[from] TableError),
 }
 
-/// The most environments a generated domain samples (over 10,000 times the largest case
-/// study's 964): far beyond what its costs could be computed for, and below where its
-/// tables would no longer fit in memory.
+/// The most environments a generated domain samples: 10,000 times the largest case
+/// study's (case A's 1,000), far beyond what its costs could be computed for. It bounds
+/// the sizes so that they cannot overflow; it does not promise that their tables fit in
+/// memory (10 million environments of a library of 100 are a billion cost rows).
 pub const MAX_ENVIRONMENTS: usize = 10_000_000;
 
 /// The split sizes of a generated domain; environments get contiguous blocks
@@ -60,19 +61,27 @@ impl Sizes {
         if self.n_train == 0 {
             return Err(ParamError::new("n_train", "must be at least 1"));
         }
-        let total = self
-            .n_train
-            .checked_add(self.n_validation)
-            .and_then(|t| t.checked_add(self.n_test));
-        if total.is_none_or(|t| t > MAX_ENVIRONMENTS) {
-            return Err(ParamError::new(
-                "n_train",
-                format!(
-                    "the split sizes ({} + {} + {}) add up to more than {MAX_ENVIRONMENTS} \
-                     environments",
-                    self.n_train, self.n_validation, self.n_test
-                ),
-            ));
+        // Keyed on the first size whose addition crosses the bound (the one a `--set` or
+        // a config line most likely made too large).
+        let mut total = 0usize;
+        for (key, n) in [
+            ("n_train", self.n_train),
+            ("n_validation", self.n_validation),
+            ("n_test", self.n_test),
+        ] {
+            match total.checked_add(n) {
+                Some(t) if t <= MAX_ENVIRONMENTS => total = t,
+                _ => {
+                    return Err(ParamError::new(
+                        key,
+                        format!(
+                            "is {n}; the split sizes ({} + {} + {}) may add up to at most \
+                             {MAX_ENVIRONMENTS} environments",
+                            self.n_train, self.n_validation, self.n_test
+                        ),
+                    ))
+                }
+            }
         }
         Ok(())
     }
