@@ -248,13 +248,14 @@ fn append(dst: &mut Column, src: Column) -> Result<(), IoError> {
 /// Decodes Parquet bytes into a table and its key-value metadata. A panic of the Parquet
 /// decoder (see [`quiet_catch`]) becomes an error: the store checks an artifact's bytes
 /// against its manifest's hash first, but a file replaced together with its hash is
-/// still the user's data.
+/// still the user's data. Only the decoder's calls are guarded, so that a bug in lp's own
+/// conversion stays an internal error instead of marking a good artifact corrupt.
 pub fn read_parquet(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)>), IoError> {
-    quiet_catch(|| read_parquet_unguarded(bytes))
-}
-
-fn read_parquet_unguarded(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)>), IoError> {
-    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))?;
+    let builder = quiet_catch(|| {
+        Ok(ParquetRecordBatchReaderBuilder::try_new(
+            bytes::Bytes::from(bytes),
+        )?)
+    })?;
     let meta: Vec<(String, String)> = builder
         .metadata()
         .file_metadata()
@@ -266,9 +267,9 @@ fn read_parquet_unguarded(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)
         })
         .unwrap_or_default();
     let schema = builder.schema().clone();
-    let reader = builder.build()?;
+    let mut reader = quiet_catch(|| Ok(builder.build()?))?;
     let mut cols: Vec<Option<Column>> = vec![None; schema.fields().len()];
-    for batch in reader {
+    while let Some(batch) = quiet_catch(|| Ok(reader.next()))? {
         let batch = batch?;
         for (i, field) in schema.fields().iter().enumerate() {
             let c = from_arrow(field.name(), batch.column(i))?;

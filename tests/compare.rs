@@ -128,11 +128,14 @@ fn compare_pairs_runs_on_their_shared_test_environments() {
         .fails(2, "--confidence must be in (0, 1)");
     p.lp(&["compare", "a", "b", "--bootstrap", "18446744073709551615"])
         .fails(2, "--bootstrap must be at most 1000000");
-    // A hand-edited sweep whose point names a sweep (itself): refused, not recursed into.
+    // A hand-edited sweep whose point names a sweep (itself): the point is looked up as a
+    // recorded run only, not recursed into.
     p.write(
         "reports/loop.sweep/data.json",
         r#"{"points": [{"name": "loop.sweep"}]}"#,
     );
-    p.lp(&["compare", "loop.sweep", "a"])
-        .fails(2, "point `loop.sweep` names a sweep, not a run");
+    p.lp(&["compare", "loop.sweep", "a"]).fails(
+        2,
+        "loop.sweep: neither a config file nor the name of a recorded run",
+    );
 }

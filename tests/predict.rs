@@ -299,6 +299,11 @@ fn predict_refuses_bad_input_with_exit_2() {
             "i.parquet: not an environment table lp can read",
         ),
         ("j.yaml", "[]\n", "j.yaml: no environments"),
+        (
+            "k.yaml",
+            "- {env_id: 1, obs: [1, 0, 0, 0]}\n- {obs: [0, 1, 0, 0]}\n",
+            "k.yaml: environment 2: its position makes it env_id 1, which k.yaml: environment 1 also has",
+        ),
     ];
     for (name, text, needle) in cases {
         p.write(name, text);

@@ -95,21 +95,16 @@ fn columns(
             if names.is_empty() {
                 return Err(usage(format!("{}: no sweep points", data.display())));
             }
-            let mut out = Vec::new();
-            for n in names {
-                // A sweep's points are runs; a point naming a sweep (a hand-edited file)
-                // would recurse without end.
-                if n.ends_with(".sweep") {
-                    return Err(usage(format!(
-                        "{}: point `{n}` names a sweep, not a run",
-                        data.display()
-                    )));
-                }
-                out.extend(columns(project, registry, store, &n)?);
-            }
-            return Ok(out);
+            // A sweep's points are recorded runs, looked up as runs only (a hand-edited
+            // file naming a sweep must not recurse).
+            return names.iter().map(|n| run_column(store, n)).collect();
         }
     }
+    Ok(vec![run_column(store, target)?])
+}
+
+/// The column of the latest recorded run named `target`.
+fn run_column(store: &Store, target: &str) -> Result<Col, Failure> {
     let rec = store.latest_run(target).map_err(failed)?.ok_or_else(|| {
         usage(format!(
             "{target}: neither a config file nor the name of a recorded run (artifacts/runs/), \
@@ -120,13 +115,13 @@ fn columns(
         key_of(&rec.stages, i)
             .ok_or_else(|| usage(format!("{target}: the run record has no {i} stage")))
     };
-    Ok(vec![Col {
+    Ok(Col {
         label: target.to_string(),
         what: format!("`lp run {}`", rec.config),
         evaluate: get("evaluate")?,
         sample: get("sample")?,
         split: get("split")?,
-    }])
+    })
 }
 
 /// The sample rows of the test environments, without `split`.

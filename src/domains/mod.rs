@@ -162,10 +162,22 @@ impl<D: Domain> AnyDomain for D {
                 // record, else the file (records of one environment per row, as case B's
                 // phi(x, xi) rows are, are one table row).
                 let msg = if t.n_rows() == envs.len() {
-                    format!(
-                        "{}: env_id {id} is given twice (first at {})",
-                        envs[r].at, envs[first].at
-                    )
+                    // A record without `env_id` takes its position as its id.
+                    let how = |e: &EnvRecord| match e.env_id {
+                        Some(_) => e.at.clone(),
+                        None => format!("{}, by its position", e.at),
+                    };
+                    let (a, b) = (&envs[first], &envs[r]);
+                    match b.env_id {
+                        Some(_) => {
+                            format!("{}: env_id {id} is given twice (first at {})", b.at, how(a))
+                        }
+                        None => format!(
+                            "{}: its position makes it env_id {id}, which {} also has",
+                            b.at,
+                            how(a)
+                        ),
+                    }
                 } else {
                     let file = envs.first().map_or("", |e| record_file(&e.at));
                     format!(

@@ -228,17 +228,31 @@ fn the_figure_draws_one_panel_per_level() {
         &envs,
         &lib,
         0,
-        &[0, 1, 1],
+        &[0, 1, 1, 2],
         2,
     )
     .unwrap()
     .unwrap();
-    // Three 300 x 330 panels in a row, 4 pixels apart and around.
-    assert_eq!((c.width(), c.height()), (3 * 300 + 4 * 4, 330 + 2 * 4));
+    // What the panels show: RRT-Connect and RRT* find a path here, BIT* does not.
+    let (env_id, world) = &worlds_from_table(&envs).unwrap()[0];
+    let specs = planners_from_table(&lib).unwrap();
+    let solved: Vec<bool> = (0..3)
+        .map(|e| {
+            let (spec, checks) = &specs[e];
+            let p = CostParams::default();
+            plan(world, spec, *checks, &p, 2, *env_id, e as u32, false)
+                .unwrap()
+                .solved
+        })
+        .collect();
+    assert_eq!(solved, [true, true, false]);
+    // Four 300 x 330 panels in a row, 4 pixels apart and around.
+    assert_eq!((c.width(), c.height()), (4 * 300 + 5 * 4, 330 + 2 * 4));
     // Panel k holds level k's path (its colour, exactly, at the bold line's core) and
-    // none of the other levels' colours. (The third level draws RRT* again: BIT* at its
-    // 3,000 checks finds no path here, and an unsolved panel has no bold line.)
-    for k in 0..3 {
+    // none of the other levels' colours. The third level draws RRT* again; the fourth
+    // BIT*, which at its 3,000 checks finds no path here: an unsolved panel has no bold
+    // line.
+    for k in 0..4 {
         let x0 = 4 + k * 304;
         let count = |colour: crate::plot::Rgb| {
             (x0..x0 + 300)
@@ -247,8 +261,12 @@ fn the_figure_draws_one_panel_per_level() {
                 .count()
         };
         let own = count(crate::plot::level_colour(k));
-        assert!(own >= 20, "panel {k}: {own} pixels of its colour");
-        for j in (0..3).filter(|&j| j != k) {
+        if k < 3 {
+            assert!(own >= 20, "panel {k}: {own} pixels of its colour");
+        } else {
+            assert_eq!(own, 0, "the unsolved panel has a bold line");
+        }
+        for j in (0..4).filter(|&j| j != k) {
             let other = count(crate::plot::level_colour(j));
             assert_eq!(other, 0, "panel {k} has level {j}'s colour");
         }

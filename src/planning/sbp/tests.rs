@@ -411,7 +411,7 @@ fn recorded_edges_form_the_tree() {
     let w = world(8, 20, 10.0, 80.0);
     let key = |s: &[f64; 2]| (s[0].to_bits(), s[1].to_bits());
     let start = key(&w.start());
-    let mut solved = 0;
+    let mut solved: Vec<String> = Vec::new();
     for i in (0..100).step_by(10).filter(|&i| i != 10) {
         let s = spec(i);
         let opts = SolveOptions {
@@ -446,7 +446,7 @@ fn recorded_edges_form_the_tree() {
             }
         }
         if r.solved {
-            solved += 1;
+            solved.push(what.to_string());
             for e in r.path.windows(2) {
                 assert_eq!(
                     parent.get(&key(&e[1])),
@@ -456,8 +456,14 @@ fn recorded_edges_form_the_tree() {
             }
         }
     }
-    // At 20,000 checks three of the nine find a path here; one is enough to check it.
-    assert!(solved >= 1, "no family solved");
+    // At 20,000 checks RRT, T-RRT and RRT* Obstacle find a path here; the two that stop at
+    // their first solution must, so that the path check runs.
+    for family in ["RRT", "TRRT"] {
+        assert!(
+            solved.iter().any(|s| s == family),
+            "{family} did not solve: {solved:?}"
+        );
+    }
 }
 
 /// The disc world without the motion validator's fast path.
