@@ -300,6 +300,11 @@ fn predict_refuses_bad_input_with_exit_2() {
         ),
         ("j.yaml", "[]\n", "j.yaml: no environments"),
         (
+            "n.yaml",
+            "- {obs: [1, 0, 0, 0]}\n- {obs: [1, .nan, 0, -.inf]}\n",
+            "n.yaml: environment 2: field `obs`: item 2 is .nan, not a finite number",
+        ),
+        (
             "k.yaml",
             "- {env_id: 1, obs: [1, 0, 0, 0]}\n- {obs: [0, 1, 0, 0]}\n",
             "k.yaml: environment 2: its position makes it env_id 1, which k.yaml: environment 1 also has",

@@ -84,7 +84,14 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
     let v: Value = if json {
         serde_json::from_str(text).map_err(|e| format!("{name}: {e}"))?
     } else {
-        serde_yaml_ng::from_str(text).map_err(|e| format!("{name}: {e}"))?
+        let v = serde_yaml_ng::from_str(text).map_err(|e| format!("{name}: {e}"))?;
+        // YAML's .nan and .inf have no JSON form and read as null above: name them.
+        if let Ok(y) = serde_yaml_ng::from_str::<serde_yaml_ng::Value>(text) {
+            if let Some(at) = non_finite(&y) {
+                return Err(format!("{name}: {at}"));
+            }
+        }
+        v
     };
     let one = |v: Value, at: String| match v {
         Value::Object(m) => Ok((at, m)),
@@ -100,6 +107,60 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
             .map(|(i, v)| one(v, format!("{name}: environment {}", i + 1)))
             .collect(),
         v => Ok(vec![one(v, name.to_string())?]),
+    }
+}
+
+/// Where the first non-finite number of a YAML environment file is, worded like the
+/// field checks (`environment 2: field `discs`: item 2.2 is .nan, not a finite number`).
+fn non_finite(v: &serde_yaml_ng::Value) -> Option<String> {
+    use serde_yaml_ng::Value as Y;
+    /// The path below a field: list items numbered from 1, joined by dots.
+    fn below(v: &Y, items: &mut Vec<usize>) -> Option<f64> {
+        match v {
+            Y::Number(n) => n.as_f64().filter(|f| !f.is_finite()),
+            Y::Sequence(s) => s.iter().enumerate().find_map(|(i, x)| {
+                items.push(i + 1);
+                let found = below(x, items);
+                if found.is_none() {
+                    items.pop();
+                }
+                found
+            }),
+            Y::Mapping(m) => m.values().find_map(|x| below(x, items)),
+            Y::Tagged(t) => below(&t.value, items),
+            Y::Null | Y::Bool(_) | Y::String(_) => None,
+        }
+    }
+    let record = |r: &Y| -> Option<String> {
+        let Y::Mapping(m) = r else { return None };
+        m.iter().find_map(|(k, x)| {
+            let mut items = Vec::new();
+            let f = below(x, &mut items)?;
+            let key = k.as_str().map_or_else(|| format!("{k:?}"), str::to_string);
+            let spelt = if f.is_nan() {
+                ".nan"
+            } else if f > 0.0 {
+                ".inf"
+            } else {
+                "-.inf"
+            };
+            let item = if items.is_empty() {
+                String::new()
+            } else {
+                let path: Vec<String> = items.iter().map(usize::to_string).collect();
+                format!(": item {}", path.join("."))
+            };
+            Some(format!(
+                "field `{key}`{item} is {spelt}, not a finite number"
+            ))
+        })
+    };
+    match v {
+        Y::Sequence(rs) => rs
+            .iter()
+            .enumerate()
+            .find_map(|(i, r)| record(r).map(|m| format!("environment {}: {m}", i + 1))),
+        r => record(r),
     }
 }
 
