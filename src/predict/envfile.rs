@@ -136,7 +136,12 @@ fn non_finite(v: &serde_yaml_ng::Value) -> Option<String> {
         m.iter().find_map(|(k, x)| {
             let mut items = Vec::new();
             let f = below(x, &mut items)?;
-            let key = k.as_str().map_or_else(|| format!("{k:?}"), str::to_string);
+            let key = match k {
+                Y::String(s) => s.clone(),
+                Y::Number(n) => n.to_string(),
+                Y::Bool(b) => b.to_string(),
+                _ => "(a key that is not text)".to_string(),
+            };
             let spelt = if f.is_nan() {
                 ".nan"
             } else if f > 0.0 {
