@@ -256,16 +256,7 @@ pub fn read_parquet(bytes: Vec<u8>) -> Result<(Table, Vec<(String, String)>), Io
             bytes::Bytes::from(bytes),
         )?)
     })?;
-    let meta: Vec<(String, String)> = builder
-        .metadata()
-        .file_metadata()
-        .key_value_metadata()
-        .map(|kv| {
-            kv.iter()
-                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                .collect()
-        })
-        .unwrap_or_default();
+    let meta = key_values(builder.metadata());
     let schema = builder.schema().clone();
     let mut reader = quiet_catch(|| Ok(builder.build()?))?;
     let mut cols: Vec<Option<Column>> = vec![None; schema.fields().len()];

@@ -483,23 +483,14 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
     p.lp(&["run", "configs/s.yaml", "--shards", "18446744073709551615"])
         .fails(2, "--shards is 18446744073709551615, more than the 10000");
     // The message names where the count came from.
-    let env_big = Run(p
-        .cmd(&["run", "configs/s.yaml"])
-        .env("LP_SHARDS", "20000")
-        .output()
-        .unwrap());
-    env_big.fails(2, "LP_SHARDS is 20000, more than the 10000");
-    let no_slurm = Run(p
-        .cmd(&["run", "configs/s.yaml", "--executor", "slurm"])
-        .env("PATH", "/nonexistent")
-        .output()
-        .unwrap());
-    no_slurm.fails(2, "`sbatch` is not on PATH");
-    let env = Run(p
-        .cmd(&["run", "configs/s.yaml"])
-        .env("LP_EXECUTOR", "nosuch")
-        .output()
-        .unwrap());
-    env.fails(2, "unknown executor `nosuch`");
+    p.lp_env(&["run", "configs/s.yaml"], ("LP_SHARDS", "20000"))
+        .fails(2, "LP_SHARDS is 20000, more than the 10000");
+    p.lp_env(
+        &["run", "configs/s.yaml", "--executor", "slurm"],
+        ("PATH", "/nonexistent"),
+    )
+    .fails(2, "`sbatch` is not on PATH");
+    p.lp_env(&["run", "configs/s.yaml"], ("LP_EXECUTOR", "nosuch"))
+        .fails(2, "unknown executor `nosuch`");
     assert!(p.objects().is_empty(), "a refused run computed something");
 }

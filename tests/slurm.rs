@@ -196,7 +196,7 @@ fn issue12_a_shard_that_keeps_failing_is_named_with_its_job_and_log() {
     );
     let mut args = vec!["run", "configs/s.yaml"];
     args.extend(slurm_args("4"));
-    let r = Run(p.cmd(&args).env("LP_RETRIES", "1").output().unwrap());
+    let r = p.lp_env(&args, ("LP_RETRIES", "1"));
     // env 33 is in shard 2 of 4 (rows 25..37).
     r.fails(1, "shard 2 of 4 failed 2 times in Slurm");
     assert!(r.stderr().contains("its log: "), "{}", r.stderr());

@@ -398,16 +398,8 @@ fn status_show_dag_and_gc() {
         .fails(2, "not a stage");
     // A hand-edited manifest (which no hash covers) with keys and hashes shorter than
     // the 12 characters `show` prints, or split inside a character: printed whole.
-    let costs = p
-        .keys("configs/s.yaml", &[])
-        .into_iter()
-        .find(|(stage, _, _)| stage == "costs")
-        .unwrap()
-        .1;
     let manifest = p
-        .dir
-        .join("artifacts/objects")
-        .join(&costs)
+        .artifact_dir("configs/s.yaml", "costs", &[])
         .join("manifest.json");
     let mut m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();

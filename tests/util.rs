@@ -55,6 +55,11 @@ impl Project {
         Run(self.cmd(args).output().expect("lp runs"))
     }
 
+    /// [`Project::lp`] with one environment variable set.
+    pub fn lp_env(&self, args: &[&str], (key, value): (&str, &str)) -> Run {
+        Run(self.cmd(args).env(key, value).output().expect("lp runs"))
+    }
+
     pub fn objects(&self) -> Vec<String> {
         let dir = self.dir.join("artifacts/objects");
         let mut v: Vec<String> = std::fs::read_dir(dir)

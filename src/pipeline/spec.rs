@@ -268,6 +268,21 @@ fn shorten(s: &str) -> String {
     }
 }
 
+/// A YAML mapping key as text (a string, a number or a boolean as written), or what it
+/// is instead (`null`, `a list`, `a mapping`, `tagged !x`).
+pub(crate) fn yaml_key(k: &serde_yaml_ng::Value) -> Result<String, String> {
+    use serde_yaml_ng::Value as Y;
+    match k {
+        Y::String(s) => Ok(s.clone()),
+        Y::Number(n) => Ok(n.to_string()),
+        Y::Bool(b) => Ok(b.to_string()),
+        Y::Null => Err("null".into()),
+        Y::Sequence(_) => Err("a list".into()),
+        Y::Mapping(_) => Err("a mapping".into()),
+        Y::Tagged(t) => Err(format!("tagged {}", t.tag)),
+    }
+}
+
 /// Converts YAML to JSON values (params are JSON-shaped: string keys, no tags).
 pub fn yaml_to_json(v: serde_yaml_ng::Value) -> Result<Value, String> {
     use serde_yaml_ng::Value as Y;
@@ -291,21 +306,8 @@ pub fn yaml_to_json(v: serde_yaml_ng::Value) -> Result<Value, String> {
         Y::Mapping(m) => {
             let mut out = Map::new();
             for (k, v) in m {
-                let key = match k {
-                    Y::String(s) => s,
-                    Y::Number(n) => n.to_string(),
-                    Y::Bool(b) => b.to_string(),
-                    other => {
-                        let what = match other {
-                            Y::Null => "null".to_string(),
-                            Y::Sequence(_) => "a list".to_string(),
-                            Y::Mapping(_) => "a mapping".to_string(),
-                            Y::Tagged(t) => format!("tagged {}", t.tag),
-                            _ => "not plain text".to_string(),
-                        };
-                        return Err(format!("a mapping key is {what}; keys must be plain names"));
-                    }
-                };
+                let key = yaml_key(&k)
+                    .map_err(|what| format!("a mapping key is {what}; keys must be plain names"))?;
                 out.insert(key, yaml_to_json(v)?);
             }
             Value::Object(out)

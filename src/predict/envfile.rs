@@ -136,12 +136,8 @@ fn non_finite(v: &serde_yaml_ng::Value) -> Option<String> {
         m.iter().find_map(|(k, x)| {
             let mut items = Vec::new();
             let f = below(x, &mut items)?;
-            let key = match k {
-                Y::String(s) => s.clone(),
-                Y::Number(n) => n.to_string(),
-                Y::Bool(b) => b.to_string(),
-                _ => "(a key that is not text)".to_string(),
-            };
+            let key = crate::pipeline::spec::yaml_key(k)
+                .unwrap_or_else(|_| "(a key that is not text)".to_string());
             let spelt = if f.is_nan() {
                 ".nan"
             } else if f > 0.0 {
