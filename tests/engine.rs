@@ -492,5 +492,29 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
     .fails(2, "`sbatch` is not on PATH");
     p.lp_env(&["run", "configs/s.yaml"], ("LP_EXECUTOR", "nosuch"))
         .fails(2, "unknown executor `nosuch`");
+    // The settings file: out-of-range values, a document that is not a mapping, a folder.
+    let xdg = p.dir.join("xdg");
+    let xdg = xdg.to_str().unwrap();
+    let settings = |text: &str| p.write("xdg/lp/executor.yaml", text);
+    let file = settings("executor: slurm\npoll_s: 1e20\n");
+    let named = |what: &str| format!("{}: {what}", file.display());
+    p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
+        .fails(
+            2,
+            &named("poll_s is 1e20; it must be between 0.01 and 3600"),
+        );
+    settings("executor: slurm\npoll_s: 1e-300\n");
+    p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
+        .fails(2, &named("poll_s is 1e-300;"));
+    settings("executor: slurm\nretries: 1000\n");
+    p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
+        .fails(2, &named("retries is 1000, more than the 100 allowed"));
+    settings("- executor\n- slurm\n");
+    p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
+        .fails(2, &named("must be a mapping of settings"));
+    std::fs::remove_file(&file).unwrap();
+    std::fs::create_dir(&file).unwrap();
+    p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
+        .fails(2, &named("not a file"));
     assert!(p.objects().is_empty(), "a refused run computed something");
 }

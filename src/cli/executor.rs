@@ -59,6 +59,14 @@ struct FileSettings {
     poll_s: Option<f64>,
 }
 
+/// The bounds of `poll_s`: often enough to notice a finished task within the hour, and
+/// not so often that `squeue` is polled in a busy loop.
+const MIN_POLL_S: f64 = 0.01;
+const MAX_POLL_S: f64 = 3600.0;
+
+/// The most resubmissions of a failed task (`retries`, `LP_RETRIES`).
+const MAX_RETRIES: usize = 100;
+
 fn settings_file() -> Option<PathBuf> {
     let base = std::env::var_os("XDG_CONFIG_HOME")
         .map(PathBuf::from)
@@ -80,6 +88,28 @@ fn env_num<T: std::str::FromStr>(name: &str) -> Result<Option<T>, Failure> {
     }
 }
 
+/// A number as a user would write it: `1e20`, not twenty digits.
+fn short_number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-3..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
+/// The settings file's keys; a document that is not a mapping is refused in words (serde's
+/// message names the Rust type).
+fn read_settings(text: &str) -> Result<FileSettings, String> {
+    let value: serde_yaml_ng::Value = serde_yaml_ng::from_str(text).map_err(|e| e.to_string())?;
+    match value {
+        serde_yaml_ng::Value::Null => Ok(FileSettings::default()),
+        serde_yaml_ng::Value::Mapping(_) => {
+            serde_yaml_ng::from_str::<FileSettings>(text).map_err(|e| e.to_string())
+        }
+        _ => Err("must be a mapping of settings (`executor: slurm`, `shards: 8`, ...)".into()),
+    }
+}
+
 /// Builds the executor for a run of `config` with `sets` under `root`.
 pub fn executor(
     args: &ExecutorArgs,
@@ -91,9 +121,14 @@ pub fn executor(
         Some(p) if p.is_file() => {
             let text =
                 std::fs::read_to_string(&p).map_err(|e| usage(format!("{}: {e}", p.display())))?;
-            let f = serde_yaml_ng::from_str::<FileSettings>(&text)
-                .map_err(|e| usage(format!("{}: {e}", p.display())))?;
+            let f = read_settings(&text).map_err(|e| usage(format!("{}: {e}", p.display())))?;
             (f, p.display().to_string())
+        }
+        Some(p) if p.exists() => {
+            return Err(usage(format!(
+                "{}: not a file (the executor settings file must be a YAML file)",
+                p.display()
+            )))
         }
         _ => (FileSettings::default(), String::new()),
     };
@@ -140,8 +175,14 @@ pub fn executor(
             }
             extra.extend(args.sbatch_args.iter().cloned());
             let poll = match file.poll_s {
-                Some(s) if s.is_finite() && s > 0.0 => Duration::from_secs_f64(s),
-                Some(s) => return Err(usage(format!("executor.yaml: poll_s {s} must be > 0"))),
+                Some(s) if (MIN_POLL_S..=MAX_POLL_S).contains(&s) => Duration::from_secs_f64(s),
+                Some(s) => {
+                    return Err(usage(format!(
+                        "{file_name}: poll_s is {}; it must be between {MIN_POLL_S} and \
+                         {MAX_POLL_S} seconds",
+                        short_number(s)
+                    )))
+                }
                 None => d.poll,
             };
             let settings = SlurmSettings {
@@ -160,8 +201,20 @@ pub fn executor(
                 cpus_per_task: cpus.unwrap_or(d.cpus_per_task),
                 extra,
                 retries: match env_num("LP_RETRIES")? {
+                    Some(r) if r > MAX_RETRIES => {
+                        return Err(usage(format!(
+                            "LP_RETRIES is {r}, more than the {MAX_RETRIES} allowed"
+                        )))
+                    }
                     Some(r) => r,
-                    None => file.retries.unwrap_or(d.retries),
+                    None => match file.retries {
+                        Some(r) if r > MAX_RETRIES => {
+                            return Err(usage(format!(
+                                "{file_name}: retries is {r}, more than the {MAX_RETRIES} allowed"
+                            )))
+                        }
+                        r => r.unwrap_or(d.retries),
+                    },
                 },
                 poll,
             };
