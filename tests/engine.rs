@@ -205,6 +205,59 @@ fn issue9_an_incomplete_object_is_quarantined_and_rewritten() {
 }
 
 #[test]
+fn a_manifest_edited_by_hand_is_reported_and_its_object_recomputed() {
+    let p = Project::new("edited-manifest");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let level = key_of(&p, "train_level@1", &[]);
+    let report = key_of(&p, "report", &[]);
+    let edit = |key: &str, list: &str, drop: &str| {
+        let path = p.dir.join(format!("artifacts/objects/{key}/manifest.json"));
+        let mut m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let entries = m[list].as_array_mut().unwrap();
+        let before = entries.len();
+        entries.retain(|e| e["name"] != drop);
+        assert_eq!(entries.len(), before - 1, "{list} has no {drop}");
+        std::fs::write(&path, serde_json::to_string(&m).unwrap()).unwrap();
+    };
+    // A table entry of a level and a file entry of the report removed: both used to pass
+    // `lp verify`, after which every run failed ("train_level@1 has no lambdas table") and
+    // the report was republished without results.md.
+    edit(&level, "tables", "lambdas");
+    edit(&report, "files", "results.md");
+    std::fs::remove_dir_all(p.dir.join("reports")).unwrap();
+    let status = p.lp(&["status", "configs/s.yaml"]);
+    status.ok();
+    let table = status.stdout();
+    for stage in ["train_level@1", "report"] {
+        let line = table.lines().find(|l| l.starts_with(stage)).unwrap();
+        assert!(line.contains("corrupt"), "{table}");
+    }
+    let v = p.lp(&["verify"]);
+    v.fails(1, "2 of");
+    assert!(
+        v.stdout()
+            .contains("manifest.json was changed after it was written"),
+        "{}",
+        v.stdout()
+    );
+    let r = p.lp(&["run", "configs/s.yaml"]);
+    r.ok();
+    for stage in ["train_level@1", "report"] {
+        assert!(
+            r.stderr().contains(&format!("of stage {stage} is corrupt")),
+            "{}",
+            r.stderr()
+        );
+    }
+    assert!(p.dir.join("reports/s/results.md").is_file());
+    p.lp(&["verify"]).ok();
+    let status = p.lp(&["status", "configs/s.yaml"]);
+    assert!(!status.stdout().contains("corrupt"), "{}", status.stdout());
+}
+
+#[test]
 fn issue9_a_corrupt_report_artifact_is_recomputed_by_run_and_report() {
     let p = Project::new("bad-report");
     p.write("configs/s.yaml", SYNTH);

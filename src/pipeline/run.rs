@@ -102,12 +102,15 @@ pub fn run_record(dag: &Dag, config_path: &Path) -> RunRecord {
     }
 }
 
-/// The state of a node for `lp status`: `cached` when its artifact exists,
-/// `stale` when the config's last recorded run (`last`, read once by the caller)
-/// used another artifact for it that still exists, else `missing`.
+/// The state of a node for `lp status`: `cached` when its artifact exists and looks
+/// intact ([`Store::quick_state`]), `corrupt` when something at its place does not (a run
+/// recomputes it), `stale` when the config's last recorded run (`last`, read once by the
+/// caller) used another artifact for it that still exists, else `missing`.
 pub fn state(store: &Store, last: Option<&RunRecord>, node: &Node) -> &'static str {
-    if store.exists(&node.key) {
-        return "cached";
+    match store.quick_state(&node.key) {
+        ObjectState::Complete => return "cached",
+        ObjectState::Incomplete(_) => return "corrupt",
+        ObjectState::Absent => {}
     }
     match last {
         Some(rec)

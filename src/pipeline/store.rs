@@ -103,6 +103,37 @@ pub struct Manifest {
     /// The stage's provenance notes (see `StageImpl::notes`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub notes: Vec<(String, String)>,
+    /// blake3 of this manifest's own JSON with the digest left out ([`Manifest::check`]):
+    /// a manifest changed by hand (a table or file entry removed, a param edited) no
+    /// longer matches, and its object counts as corrupt. Manifests written before lp had
+    /// it have none, and are not checked for it.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub digest: String,
+}
+
+impl Manifest {
+    fn computed_digest(&self) -> String {
+        let mut plain = self.clone();
+        plain.digest.clear();
+        hash_bytes(serde_json::to_string(&plain).unwrap_or_default().as_bytes())
+    }
+
+    /// The manifest's own checks: it names `key`, lists a table (every stage writes one),
+    /// and matches its digest.
+    pub fn check(&self, key: &str) -> Result<(), String> {
+        if self.key != key {
+            return Err(format!("manifest names key {}", self.key));
+        }
+        if !self.digest.is_empty() && self.digest != self.computed_digest() {
+            return Err(
+                "manifest.json was changed after it was written: its digest does not match".into(),
+            );
+        }
+        if self.tables.is_empty() {
+            return Err("manifest.json lists no table".into());
+        }
+        Ok(())
+    }
 }
 
 /// Everything that identifies an artifact, supplied by the scheduler.
@@ -285,6 +316,11 @@ impl Store {
         let dir = self.object_dir(key);
         match fs::symlink_metadata(&dir) {
             Err(_) => ObjectState::Absent,
+            Ok(m) if m.file_type().is_symlink() => ObjectState::Incomplete(
+                "a symbolic link stands where the object folder should be (objects are real \
+                 folders)"
+                    .into(),
+            ),
             Ok(m) if !m.is_dir() => {
                 ObjectState::Incomplete("a file stands where the object folder should be".into())
             }
@@ -367,9 +403,7 @@ impl Store {
             key: key.to_string(),
             why,
         };
-        if m.key != key {
-            return Err(corrupt(format!("manifest names key {}", m.key)));
-        }
+        m.check(key).map_err(corrupt)?;
         let entries = m
             .tables
             .iter()
@@ -387,6 +421,44 @@ impl Store {
         Ok(m)
     }
 
+    /// Whether an object looks intact without reading its data: complete, its manifest
+    /// parses and passes [`Manifest::check`], and every file it lists is there at its size
+    /// (what `lp status` reports; [`Store::verify`] also rehashes the bytes).
+    pub fn quick_state(&self, key: &str) -> ObjectState {
+        match self.state(key) {
+            ObjectState::Complete => {}
+            other => return other,
+        }
+        let m = match self.manifest(key) {
+            Ok(m) => m,
+            Err(StoreError::Corrupt { why, .. }) => return ObjectState::Incomplete(why),
+            Err(e) => return ObjectState::Incomplete(e.to_string()),
+        };
+        if let Err(why) = m.check(key) {
+            return ObjectState::Incomplete(why);
+        }
+        let dir = self.object_dir(key);
+        let entries = m
+            .tables
+            .iter()
+            .map(|t| (&t.file, t.bytes))
+            .chain(m.files.iter().map(|f| (&f.file, f.bytes)));
+        for (file, bytes) in entries {
+            match fs::metadata(dir.join(file)) {
+                Ok(md) if md.is_file() && md.len() == bytes => {}
+                Ok(md) if md.is_file() => {
+                    return ObjectState::Incomplete(format!(
+                        "{file}: {} bytes where its manifest says {bytes}",
+                        md.len()
+                    ))
+                }
+                Ok(_) => return ObjectState::Incomplete(format!("{file}: not a file")),
+                Err(e) => return ObjectState::Incomplete(format!("{file}: {e}")),
+            }
+        }
+        ObjectState::Complete
+    }
+
     /// Loads and verifies an artifact.
     pub fn load(&self, key: &str) -> Result<Artifact, StoreError> {
         let m = self.manifest(key)?;
@@ -395,6 +467,7 @@ impl Store {
             key: key.to_string(),
             why,
         };
+        m.check(key).map_err(corrupt)?;
         let mut tables = Vec::new();
         for t in &m.tables {
             let bytes =
@@ -467,6 +540,12 @@ impl Store {
     ) -> Result<Manifest, StoreError> {
         let params_json = super::spec::canonical_json(prov.params);
         let inputs_json = serde_json::to_string(&prov.inputs).unwrap_or_default();
+        if out.tables.is_empty() {
+            return Err(StoreError::Other(format!(
+                "stage {} produced no table (a bug in lp)",
+                prov.instance
+            )));
+        }
         let mut tables = Vec::new();
         for (name, table) in &out.tables {
             check_relative(name).map_err(StoreError::Other)?;
@@ -521,7 +600,7 @@ impl Store {
                 bytes: bytes.len() as u64,
             });
         }
-        let manifest = Manifest {
+        let mut manifest = Manifest {
             key: prov.key.to_string(),
             stage: prov.stage.to_string(),
             instance: prov.instance.to_string(),
@@ -535,7 +614,9 @@ impl Store {
             created_unix: now_unix(),
             threads,
             notes: prov.notes.clone(),
+            digest: String::new(),
         };
+        manifest.digest = manifest.computed_digest();
         let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
         write_synced(&tmp.join("manifest.json"), text.as_bytes())?;
         let dest = self.object_dir(prov.key);
@@ -889,6 +970,92 @@ mod tests {
             fs::read(store.object_dir(&key).join("manifest.json")).unwrap(),
             before
         );
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    fn corrupt_why(r: Result<impl std::fmt::Debug, StoreError>) -> String {
+        match r {
+            Err(StoreError::Corrupt { why, .. }) => why,
+            other => panic!("expected a corrupt object, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_manifest_changed_by_hand_makes_its_object_corrupt() {
+        let (dir, store) = temp_store("edited");
+        let key = "e".repeat(64);
+        let m = write(&store, &key);
+        assert_eq!(m.digest.len(), 64);
+        store.verify(&key).unwrap();
+        assert_eq!(store.quick_state(&key), ObjectState::Complete);
+        let path = store.object_dir(&key).join("manifest.json");
+        let original = fs::read_to_string(&path).unwrap();
+        let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+            let mut v: serde_json::Value = serde_json::from_str(&original).unwrap();
+            f(&mut v);
+            fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+        };
+        let digest = "manifest.json was changed after it was written: its digest does not match";
+        // A table entry removed, a param edited: caught by every reader.
+        let edits: [&dyn Fn(&mut serde_json::Value); 2] =
+            [&|v| v["tables"] = serde_json::json!([]), &|v| {
+                v["params"] = serde_json::json!({"lambda": 2})
+            }];
+        for e in edits {
+            edit(e);
+            assert_eq!(corrupt_why(store.verify(&key)), digest);
+            assert_eq!(corrupt_why(store.load(&key)), digest);
+            assert_eq!(
+                store.quick_state(&key),
+                ObjectState::Incomplete(digest.into())
+            );
+        }
+        // Rewritten as written (pretty or compact), it is intact again.
+        edit(&|_| {});
+        store.verify(&key).unwrap();
+        // A manifest from before the digest is not checked for it, but must still list a
+        // table.
+        edit(&|v| {
+            v.as_object_mut().unwrap().remove("digest");
+            v["params"] = serde_json::json!({"lambda": 2});
+        });
+        store.verify(&key).unwrap();
+        edit(&|v| {
+            v.as_object_mut().unwrap().remove("digest");
+            v["tables"] = serde_json::json!([]);
+        });
+        assert_eq!(
+            corrupt_why(store.verify(&key)),
+            "manifest.json lists no table"
+        );
+        fs::write(&path, &original).unwrap();
+        // The cheap check sees a file of the wrong size without reading it.
+        let data = store.object_dir(&key).join("data.parquet");
+        let bytes = fs::read(&data).unwrap();
+        fs::write(&data, &bytes[..bytes.len() - 1]).unwrap();
+        assert_eq!(
+            store.quick_state(&key),
+            ObjectState::Incomplete(format!(
+                "data.parquet: {} bytes where its manifest says {}",
+                bytes.len() - 1,
+                bytes.len()
+            ))
+        );
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_object_folder_that_is_a_symbolic_link_is_named_as_one() {
+        let (dir, store) = temp_store("symlink");
+        let key = "f".repeat(64);
+        write(&store, &key);
+        let moved = dir.join("elsewhere");
+        fs::rename(store.object_dir(&key), &moved).unwrap();
+        std::os::unix::fs::symlink(&moved, store.object_dir(&key)).unwrap();
+        let why = "a symbolic link stands where the object folder should be (objects are real \
+                   folders)";
+        assert_eq!(store.state(&key), ObjectState::Incomplete(why.into()));
+        assert_eq!(corrupt_why(store.verify(&key)), why);
         let _ = fs::remove_dir_all(&dir);
     }
 
