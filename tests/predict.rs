@@ -317,6 +317,14 @@ fn predict_refuses_bad_input_with_exit_2() {
     }
     p.lp(&["predict", "configs/s.yaml", "--env", "missing.yaml"])
         .fails(2, "--env missing.yaml: cannot read the file");
+    // A device that never ends (it used to fill memory) and a folder.
+    p.lp(&["predict", "configs/s.yaml", "--env", "/dev/zero"])
+        .fails(
+            2,
+            "--env /dev/zero: cannot read the file: not a regular file",
+        );
+    p.lp(&["predict", "configs/s.yaml", "--env", "configs"])
+        .fails(2, "--env configs: cannot read the file: not a regular file");
     p.lp(&[
         "predict",
         "configs/s.yaml",

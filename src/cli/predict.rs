@@ -65,7 +65,7 @@ pub fn cmd_predict(
         }
     }
     let env_name = args.env.display().to_string();
-    let bytes = std::fs::read(&args.env)
+    let bytes = lp::pipeline::read_input_file(&args.env, lp::pipeline::MAX_INPUT_FILE_BYTES)
         .map_err(|e| usage(format!("--env {env_name}: cannot read the file: {e}")))?;
     let store = project.store_read();
     let predictor = Predictor::load(&store, &dag).map_err(|e| match e {

@@ -192,7 +192,8 @@ fn hash_files(
         .into_iter()
         .map(|f| {
             let p = root.join(&f);
-            let bytes = std::fs::read(&p).map_err(|e| format!("cannot read data file {f}: {e}"))?;
+            let bytes = super::read_input_file(&p, super::MAX_INPUT_FILE_BYTES)
+                .map_err(|e| format!("cannot read data file {f}: {e}"))?;
             Ok((f, p, blake3::hash(&bytes).to_hex().to_string()))
         })
         .collect()

@@ -483,7 +483,8 @@ fn compute(
     }
     let mut files = Vec::new();
     for (name, path, hash) in &node.files {
-        let bytes = fs::read(path).map_err(|e| stage_err(format!("cannot read {name}: {e}")))?;
+        let bytes = super::read_input_file(path, super::MAX_INPUT_FILE_BYTES)
+            .map_err(|e| stage_err(format!("cannot read {name}: {e}")))?;
         if blake3::hash(&bytes).to_hex().as_str() != hash {
             return Err(stage_err(format!(
                 "data file {name} changed while lp was running; run again"
