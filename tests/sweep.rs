@@ -168,6 +168,19 @@ fn a_bad_sweep_is_refused_before_anything_runs() {
             "--sweep seed: the key is also given as --set seed=3",
         ),
         (&["--sweep", "name=a,b"], "--sweep name:"),
+        // Values equal once read: one run counted twice, with a spread of zero.
+        (
+            &["--sweep", "seed=1,1"],
+            "--sweep: the points seed=1 and seed=1 are the same config; give each value once",
+        ),
+        (
+            &["--sweep", "seed=1,0x1"],
+            "--sweep: the points seed=1 and seed=0x1 are the same config",
+        ),
+        (
+            &["--sweep", "evaluate.confidence=0.9,0.90"],
+            "the points evaluate.confidence=0.9 and evaluate.confidence=0.90 are the same",
+        ),
     ];
     for (args, needle) in cases {
         let mut a = vec!["run", "configs/s.yaml"];

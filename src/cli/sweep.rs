@@ -46,6 +46,9 @@ pub fn cmd_sweep(
     let points = sweep::points(&axes);
     // Every point is resolved (and so checked) before anything runs.
     let mut runs = Vec::new();
+    // The resolved config of each point but its name: two equal ones (`seed=1,0x1`,
+    // `confidence=0.9,0.90`) would be one run counted twice in the sweep's statistics.
+    let mut seen: Vec<(String, String)> = Vec::new();
     for p in &points {
         let label = sweep::label(p);
         let shown: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
@@ -60,6 +63,18 @@ pub fn cmd_sweep(
             code: f.code,
             message: format!("--sweep point {}: {}", shown.join(" "), f.message),
         })?;
+        let same = lp::pipeline::spec::canonical_json(&serde_json::json!({
+            "seed": dag.resolved.seed,
+            "domain": dag.resolved.domain,
+            "sections": dag.resolved.sections,
+        }));
+        if let Some((other, _)) = seen.iter().find(|(_, s)| *s == same) {
+            return Err(usage(format!(
+                "--sweep: the points {other} and {} are the same config; give each value once",
+                shown.join(" ")
+            )));
+        }
+        seen.push((shown.join(" "), same));
         runs.push((label, point, dag));
     }
     for (i, (label, point, _)) in runs.iter().enumerate() {
