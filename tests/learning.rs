@@ -99,6 +99,13 @@ fn the_report_has_the_paper_table_and_a_plot() {
     std::fs::remove_dir_all(p.dir.join("reports/s")).unwrap();
     p.lp(&["report", "configs/s.yaml"]).ok();
     assert!(p.dir.join("reports/s/results.md").is_file());
+    // The suggested command keeps the overrides, quoted to paste into a shell.
     p.lp(&["report", "configs/s.yaml", "--set", "seed=12"])
-        .fails(2, "not computed yet");
+        .fails(2, "not computed yet")
+        .fails(2, "; run `lp run configs/s.yaml --set seed=12` first");
+    p.lp(&["report", "configs/s.yaml", "--set", "train.lambdas=[5, 6]"])
+        .fails(
+            2,
+            "run `lp run configs/s.yaml --set 'train.lambdas=[5, 6]'` first",
+        );
 }

@@ -366,9 +366,9 @@ fn cmd_run(
             .collect();
         if !missing.is_empty() {
             return Err(usage(format!(
-                "not computed yet: {}; run `lp run {}` first",
+                "not computed yet: {}; run `{}` first",
                 missing.join(", "),
-                args.config.display()
+                run_command(args)
             )));
         }
         // Force the report to be rebuilt and republished.
@@ -407,6 +407,26 @@ fn cmd_run(
         println!("lp: report in {}", display_rel(&p, &project.root));
     }
     Ok(())
+}
+
+/// The `lp run` command line that computes what `args` names (its overrides included),
+/// quoted for a POSIX shell so that it can be pasted: for the messages that suggest it.
+fn run_command(args: &ConfigArgs) -> String {
+    let word = |w: &str| {
+        let plain = !w.is_empty()
+            && w.chars()
+                .all(|c| c.is_ascii_alphanumeric() || "_./=:,@+-%".contains(c));
+        if plain {
+            w.to_string()
+        } else {
+            format!("'{}'", w.replace('\'', r"'\''"))
+        }
+    };
+    let mut s = format!("lp run {}", word(&args.config.display().to_string()));
+    for o in &args.set {
+        s.push_str(&format!(" --set {}", word(o)));
+    }
+    s
 }
 
 fn display_rel(p: &Path, root: &Path) -> String {

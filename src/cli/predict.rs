@@ -7,7 +7,7 @@ use lp::names::Named;
 use lp::predict::{PredictError, Predictor};
 use lp::stages::Stages;
 
-use super::{failed, usage, ConfigArgs, Failure, Project};
+use super::{failed, run_command, usage, ConfigArgs, Failure, Project};
 
 #[derive(clap::Args, Clone)]
 pub struct PredictArgs {
@@ -30,15 +30,6 @@ pub struct PredictArgs {
     /// Only this surrogate's list (hinge or square; default: every surrogate trained).
     #[arg(long)]
     pub surrogate: Option<String>,
-}
-
-/// The command line that computes what is missing, for the message.
-fn run_command(args: &ConfigArgs) -> String {
-    let mut s = format!("lp run {}", args.config.display());
-    for o in &args.set {
-        s.push_str(&format!(" --set {o}"));
-    }
-    s
 }
 
 pub fn cmd_predict(
