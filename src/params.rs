@@ -93,7 +93,7 @@ pub fn parse_params<P: Params>(raw: Value) -> Result<P, ParamError> {
                 _ => {}
             }
         }
-        let what = e.into_inner().to_string();
+        let what = plain_types(&e.into_inner().to_string());
         let message = match index {
             Some(i) => format!("item {}: {what}", i + 1),
             None => what,
@@ -102,6 +102,56 @@ pub fn parse_params<P: Params>(raw: Value) -> Result<P, ParamError> {
     })?;
     p.validate()?;
     Ok(p)
+}
+
+/// serde's messages name Rust types (`expected usize`, `expected struct Params`); users
+/// wrote YAML, so those are put in words ("expected a whole number, 0 or more").
+pub fn plain_types(message: &str) -> String {
+    const WORDS: [(&[&str], &str); 4] = [
+        (
+            &["usize", "u128", "u64", "u32", "u16", "u8"],
+            "a whole number, 0 or more",
+        ),
+        (
+            &["isize", "i128", "i64", "i32", "i16", "i8"],
+            "a whole number",
+        ),
+        (&["f64", "f32"], "a number"),
+        (&["a sequence"], "a list"),
+    ];
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    'scan: while let Some(at) = rest.find("expected ") {
+        let (before, after) = rest.split_at(at + "expected ".len());
+        out.push_str(before);
+        for (names, words) in WORDS {
+            for name in names {
+                let Some(tail) = after.strip_prefix(name) else {
+                    continue;
+                };
+                if tail.starts_with(|c: char| c.is_ascii_alphanumeric() || c == '_') {
+                    continue; // a longer word (`u8` in `u8x`)
+                }
+                out.push_str(words);
+                rest = tail;
+                continue 'scan;
+            }
+        }
+        // `expected struct FileSettings`, `expected enum Kind`: the Rust name goes.
+        for (prefix, words) in [("struct ", "a mapping"), ("enum ", "one of its names")] {
+            if let Some(tail) = after.strip_prefix(prefix) {
+                let end = tail
+                    .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                    .unwrap_or(tail.len());
+                out.push_str(words);
+                rest = &tail[end..];
+                continue 'scan;
+            }
+        }
+        rest = after;
+    }
+    out.push_str(rest);
+    out
 }
 
 /// Rejects keys the struct does not have, with the list of those it has.
@@ -230,6 +280,44 @@ mod tests {
         assert!(e.path.is_empty() && e.message.contains("a list"), "{e}");
         let p = parse_params::<P>(serde_json::json!({"n": 2})).unwrap();
         assert_eq!(p.n, 2);
+    }
+
+    #[test]
+    fn messages_name_no_rust_types() {
+        let e = parse_params::<P>(serde_json::json!({"n": null})).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "n: invalid type: null, expected a whole number, 0 or more"
+        );
+        let e = parse_params::<P>(serde_json::json!({"n": -1})).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "n: invalid value: integer `-1`, expected a whole number, 0 or more"
+        );
+        let e = parse_params::<P>(serde_json::json!({"range": [1.0, "x"]})).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "range: item 2: invalid type: string \"x\", expected a number"
+        );
+        for (rust, words) in [
+            ("expected u64", "expected a whole number, 0 or more"),
+            ("expected i32 or so", "expected a whole number or so"),
+            ("expected f32", "expected a number"),
+            ("expected a sequence", "expected a list"),
+            ("expected struct FileSettings", "expected a mapping"),
+            (
+                "expected enum Kind at line 2",
+                "expected one of its names at line 2",
+            ),
+            // Not a type name: left alone.
+            (
+                "expected u8x, expected one of: a, b",
+                "expected u8x, expected one of: a, b",
+            ),
+            ("nothing expected", "nothing expected"),
+        ] {
+            assert_eq!(plain_types(rust), words);
+        }
     }
 
     #[test]

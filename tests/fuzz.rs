@@ -84,6 +84,16 @@ fn check_message(e: &SpecError) {
     ] {
         assert!(!shown.contains(debug), "debug text {debug:?} in: {shown}");
     }
+    // Rust type names (serde's `expected usize`): the user wrote YAML.
+    for rust in [
+        " usize", " isize", " u8", " u16", " u32", " u64", " u128", " i32", " i64", " f32", " f64",
+        "struct ", "enum ",
+    ] {
+        assert!(
+            !shown.contains(&format!("expected{rust}")),
+            "a Rust type in: {shown}"
+        );
+    }
 }
 
 fn mutate(base: &str, edits: &[(usize, u8, u8)]) -> String {

@@ -103,9 +103,8 @@ fn read_settings(text: &str) -> Result<FileSettings, String> {
     let value: serde_yaml_ng::Value = serde_yaml_ng::from_str(text).map_err(|e| e.to_string())?;
     match value {
         serde_yaml_ng::Value::Null => Ok(FileSettings::default()),
-        serde_yaml_ng::Value::Mapping(_) => {
-            serde_yaml_ng::from_str::<FileSettings>(text).map_err(|e| e.to_string())
-        }
+        serde_yaml_ng::Value::Mapping(_) => serde_yaml_ng::from_str::<FileSettings>(text)
+            .map_err(|e| lp::params::plain_types(&e.to_string())),
         _ => Err("must be a mapping of settings (`executor: slurm`, `shards: 8`, ...)".into()),
     }
 }
