@@ -87,7 +87,7 @@ fn check_message(e: &SpecError) {
     // Rust type names (serde's `expected usize`): the user wrote YAML.
     for rust in [
         " usize", " isize", " u8", " u16", " u32", " u64", " u128", " i32", " i64", " f32", " f64",
-        "struct ", "enum ",
+        " struct ", " enum ",
     ] {
         assert!(
             !shown.contains(&format!("expected{rust}")),
