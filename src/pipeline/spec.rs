@@ -361,7 +361,22 @@ impl Config {
         {
             return SpecError::new(&self.path, format!("--set {}: {message}", path.join(".")));
         }
-        SpecError::new(&self.path, message).at(self.locate(path))
+        let place = self.locate(path);
+        // A key the file does not have, made by a `--set` of a key inside it
+        // (`--set nonexistent.key=5`): that override is what to fix.
+        if place.is_none() {
+            let inside = self.overridden.iter().find(|o| {
+                o.len() > path.len()
+                    && o.iter()
+                        .map(String::as_str)
+                        .take(path.len())
+                        .eq(path.iter().copied())
+            });
+            if let Some(o) = inside {
+                return SpecError::new(&self.path, format!("--set {}: {message}", o.join(".")));
+            }
+        }
+        SpecError::new(&self.path, message).at(place)
     }
 
     /// The raw params of a section (an empty map when absent).
@@ -744,6 +759,20 @@ mod tests {
         let e = Config::parse(p, SRC.into(), &[bad], SECTIONS).unwrap_err();
         assert!(e.to_string().contains("--set name"), "{e}");
         assert!(Override::parse("novalue").is_err());
+
+        // An unknown section made by a deeper --set is worded for that --set.
+        let deep = Override::parse("nonexistent.key=5").unwrap();
+        let e = Config::parse(p, SRC.into(), &[deep], SECTIONS).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("configs/demo.yaml: --set nonexistent.key: unknown key `nonexistent`"),
+            "{e}"
+        );
+        // In the file, the file's line is named, whatever --set adds inside it.
+        let inside = Override::parse("bogus.key=5").unwrap();
+        let e = Config::parse(p, "domain: x\nbogus: {a: 1}\n".into(), &[inside], SECTIONS);
+        let e = e.unwrap_err();
+        assert_eq!(e.line, Some((2, 1)), "{e}");
     }
 
     #[test]
