@@ -504,11 +504,21 @@ impl Config {
     }
 }
 
+/// The longest `name` (it names a folder and a file, and sweeps add to it).
+pub const MAX_NAME_CHARS: usize = 100;
+
 /// `name` becomes a directory under `reports/` and a file under `artifacts/runs/`:
 /// it must be one plain path component.
 pub fn check_name(name: &str) -> Result<(), String> {
+    if name.chars().count() > MAX_NAME_CHARS {
+        let shown: String = name.chars().take(40).collect();
+        return Err(format!(
+            "`name` {shown:?}... is {} characters long; a name may have at most {MAX_NAME_CHARS} \
+             (a config without `name` is named after its file)",
+            name.chars().count()
+        ));
+    }
     let ok = !name.is_empty()
-        && name.len() <= 100
         && name != "."
         && name != ".."
         && name
@@ -805,6 +815,18 @@ mod tests {
             .unwrap_err()
             .message
             .contains("larger than"));
+    }
+
+    #[test]
+    fn a_long_name_is_refused_with_the_rule() {
+        assert!(check_name(&"a".repeat(100)).is_ok());
+        let e = check_name(&"a".repeat(101)).unwrap_err();
+        assert!(
+            e.contains("is 101 characters long; a name may have at most 100"),
+            "{e}"
+        );
+        let e = check_name("a/b").unwrap_err();
+        assert!(e.contains("must be a plain name"), "{e}");
     }
 
     #[test]
