@@ -81,6 +81,9 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
         ));
     }
     let text = std::str::from_utf8(bytes).map_err(|e| format!("{name}: not UTF-8: {e}"))?;
+    // A byte-order mark (as some Windows editors save) is not part of the text; the YAML
+    // parser skips it, JSON's would not.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let v: Value = if json {
         serde_json::from_str(text).map_err(|e| format!("{name}: {e}"))?
     } else {
@@ -291,6 +294,11 @@ mod tests {
         .unwrap();
         assert_eq!(r[1].at, "e.json: environment 2");
         assert!(r[1].fields.get("split").is_none());
+        // A byte-order mark is skipped in JSON as in YAML and CSV.
+        for f in ["b.json", "b.yaml"] {
+            let r = decode(f, b"\xef\xbb\xbf{\"a\": 1}".to_vec()).unwrap();
+            assert_eq!(r[0].fields["a"], serde_json::json!(1), "{f}");
+        }
         let r = decode(
             "e.csv",
             b"env_id,x,c\n1,0.5,\"[[1, 2], [3, 4]]\"\n2,abc,[]\n".to_vec(),
