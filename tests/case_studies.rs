@@ -40,7 +40,10 @@ fn manipulator_real_data_beats_the_static_list() {
     p.write("short.csv", &short);
     p.lp(&["predict", config, "--env", "short.csv"]).fails(
         2,
-        &format!("env {id} has no feature row for element {}", l - 1),
+        &format!(
+            "short.csv:2: env {id} has no feature row for element {}",
+            l - 1
+        ),
     );
     // The data README's static-list reference, 0.222 / 0.099 / 0.075 failures:
     // the greedy list [27, 19, 17] fails 47, 21 and 16 of the 212 test

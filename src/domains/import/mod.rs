@@ -262,6 +262,8 @@ impl Domain for Import {
             let mut order: Vec<u32> = Vec::new();
             let mut rows: std::collections::HashMap<u32, Vec<Option<Vec<f64>>>> =
                 Default::default();
+            // Where each environment's first row is, for the message about a missing one.
+            let mut first: std::collections::HashMap<u32, &str> = Default::default();
             for r in envs {
                 let env = r.env_id.ok_or_else(|| {
                     r.error(
@@ -282,6 +284,7 @@ impl Domain for Import {
                 check_width(r, v.len())?;
                 let slots = rows.entry(env).or_insert_with(|| {
                     order.push(env);
+                    first.insert(env, r.at.as_str());
                     vec![None; l]
                 });
                 if slots[j as usize].replace(v).is_some() {
@@ -292,7 +295,9 @@ impl Domain for Import {
                 let slots = rows.remove(&env).unwrap_or_default();
                 if let Some(j) = slots.iter().position(Option::is_none) {
                     return Err(DomainError::Data(format!(
-                        "env {env} has no feature row for element {j} (phi(x, xi) needs all {l})"
+                        "{}: env {env} has no feature row for element {j} (phi(x, xi) needs all \
+                         {l}; its first row is here)",
+                        first.get(&env).copied().unwrap_or("the environments")
                     )));
                 }
                 ids.push(env);
