@@ -317,6 +317,20 @@ fn predict_refuses_bad_input_with_exit_2() {
     }
     p.lp(&["predict", "configs/s.yaml", "--env", "missing.yaml"])
         .fails(2, "--env missing.yaml: cannot read the file");
+    // A pipeline with no level stage has no list to predict with: named, exit 2.
+    p.write(
+        "pipelines/nolevels.yaml",
+        "stages:\n  sample: {}\n  library:\n    needs: [sample]\n",
+    );
+    p.write(
+        "configs/nolevels.yaml",
+        &format!("{SYNTH}pipeline: nolevels\n"),
+    );
+    p.lp(&["predict", "configs/nolevels.yaml", "--env", "ok.yaml"])
+        .fails(
+            2,
+            "configs/nolevels.yaml: the pipeline has no train_level stage (pipeline `nolevels`)",
+        );
     // A device that never ends (it used to fill memory) and a folder.
     p.lp(&["predict", "configs/s.yaml", "--env", "/dev/zero"])
         .fails(

@@ -37,7 +37,7 @@ pub fn cmd_predict(
     registry: &Stages,
     args: &PredictArgs,
 ) -> Result<(), Failure> {
-    let (_, dag) = project.resolve(&args.config, registry)?;
+    let (cfg, dag) = project.resolve(&args.config, registry)?;
     let method = match args.method.as_str() {
         "all" => None,
         m => Some(Method::parse_or_explain(m).map_err(|e| usage(format!("--method: {e}")))?),
@@ -67,6 +67,11 @@ pub fn cmd_predict(
             if which.len() == 1 { "is" } else { "are" },
             run_command(&args.config),
             if which.len() == 1 { "it" } else { "them" },
+        )),
+        PredictError::Pipeline(why) => usage(format!(
+            "{}: {why} (pipeline `{}`), so it has no list to predict with",
+            args.config.config.display(),
+            cfg.pipeline
         )),
         e => failed(e),
     })?;

@@ -47,6 +47,9 @@ pub enum PredictError {
     /// The environments or features given do not fit the domain or the list.
     #[error("{0}")]
     Input(String),
+    /// The config's pipeline cannot predict (it has no library or no level stage).
+    #[error("{0}")]
+    Pipeline(String),
 }
 
 /// A trained list with what it needs to predict: the domain, its resolved sample and
@@ -72,7 +75,7 @@ impl Predictor {
             .nodes
             .iter()
             .find(|n| n.kind == "library")
-            .ok_or_else(|| PredictError::Artifact("the pipeline has no library stage".into()))?;
+            .ok_or_else(|| PredictError::Pipeline("the pipeline has no library stage".into()))?;
         let mut levels: Vec<_> = dag
             .nodes
             .iter()
@@ -80,7 +83,7 @@ impl Predictor {
             .collect();
         levels.sort_by_key(|n| n.level);
         if levels.is_empty() {
-            return Err(PredictError::Artifact(
+            return Err(PredictError::Pipeline(
                 "the pipeline has no train_level stage".into(),
             ));
         }
