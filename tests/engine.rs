@@ -258,6 +258,27 @@ fn a_manifest_edited_by_hand_is_reported_and_its_object_recomputed() {
 }
 
 #[test]
+fn pipelines_that_cannot_do_what_is_asked_are_refused() {
+    let p = Project::new("odd-pipelines");
+    p.write("pipelines/empty.yaml", "stages: {}\n");
+    p.write("configs/e.yaml", &format!("{SYNTH}pipeline: empty\n"));
+    p.lp(&["run", "configs/e.yaml"])
+        .fails(2, "`stages` is empty: a pipeline runs at least one stage");
+    // Without a report stage, lp run computes what there is and lp report says why it
+    // cannot (it used to exit 0 having done nothing).
+    p.write(
+        "pipelines/norep.yaml",
+        "stages:\n  sample: {}\n  library:\n    needs: [sample]\n",
+    );
+    p.write("configs/n.yaml", &format!("{SYNTH}pipeline: norep\n"));
+    p.lp(&["run", "-q", "configs/n.yaml"]).ok();
+    p.lp(&["report", "configs/n.yaml"]).fails(
+        2,
+        "configs/n.yaml: the pipeline `norep` has no report stage",
+    );
+}
+
+#[test]
 fn issue9_a_corrupt_report_artifact_is_recomputed_by_run_and_report() {
     let p = Project::new("bad-report");
     p.write("configs/s.yaml", SYNTH);

@@ -357,6 +357,13 @@ fn cmd_run(
     let exec = executor::executor(exec_args, &args.config, &args.set, &project.root)?;
     let store = project.store()?;
     if report_only {
+        if !dag.nodes.iter().any(|n| n.kind == "report") {
+            return Err(usage(format!(
+                "{}: the pipeline `{}` has no report stage, so lp report has nothing to build",
+                args.config.display(),
+                cfg.pipeline
+            )));
+        }
         // `lp report` rebuilds from cached artifacts: everything upstream must exist.
         let missing: Vec<&str> = dag
             .nodes

@@ -666,6 +666,12 @@ impl PipelineSpec {
                     "`stages` must be a mapping of stage entries".into(),
                 )
             })?;
+        if stages.is_empty() {
+            return Err(err(
+                &["stages"],
+                "`stages` is empty: a pipeline runs at least one stage".into(),
+            ));
+        }
         let mut out = Vec::new();
         for (name, entry) in stages {
             let entry = match entry {
