@@ -168,6 +168,10 @@ fn a_bad_sweep_is_refused_before_anything_runs() {
             "--sweep seed: the key is also given as --set seed=3",
         ),
         (&["--sweep", "name=a,b"], "--sweep name:"),
+        (
+            &["--sweep", "seed=1,2", "--set", "name=x"],
+            "--set name=x: a sweep names each point after the config and its values",
+        ),
         // Values equal once read: one run counted twice, with a spread of zero.
         (
             &["--sweep", "seed=1,1"],

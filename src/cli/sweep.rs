@@ -42,6 +42,16 @@ pub fn cmd_sweep(
             )));
         }
     }
+    if let Some(s) = args
+        .set
+        .iter()
+        .find(|s| s.split_once('=').map(|(k, _)| k.trim()) == Some("name"))
+    {
+        return Err(usage(format!(
+            "--set {s}: a sweep names each point after the config and its values; give the \
+             config a `name` instead"
+        )));
+    }
     let (base, _) = project.resolve(args, registry)?;
     let points = sweep::points(&axes);
     // Every point is resolved (and so checked) before anything runs.

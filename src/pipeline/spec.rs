@@ -414,6 +414,28 @@ impl Config {
                 ))
             }
         };
+        // Two overrides of one key, or of a key and a mapping holding it, would depend on
+        // their order (the later one silently wins, or replaces the earlier's section).
+        for (i, o) in overrides.iter().enumerate() {
+            if let Some(e) = overrides[..i].iter().find(|e| {
+                let n = e.path.len().min(o.path.len());
+                e.path[..n] == o.path[..n]
+            }) {
+                let (a, b) = (e.path.join("."), o.path.join("."));
+                let why = if a == b {
+                    format!(
+                        "--set {a} is given twice (`{}` and `{}`); give it once",
+                        e.raw, o.raw
+                    )
+                } else {
+                    format!(
+                        "--set {a} and --set {b} overlap (one sets a mapping holding the other); \
+                         set the keys inside it one by one"
+                    )
+                };
+                return Err(SpecError::new(path, why));
+            }
+        }
         // Overrides go into the tree first, so they get the same checks as the file.
         for o in overrides {
             set_path(&mut tree, &o.path, o.value.clone())
@@ -784,6 +806,31 @@ mod tests {
                 .starts_with("configs/demo.yaml: --set nonexistent.key: unknown key `nonexistent`"),
             "{e}"
         );
+        // One key twice, or a key and a mapping holding it: order-dependent, refused.
+        let twice = [
+            Override::parse("seed=1").unwrap(),
+            Override::parse("seed=2").unwrap(),
+        ];
+        let e = Config::parse(p, SRC.into(), &twice, SECTIONS).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "configs/demo.yaml: --set seed is given twice (`seed=1` and `seed=2`); give it once"
+        );
+        let overlap = [
+            Override::parse("train.lambdas=[1]").unwrap(),
+            Override::parse("train={budget: 3}").unwrap(),
+        ];
+        let e = Config::parse(p, SRC.into(), &overlap, SECTIONS).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("--set train.lambdas and --set train overlap"),
+            "{e}"
+        );
+        let apart = [
+            Override::parse("train.lambdas=[1]").unwrap(),
+            Override::parse("train.budget=3").unwrap(),
+        ];
+        Config::parse(p, SRC.into(), &apart, SECTIONS).unwrap();
         // In the file, the file's line is named, whatever --set adds inside it.
         let inside = Override::parse("bogus.key=5").unwrap();
         let e = Config::parse(p, "domain: x\nbogus: {a: 1}\n".into(), &[inside], SECTIONS);
