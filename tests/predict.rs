@@ -331,6 +331,38 @@ fn predict_refuses_bad_input_with_exit_2() {
             2,
             "configs/nolevels.yaml: the pipeline has no train_level stage (pipeline `nolevels`)",
         );
+    // --out must not be the --env file, and its folder must exist.
+    p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let envs = p.dir.join("envs.parquet");
+    p.lp(&[
+        "predict",
+        "configs/s.yaml",
+        "--env",
+        "ok.yaml",
+        "--out",
+        "envs.parquet",
+    ])
+    .ok();
+    let before = std::fs::read(&envs).unwrap();
+    p.lp(&[
+        "predict",
+        "configs/s.yaml",
+        "--env",
+        "envs.parquet",
+        "--out",
+        "./envs.parquet",
+    ])
+    .fails(2, "--out ./envs.parquet is the --env file");
+    assert_eq!(std::fs::read(&envs).unwrap(), before, "the input was kept");
+    p.lp(&[
+        "predict",
+        "configs/s.yaml",
+        "--env",
+        "ok.yaml",
+        "--out",
+        "no/such/p.parquet",
+    ])
+    .fails(2, "--out no/such/p.parquet: no such folder no/such");
     // A device that never ends (it used to fill memory) and a folder.
     p.lp(&["predict", "configs/s.yaml", "--env", "/dev/zero"])
         .fails(

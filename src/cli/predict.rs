@@ -54,6 +54,26 @@ pub fn cmd_predict(
                 out.display()
             )));
         }
+        let same = |a: &std::path::Path, b: &std::path::Path| matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y);
+        if same(out, &args.env) {
+            return Err(usage(format!(
+                "--out {} is the --env file: writing the predictions would overwrite the \
+                 environments; choose another --out",
+                out.display()
+            )));
+        }
+        if out
+            .parent()
+            .is_some_and(|d| !d.as_os_str().is_empty() && !d.is_dir())
+        {
+            return Err(usage(format!(
+                "--out {}: no such folder {}",
+                out.display(),
+                out.parent()
+                    .map(|d| d.display().to_string())
+                    .unwrap_or_default()
+            )));
+        }
     }
     let env_name = args.env.display().to_string();
     let bytes = lp::pipeline::read_input_file(&args.env, lp::pipeline::MAX_INPUT_FILE_BYTES)
