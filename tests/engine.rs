@@ -398,6 +398,24 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         &["dag", "configs/s.yaml", "--set", "train.budget=7"],
         "train.budget: is 7, longer than the library (L = 6)",
     );
+    // A grid value twice would be one candidate fitted twice.
+    for (set, needle) in [
+        (
+            "train.lambdas=[1, 0.1, 1.0]",
+            "train.lambdas: lists 1 twice",
+        ),
+        ("train.bias=[1, 42, 42]", "train.bias: lists 42 twice"),
+        (
+            "train.surrogates=[hinge, hinge]",
+            "train.surrogates: lists hinge twice",
+        ),
+        (
+            "train.marginals=[out_of_fold, out_of_fold]",
+            "train.marginals: lists out_of_fold twice",
+        ),
+    ] {
+        quick(&["dag", "configs/s.yaml", "--set", set], needle);
+    }
     quick(
         &["-j", "100000", "run", "configs/s.yaml"],
         "-j 100000: at most",

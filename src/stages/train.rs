@@ -124,6 +124,31 @@ impl Default for TrainParams {
     }
 }
 
+/// Refuses a list that names one value twice (`key` names the list in the message).
+fn twice<T: PartialEq + std::fmt::Debug + serde::Serialize>(
+    key: &str,
+    values: &[T],
+) -> Result<(), ParamError> {
+    for (i, v) in values.iter().enumerate() {
+        if values[..i].contains(v) {
+            let shown = serde_json::to_value(v)
+                .map(|j| match j {
+                    serde_json::Value::String(s) => s,
+                    serde_json::Value::Number(n) => {
+                        n.as_f64().map_or(n.to_string(), |f| f.to_string())
+                    }
+                    other => other.to_string(),
+                })
+                .unwrap_or_else(|_| format!("{v:?}"));
+            return Err(ParamError::new(
+                key,
+                format!("lists {shown} twice; give each value once"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Params for TrainParams {
     fn validate(&self) -> Result<(), ParamError> {
         if self.budget == 0 || self.budget > MAX_BUDGET {
@@ -150,6 +175,12 @@ impl Params for TrainParams {
         if self.max_iterations == 0 {
             return Err(ParamError::new("max_iterations", "must be at least 1"));
         }
+        // A grid value twice is the same candidate fitted twice, and a second row in the
+        // lambdas table (and another cache key for the same work).
+        twice("lambdas", &self.lambdas)?;
+        twice("bias", &self.bias)?;
+        twice("surrogates", &self.surrogates)?;
+        twice("marginals", &self.marginals)?;
         if self.marginals.is_empty() {
             return Err(ParamError::new(
                 "marginals",
