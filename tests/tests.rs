@@ -396,8 +396,9 @@ fn status_show_dag_and_gc() {
     }
     p.lp(&["show", "nosuchstage", "--config", "configs/s.yaml"])
         .fails(2, "not a stage");
-    // A hand-edited manifest (which no hash covers) with keys and hashes shorter than
-    // the 12 characters `show` prints, or split inside a character: printed whole.
+    // A hand-edited manifest with keys and hashes shorter than the 12 characters `show`
+    // prints, or split inside a character. Its digest no longer matches, so it is
+    // corrupt; as a manifest from before the digest (none to check) it is printed whole.
     let manifest = p
         .artifact_dir("configs/s.yaml", "costs", &[])
         .join("manifest.json");
@@ -407,6 +408,13 @@ fn status_show_dag_and_gc() {
     for input in m["inputs"].as_array_mut().unwrap() {
         input[1] = serde_json::json!("a\u{20ac}\u{20ac}\u{20ac}\u{20ac}");
     }
+    std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
+    p.lp(&["show", "costs", "--config", "configs/s.yaml"])
+        .fails(
+            1,
+            "is corrupt: manifest.json was changed after it was written",
+        );
+    m.as_object_mut().unwrap().remove("digest");
     std::fs::write(&manifest, serde_json::to_string(&m).unwrap()).unwrap();
     let shown = p.lp(&["show", "costs", "--config", "configs/s.yaml"]);
     assert!(
