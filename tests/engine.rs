@@ -276,6 +276,14 @@ fn pipelines_that_cannot_do_what_is_asked_are_refused() {
         2,
         "configs/n.yaml: the pipeline `norep` has no report stage",
     );
+    // A file where reports/ should be is refused before anything runs (it failed at the
+    // publish, after every stage).
+    p.write("configs/s.yaml", SYNTH);
+    p.write("reports", "not a folder");
+    let before = p.objects().len();
+    p.lp(&["run", "configs/s.yaml"])
+        .fails(2, "reports: not a folder; lp publishes reports there");
+    assert_eq!(p.objects().len(), before, "nothing ran");
 }
 
 #[test]

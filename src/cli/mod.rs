@@ -355,6 +355,15 @@ fn cmd_run(
     let (cfg, dag) = project.resolve(args, registry)?;
     let n_threads = threads(jobs)?;
     let exec = executor::executor(exec_args, &args.config, &args.set, &project.root)?;
+    // The report is published under reports/: a file in its place would fail only after
+    // every stage had run.
+    let reports = project.reports();
+    if dag.nodes.iter().any(|n| n.kind == "report") && reports.exists() && !reports.is_dir() {
+        return Err(usage(format!(
+            "{}: not a folder; lp publishes reports there (move the file away)",
+            reports.display()
+        )));
+    }
     let store = project.store()?;
     if report_only {
         if !dag.nodes.iter().any(|n| n.kind == "report") {
