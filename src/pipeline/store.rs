@@ -109,13 +109,29 @@ pub struct Manifest {
     /// it have none, and are not checked for it.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub digest: String,
+    /// The digest of the manifest as it was read ([`Store::manifest`]): of its JSON as
+    /// written, so that fields a later lp adds are covered too (reading into this struct
+    /// would drop them, and the digest of a newer lp's manifest would never match).
+    #[serde(skip)]
+    read_digest: Option<String>,
+}
+
+/// The digest of a manifest's JSON with its `digest` key left out: compact, in the order
+/// written (serde_json's `preserve_order`), numbers as written (`float_roundtrip`), so a
+/// manifest read back and hashed gives what its writer hashed.
+fn digest_of(mut value: Value) -> String {
+    if let Some(m) = value.as_object_mut() {
+        m.shift_remove("digest");
+    }
+    hash_bytes(serde_json::to_string(&value).unwrap_or_default().as_bytes())
 }
 
 impl Manifest {
     fn computed_digest(&self) -> String {
-        let mut plain = self.clone();
-        plain.digest.clear();
-        hash_bytes(serde_json::to_string(&plain).unwrap_or_default().as_bytes())
+        if let Some(d) = &self.read_digest {
+            return d.clone();
+        }
+        digest_of(serde_json::to_value(self).unwrap_or_default())
     }
 
     /// The manifest's own checks: it names `key`, lists a table (every stage writes one),
@@ -378,10 +394,17 @@ impl Store {
                 io_err(&path)(e)
             }
         })?;
-        serde_json::from_str(&text).map_err(|e| StoreError::Corrupt {
+        let corrupt = |e: serde_json::Error| StoreError::Corrupt {
             key: key.to_string(),
-            why: format!("manifest.json does not parse: {e}"),
-        })
+            why: format!(
+                "manifest.json does not parse: {}",
+                crate::params::plain_types(&e.to_string())
+            ),
+        };
+        let value: Value = serde_json::from_str(&text).map_err(corrupt)?;
+        let mut m: Manifest = serde_json::from_value(value.clone()).map_err(corrupt)?;
+        m.read_digest = Some(digest_of(value));
+        Ok(m)
     }
 
     /// Re-hashes every file of an object against its manifest. An incomplete
@@ -615,6 +638,7 @@ impl Store {
             threads,
             notes: prov.notes.clone(),
             digest: String::new(),
+            read_digest: None,
         };
         manifest.digest = manifest.computed_digest();
         let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
@@ -1013,6 +1037,22 @@ mod tests {
         // Rewritten as written (pretty or compact), it is intact again.
         edit(&|_| {});
         store.verify(&key).unwrap();
+        // A field a later lp adds, with that lp's digest over it: intact here too.
+        edit(&|v| {
+            let m = v.as_object_mut().unwrap();
+            m.insert("future_field".into(), serde_json::json!({"x": [1.5, "é"]}));
+            let d = digest_of(v.clone());
+            v["digest"] = serde_json::json!(d);
+        });
+        store.verify(&key).unwrap();
+        store.load(&key).unwrap();
+        assert_eq!(store.quick_state(&key), ObjectState::Complete);
+        // ... and caught when it is edited afterwards.
+        edit(&|v| {
+            let m = v.as_object_mut().unwrap();
+            m.insert("future_field".into(), serde_json::json!(1));
+        });
+        assert_eq!(corrupt_why(store.verify(&key)), digest);
         // A manifest from before the digest is not checked for it, but must still list a
         // table.
         edit(&|v| {
