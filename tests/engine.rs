@@ -528,6 +528,59 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
 }
 
 #[test]
+fn a_corrupt_shard_is_recomputed_and_status_names_a_corrupt_sharded_stage() {
+    let p = Project::new("bad-shard");
+    p.write("configs/s.yaml", SYNTH);
+    let run = ["run", "-q", "configs/s.yaml", "--shards", "3"];
+    p.lp(&run).ok();
+    let costs = key_of(&p, "costs", &[]);
+    let good = p.artifact_bytes(&costs);
+    let manifest = |key: &str| p.dir.join(format!("artifacts/objects/{key}/manifest.json"));
+    let instance_of = |key: &str| -> String {
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(manifest(key)).unwrap()).unwrap();
+        m["instance"].as_str().unwrap().to_string()
+    };
+    let shard = p
+        .objects()
+        .into_iter()
+        .find(|k| instance_of(k) == "costs[1/3]")
+        .expect("a costs shard");
+    // A shard edited by hand, with the merged stage gone: the shard is recomputed (every
+    // later run used to fail on it), and the merge gives the same bytes.
+    let edit = |key: &str| {
+        let text = std::fs::read_to_string(manifest(key)).unwrap();
+        std::fs::write(
+            manifest(key),
+            text.replace("\"threads\": ", "\"threads\": 1"),
+        )
+        .unwrap();
+    };
+    edit(&shard);
+    std::fs::remove_dir_all(p.dir.join(format!("artifacts/objects/{costs}"))).unwrap();
+    let r = p.lp(&["run", "configs/s.yaml", "--shards", "3"]);
+    r.ok();
+    assert!(
+        r.stderr()
+            .contains("of stage costs is corrupt (manifest.json was changed"),
+        "{}",
+        r.stderr()
+    );
+    assert_eq!(p.artifact_bytes(&costs), good);
+    p.lp(&["verify"]).ok();
+    // A corrupt stage whose shards are all there is `corrupt` in lp status, not `partial`.
+    edit(&costs);
+    let status = p.lp(&["status", "configs/s.yaml"]);
+    let line = status
+        .stdout()
+        .lines()
+        .find(|l| l.starts_with("costs "))
+        .map(str::to_string)
+        .unwrap();
+    assert!(line.contains("corrupt"), "{}", status.stdout());
+}
+
+#[test]
 fn issue12_shards_merge_to_the_same_bytes_as_the_whole_stage() {
     let whole = Project::new("shards-whole");
     let parts = Project::new("shards-parts");

@@ -464,7 +464,7 @@ fn cmd_status(
         .map(|n| {
             let path = display_rel(&store.object_dir(&n.key), &project.root);
             let state = match run::state(&store, last.as_ref(), n) {
-                "cached" => "cached".to_string(),
+                s @ ("cached" | "corrupt") => s.to_string(),
                 other => match store.shards_done(&n.key) {
                     Some((done, of)) => format!("partial ({done}/{of} shards)"),
                     None => other.to_string(),

@@ -335,6 +335,26 @@ fn compute_sharded(
     if let Some(active) = ctx.active {
         lock(active).add_keys(store, &node.instance, &keys)?;
     }
+    // A shard left corrupt (a changed byte, an edited manifest) would fail the merge on
+    // every run: moved aside and computed again, as a stage's object is.
+    for k in &keys {
+        if store.state(k) == ObjectState::Absent {
+            continue;
+        }
+        match store.verify(k) {
+            Ok(_) => {}
+            Err(StoreError::Corrupt { why, .. }) => {
+                let moved = store.quarantine(k)?;
+                observer.warn(&format!(
+                    "shard {} of stage {} is corrupt ({why}); moved it to {} and recomputing",
+                    &k[..12.min(k.len())],
+                    node.instance,
+                    moved.display()
+                ));
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
     let missing: Vec<usize> = (0..n).filter(|&s| !store.exists(&keys[s])).collect();
     progress.set_total(n as u64);
     progress.inc((n - missing.len()) as u64);
