@@ -144,6 +144,37 @@ fn a_sweep_runs_each_point_shares_artifacts_and_reports_mean_and_sd() {
 }
 
 #[test]
+fn a_sweep_takes_its_name_from_a_set_name() {
+    let p = Project::new("sweep-name");
+    p.write("configs/s.yaml", SYNTH);
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--sweep",
+        "seed=1,2",
+        "--set",
+        "name=x",
+        "--set",
+        "seed=1",
+    ])
+    .fails(2, "--sweep seed: the key is also given as --set seed=1");
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--sweep",
+        "seed=1,2",
+        "--set",
+        "name=x",
+    ])
+    .ok();
+    for dir in ["x.sweep", "x.seed-1", "x.seed-2"] {
+        assert!(p.dir.join("reports").join(dir).is_dir(), "reports/{dir}");
+    }
+}
+
+#[test]
 fn a_bad_sweep_is_refused_before_anything_runs() {
     let p = Project::new("sweep-bad");
     p.write("configs/s.yaml", SYNTH);
@@ -168,10 +199,6 @@ fn a_bad_sweep_is_refused_before_anything_runs() {
             "--sweep seed: the key is also given as --set seed=3",
         ),
         (&["--sweep", "name=a,b"], "--sweep name:"),
-        (
-            &["--sweep", "seed=1,2", "--set", "name=x"],
-            "--set name=x: a sweep names each point after the config and its values",
-        ),
         // Values equal once read: one run counted twice, with a spread of zero.
         (
             &["--sweep", "seed=1,1"],

@@ -42,16 +42,6 @@ pub fn cmd_sweep(
             )));
         }
     }
-    if let Some(s) = args
-        .set
-        .iter()
-        .find(|s| s.split_once('=').map(|(k, _)| k.trim()) == Some("name"))
-    {
-        return Err(usage(format!(
-            "--set {s}: a sweep names each point after the config and its values; give the \
-             config a `name` instead"
-        )));
-    }
     let (base, _) = project.resolve(args, registry)?;
     let points = sweep::points(&axes);
     // Every point is resolved (and so checked) before anything runs.
@@ -62,7 +52,10 @@ pub fn cmd_sweep(
     for p in &points {
         let label = sweep::label(p);
         let shown: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        let mut set = args.set.clone();
+        // The points are named after the base name (a `--set name=x` included, which the
+        // point's own name replaces).
+        let is_name = |s: &String| s.split_once('=').map(|(k, _)| k.trim()) == Some("name");
+        let mut set: Vec<String> = args.set.iter().filter(|s| !is_name(s)).cloned().collect();
         set.extend(shown.iter().cloned());
         set.push(format!("name={}.{label}", base.name));
         let point = ConfigArgs {

@@ -417,9 +417,10 @@ impl Config {
         // Two overrides of one key, or of a key and a mapping holding it, would depend on
         // their order (the later one silently wins, or replaces the earlier's section).
         for (i, o) in overrides.iter().enumerate() {
+            // (The same flag twice, value and all, says one thing: allowed.)
             if let Some(e) = overrides[..i].iter().find(|e| {
                 let n = e.path.len().min(o.path.len());
-                e.path[..n] == o.path[..n]
+                e.path[..n] == o.path[..n] && !(e.path == o.path && e.value == o.value)
             }) {
                 let (a, b) = (e.path.join("."), o.path.join("."));
                 let why = if a == b {
@@ -825,6 +826,14 @@ mod tests {
             e.to_string()
                 .contains("--set train.lambdas and --set train overlap"),
             "{e}"
+        );
+        let same = [
+            Override::parse("seed=1").unwrap(),
+            Override::parse("seed=1").unwrap(),
+        ];
+        assert_eq!(
+            Config::parse(p, SRC.into(), &same, SECTIONS).unwrap().seed,
+            1
         );
         let apart = [
             Override::parse("train.lambdas=[1]").unwrap(),
