@@ -144,6 +144,40 @@ fn a_sweep_runs_each_point_shares_artifacts_and_reports_mean_and_sd() {
 }
 
 #[test]
+fn a_sweep_over_pipelines_compares_what_they_compute() {
+    let p = Project::new("sweep-pipes");
+    p.write("configs/s.yaml", SYNTH);
+    let shared = std::fs::read_to_string(p.dir.join("pipelines/list_prediction.yaml")).unwrap();
+    p.write("pipelines/copy.yaml", &shared);
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--sweep",
+        "pipeline=list_prediction,copy",
+    ])
+    .fails(
+        2,
+        "the points pipeline=list_prediction and pipeline=copy compute the same",
+    );
+    // One level instance instead of B: another computation, so a sweep point of its own.
+    let one_level: String = shared
+        .lines()
+        .filter(|l| !l.contains("levels:"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    p.write("pipelines/one.yaml", &one_level);
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--sweep",
+        "pipeline=list_prediction,one",
+    ])
+    .ok();
+}
+
+#[test]
 fn a_sweep_takes_its_name_from_a_set_name() {
     let p = Project::new("sweep-name");
     p.write("configs/s.yaml", SYNTH);
@@ -202,15 +236,15 @@ fn a_bad_sweep_is_refused_before_anything_runs() {
         // Values equal once read: one run counted twice, with a spread of zero.
         (
             &["--sweep", "seed=1,1"],
-            "--sweep: the points seed=1 and seed=1 are the same config; give each value once",
+            "--sweep: the points seed=1 and seed=1 compute the same artifacts (one run counted twice); give each value once",
         ),
         (
             &["--sweep", "seed=1,0x1"],
-            "--sweep: the points seed=1 and seed=0x1 are the same config",
+            "--sweep: the points seed=1 and seed=0x1 compute the same artifacts",
         ),
         (
             &["--sweep", "evaluate.confidence=0.9,0.90"],
-            "the points evaluate.confidence=0.9 and evaluate.confidence=0.90 are the same",
+            "the points evaluate.confidence=0.9 and evaluate.confidence=0.90 compute the same",
         ),
     ];
     for (args, needle) in cases {

@@ -46,7 +46,7 @@ pub fn cmd_sweep(
     let points = sweep::points(&axes);
     // Every point is resolved (and so checked) before anything runs.
     let mut runs = Vec::new();
-    // The resolved config of each point but its name: two equal ones (`seed=1,0x1`,
+    // What each point computes: two points that compute the same (`seed=1,0x1`,
     // `confidence=0.9,0.90`) would be one run counted twice in the sweep's statistics.
     let mut seen: Vec<(String, String)> = Vec::new();
     for p in &points {
@@ -66,14 +66,19 @@ pub fn cmd_sweep(
             code: f.code,
             message: format!("--sweep point {}: {}", shown.join(" "), f.message),
         })?;
-        let same = lp::pipeline::spec::canonical_json(&serde_json::json!({
-            "seed": dag.resolved.seed,
-            "domain": dag.resolved.domain,
-            "sections": dag.resolved.sections,
-        }));
+        // What the point computes: its stages' keys but the report's (which carries the
+        // point's name); the pipeline and every param are in them.
+        let same = dag
+            .nodes
+            .iter()
+            .filter(|n| n.kind != "report")
+            .map(|n| n.key.as_str())
+            .collect::<Vec<_>>()
+            .join(",");
         if let Some((other, _)) = seen.iter().find(|(_, s)| *s == same) {
             return Err(usage(format!(
-                "--sweep: the points {other} and {} are the same config; give each value once",
+                "--sweep: the points {other} and {} compute the same artifacts (one run counted \
+                 twice); give each value once",
                 shown.join(" ")
             )));
         }
