@@ -107,18 +107,21 @@ pub fn parse_params<P: Params>(raw: Value) -> Result<P, ParamError> {
 /// serde's messages name Rust types (`expected usize`, `expected struct Params`); users
 /// wrote YAML, so those are put in words ("expected a whole number, 0 or more").
 pub fn plain_types(message: &str) -> String {
-    const WORDS: [(&[&str], &str); 4] = [
-        (
-            &["usize", "u128", "u64", "u32", "u16", "u8"],
-            "a whole number, 0 or more",
-        ),
-        (
-            &["isize", "i128", "i64", "i32", "i16", "i8"],
-            "a whole number",
-        ),
+    const WORDS: [(&[&str], &str); 9] = [
+        (&["usize", "u128", "u64"], "a whole number, 0 or more"),
+        (&["u32"], "a whole number from 0 to 4294967295"),
+        (&["u16"], "a whole number from 0 to 65535"),
+        (&["u8"], "a whole number from 0 to 255"),
+        (&["isize", "i128", "i64"], "a whole number"),
+        (&["i32"], "a whole number from -2147483648 to 2147483647"),
+        (&["i16", "i8"], "a smaller whole number"),
         (&["f64", "f32"], "a number"),
         (&["a sequence"], "a list"),
     ];
+    // Only serde's own words: the name ends the message or is followed by a space, a comma
+    // or a parenthesis. A value the user wrote is quoted (`"expected u64"`, `` `x` ``),
+    // so it is left as written.
+    let ends = |tail: &str| tail.is_empty() || tail.starts_with([' ', ',', ')', ';', '.']);
     let mut out = String::with_capacity(message.len());
     let mut rest = message;
     'scan: while let Some(at) = rest.find("expected ") {
@@ -129,8 +132,8 @@ pub fn plain_types(message: &str) -> String {
                 let Some(tail) = after.strip_prefix(name) else {
                     continue;
                 };
-                if tail.starts_with(|c: char| c.is_ascii_alphanumeric() || c == '_') {
-                    continue; // a longer word (`u8` in `u8x`)
+                if !ends(tail) {
+                    continue; // a longer word (`u8x`), or inside a quoted value
                 }
                 out.push_str(words);
                 rest = tail;
@@ -143,9 +146,11 @@ pub fn plain_types(message: &str) -> String {
                 let end = tail
                     .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
                     .unwrap_or(tail.len());
-                out.push_str(words);
-                rest = &tail[end..];
-                continue 'scan;
+                if end > 0 && ends(&tail[end..]) {
+                    out.push_str(words);
+                    rest = &tail[end..];
+                    continue 'scan;
+                }
             }
         }
         rest = after;
@@ -301,7 +306,7 @@ mod tests {
         );
         for (rust, words) in [
             ("expected u64", "expected a whole number, 0 or more"),
-            ("expected i32 or so", "expected a whole number or so"),
+            ("expected i64 or so", "expected a whole number or so"),
             ("expected f32", "expected a number"),
             ("expected a sequence", "expected a list"),
             ("expected struct FileSettings", "expected a mapping"),
@@ -315,6 +320,20 @@ mod tests {
                 "expected u8x, expected one of: a, b",
             ),
             ("nothing expected", "nothing expected"),
+            // Ranges where the type has a small one.
+            (
+                "invalid value: integer `5000000000`, expected u32",
+                "invalid value: integer `5000000000`, expected a whole number from 0 to 4294967295",
+            ),
+            // A value the user wrote, quoted by serde, is left as written.
+            (
+                "invalid type: string \"expected u64\", expected u64",
+                "invalid type: string \"expected u64\", expected a whole number, 0 or more",
+            ),
+            (
+                "unknown variant `expected struct X`, expected one of `a`",
+                "unknown variant `expected struct X`, expected one of `a`",
+            ),
         ] {
             assert_eq!(plain_types(rust), words);
         }

@@ -797,8 +797,9 @@ impl Store {
             let text = fs::read_to_string(&path).map_err(io_err(&path))?;
             let mut rec: RunRecord = serde_json::from_str(&text).map_err(|err| {
                 StoreError::Other(format!(
-                    "{}: not a run record ({err}); move it away or fix it",
-                    path.display()
+                    "{}: not a run record ({}); move it away or fix it",
+                    path.display(),
+                    crate::params::plain_types(&err.to_string())
                 ))
             })?;
             if rec.name.is_empty() {
