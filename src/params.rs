@@ -104,6 +104,16 @@ pub fn parse_params<P: Params>(raw: Value) -> Result<P, ParamError> {
     Ok(p)
 }
 
+/// A number as a user would write it in a message: `1e20` and `1e-300`, not twenty or
+/// three hundred digits.
+pub fn short_number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-3..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
 /// serde's messages name Rust types (`expected usize`, `expected struct Params`); users
 /// wrote YAML, so those are put in words ("expected a whole number, 0 or more").
 pub fn plain_types(message: &str) -> String {
@@ -285,6 +295,15 @@ mod tests {
         assert!(e.path.is_empty() && e.message.contains("a list"), "{e}");
         let p = parse_params::<P>(serde_json::json!({"n": 2})).unwrap();
         assert_eq!(p.n, 2);
+    }
+
+    #[test]
+    fn numbers_are_shown_short() {
+        assert_eq!(short_number(1e20), "1e20");
+        assert_eq!(short_number(1e-300), "1e-300");
+        assert_eq!(short_number(0.5), "0.5");
+        assert_eq!(short_number(42.0), "42");
+        assert_eq!(short_number(0.0), "0");
     }
 
     #[test]

@@ -88,15 +88,6 @@ fn env_num<T: std::str::FromStr>(name: &str) -> Result<Option<T>, Failure> {
     }
 }
 
-/// A number as a user would write it: `1e20`, not twenty digits.
-fn short_number(v: f64) -> String {
-    if v != 0.0 && v.is_finite() && !(1e-3..1e6).contains(&v.abs()) {
-        format!("{v:e}")
-    } else {
-        v.to_string()
-    }
-}
-
 /// The settings file's keys; a document that is not a mapping is refused in words (serde's
 /// message names the Rust type).
 fn read_settings(text: &str) -> Result<FileSettings, String> {
@@ -179,7 +170,7 @@ pub fn executor(
                     return Err(usage(format!(
                         "{file_name}: poll_s is {}; it must be between {MIN_POLL_S} and \
                          {MAX_POLL_S} seconds",
-                        short_number(s)
+                        lp::params::short_number(s)
                     )))
                 }
                 None => d.poll,

@@ -134,9 +134,9 @@ fn twice<T: PartialEq + std::fmt::Debug + serde::Serialize>(
             let shown = serde_json::to_value(v)
                 .map(|j| match j {
                     serde_json::Value::String(s) => s,
-                    serde_json::Value::Number(n) => {
-                        n.as_f64().map_or(n.to_string(), |f| f.to_string())
-                    }
+                    serde_json::Value::Number(n) => n
+                        .as_f64()
+                        .map_or(n.to_string(), crate::params::short_number),
                     other => other.to_string(),
                 })
                 .unwrap_or_else(|_| format!("{v:?}"));
