@@ -71,7 +71,7 @@ struct RunArgs {
 enum Command {
     /// Run a config's pipeline, computing only the stages whose artifacts are missing.
     Run(RunArgs),
-    /// Show every stage's state (cached / stale / missing), key and path.
+    /// Show every stage's state (cached / stale / missing / corrupt), key and path.
     Status {
         #[command(flatten)]
         args: ConfigArgs,
