@@ -387,6 +387,17 @@ fn status_show_dag_and_gc() {
     assert!(dag.stdout().contains("costs") && dag.stdout().contains("<- sample, library"));
     let show = p.lp(&["show", "costs", "--config", "configs/s.yaml"]);
     show.ok();
+    // A reader that has left (`lp show ... | head`): lp ends quietly as a Unix tool killed
+    // by SIGPIPE would, not with an internal error.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let gone = p
+        .cmd(&["show", "costs", "--config", "configs/s.yaml"])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    assert_eq!(gone.status.code(), Some(141));
+    assert_eq!(String::from_utf8_lossy(&gone.stderr), "");
     for needle in ["env_id: u32", "element_id: u32", "cost: f64", "params"] {
         assert!(
             show.stdout().contains(needle),

@@ -195,9 +195,17 @@ pub fn main() -> ExitCode {
     }));
     let cli = Cli::parse();
     let result = catch_unwind(AssertUnwindSafe(|| run_cli(cli))).unwrap_or_else(|payload| {
+        let message = run::panic_message(payload.as_ref());
+        // `lp show ... | head`: the reader left; end quietly as a Unix tool killed by
+        // SIGPIPE would (status 128 + 13), not as a bug.
+        if message.contains("failed printing to stdout") && message.contains("Broken pipe") {
+            return Err(Failure {
+                code: 141,
+                message: String::new(),
+            });
+        }
         Err(failed(format!(
-            "internal error (a bug in lp, please report it): {}",
-            run::panic_message(payload.as_ref())
+            "internal error (a bug in lp, please report it): {message}"
         )))
     });
     match result {
@@ -208,6 +216,7 @@ pub fn main() -> ExitCode {
                 Some(at) if f.message.contains("internal error") => {
                     eprintln!("lp: error: {} (at {at})", f.message)
                 }
+                _ if f.message.is_empty() => {}
                 _ => eprintln!("lp: error: {}", f.message),
             }
             ExitCode::from(f.code)
