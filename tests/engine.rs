@@ -406,6 +406,15 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         &["dag", "configs/s.yaml", "--set", "train.budget=7"],
         "train.budget: is 7, longer than the library (L = 6)",
     );
+    // Scales that overflow the learner's sums (the stages ran, then failed on NaN).
+    quick(
+        &["dag", "configs/s.yaml", "--set", "costs.noise=1e308"],
+        "costs.noise: must be from 0 to 1e6, got 1e308",
+    );
+    quick(
+        &["dag", "configs/s.yaml", "--set", "sample.obs_noise=-1"],
+        "sample.obs_noise: must be from 0 to 1e6, got -1",
+    );
     // A grid value twice would be one candidate fitted twice.
     for (set, needle) in [
         (

@@ -92,10 +92,14 @@ impl Params for SampleParams {
                 "must be non-negative with a positive sum",
             ));
         }
-        if !self.obs_noise.is_finite() || self.obs_noise < 0.0 {
+        if !(0.0..=MAX_SCALE).contains(&self.obs_noise) {
             return Err(ParamError::new(
                 "obs_noise",
-                format!("must be >= 0, got {}", self.obs_noise),
+                format!(
+                    "must be from 0 to {}, got {}",
+                    crate::params::short_number(MAX_SCALE),
+                    crate::params::short_number(self.obs_noise)
+                ),
             ));
         }
         Ok(())
@@ -159,6 +163,11 @@ impl Default for CostParams {
     }
 }
 
+/// The largest cost scale or noise the synthetic domain takes: far past any useful value,
+/// and far below where the learner's squares and sums of costs and features overflow
+/// (`costs.noise: 1e308` gave NaN scorer weights, after the stages ran).
+const MAX_SCALE: f64 = 1e6;
+
 impl Params for CostParams {
     fn validate(&self) -> Result<(), ParamError> {
         for (k, v) in [
@@ -168,10 +177,14 @@ impl Params for CostParams {
             ("generalist", self.generalist),
             ("mismatch", self.mismatch),
         ] {
-            if !v.is_finite() || v < 0.0 {
+            if !(0.0..=MAX_SCALE).contains(&v) {
                 return Err(ParamError::new(
                     k,
-                    format!("must be a finite value >= 0, got {v}"),
+                    format!(
+                        "must be from 0 to {}, got {}",
+                        crate::params::short_number(MAX_SCALE),
+                        crate::params::short_number(v)
+                    ),
                 ));
             }
         }
