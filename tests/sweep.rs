@@ -233,6 +233,14 @@ fn a_bad_sweep_is_refused_before_anything_runs() {
             "--sweep seed: the key is also given as --set seed=3",
         ),
         (&["--sweep", "name=a,b"], "--sweep name:"),
+        (
+            &["--sweep", "train.lambdas=[1],[2]", "--set", "train={budget: 2}"],
+            "--sweep train.lambdas: it overlaps --set train={budget: 2}",
+        ),
+        (
+            &["--sweep", "train={budget: 2}", "--sweep", "train.budget=1,2"],
+            "--sweep train and --sweep train.budget overlap",
+        ),
         // Values equal once read: one run counted twice, with a spread of zero.
         (
             &["--sweep", "seed=1,1"],

@@ -22,22 +22,45 @@ pub fn cmd_sweep(
         .map(|s| sweep::parse_axis(s))
         .collect::<Result<Vec<_>, _>>()
         .map_err(usage)?;
+    // Dotted keys that overlap: one is the other, or a mapping holding it.
+    let overlap = |a: &str, b: &str| {
+        let (a, b): (Vec<&str>, Vec<&str>) = (a.split('.').collect(), b.split('.').collect());
+        let n = a.len().min(b.len());
+        a[..n] == b[..n]
+    };
     for (i, a) in axes.iter().enumerate() {
         if axes[..i].iter().any(|b| b.key == a.key) {
             return Err(usage(format!("--sweep {}: the key is swept twice", a.key)));
+        }
+        if let Some(b) = axes[..i].iter().find(|b| overlap(&b.key, &a.key)) {
+            return Err(usage(format!(
+                "--sweep {} and --sweep {} overlap (one is a mapping holding the other)",
+                b.key, a.key
+            )));
         }
         if a.key == "name" {
             return Err(usage(
                 "--sweep name: each point is named after the config and its values; sweep another key",
             ));
         }
+        let set_key = |s: &String| s.split_once('=').map(|(k, _)| k.trim().to_string());
         if let Some(s) = args
             .set
             .iter()
-            .find(|s| s.split_once('=').map(|(k, _)| k.trim()) == Some(a.key.as_str()))
+            .find(|s| set_key(s).as_deref() == Some(a.key.as_str()))
         {
             return Err(usage(format!(
                 "--sweep {}: the key is also given as --set {s}",
+                a.key
+            )));
+        }
+        if let Some(s) = args
+            .set
+            .iter()
+            .find(|s| set_key(s).is_some_and(|k| k != "name" && overlap(&k, &a.key)))
+        {
+            return Err(usage(format!(
+                "--sweep {}: it overlaps --set {s} (one is a mapping holding the other)",
                 a.key
             )));
         }
