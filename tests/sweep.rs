@@ -234,6 +234,10 @@ fn a_bad_sweep_is_refused_before_anything_runs() {
         ),
         (&["--sweep", "name=a,b"], "--sweep name:"),
         (
+            &["--sweep", "train.lambdas=[1],[0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 0.007, 0.008, 0.009, 0.010, 0.011, 0.012, 0.013, 0.014, 0.015, 0.016, 0.017, 0.018, 0.019, 0.020, 0.021, 0.022, 0.023, 0.024, 0.025]"],
+            "characters long, more than the 100 a name may have",
+        ),
+        (
             &["--sweep", "train.lambdas=[1],[2]", "--set", "train={budget: 2}"],
             "--sweep train.lambdas: it overlaps --set train={budget: 2}",
         ),

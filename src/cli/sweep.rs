@@ -80,7 +80,18 @@ pub fn cmd_sweep(
         let is_name = |s: &String| s.split_once('=').map(|(k, _)| k.trim()) == Some("name");
         let mut set: Vec<String> = args.set.iter().filter(|s| !is_name(s)).cloned().collect();
         set.extend(shown.iter().cloned());
-        set.push(format!("name={}.{label}", base.name));
+        let name = format!("{}.{label}", base.name);
+        let most = lp::pipeline::spec::MAX_NAME_CHARS;
+        if name.chars().count() > most {
+            return Err(usage(format!(
+                "--sweep point {}: its name would be {} characters long, more than the {most} \
+                 a name may have (the config's name plus the point's values); give the config \
+                 a shorter `name`",
+                shown.join(" "),
+                name.chars().count()
+            )));
+        }
+        set.push(format!("name={name}"));
         let point = ConfigArgs {
             config: args.config.clone(),
             set,
