@@ -577,7 +577,22 @@ fn a_corrupt_shard_is_recomputed_and_status_names_a_corrupt_sharded_stage() {
     );
     assert_eq!(p.artifact_bytes(&costs), good);
     p.lp(&["verify"]).ok();
-    // A corrupt stage whose shards are all there is `corrupt` in lp status, not `partial`.
+    // A corrupt stage whose shards are all there (with the job file a Slurm run leaves,
+    // which makes lp status count them) is `corrupt` in lp status, not `partial`.
+    let job = serde_json::json!({
+        "stage_key": costs, "instance": "costs", "shards": 3,
+        "config": p.dir.join("configs/s.yaml"), "sets": [], "root": p.dir.join("artifacts"),
+    });
+    p.write(
+        &format!("artifacts/shards/{costs}/job.json"),
+        &serde_json::to_string(&job).unwrap(),
+    );
+    let status = p.lp(&["status", "configs/s.yaml"]);
+    assert!(
+        status.stdout().contains("costs            cached"),
+        "{}",
+        status.stdout()
+    );
     edit(&costs);
     let status = p.lp(&["status", "configs/s.yaml"]);
     let line = status
