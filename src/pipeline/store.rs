@@ -103,17 +103,13 @@ pub struct Manifest {
     /// The stage's provenance notes (see `StageImpl::notes`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub notes: Vec<(String, String)>,
-    /// blake3 of this manifest's own JSON with the digest left out ([`Manifest::check`]):
-    /// a manifest changed by hand (a table or file entry removed, a param edited) no
-    /// longer matches, and its object counts as corrupt. Manifests written before lp had
-    /// it have none, and are not checked for it.
+    /// blake3 of this manifest's own JSON with the digest left out ([`digest_of`]),
+    /// checked by [`Store::manifest`] on the JSON as read (so fields a later lp adds are
+    /// covered too): a manifest changed by hand (a table or file entry removed, a param
+    /// edited) no longer matches, and its object counts as corrupt. Manifests written
+    /// before lp had it have none, and are not checked for it.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub digest: String,
-    /// The digest of the manifest as it was read ([`Store::manifest`]): of its JSON as
-    /// written, so that fields a later lp adds are covered too (reading into this struct
-    /// would drop them, and the digest of a newer lp's manifest would never match).
-    #[serde(skip)]
-    read_digest: Option<String>,
 }
 
 /// The digest of a manifest's JSON with its `digest` key left out: compact, in the order
@@ -127,29 +123,35 @@ fn digest_of(mut value: Value) -> String {
 }
 
 impl Manifest {
-    fn computed_digest(&self) -> String {
-        if let Some(d) = &self.read_digest {
-            return d.clone();
-        }
-        digest_of(serde_json::to_value(self).unwrap_or_default())
-    }
-
-    /// The manifest's own checks: it names `key`, lists a table (every stage writes one),
-    /// and matches its digest.
+    /// The manifest's own checks (its digest is checked when it is read): it names `key`
+    /// and lists a table (every stage writes one).
     pub fn check(&self, key: &str) -> Result<(), String> {
         if self.key != key {
             return Err(format!("manifest names key {}", self.key));
-        }
-        if !self.digest.is_empty() && self.digest != self.computed_digest() {
-            return Err(
-                "manifest.json was changed after it was written: its digest does not match".into(),
-            );
         }
         if self.tables.is_empty() {
             return Err("manifest.json lists no table".into());
         }
         Ok(())
     }
+
+    /// Every file the object holds, tables first: `(file, file_hash, bytes)`.
+    fn entries(&self) -> impl Iterator<Item = (&str, &str, u64)> {
+        let tables = self.tables.iter().map(|t| (&t.file, &t.file_hash, t.bytes));
+        let files = self.files.iter().map(|f| (&f.file, &f.file_hash, f.bytes));
+        tables
+            .chain(files)
+            .map(|(f, h, b)| (f.as_str(), h.as_str(), b))
+    }
+}
+
+/// A file of an object, read and checked against its hash (the message names the file).
+fn read_checked(dir: &Path, file: &str, hash: &str) -> Result<Vec<u8>, String> {
+    let bytes = fs::read(dir.join(file)).map_err(|e| format!("{file}: {e}"))?;
+    if hash_bytes(&bytes) != hash {
+        return Err(format!("{file}: bytes changed since it was written"));
+    }
+    Ok(bytes)
 }
 
 /// Everything that identifies an artifact, supplied by the scheduler.
@@ -402,44 +404,45 @@ impl Store {
             ),
         };
         let value: Value = serde_json::from_str(&text).map_err(corrupt)?;
-        let mut m: Manifest = serde_json::from_value(value.clone()).map_err(corrupt)?;
-        m.read_digest = Some(digest_of(value));
+        let m: Manifest = serde_json::from_value(value.clone()).map_err(corrupt)?;
+        if !m.digest.is_empty() && m.digest != digest_of(value) {
+            return Err(StoreError::Corrupt {
+                key: key.to_string(),
+                why: "manifest.json was changed after it was written: its digest does not match"
+                    .into(),
+            });
+        }
+        Ok(m)
+    }
+
+    /// A complete object's manifest, read and passing [`Manifest::check`]: what
+    /// [`Store::verify`] and [`Store::quick_state`] start from. An incomplete object is
+    /// corrupt; an absent one is `Missing`.
+    fn complete_manifest(&self, key: &str) -> Result<Manifest, StoreError> {
+        let corrupt = |why: String| StoreError::Corrupt {
+            key: key.to_string(),
+            why,
+        };
+        match self.state(key) {
+            ObjectState::Absent => return Err(StoreError::Missing(key.to_string())),
+            ObjectState::Incomplete(why) => return Err(corrupt(why)),
+            ObjectState::Complete => {}
+        }
+        let m = self.manifest(key)?;
+        m.check(key).map_err(corrupt)?;
         Ok(m)
     }
 
     /// Re-hashes every file of an object against its manifest. An incomplete
     /// object is corrupt; an absent one is `Missing`.
     pub fn verify(&self, key: &str) -> Result<Manifest, StoreError> {
-        match self.state(key) {
-            ObjectState::Absent => return Err(StoreError::Missing(key.to_string())),
-            ObjectState::Incomplete(why) => {
-                return Err(StoreError::Corrupt {
-                    key: key.to_string(),
-                    why,
-                })
-            }
-            ObjectState::Complete => {}
-        }
-        let m = self.manifest(key)?;
+        let m = self.complete_manifest(key)?;
         let dir = self.object_dir(key);
-        let corrupt = |why: String| StoreError::Corrupt {
-            key: key.to_string(),
-            why,
-        };
-        m.check(key).map_err(corrupt)?;
-        let entries = m
-            .tables
-            .iter()
-            .map(|t| (&t.file, &t.file_hash))
-            .chain(m.files.iter().map(|f| (&f.file, &f.file_hash)));
-        for (file, hash) in entries {
-            let p = dir.join(file);
-            let bytes = fs::read(&p).map_err(|e| corrupt(format!("{file}: {e}")))?;
-            if &hash_bytes(&bytes) != hash {
-                return Err(corrupt(format!(
-                    "{file}: bytes changed since it was written"
-                )));
-            }
+        for (file, hash, _) in m.entries() {
+            read_checked(&dir, file, hash).map_err(|why| StoreError::Corrupt {
+                key: key.to_string(),
+                why,
+            })?;
         }
         Ok(m)
     }
@@ -448,25 +451,14 @@ impl Store {
     /// parses and passes [`Manifest::check`], and every file it lists is there at its size
     /// (what `lp status` reports; [`Store::verify`] also rehashes the bytes).
     pub fn quick_state(&self, key: &str) -> ObjectState {
-        match self.state(key) {
-            ObjectState::Complete => {}
-            other => return other,
-        }
-        let m = match self.manifest(key) {
+        let m = match self.complete_manifest(key) {
             Ok(m) => m,
+            Err(StoreError::Missing(_)) => return ObjectState::Absent,
             Err(StoreError::Corrupt { why, .. }) => return ObjectState::Incomplete(why),
             Err(e) => return ObjectState::Incomplete(e.to_string()),
         };
-        if let Err(why) = m.check(key) {
-            return ObjectState::Incomplete(why);
-        }
         let dir = self.object_dir(key);
-        let entries = m
-            .tables
-            .iter()
-            .map(|t| (&t.file, t.bytes))
-            .chain(m.files.iter().map(|f| (&f.file, f.bytes)));
-        for (file, bytes) in entries {
+        for (file, _, bytes) in m.entries() {
             match fs::metadata(dir.join(file)) {
                 Ok(md) if md.is_file() && md.len() == bytes => {}
                 Ok(md) if md.is_file() => {
@@ -493,28 +485,14 @@ impl Store {
         m.check(key).map_err(corrupt)?;
         let mut tables = Vec::new();
         for t in &m.tables {
-            let bytes =
-                fs::read(dir.join(&t.file)).map_err(|e| corrupt(format!("{}: {e}", t.file)))?;
-            if hash_bytes(&bytes) != t.file_hash {
-                return Err(corrupt(format!(
-                    "{}: bytes changed since it was written",
-                    t.file
-                )));
-            }
+            let bytes = read_checked(&dir, &t.file, &t.file_hash).map_err(corrupt)?;
             let (table, _) =
                 read_parquet(bytes).map_err(|e| corrupt(format!("{}: {e}", t.file)))?;
             tables.push((t.name.clone(), table));
         }
         let mut files = Vec::new();
         for f in &m.files {
-            let bytes =
-                fs::read(dir.join(&f.file)).map_err(|e| corrupt(format!("{}: {e}", f.file)))?;
-            if hash_bytes(&bytes) != f.file_hash {
-                return Err(corrupt(format!(
-                    "{}: bytes changed since it was written",
-                    f.file
-                )));
-            }
+            let bytes = read_checked(&dir, &f.file, &f.file_hash).map_err(corrupt)?;
             files.push((f.name.clone(), bytes));
         }
         Ok(Artifact {
@@ -638,9 +616,8 @@ impl Store {
             threads,
             notes: prov.notes.clone(),
             digest: String::new(),
-            read_digest: None,
         };
-        manifest.digest = manifest.computed_digest();
+        manifest.digest = digest_of(serde_json::to_value(&manifest).unwrap_or_default());
         let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
         write_synced(&tmp.join("manifest.json"), text.as_bytes())?;
         let dest = self.object_dir(prov.key);
