@@ -150,14 +150,12 @@ pub fn run(
     // Re-hash every cached artifact; a damaged one is quarantined and recomputed.
     let quarantine = |i: usize, why: &str| -> Result<(), RunError> {
         let node = &dag.nodes[i];
-        let moved = store.quarantine(&node.key)?;
-        observer.warn(&format!(
-            "artifact {} of stage {} is corrupt ({why}); moved it to {} and recomputing",
-            &node.key[..12],
-            node.instance,
-            moved.display()
-        ));
-        Ok(())
+        set_aside(
+            store,
+            observer,
+            ("artifact", &node.key, &node.instance),
+            why,
+        )
     };
     // Hashing is the cost of a no-op run: the artifacts are hashed in parallel.
     let checks: Vec<Result<Option<String>, StoreError>> = dag
@@ -335,51 +333,66 @@ fn compute_sharded(
     if let Some(active) = ctx.active {
         lock(active).add_keys(store, &node.instance, &keys)?;
     }
-    // A shard left corrupt (a changed byte, an edited manifest) would fail the merge on
-    // every run: moved aside and computed again, as a stage's object is.
-    for k in &keys {
-        if store.state(k) == ObjectState::Absent {
-            continue;
-        }
-        match store.verify(k) {
-            Ok(_) => {}
-            Err(StoreError::Corrupt { why, .. }) => {
-                let moved = store.quarantine(k)?;
-                observer.warn(&format!(
-                    "shard {} of stage {} is corrupt ({why}); moved it to {} and recomputing",
-                    &k[..12.min(k.len())],
-                    node.instance,
-                    moved.display()
-                ));
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
-    let missing: Vec<usize> = (0..n).filter(|&s| !store.exists(&keys[s])).collect();
+    let mut missing: Vec<usize> = (0..n).filter(|&s| !store.exists(&keys[s])).collect();
     progress.set_total(n as u64);
     progress.inc((n - missing.len()) as u64);
-    if !missing.is_empty() {
-        let note = |m: &str| observer.note(node, m);
-        let here =
-            |s: usize| compute_shard(dag, &node.instance, s, n, store, ctx.registry, ctx.threads);
-        ctx.executor.run_shards(
-            store,
-            &ShardRequest {
-                stage_key: &node.key,
-                instance: &node.instance,
-                shards: n,
-                missing: &missing,
-                progress,
-                note: &note,
-                compute_here: &here,
-            },
-        )?;
+    let note = |m: &str| observer.note(node, m);
+    let here =
+        |s: usize| compute_shard(dag, &node.instance, s, n, store, ctx.registry, ctx.threads);
+    // A shard left corrupt (a changed byte, an edited manifest) would fail the merge on
+    // every run: found by its load (which re-hashes it anyway), moved aside and computed
+    // again once, as a stage's object is.
+    for repair in [false, true] {
+        if !missing.is_empty() {
+            ctx.executor.run_shards(
+                store,
+                &ShardRequest {
+                    stage_key: &node.key,
+                    instance: &node.instance,
+                    shards: n,
+                    missing: &missing,
+                    progress,
+                    note: &note,
+                    compute_here: &here,
+                },
+            )?;
+        }
+        let mut parts = Vec::with_capacity(n);
+        missing.clear();
+        for (s, k) in keys.iter().enumerate() {
+            match store.load(k) {
+                Ok(a) => parts.push(a),
+                Err(StoreError::Corrupt { why, .. }) if !repair => {
+                    set_aside(store, observer, ("shard", k, &node.instance), &why)?;
+                    missing.push(s);
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        if missing.is_empty() {
+            return shard::merge(&parts).map_err(stage_err);
+        }
+        // The bar counts the shards computed again as well.
+        progress.set_total((n + missing.len()) as u64);
     }
-    let parts = keys
-        .iter()
-        .map(|k| store.load(k))
-        .collect::<Result<Vec<_>, _>>()?;
-    shard::merge(&parts).map_err(stage_err)
+    unreachable!("the second round returns or fails")
+}
+
+/// Moves a corrupt object aside (`artifacts/corrupt/`) and says so: `what` is `artifact`
+/// or `shard`, with its key and its stage's instance.
+fn set_aside(
+    store: &Store,
+    observer: &dyn Observer,
+    (what, key, instance): (&str, &str, &str),
+    why: &str,
+) -> Result<(), RunError> {
+    let moved = store.quarantine(key)?;
+    observer.warn(&format!(
+        "{what} {} of stage {instance} is corrupt ({why}); moved it to {} and recomputing",
+        &key[..12.min(key.len())],
+        moved.display()
+    ));
+    Ok(())
 }
 
 /// Computes shard `index` of `n` of the stage `instance` of `dag` into the store (the
