@@ -1,6 +1,7 @@
 //! `lp run CONFIG --sweep KEY=V1,V2,...`: one normal run per point, then the sweep report.
 
 use lp::learn::Split;
+use lp::pipeline::spec::{key_path, paths_overlap};
 use lp::stages::rows::MetricRow;
 use lp::stages::Stages;
 use lp::sweep;
@@ -22,17 +23,21 @@ pub fn cmd_sweep(
         .map(|s| sweep::parse_axis(s))
         .collect::<Result<Vec<_>, _>>()
         .map_err(usage)?;
-    // Dotted keys that overlap: one is the other, or a mapping holding it.
-    let overlap = |a: &str, b: &str| {
-        let (a, b): (Vec<&str>, Vec<&str>) = (a.split('.').collect(), b.split('.').collect());
-        let n = a.len().min(b.len());
-        a[..n] == b[..n]
-    };
+    let path = |key: &str| key_path(&format!("{key}=")).unwrap_or_default();
+    // The --set flags' keys (one that does not parse is refused when the config resolves).
+    let sets: Vec<(&String, Vec<String>)> = args
+        .set
+        .iter()
+        .filter_map(|s| Some((s, key_path(s)?)))
+        .collect();
     for (i, a) in axes.iter().enumerate() {
         if axes[..i].iter().any(|b| b.key == a.key) {
             return Err(usage(format!("--sweep {}: the key is swept twice", a.key)));
         }
-        if let Some(b) = axes[..i].iter().find(|b| overlap(&b.key, &a.key)) {
+        if let Some(b) = axes[..i]
+            .iter()
+            .find(|b| paths_overlap(&path(&b.key), &path(&a.key)))
+        {
             return Err(usage(format!(
                 "--sweep {} and --sweep {} overlap (one is a mapping holding the other)",
                 b.key, a.key
@@ -43,21 +48,15 @@ pub fn cmd_sweep(
                 "--sweep name: each point is named after the config and its values; sweep another key",
             ));
         }
-        let set_key = |s: &String| s.split_once('=').map(|(k, _)| k.trim().to_string());
-        if let Some(s) = args
-            .set
-            .iter()
-            .find(|s| set_key(s).as_deref() == Some(a.key.as_str()))
-        {
+        if let Some((s, _)) = sets.iter().find(|(_, k)| *k == path(&a.key)) {
             return Err(usage(format!(
                 "--sweep {}: the key is also given as --set {s}",
                 a.key
             )));
         }
-        if let Some(s) = args
-            .set
+        if let Some((s, _)) = sets
             .iter()
-            .find(|s| set_key(s).is_some_and(|k| k != "name" && overlap(&k, &a.key)))
+            .find(|(_, k)| *k != ["name"] && paths_overlap(k, &path(&a.key)))
         {
             return Err(usage(format!(
                 "--sweep {}: it overlaps --set {s} (one is a mapping holding the other)",
@@ -77,8 +76,11 @@ pub fn cmd_sweep(
         let shown: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
         // The points are named after the base name (a `--set name=x` included, which the
         // point's own name replaces).
-        let is_name = |s: &String| s.split_once('=').map(|(k, _)| k.trim()) == Some("name");
-        let mut set: Vec<String> = args.set.iter().filter(|s| !is_name(s)).cloned().collect();
+        let mut set: Vec<String> = sets
+            .iter()
+            .filter(|(_, k)| *k != ["name"])
+            .map(|(s, _)| (*s).clone())
+            .collect();
         set.extend(shown.iter().cloned());
         let name = format!("{}.{label}", base.name);
         let most = lp::pipeline::spec::MAX_NAME_CHARS;

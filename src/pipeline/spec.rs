@@ -233,13 +233,28 @@ pub struct Override {
     pub raw: String,
 }
 
+/// The dotted key of a `KEY=VALUE` override, split into its segments (None without `=`).
+pub fn key_path(s: &str) -> Option<Vec<String>> {
+    let (k, _) = s.split_once('=')?;
+    Some(split_key(k))
+}
+
+fn split_key(k: &str) -> Vec<String> {
+    k.trim().split('.').map(|p| p.trim().to_string()).collect()
+}
+
+/// Whether two key paths overlap: one is the other, or a mapping holding it.
+pub fn paths_overlap<A: AsRef<str>, B: AsRef<str>>(a: &[A], b: &[B]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.as_ref() == y.as_ref())
+}
+
 impl Override {
     pub fn parse(s: &str) -> Result<Override, String> {
         let (k, v) = s
             .split_once('=')
             .ok_or_else(|| format!("--set {}: expected KEY=VALUE", shorten(s)))?;
         let (s, v_shown) = (&shorten(s), shorten(v));
-        let path: Vec<String> = k.trim().split('.').map(|p| p.trim().to_string()).collect();
+        let path = split_key(k);
         if path.iter().any(|p| p.is_empty()) {
             return Err(format!("--set {s}: empty key segment in `{k}`"));
         }
@@ -419,8 +434,7 @@ impl Config {
         for (i, o) in overrides.iter().enumerate() {
             // (The same flag twice, value and all, says one thing: allowed.)
             if let Some(e) = overrides[..i].iter().find(|e| {
-                let n = e.path.len().min(o.path.len());
-                e.path[..n] == o.path[..n] && !(e.path == o.path && e.value == o.value)
+                paths_overlap(&e.path, &o.path) && !(e.path == o.path && e.value == o.value)
             }) {
                 let (a, b) = (e.path.join("."), o.path.join("."));
                 let why = if a == b {
