@@ -18,22 +18,47 @@ pub mod store;
 /// environment file: they are read whole into memory.
 pub const MAX_INPUT_FILE_BYTES: u64 = 2 << 30;
 
-/// Reads an input file whole, refusing what is not a regular file (a FIFO would block
-/// forever, `/dev/zero` never ends) and a file larger than `max_bytes`, in words that
-/// name neither the path nor the role (the caller adds both).
-pub fn read_input_file(path: &std::path::Path, max_bytes: u64) -> Result<Vec<u8>, String> {
-    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+/// Why [`read_input_file`] refused a file; its words name neither the path nor the role
+/// (the caller adds both, or words its own, as the config reader does).
+#[derive(Debug)]
+pub enum InputFileError {
+    Io(std::io::Error),
+    /// A FIFO (which would block forever), a device (`/dev/zero` never ends), a folder.
+    NotAFile,
+    TooLarge {
+        bytes: u64,
+        max: u64,
+    },
+}
+
+impl std::fmt::Display for InputFileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            InputFileError::Io(e) => write!(f, "{e}"),
+            InputFileError::NotAFile => write!(f, "not a regular file"),
+            InputFileError::TooLarge { bytes, max } => write!(
+                f,
+                "{bytes} bytes, more than the {} MiB lp reads from one file",
+                max >> 20
+            ),
+        }
+    }
+}
+
+/// Reads an input file whole, refusing what is not a regular file and a file larger
+/// than `max_bytes` before reading it.
+pub fn read_input_file(path: &std::path::Path, max_bytes: u64) -> Result<Vec<u8>, InputFileError> {
+    let meta = std::fs::metadata(path).map_err(InputFileError::Io)?;
     if !meta.is_file() {
-        return Err("not a regular file".into());
+        return Err(InputFileError::NotAFile);
     }
     if meta.len() > max_bytes {
-        return Err(format!(
-            "{} bytes, more than the {} MiB lp reads from one file",
-            meta.len(),
-            max_bytes >> 20
-        ));
+        return Err(InputFileError::TooLarge {
+            bytes: meta.len(),
+            max: max_bytes,
+        });
     }
-    std::fs::read(path).map_err(|e| e.to_string())
+    std::fs::read(path).map_err(InputFileError::Io)
 }
 
 #[cfg(test)]
@@ -49,7 +74,7 @@ mod tests {
         std::fs::write(&file, b"x,y\n1,2\n").unwrap();
         assert_eq!(read_input_file(&file, 8).unwrap(), b"x,y\n1,2\n");
         assert_eq!(
-            read_input_file(&file, 7).unwrap_err(),
+            read_input_file(&file, 7).unwrap_err().to_string(),
             "8 bytes, more than the 0 MiB lp reads from one file"
         );
         // A folder, a character device that never ends, and a FIFO nobody writes to
@@ -59,7 +84,9 @@ mod tests {
         assert!(made.is_ok_and(|s| s.success()), "mkfifo failed");
         for p in [dir.as_path(), std::path::Path::new("/dev/zero"), &fifo] {
             assert_eq!(
-                read_input_file(p, MAX_INPUT_FILE_BYTES).unwrap_err(),
+                read_input_file(p, MAX_INPUT_FILE_BYTES)
+                    .unwrap_err()
+                    .to_string(),
                 "not a regular file",
                 "{}",
                 p.display()
@@ -67,6 +94,7 @@ mod tests {
         }
         assert!(read_input_file(&dir.join("none"), 8)
             .unwrap_err()
+            .to_string()
             .contains("No such file"));
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -592,26 +592,18 @@ fn set_path(tree: &mut Map<String, Value>, path: &[String], value: Value) -> Res
 
 /// Reads a config or pipeline file, refusing one too large before reading it.
 fn read_source(path: &Path, what: &str) -> Result<String, SpecError> {
-    let meta = std::fs::metadata(path)
-        .map_err(|e| SpecError::new(path, format!("cannot read {what}: {e}")))?;
-    if !meta.is_file() {
-        return Err(SpecError::new(
-            path,
-            format!("cannot read {what}: not a file"),
-        ));
-    }
-    if meta.len() > MAX_SOURCE_BYTES as u64 {
-        return Err(SpecError::new(
-            path,
-            format!(
-                "{} bytes: larger than the {} MiB a {what} may be",
-                meta.len(),
-                MAX_SOURCE_BYTES >> 20
+    use super::InputFileError as E;
+    let bytes = super::read_input_file(path, MAX_SOURCE_BYTES as u64).map_err(|e| {
+        let why = match e {
+            E::Io(e) => format!("cannot read {what}: {e}"),
+            E::NotAFile => format!("cannot read {what}: not a file"),
+            E::TooLarge { bytes, max } => format!(
+                "{bytes} bytes: larger than the {} MiB a {what} may be",
+                max >> 20
             ),
-        ));
-    }
-    let bytes = std::fs::read(path)
-        .map_err(|e| SpecError::new(path, format!("cannot read {what}: {e}")))?;
+        };
+        SpecError::new(path, why)
+    })?;
     String::from_utf8(bytes)
         .map_err(|e| SpecError::new(path, format!("cannot read {what}: not UTF-8 text ({e})")))
 }
