@@ -444,7 +444,7 @@ fn run_command(args: &ConfigArgs) -> String {
         if plain {
             w.to_string()
         } else {
-            format!("'{}'", w.replace('\'', r"'\''"))
+            lp::pipeline::slurm::quote(w)
         }
     };
     let mut s = format!("lp run {}", word(&args.config.display().to_string()));

@@ -77,7 +77,8 @@ fn job_name(instance: &str, stage_key: &str) -> String {
     format!("lp-{instance}-{}", &stage_key[..stage_key.len().min(12)])
 }
 
-fn quote(s: &str) -> String {
+/// `s` as one word of a POSIX shell command, in single quotes.
+pub fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
