@@ -88,6 +88,19 @@ fn env_num<T: std::str::FromStr>(name: &str) -> Result<Option<T>, Failure> {
     }
 }
 
+/// A setting with where it came from (for the message), refused above `most` ("`from` is
+/// N, more than `limit`").
+fn at_most(
+    value: Option<(usize, String)>,
+    most: usize,
+    limit: &str,
+) -> Result<Option<usize>, Failure> {
+    match value {
+        Some((n, from)) if n > most => Err(usage(format!("{from} is {n}, more than {limit}"))),
+        v => Ok(v.map(|(n, _)| n)),
+    }
+}
+
 /// The settings file's keys; a document that is not a mapping is refused in words (serde's
 /// message names the Rust type).
 fn read_settings(text: &str) -> Result<FileSettings, String> {
@@ -140,12 +153,11 @@ pub fn executor(
         return Err(usage(format!("{from} must be at least 1")));
     }
     let most = lp::pipeline::shard::MAX_SHARDS;
-    if let Some((n, from)) = shards.as_ref().filter(|(n, _)| *n > most) {
-        return Err(usage(format!(
-            "{from} is {n}, more than the {most} a stage can be split into"
-        )));
-    }
-    let shards = shards.map(|(n, _)| n);
+    let shards = at_most(
+        shards,
+        most,
+        &format!("the {most} a stage can be split into"),
+    )?;
     match kind.as_str() {
         "local" => Ok(Box::new(Local {
             shards: shards.unwrap_or(1),
@@ -190,22 +202,15 @@ pub fn executor(
                 mem: args.mem.clone().or_else(|| env("LP_MEM")).or(file.mem),
                 cpus_per_task: cpus.unwrap_or(d.cpus_per_task),
                 extra,
-                retries: match env_num("LP_RETRIES")? {
-                    Some(r) if r > MAX_RETRIES => {
-                        return Err(usage(format!(
-                            "LP_RETRIES is {r}, more than the {MAX_RETRIES} allowed"
-                        )))
-                    }
-                    Some(r) => r,
-                    None => match file.retries {
-                        Some(r) if r > MAX_RETRIES => {
-                            return Err(usage(format!(
-                                "{file_name}: retries is {r}, more than the {MAX_RETRIES} allowed"
-                            )))
-                        }
-                        r => r.unwrap_or(d.retries),
+                retries: at_most(
+                    match env_num("LP_RETRIES")? {
+                        Some(r) => Some((r, "LP_RETRIES".to_string())),
+                        None => file.retries.map(|r| (r, format!("{file_name}: retries"))),
                     },
-                },
+                    MAX_RETRIES,
+                    &format!("the {MAX_RETRIES} allowed"),
+                )?
+                .unwrap_or(d.retries),
                 poll,
             };
             let lp = std::env::current_exe()
