@@ -333,36 +333,14 @@ fn predict_refuses_bad_input_with_exit_2() {
         );
     // --out must not be the --env file, and its folder must exist.
     p.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    let to =
+        |env: &str, out: &str| p.lp(&["predict", "configs/s.yaml", "--env", env, "--out", out]);
     let envs = p.dir.join("envs.parquet");
-    p.lp(&[
-        "predict",
-        "configs/s.yaml",
-        "--env",
-        "ok.yaml",
-        "--out",
-        "envs.parquet",
-    ])
-    .ok();
+    to("ok.yaml", "envs.parquet").ok();
     let before = std::fs::read(&envs).unwrap();
-    p.lp(&[
-        "predict",
-        "configs/s.yaml",
-        "--env",
-        "envs.parquet",
-        "--out",
-        "./envs.parquet",
-    ])
-    .fails(2, "--out ./envs.parquet is the --env file");
+    to("envs.parquet", "./envs.parquet").fails(2, "--out ./envs.parquet is the --env file");
     assert_eq!(std::fs::read(&envs).unwrap(), before, "the input was kept");
-    p.lp(&[
-        "predict",
-        "configs/s.yaml",
-        "--env",
-        "ok.yaml",
-        "--out",
-        "no/such/p.parquet",
-    ])
-    .fails(2, "--out no/such/p.parquet: no such folder no/such");
+    to("ok.yaml", "no/such/p.parquet").fails(2, "--out no/such/p.parquet: no such folder no/such");
     // A device that never ends (it used to fill memory) and a folder.
     p.lp(&["predict", "configs/s.yaml", "--env", "/dev/zero"])
         .fails(

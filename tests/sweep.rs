@@ -181,28 +181,15 @@ fn a_sweep_over_pipelines_compares_what_they_compute() {
 fn a_sweep_takes_its_name_from_a_set_name() {
     let p = Project::new("sweep-name");
     p.write("configs/s.yaml", SYNTH);
-    p.lp(&[
-        "run",
-        "-q",
-        "configs/s.yaml",
-        "--sweep",
-        "seed=1,2",
-        "--set",
-        "name=x",
-        "--set",
-        "seed=1",
-    ])
-    .fails(2, "--sweep seed: the key is also given as --set seed=1");
-    p.lp(&[
-        "run",
-        "-q",
-        "configs/s.yaml",
-        "--sweep",
-        "seed=1,2",
-        "--set",
-        "name=x",
-    ])
-    .ok();
+    let sweep = |sets: &[&str]| {
+        let mut a = vec!["run", "-q", "configs/s.yaml", "--sweep", "seed=1,2"];
+        for s in sets {
+            a.extend(["--set", s]);
+        }
+        p.lp(&a)
+    };
+    sweep(&["name=x", "seed=1"]).fails(2, "--sweep seed: the key is also given as --set seed=1");
+    sweep(&["name=x"]).ok();
     for dir in ["x.sweep", "x.seed-1", "x.seed-2"] {
         assert!(p.dir.join("reports").join(dir).is_dir(), "reports/{dir}");
     }

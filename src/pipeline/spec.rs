@@ -814,38 +814,23 @@ mod tests {
             "{e}"
         );
         // One key twice, or a key and a mapping holding it: order-dependent, refused.
-        let twice = [
-            Override::parse("seed=1").unwrap(),
-            Override::parse("seed=2").unwrap(),
-        ];
-        let e = Config::parse(p, SRC.into(), &twice, SECTIONS).unwrap_err();
+        let with_sets = |sets: &[&str]| {
+            let o: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
+            Config::parse(p, SRC.into(), &o, SECTIONS)
+        };
+        let e = with_sets(&["seed=1", "seed=2"]).unwrap_err();
         assert_eq!(
             e.to_string(),
             "configs/demo.yaml: --set seed is given twice (`seed=1` and `seed=2`); give it once"
         );
-        let overlap = [
-            Override::parse("train.lambdas=[1]").unwrap(),
-            Override::parse("train={budget: 3}").unwrap(),
-        ];
-        let e = Config::parse(p, SRC.into(), &overlap, SECTIONS).unwrap_err();
+        let e = with_sets(&["train.lambdas=[1]", "train={budget: 3}"]).unwrap_err();
         assert!(
             e.to_string()
                 .contains("--set train.lambdas and --set train overlap"),
             "{e}"
         );
-        let same = [
-            Override::parse("seed=1").unwrap(),
-            Override::parse("seed=1").unwrap(),
-        ];
-        assert_eq!(
-            Config::parse(p, SRC.into(), &same, SECTIONS).unwrap().seed,
-            1
-        );
-        let apart = [
-            Override::parse("train.lambdas=[1]").unwrap(),
-            Override::parse("train.budget=3").unwrap(),
-        ];
-        Config::parse(p, SRC.into(), &apart, SECTIONS).unwrap();
+        assert_eq!(with_sets(&["seed=1", "seed=1"]).unwrap().seed, 1);
+        with_sets(&["train.lambdas=[1]", "train.budget=3"]).unwrap();
         // In the file, the file's line is named, whatever --set adds inside it.
         let inside = Override::parse("bogus.key=5").unwrap();
         let e = Config::parse(p, "domain: x\nbogus: {a: 1}\n".into(), &[inside], SECTIONS);
