@@ -33,7 +33,7 @@ use super::sampling::{sample_informed, unit_ball_measure, Phs};
 use super::space::{
     distance2, Problem, Progress, SolveResult, SpaceInformation, StateValidityChecker, Status,
 };
-use super::tree::{goal_is_valid, start_is_valid, NONE};
+use super::tree::{goal_is_valid, start_is_valid, Children, NONE};
 use crate::rng::Rng;
 
 /// OMPL's `BITstar` parameters.
@@ -366,9 +366,7 @@ struct Bit<'p, const D: usize, N> {
     rewire_expanded: Vec<bool>,
     pruned: Vec<bool>,
     in_samples: Vec<bool>,
-    first_child: Vec<u32>,
-    next_sib: Vec<u32>,
-    prev_sib: Vec<u32>,
+    children: Children,
     // The implicit graph.
     nn: N,
     start: u32,
@@ -414,9 +412,7 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
         self.rewire_expanded.push(false);
         self.pruned.push(false);
         self.in_samples.push(true);
-        self.first_child.push(NONE);
-        self.next_sib.push(NONE);
-        self.prev_sib.push(NONE);
+        self.children.push();
         self.queue.grow(self.states.len());
         self.nn.add(&s, i);
         i
@@ -458,34 +454,11 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
         self.cost[v as usize] == self.cost_at_expansion[v as usize]
     }
 
-    fn link_child(&mut self, c: u32, p: u32) {
-        let (ci, pi) = (c as usize, p as usize);
-        let head = self.first_child[pi];
-        self.next_sib[ci] = head;
-        self.prev_sib[ci] = NONE;
-        if head != NONE {
-            self.prev_sib[head as usize] = c;
-        }
-        self.first_child[pi] = c;
-    }
-
     fn unlink_child(&mut self, c: u32) {
-        let ci = c as usize;
-        let p = self.parent[ci];
-        if p == NONE {
-            return;
+        let p = self.parent[c as usize];
+        if p != NONE {
+            self.children.unlink(c, p);
         }
-        let (prev, next) = (self.prev_sib[ci], self.next_sib[ci]);
-        if prev != NONE {
-            self.next_sib[prev as usize] = next;
-        } else {
-            self.first_child[p as usize] = next;
-        }
-        if next != NONE {
-            self.prev_sib[next as usize] = prev;
-        }
-        self.next_sib[ci] = NONE;
-        self.prev_sib[ci] = NONE;
     }
 
     /// OMPL's `Vertex::updateCostAndDepth(true)`: recompute `v`'s cost from its parent, re-key
@@ -510,11 +483,7 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
                     self.queue.rekey(s, key);
                 }
             }
-            let mut c = self.first_child[ui];
-            while c != NONE {
-                stack.push(c);
-                c = self.next_sib[c as usize];
-            }
+            self.children.append(u, &mut stack);
         }
         self.stack = stack;
         self.slots = slots;
@@ -605,11 +574,7 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
         // enqueueEdges: the current children first, then the neighbours.
         let mut kids = std::mem::take(&mut self.kids);
         kids.clear();
-        let mut c = self.first_child[v as usize];
-        while c != NONE {
-            kids.push(c);
-            c = self.next_sib[c as usize];
-        }
+        self.children.append(v, &mut kids);
         self.queue.begin_parent(v);
         for &c in &kids {
             self.enqueue_conditionally(v, c);
@@ -649,7 +614,7 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
         }
         self.parent[c as usize] = p;
         self.edge_cost[c as usize] = cost;
-        self.link_child(c, p);
+        self.children.link(c, p);
         self.update_cost_cascade(c);
         if !self.expanded_on_current(c) {
             self.insert_outgoing_edges(si, rng, c);
@@ -712,9 +677,9 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Bit<'_, D, N> {
                 if self.parent[vi] != NONE {
                     self.remove_parent(v);
                 }
-                let mut c = self.first_child[vi];
+                let mut c = self.children.first(v);
                 while c != NONE {
-                    let next = self.next_sib[c as usize];
+                    let next = self.children.next(c);
                     if !self.consistent(c) {
                         self.inconsistent.retain(|&u| u != c);
                     }
@@ -917,9 +882,7 @@ where
         rewire_expanded: Vec::with_capacity(4096),
         pruned: Vec::with_capacity(4096),
         in_samples: Vec::with_capacity(4096),
-        first_child: Vec::with_capacity(4096),
-        next_sib: Vec::with_capacity(4096),
-        prev_sib: Vec::with_capacity(4096),
+        children: Children::with_capacity(4096),
         nn: N::default(),
         start: NONE,
         goal: NONE,

@@ -34,7 +34,7 @@ use super::nn::{order_key, NearestNeighbors};
 use super::space::{
     Problem, Progress, SolveResult, SpaceInformation, StateValidityChecker, Status,
 };
-use super::tree::{resolve_range, start_is_valid, NONE};
+use super::tree::{resolve_range, start_is_valid, Children, NONE};
 use crate::rng::Rng;
 
 /// OMPL's `LBTRRT` parameters.
@@ -286,9 +286,7 @@ struct Lbt<const D: usize, N> {
     lb: Vec<f64>,
     apx: Vec<f64>,
     parent_apx: Vec<u32>,
-    first_child: Vec<u32>,
-    next_sib: Vec<u32>,
-    prev_sib: Vec<u32>,
+    children: Children,
     graph: DynamicSssp,
     queue: LbQueue,
     nn: N,
@@ -305,9 +303,7 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Lbt<D, N> {
         self.lb.push(lb);
         self.apx.push(apx);
         self.parent_apx.push(NONE);
-        self.first_child.push(NONE);
-        self.next_sib.push(NONE);
-        self.prev_sib.push(NONE);
+        self.children.push();
         self.graph.add_vertex();
         self.queue.grow(self.states.len());
         if parent != NONE {
@@ -317,33 +313,16 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Lbt<D, N> {
     }
 
     fn link(&mut self, c: u32, p: u32) {
-        let (ci, pi) = (c as usize, p as usize);
-        self.parent_apx[ci] = p;
-        let head = self.first_child[pi];
-        self.next_sib[ci] = head;
-        self.prev_sib[ci] = NONE;
-        if head != NONE {
-            self.prev_sib[head as usize] = c;
-        }
-        self.first_child[pi] = c;
+        self.parent_apx[c as usize] = p;
+        self.children.link(c, p);
     }
 
     fn unlink(&mut self, c: u32) {
-        let ci = c as usize;
-        let p = self.parent_apx[ci];
-        if p == NONE {
-            return;
+        let p = self.parent_apx[c as usize];
+        if p != NONE {
+            self.children.unlink(c, p);
+            self.parent_apx[c as usize] = NONE;
         }
-        let (prev, next) = (self.prev_sib[ci], self.next_sib[ci]);
-        if prev != NONE {
-            self.next_sib[prev as usize] = next;
-        } else {
-            self.first_child[p as usize] = next;
-        }
-        if next != NONE {
-            self.prev_sib[next as usize] = prev;
-        }
-        self.parent_apx[ci] = NONE;
     }
 
     fn dist(&self, a: u32, b: u32) -> f64 {
@@ -377,18 +356,10 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Lbt<D, N> {
         self.apx[child as usize] = self.apx[parent as usize] + d;
         let mut stack = std::mem::take(&mut self.stack);
         stack.clear();
-        let mut c = self.first_child[child as usize];
-        while c != NONE {
-            stack.push(c);
-            c = self.next_sib[c as usize];
-        }
+        self.children.append(child, &mut stack);
         while let Some(v) = stack.pop() {
             self.apx[v as usize] += delta;
-            let mut c = self.first_child[v as usize];
-            while c != NONE {
-                stack.push(c);
-                c = self.next_sib[c as usize];
-            }
+            self.children.append(v, &mut stack);
         }
         self.stack = stack;
     }
@@ -475,9 +446,7 @@ where
         lb: Vec::with_capacity(1024),
         apx: Vec::with_capacity(1024),
         parent_apx: Vec::with_capacity(1024),
-        first_child: Vec::with_capacity(1024),
-        next_sib: Vec::with_capacity(1024),
-        prev_sib: Vec::with_capacity(1024),
+        children: Children::with_capacity(1024),
         graph: DynamicSssp::default(),
         queue: LbQueue::default(),
         nn: N::default(),

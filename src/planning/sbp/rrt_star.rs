@@ -32,7 +32,7 @@ use super::sampling::{sample_informed, sample_near_obstacles, unit_ball_measure,
 use super::space::{
     distance2, Problem, Progress, SolveResult, SpaceInformation, StateValidityChecker, Status,
 };
-use super::tree::{resolve_range, start_is_valid, NONE};
+use super::tree::{resolve_range, start_is_valid, Children, NONE};
 use crate::rng::Rng;
 
 /// OMPL's `number_sampling_attempts` default.
@@ -74,9 +74,7 @@ struct StarTree<const D: usize, N> {
     parent: Vec<u32>,
     cost: Vec<f64>,
     inc_cost: Vec<f64>,
-    first_child: Vec<u32>,
-    next_sib: Vec<u32>,
-    prev_sib: Vec<u32>,
+    children: Children,
     alive: Vec<bool>,
     nn: N,
 }
@@ -88,9 +86,7 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> StarTree<D, N> {
             parent: Vec::with_capacity(1024),
             cost: Vec::with_capacity(1024),
             inc_cost: Vec::with_capacity(1024),
-            first_child: Vec::with_capacity(1024),
-            next_sib: Vec::with_capacity(1024),
-            prev_sib: Vec::with_capacity(1024),
+            children: Children::with_capacity(1024),
             alive: Vec::with_capacity(1024),
             nn: N::default(),
         }
@@ -102,52 +98,27 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> StarTree<D, N> {
         self.parent.push(parent);
         self.cost.push(cost);
         self.inc_cost.push(inc);
-        self.first_child.push(NONE);
-        self.next_sib.push(NONE);
-        self.prev_sib.push(NONE);
+        self.children.push();
         self.alive.push(true);
         i
     }
 
     fn link(&mut self, c: u32, p: u32) {
-        let (ci, pi) = (c as usize, p as usize);
-        self.parent[ci] = p;
-        let head = self.first_child[pi];
-        self.next_sib[ci] = head;
-        self.prev_sib[ci] = NONE;
-        if head != NONE {
-            self.prev_sib[head as usize] = c;
-        }
-        self.first_child[pi] = c;
+        self.parent[c as usize] = p;
+        self.children.link(c, p);
     }
 
     fn unlink(&mut self, c: u32) {
-        let ci = c as usize;
-        let p = self.parent[ci];
-        if p == NONE {
-            return;
+        let p = self.parent[c as usize];
+        if p != NONE {
+            self.children.unlink(c, p);
+            self.parent[c as usize] = NONE;
         }
-        let (prev, next) = (self.prev_sib[ci], self.next_sib[ci]);
-        if prev != NONE {
-            self.next_sib[prev as usize] = next;
-        } else {
-            self.first_child[p as usize] = next;
-        }
-        if next != NONE {
-            self.prev_sib[next as usize] = prev;
-        }
-        self.parent[ci] = NONE;
-        self.next_sib[ci] = NONE;
-        self.prev_sib[ci] = NONE;
     }
 
     fn children(&self, p: u32, out: &mut Vec<u32>) {
         out.clear();
-        let mut c = self.first_child[p as usize];
-        while c != NONE {
-            out.push(c);
-            c = self.next_sib[c as usize];
-        }
+        self.children.append(p, out);
     }
 
     /// OMPL's `updateChildCosts`, iteratively.
@@ -155,11 +126,11 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> StarTree<D, N> {
         stack.clear();
         stack.push(m);
         while let Some(v) = stack.pop() {
-            let mut c = self.first_child[v as usize];
+            let mut c = self.children.first(v);
             while c != NONE {
                 self.cost[c as usize] = self.cost[v as usize] + self.inc_cost[c as usize];
                 stack.push(c);
-                c = self.next_sib[c as usize];
+                c = self.children.next(c);
             }
         }
     }
@@ -490,7 +461,7 @@ fn prune<const D: usize, N: NearestNeighbors<D> + Default>(
         }
         leaves.clear();
         chains.retain(|&m| {
-            if t.first_child[m as usize] == NONE {
+            if !t.children.has_children(m) {
                 leaves.push(m);
                 false
             } else {

@@ -103,3 +103,119 @@ impl<const D: usize, N: NearestNeighbors<D> + Default> Tree<D, N> {
             .collect()
     }
 }
+
+/// Each node's children as an intrusive doubly linked list over the node indices (RRT*'s
+/// tree, LBT-RRT's `T_apx`, BIT*'s tree): O(1) link and unlink, a node's children in the
+/// order last linked first. The parent of each node is the caller's (each planner keeps its
+/// own), so `unlink` is told it.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Children {
+    first: Vec<u32>,
+    next: Vec<u32>,
+    prev: Vec<u32>,
+}
+
+impl Children {
+    pub fn with_capacity(n: usize) -> Self {
+        Children {
+            first: Vec::with_capacity(n),
+            next: Vec::with_capacity(n),
+            prev: Vec::with_capacity(n),
+        }
+    }
+
+    /// Room for one more node, with no children and in no list.
+    pub fn push(&mut self) {
+        self.first.push(NONE);
+        self.next.push(NONE);
+        self.prev.push(NONE);
+    }
+
+    /// `c` (in no list) becomes `p`'s first child.
+    pub fn link(&mut self, c: u32, p: u32) {
+        let (ci, pi) = (c as usize, p as usize);
+        let head = self.first[pi];
+        self.next[ci] = head;
+        self.prev[ci] = NONE;
+        if head != NONE {
+            self.prev[head as usize] = c;
+        }
+        self.first[pi] = c;
+    }
+
+    /// `c` leaves the list of its parent `p`.
+    pub fn unlink(&mut self, c: u32, p: u32) {
+        let ci = c as usize;
+        let (prev, next) = (self.prev[ci], self.next[ci]);
+        if prev != NONE {
+            self.next[prev as usize] = next;
+        } else {
+            self.first[p as usize] = next;
+        }
+        if next != NONE {
+            self.prev[next as usize] = prev;
+        }
+        self.next[ci] = NONE;
+        self.prev[ci] = NONE;
+    }
+
+    pub fn has_children(&self, p: u32) -> bool {
+        self.first[p as usize] != NONE
+    }
+
+    /// `p`'s first child (`NONE`: none).
+    pub fn first(&self, p: u32) -> u32 {
+        self.first[p as usize]
+    }
+
+    /// The child after `c` in its parent's list (`NONE`: the last).
+    pub fn next(&self, c: u32) -> u32 {
+        self.next[c as usize]
+    }
+
+    /// Appends `p`'s children to `out`, in list order.
+    pub fn append(&self, p: u32, out: &mut Vec<u32>) {
+        let mut c = self.first[p as usize];
+        while c != NONE {
+            out.push(c);
+            c = self.next[c as usize];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn kids(ch: &Children, p: u32) -> Vec<u32> {
+        let mut out = Vec::new();
+        ch.append(p, &mut out);
+        out
+    }
+
+    #[test]
+    fn child_lists_link_first_and_unlink_anywhere() {
+        let mut ch = Children::with_capacity(0);
+        for _ in 0..6 {
+            ch.push();
+        }
+        for c in 1..=4 {
+            ch.link(c, 0);
+        }
+        assert_eq!(kids(&ch, 0), [4, 3, 2, 1]);
+        ch.unlink(3, 0); // the middle
+        assert_eq!(kids(&ch, 0), [4, 2, 1]);
+        ch.unlink(4, 0); // the head
+        ch.unlink(1, 0); // the tail
+        assert_eq!(kids(&ch, 0), [2]);
+        ch.link(4, 5); // moved under another parent
+        ch.link(3, 5);
+        assert_eq!(kids(&ch, 5), [3, 4]);
+        assert_eq!((ch.first(5), ch.next(3), ch.next(4)), (3, 4, NONE));
+        ch.unlink(2, 0);
+        assert!(!ch.has_children(0) && ch.has_children(5));
+        ch.link(1, 0); // an unlinked node links again cleanly
+        assert_eq!(kids(&ch, 0), [1]);
+        assert_eq!(kids(&ch, 5), [3, 4]);
+    }
+}
