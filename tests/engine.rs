@@ -18,6 +18,19 @@ fn key_of(p: &Project, stage: &str, sets: &[&str]) -> String {
         .1
 }
 
+/// The job file a Slurm run of `configs/s.yaml` leaves for its costs stage (`key`) split
+/// into `shards`: what makes `lp status` count that stage's shards.
+fn write_costs_job(p: &Project, key: &str, shards: usize) {
+    let job = serde_json::json!({
+        "stage_key": key, "instance": "costs", "shards": shards,
+        "config": p.dir.join("configs/s.yaml"), "sets": [], "root": p.dir.join("artifacts"),
+    });
+    p.write(
+        &format!("artifacts/shards/{key}/job.json"),
+        &serde_json::to_string(&job).unwrap(),
+    );
+}
+
 fn flip_a_byte(path: &std::path::Path) {
     let mut bytes = std::fs::read(path).unwrap();
     let mid = bytes.len() / 2;
@@ -254,6 +267,12 @@ fn a_manifest_edited_by_hand_is_reported_and_its_object_recomputed() {
     assert!(p.dir.join("reports/s/results.md").is_file());
     p.lp(&["verify"]).ok();
     let status = p.lp(&["status", "configs/s.yaml"]);
+    status.ok();
+    assert!(
+        status.stdout().contains("train_level@1    cached"),
+        "{}",
+        status.stdout()
+    );
     assert!(!status.stdout().contains("corrupt"), "{}", status.stdout());
 }
 
@@ -579,14 +598,7 @@ fn a_corrupt_shard_is_recomputed_and_status_names_a_corrupt_sharded_stage() {
     p.lp(&["verify"]).ok();
     // A corrupt stage whose shards are all there (with the job file a Slurm run leaves,
     // which makes lp status count them) is `corrupt` in lp status, not `partial`.
-    let job = serde_json::json!({
-        "stage_key": costs, "instance": "costs", "shards": 3,
-        "config": p.dir.join("configs/s.yaml"), "sets": [], "root": p.dir.join("artifacts"),
-    });
-    p.write(
-        &format!("artifacts/shards/{costs}/job.json"),
-        &serde_json::to_string(&job).unwrap(),
-    );
+    write_costs_job(&p, &costs, 3);
     let status = p.lp(&["status", "configs/s.yaml"]);
     assert!(
         status.stdout().contains("costs            cached"),
@@ -694,4 +706,60 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
     p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
         .fails(2, &named("not a file"));
     assert!(p.objects().is_empty(), "a refused run computed something");
+}
+
+#[test]
+fn status_calls_what_a_run_in_progress_will_compute_running() {
+    let p = Project::new("status-running");
+    p.write("configs/s.yaml", SLOW);
+    let mut run = p.spawn(&["run", "configs/s.yaml"]);
+    assert!(run.wait_for("run   costs", Duration::from_secs(60)));
+    let status = p.lp(&["status", "configs/s.yaml"]);
+    status.ok();
+    let table = status.stdout();
+    let state = |stage: &str| {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(&format!("{stage} ")))
+            .unwrap_or_else(|| panic!("no {stage} in {table}"));
+        line.split_whitespace().nth(1).unwrap().to_string()
+    };
+    assert_eq!(state("sample"), "cached", "{table}");
+    for stage in ["costs", "train_level@1", "report"] {
+        assert_eq!(state(stage), "running", "{table}");
+    }
+    // Another config's stages are not running because this one's are.
+    let other = p.lp(&["status", "configs/s.yaml", "--set", "seed=6"]);
+    assert_eq!(other.stdout().lines().count(), table.lines().count());
+    assert!(!other.stdout().contains("running"), "{}", other.stdout());
+    // A sharded stage (the job file a Slurm run writes) says how far its shards are.
+    let costs = key_of(&p, "costs", &[]);
+    write_costs_job(&p, &costs, 3);
+    let status = p.lp(&["status", "configs/s.yaml"]);
+    assert!(
+        status
+            .stdout()
+            .contains("costs            running (0/3 shards)"),
+        "{}",
+        status.stdout()
+    );
+    let (code, stderr) = run.finish(Duration::from_secs(120));
+    assert_eq!(code, 0, "{stderr}");
+    let after = p.lp(&["status", "configs/s.yaml"]);
+    assert_eq!(after.stdout().lines().count(), table.lines().count());
+    assert!(
+        after.stdout().lines().all(|l| l.contains(" cached ")),
+        "{}",
+        after.stdout()
+    );
+    // With no run computing it, a stage whose shards are partly there is `partial`.
+    std::fs::remove_dir_all(p.dir.join(format!("artifacts/objects/{costs}"))).unwrap();
+    let status = p.lp(&["status", "configs/s.yaml"]);
+    assert!(
+        status
+            .stdout()
+            .contains("costs            partial (0/3 shards)"),
+        "{}",
+        status.stdout()
+    );
 }

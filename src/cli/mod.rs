@@ -71,7 +71,7 @@ struct RunArgs {
 enum Command {
     /// Run a config's pipeline, computing only the stages whose artifacts are missing.
     Run(RunArgs),
-    /// Show every stage's state (cached / stale / missing / corrupt), key and path.
+    /// Show every stage's state (cached / stale / missing / corrupt / running), key and path.
     Status {
         #[command(flatten)]
         args: ConfigArgs,
@@ -367,7 +367,8 @@ fn cmd_run(
     // The report is published under reports/: a file in its place would fail only after
     // every stage had run.
     let reports = project.reports();
-    if dag.nodes.iter().any(|n| n.kind == "report") && reports.exists() && !reports.is_dir() {
+    let has_report = dag.nodes.iter().any(|n| n.kind == "report");
+    if has_report && reports.exists() && !reports.is_dir() {
         return Err(usage(format!(
             "{}: not a folder; lp publishes reports there (move the file away)",
             reports.display()
@@ -375,7 +376,7 @@ fn cmd_run(
     }
     let store = project.store()?;
     if report_only {
-        if !dag.nodes.iter().any(|n| n.kind == "report") {
+        if !has_report {
             return Err(usage(format!(
                 "{}: the pipeline `{}` has no report stage, so lp report has nothing to build",
                 args.config.display(),
@@ -467,6 +468,8 @@ fn cmd_status(
     let (_, dag) = project.resolve(args, registry)?;
     let store = project.store_read();
     let last = store.latest_run(&dag.resolved.name).map_err(failed)?;
+    // Best effort: an unreadable registration folder only loses the `running` word.
+    let running = store.running_keys().unwrap_or_default();
     let rows: Vec<(String, String, String, String)> = dag
         .nodes
         .iter()
@@ -474,9 +477,11 @@ fn cmd_status(
             let path = display_rel(&store.object_dir(&n.key), &project.root);
             let state = match run::state(&store, last.as_ref(), n) {
                 s @ ("cached" | "corrupt") => s.to_string(),
-                other => match store.shards_done(&n.key) {
-                    Some((done, of)) => format!("partial ({done}/{of} shards)"),
-                    None => other.to_string(),
+                other => match (store.shards_done(&n.key), running.contains(&n.key)) {
+                    (Some((done, of)), true) => format!("running ({done}/{of} shards)"),
+                    (Some((done, of)), false) => format!("partial ({done}/{of} shards)"),
+                    (None, true) => "running".to_string(),
+                    (None, false) => other.to_string(),
                 },
             };
             (n.instance.clone(), n.key.clone(), path, state)

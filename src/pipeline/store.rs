@@ -191,6 +191,10 @@ pub enum ObjectState {
     Absent,
 }
 
+/// How many times a live run's record that does not parse (caught while its run rewrites
+/// it) is read again, 2 ms apart, before `lp status` leaves that run out.
+const RECORD_READS: usize = 20;
+
 /// A run in progress: its record is in `runs/active/` for as long as this lives.
 pub struct ActiveRun {
     path: PathBuf,
@@ -404,7 +408,7 @@ impl Store {
             ),
         };
         let value: Value = serde_json::from_str(&text).map_err(corrupt)?;
-        let m: Manifest = serde_json::from_value(value.clone()).map_err(corrupt)?;
+        let m = Manifest::deserialize(&value).map_err(corrupt)?;
         if !m.digest.is_empty() && m.digest != digest_of(value) {
             return Err(StoreError::Corrupt {
                 key: key.to_string(),
@@ -798,9 +802,20 @@ impl Store {
         Ok(out)
     }
 
-    /// The records of runs in progress; records of processes that are gone are
-    /// removed (their lock is free). Returns (records, stale ones removed).
-    fn active_runs(&self) -> Result<(Vec<RunRecord>, usize), StoreError> {
+    /// Every key some run in progress (of any process, this one's included) will hold when
+    /// it ends: what `lp status` calls `running`. Read only: the records of processes that
+    /// are gone are skipped, not removed.
+    pub fn running_keys(&self) -> Result<std::collections::HashSet<String>, StoreError> {
+        let (live, _) = self.active_runs(false)?;
+        Ok(live
+            .into_iter()
+            .flat_map(|r| r.stages.into_iter().map(|(_, k)| k))
+            .collect())
+    }
+
+    /// The records of runs in progress; records of processes that are gone (their lock
+    /// is free) are counted, and removed when `tidy`. Returns (records, stale ones).
+    fn active_runs(&self, tidy: bool) -> Result<(Vec<RunRecord>, usize), StoreError> {
         let dir = self.root.join("runs").join("active");
         let rd = match fs::read_dir(&dir) {
             Ok(rd) => rd,
@@ -816,13 +831,24 @@ impl Store {
             match file.try_lock_shared() {
                 Ok(()) => {
                     // Nobody holds it: the run's process is gone.
-                    let _ = fs::remove_file(&path);
+                    if tidy {
+                        let _ = fs::remove_file(&path);
+                    }
                     stale += 1;
                 }
                 Err(fs::TryLockError::WouldBlock) => {
-                    let text = fs::read_to_string(&path).unwrap_or_default();
-                    if let Ok(rec) = serde_json::from_str::<RunRecord>(&text) {
-                        live.push(rec);
+                    // A live run rewrites its record in place (when it starts, and when a
+                    // stage is sharded), so a read can catch it empty or half written:
+                    // read again a few times. (`gc` cannot: it excludes registrations.)
+                    for attempt in 0..RECORD_READS {
+                        let text = fs::read_to_string(&path).unwrap_or_default();
+                        if let Ok(rec) = serde_json::from_str::<RunRecord>(&text) {
+                            live.push(rec);
+                            break;
+                        }
+                        if attempt + 1 < RECORD_READS {
+                            std::thread::sleep(std::time::Duration::from_millis(2));
+                        }
                     }
                 }
                 Err(fs::TryLockError::Error(err)) => return Err(io_err(&path)(err)),
@@ -854,7 +880,7 @@ impl Store {
             }
             records = kept;
         }
-        let (active, stale) = self.active_runs()?;
+        let (active, stale) = self.active_runs(true)?;
         report.records_dropped += stale;
         let keep: std::collections::HashSet<String> = records
             .into_iter()
@@ -1090,11 +1116,13 @@ mod tests {
             ..RunRecord::default()
         };
         let active = store.begin_run(&rec).unwrap();
+        assert!(store.running_keys().unwrap().contains(&k1));
         let r = store.gc(KeepRuns::All).unwrap();
         assert_eq!((r.removed, r.busy), (1, 0));
         assert!(store.exists(&k1) && !store.exists(&k2));
         // Ending without a final record leaves the key unprotected.
         drop(active);
+        assert!(store.running_keys().unwrap().is_empty());
         assert_eq!(store.gc(KeepRuns::All).unwrap().removed, 1);
         assert!(!store.exists(&k1));
         let _ = fs::remove_dir_all(&dir);
