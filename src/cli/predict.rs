@@ -32,6 +32,14 @@ pub struct PredictArgs {
     pub surrogate: Option<String>,
 }
 
+/// Whether two paths name one existing file.
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
 pub fn cmd_predict(
     project: &Project,
     registry: &Stages,
@@ -54,8 +62,7 @@ pub fn cmd_predict(
                 out.display()
             )));
         }
-        let same = |a: &std::path::Path, b: &std::path::Path| matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y);
-        if same(out, &args.env) {
+        if same_file(out, &args.env) {
             return Err(usage(format!(
                 "--out {} is the --env file: writing the predictions would overwrite the \
                  environments; choose another --out",

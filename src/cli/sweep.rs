@@ -1,7 +1,7 @@
 //! `lp run CONFIG --sweep KEY=V1,V2,...`: one normal run per point, then the sweep report.
 
 use lp::learn::Split;
-use lp::pipeline::spec::{key_path, paths_overlap};
+use lp::pipeline::spec::{key_path, paths_overlap, split_key};
 use lp::stages::rows::MetricRow;
 use lp::stages::Stages;
 use lp::sweep;
@@ -23,7 +23,6 @@ pub fn cmd_sweep(
         .map(|s| sweep::parse_axis(s))
         .collect::<Result<Vec<_>, _>>()
         .map_err(usage)?;
-    let path = |key: &str| key_path(&format!("{key}=")).unwrap_or_default();
     // The --set flags' keys (one that does not parse is refused when the config resolves).
     let sets: Vec<(&String, Vec<String>)> = args
         .set
@@ -31,12 +30,13 @@ pub fn cmd_sweep(
         .filter_map(|s| Some((s, key_path(s)?)))
         .collect();
     for (i, a) in axes.iter().enumerate() {
+        let a_path = split_key(&a.key);
         if axes[..i].iter().any(|b| b.key == a.key) {
             return Err(usage(format!("--sweep {}: the key is swept twice", a.key)));
         }
         if let Some(b) = axes[..i]
             .iter()
-            .find(|b| paths_overlap(&path(&b.key), &path(&a.key)))
+            .find(|b| paths_overlap(&split_key(&b.key), &a_path))
         {
             return Err(usage(format!(
                 "--sweep {} and --sweep {} overlap (one is a mapping holding the other)",
@@ -48,7 +48,7 @@ pub fn cmd_sweep(
                 "--sweep name: each point is named after the config and its values; sweep another key",
             ));
         }
-        if let Some((s, _)) = sets.iter().find(|(_, k)| *k == path(&a.key)) {
+        if let Some((s, _)) = sets.iter().find(|(_, k)| *k == a_path) {
             return Err(usage(format!(
                 "--sweep {}: the key is also given as --set {s}",
                 a.key
@@ -56,7 +56,7 @@ pub fn cmd_sweep(
         }
         if let Some((s, _)) = sets
             .iter()
-            .find(|(_, k)| *k != ["name"] && paths_overlap(k, &path(&a.key)))
+            .find(|(_, k)| *k != ["name"] && paths_overlap(k, &a_path))
         {
             return Err(usage(format!(
                 "--sweep {}: it overlaps --set {s} (one is a mapping holding the other)",

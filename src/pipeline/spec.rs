@@ -239,7 +239,8 @@ pub fn key_path(s: &str) -> Option<Vec<String>> {
     Some(split_key(k))
 }
 
-fn split_key(k: &str) -> Vec<String> {
+/// A dotted key (`train.lambdas`) split into its segments.
+pub fn split_key(k: &str) -> Vec<String> {
     k.trim().split('.').map(|p| p.trim().to_string()).collect()
 }
 
@@ -380,13 +381,10 @@ impl Config {
         // A key the file does not have, made by a `--set` of a key inside it
         // (`--set nonexistent.key=5`): that override is what to fix.
         if place.is_none() {
-            let inside = self.overridden.iter().find(|o| {
-                o.len() > path.len()
-                    && o.iter()
-                        .map(String::as_str)
-                        .take(path.len())
-                        .eq(path.iter().copied())
-            });
+            let inside = self
+                .overridden
+                .iter()
+                .find(|o| o.len() > path.len() && paths_overlap(o, path));
             if let Some(o) = inside {
                 return SpecError::new(&self.path, format!("--set {}: {message}", o.join(".")));
             }
