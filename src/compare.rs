@@ -1,5 +1,7 @@
 //! Comparing runs (`lp compare`): test metrics side by side with a paired bootstrap
-//! interval of each difference to the first run. No IO.
+//! interval of each difference to the first run; and, within one run, each learned list
+//! against a baseline list on the same environments ([`against`], the report's table
+//! against the static list). No IO.
 //!
 //! Why it is shaped this way: a difference between two configs means something only
 //! beside its noise, and on the same test environments the noise that matters is the
@@ -11,6 +13,7 @@
 use std::collections::{BTreeMap, HashMap};
 
 use crate::learn::{self, Method, Split, Surrogate};
+use crate::names::Named;
 use crate::stages::rows::ListPredictionRow;
 use crate::table::Table;
 
@@ -31,12 +34,17 @@ type LevelCosts = HashMap<u32, Vec<(u32, f64)>>;
 /// The test losses of every method in an `evaluate` predictions table (the methods it
 /// lists: learned, static, oracle; `random` is an expectation and has no predictions).
 pub fn run_losses(predictions: &Table) -> Result<RunLosses, String> {
+    split_losses(predictions, Split::Test)
+}
+
+/// [`run_losses`] on another split.
+pub fn split_losses(predictions: &Table, split: Split) -> Result<RunLosses, String> {
     let rows = ListPredictionRow::from_table(predictions).map_err(|e| e.to_string())?;
     let mut best: HashMap<u32, f64> = HashMap::new();
     let mut env_ids = Vec::new();
     // Per method: env -> cost of each level, in level order.
     let mut levels: BTreeMap<(Method, Option<Surrogate>), LevelCosts> = BTreeMap::new();
-    for r in rows.iter().filter(|r| r.split == Split::Test) {
+    for r in rows.iter().filter(|r| r.split == split) {
         if r.method == Method::Oracle {
             if best.insert(r.env_id, r.cost).is_none() {
                 env_ids.push(r.env_id);
@@ -51,7 +59,10 @@ pub fn run_losses(predictions: &Table) -> Result<RunLosses, String> {
             .push((r.level, r.cost));
     }
     if best.is_empty() {
-        return Err("the predictions table has no oracle rows on test".into());
+        return Err(format!(
+            "the predictions table has no oracle rows on {}",
+            split.as_str()
+        ));
     }
     let mut out = RunLosses {
         losses: BTreeMap::new(),
@@ -160,9 +171,60 @@ pub fn compare(
         .collect()
 }
 
+/// One learned list against the baseline's list of the same size, environment by
+/// environment on one split: `diff` is the mean of `loss_method(x) - loss_baseline(x)`
+/// (negative: the learned list is better), `ci` its paired percentile bootstrap interval,
+/// and `better` / `worse` count the environments where the difference is below / above 0
+/// (the rest tie).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Against {
+    pub key: RowKey,
+    pub diff: f64,
+    pub ci: Option<(f64, f64)>,
+    pub better: usize,
+    pub worse: usize,
+    pub n: usize,
+}
+
+/// Every list of `losses` but the baseline's, the oracle's and `random`'s (an expectation),
+/// against `baseline`'s list of the same size; keys in [`RowKey`] order. A list size the
+/// baseline lacks, or an environment either list lacks, is left out. The interval's
+/// resampling is seeded by the row, so a report is the same every time.
+pub fn against(
+    losses: &RunLosses,
+    baseline: Method,
+    resamples: usize,
+    confidence: f64,
+) -> Vec<Against> {
+    losses
+        .losses
+        .iter()
+        .filter(|((m, _, _), _)| !matches!(m, Method::Oracle | Method::Random) && *m != baseline)
+        .enumerate()
+        .filter_map(|(row, (&key, l))| {
+            let base = losses.losses.get(&(baseline, None, key.2))?;
+            let d: Vec<f64> = losses
+                .env_ids
+                .iter()
+                .filter_map(|e| Some(l.get(e)? - base.get(e)?))
+                .collect();
+            if d.is_empty() {
+                return None;
+            }
+            Some(Against {
+                key,
+                diff: learn::mean(&d),
+                ci: learn::bootstrap_ci(&d, resamples, confidence, row as u64),
+                better: d.iter().filter(|&&x| x < 0.0).count(),
+                worse: d.iter().filter(|&&x| x > 0.0).count(),
+                n: d.len(),
+            })
+        })
+        .collect()
+}
+
 /// The comparison as one Markdown table.
 pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence: f64) -> String {
-    use crate::names::Named;
     let mut s = String::from("| method | surrogate | list size |");
     for l in labels {
         s.push_str(&format!(" {l} |"));
@@ -217,6 +279,35 @@ mod tests {
                 .collect(),
         );
         RunLosses { losses: m, env_ids }
+    }
+
+    #[test]
+    fn a_list_against_the_baseline_counts_each_environment() {
+        let base = run(&[0.5, 0.0, 2.0, 1.0]);
+        let mut losses = base.clone();
+        let learned: HashMap<u32, f64> = [(0, 0.0), (1, 0.25), (2, 2.0), (3, 0.0)].into();
+        let key = (Method::Conseqopt, Some(Surrogate::Hinge), 1);
+        losses.losses.insert(key, learned);
+        // The oracle and a size the baseline lacks are not compared.
+        losses
+            .losses
+            .insert((Method::Oracle, None, 1), HashMap::new());
+        let size2 = (Method::Conseqopt, Some(Surrogate::Hinge), 2);
+        losses.losses.insert(size2, [(0, 0.0)].into());
+        let rows = against(&losses, Method::Static, 500, 0.9);
+        assert_eq!(rows.len(), 1, "{rows:?}");
+        let r = &rows[0];
+        assert_eq!(r.key, key);
+        // Differences -0.5, +0.25, 0, -1: mean -0.3125, two better, one worse, one tie.
+        assert!((r.diff + 0.3125).abs() < 1e-12, "{}", r.diff);
+        assert_eq!((r.better, r.worse, r.n), (2, 1, 4));
+        let (lo, hi) = r.ci.unwrap();
+        assert!(
+            lo >= -1.0 && lo < r.diff && r.diff < hi && hi <= 0.25,
+            "{lo} {hi}"
+        );
+        // The same rows every time (the resampling is seeded).
+        assert_eq!(against(&losses, Method::Static, 500, 0.9), rows);
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //! `sample`, `library` and `costs` for the figures), so `lp report CONFIG` rebuilds
 //! it without recomputing anything.
 //! Files: `results.md` (the paper's table with the baselines beside it, every
-//! number with its bootstrap interval), `loss_vs_list_size.png` (test loss against
+//! number with its bootstrap interval, and each learned list against the static list
+//! environment by environment), `loss_vs_list_size.png` (test loss against
 //! list size per method), `validation_vs_lambda.png` (per level, the validation
 //! loss of each learned method against lambda, the chosen lambda ringed) and, when
 //! the domain draws, `figures.png` (a few test environments with what the
@@ -16,7 +17,9 @@ use std::fmt::Write;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::rows::{LambdaRow, LevelRow, ListPredictionRow, MetricRow, ReportRow};
+use super::evaluate::EvaluateParams;
+use super::rows::{AgainstRow, LambdaRow, LevelRow, ListPredictionRow, MetricRow, ReportRow};
+use crate::compare;
 use crate::domains;
 use crate::learn::{Method, Split, Surrogate};
 use crate::names::Named;
@@ -115,7 +118,8 @@ impl StageImpl for Report {
         // environments where every element costs the same.
         // 3: the lambdas table shows the bias feature (train.bias).
         // 4: validation_vs_lambda.png from the levels' lambdas tables.
-        4
+        // 5: the learned lists against the static list, paired (`against_static`).
+        5
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["evaluate", "sample", "library", "costs", "train_level"]
@@ -123,6 +127,7 @@ impl StageImpl for Report {
     fn params(&self, resolved: &Resolved, _: Option<usize>) -> Value {
         json!({
             "report": resolved.section("report"),
+            "evaluate": resolved.section("evaluate"),
             "costs": resolved.section("costs"),
             "domain": resolved.domain,
             "name": resolved.name,
@@ -134,6 +139,8 @@ impl StageImpl for Report {
     fn run(&self, job: &Job) -> Result<Output, StageError> {
         let params: ReportParams = serde_json::from_value(job.params["report"].clone())
             .map_err(|e| StageError(format!("report params: {e}")))?;
+        let intervals: EvaluateParams = serde_json::from_value(job.params["evaluate"].clone())
+            .map_err(|e| StageError(format!("evaluate params: {e}")))?;
         let eval = job.input("evaluate")?;
         let metrics = read_metrics(eval.data())?;
         let library = job.input("library")?.data();
@@ -219,6 +226,15 @@ impl StageImpl for Report {
                 }
                 let _ = writeln!(md, "{row}");
             }
+        }
+
+        // Each learned list against the static list, environment by environment.
+        let predictions = eval
+            .table("predictions")
+            .ok_or_else(|| StageError("evaluate has no predictions table".into()))?;
+        let against = against_static(predictions, &intervals)?;
+        if !against.is_empty() {
+            md.push_str(&against_markdown(&against, intervals.confidence));
         }
 
         let chosen = eval
@@ -337,10 +353,94 @@ impl StageImpl for Report {
             })
             .collect();
         Ok(Output {
-            tables: vec![("data".into(), ReportRow::to_table(&rows)?)],
+            tables: vec![
+                ("data".into(), ReportRow::to_table(&rows)?),
+                ("against_static".into(), AgainstRow::to_table(&against)?),
+            ],
             files,
         })
     }
+}
+
+/// `compare::against` the static list on test and on validation, as rows.
+fn against_static(predictions: &Table, p: &EvaluateParams) -> Result<Vec<AgainstRow>, StageError> {
+    let mut rows = Vec::new();
+    for split in [Split::Test, Split::Validation] {
+        let losses = compare::split_losses(predictions, split).map_err(StageError)?;
+        for a in compare::against(&losses, Method::Static, p.bootstrap, p.confidence) {
+            let (ci_low, ci_high) = a.ci.unwrap_or((f64::NAN, f64::NAN));
+            rows.push(AgainstRow {
+                method: a.key.0,
+                surrogate: a.key.1,
+                list_size: a.key.2,
+                split,
+                diff: a.diff,
+                ci_low,
+                ci_high,
+                better: a.better as u32,
+                worse: a.worse as u32,
+                n: a.n as u32,
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// The `against_static` rows as a section of `results.md`: one row per learned list and
+/// size, test and validation side by side, in [`METHODS`] order.
+fn against_markdown(rows: &[AgainstRow], confidence: f64) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "\n## Against the static list, environment by environment\n\n\
+         The mean of each environment's loss minus the static list's (of the same size; \
+         negative: the learned list is better), with a {:.0}% paired bootstrap interval, and how \
+         many environments it does better / worse on (the rest tie). An interval wholly below 0 \
+         is a difference beyond the split's sampling noise.\n",
+        confidence * 100.0
+    );
+    let _ = writeln!(
+        md,
+        "| method | list size | test: difference | test: better / worse | validation: difference | validation: better / worse |\n|---|---|---|---|---|---|"
+    );
+    let find = |r: &AgainstRow, split: Split| {
+        rows.iter().find(|o| {
+            (o.method, o.surrogate, o.list_size, o.split)
+                == (r.method, r.surrogate, r.list_size, split)
+        })
+    };
+    let mut keys: Vec<&AgainstRow> = rows.iter().filter(|r| r.split == Split::Test).collect();
+    keys.sort_by_key(|r| {
+        (
+            method_label(r.method, r.surrogate).map_or(usize::MAX, |l| l.0),
+            r.list_size,
+        )
+    });
+    for r in keys {
+        let label = method_label(r.method, r.surrogate).map_or_else(
+            || format!("{} {}", r.method, r.surrogate.map_or("", |s| s.as_str())),
+            |l| l.1.to_string(),
+        );
+        let cells = |o: Option<&AgainstRow>| match o {
+            Some(o) if o.ci_low.is_nan() => (
+                format!("{:+.4}", o.diff),
+                format!("{} / {} of {}", o.better, o.worse, o.n),
+            ),
+            Some(o) => (
+                format!("{:+.4} [{:+.4}, {:+.4}]", o.diff, o.ci_low, o.ci_high),
+                format!("{} / {} of {}", o.better, o.worse, o.n),
+            ),
+            None => (String::new(), String::new()),
+        };
+        let (td, tc) = cells(Some(r));
+        let (vd, vc) = cells(find(r, Split::Validation));
+        let _ = writeln!(
+            md,
+            "| {label} | {} | {td} | {tc} | {vd} | {vc} |",
+            r.list_size
+        );
+    }
+    md
 }
 
 /// Levels drawn in validation_vs_lambda.png at most (a panel each; with more, the

@@ -136,3 +136,23 @@ crate::table_row! {
         pub ci_high: f64,
     }
 }
+
+crate::table_row! {
+    /// `report` `against_static`: each learned list against the static list of the same
+    /// size on one split, environment by environment (`compare::against`): `diff` is the
+    /// mean of the learned list's loss minus the static list's (negative: better),
+    /// `[ci_low, ci_high]` its paired percentile bootstrap interval, `better` / `worse` the
+    /// environments below / above 0 (of `n`; the rest tie).
+    pub struct AgainstRow {
+        pub method: Method,
+        pub surrogate: Option<Surrogate>,
+        pub list_size: u32,
+        pub split: Split,
+        pub diff: f64,
+        pub ci_low: f64,
+        pub ci_high: f64,
+        pub better: u32,
+        pub worse: u32,
+        pub n: u32,
+    }
+}

@@ -59,6 +59,29 @@ j = costs.join(split, on="env_id")
 assert set(j["split"].unique()) == {"train", "validation", "test"}
 
 
+# The report's table against the static list, recomputed with pandas from evaluate's
+# predictions: per environment, min cost over levels 1..k minus the oracle's cost, the
+# learned list's minus the static list's.
+against = pd.read_parquet(paths["report"] / "against_static.parquet")
+assert len(against) > 0
+preds = pd.read_parquet(paths["evaluate"] / "predictions.parquet")
+for split, rows in against.groupby("split"):
+    p = preds[preds.split == split]
+    best = p[p.method == "oracle"].groupby("env_id").cost.min()
+
+    def loss(method, surrogate, k):
+        q = p[(p.method == method) & (p.surrogate == surrogate) & (p.level <= k)]
+        return q.groupby("env_id").cost.min() - best
+
+    for r in rows.itertuples():
+        d = (loss(r.method, r.surrogate, r.list_size) - loss("static", "none", r.list_size)).dropna()
+        assert len(d) == r.n, (r, len(d))
+        assert abs(d.mean() - r.diff) <= 1e-12 * max(1.0, abs(r.diff)), (r, d.mean())
+        assert ((d < 0).sum(), (d > 0).sum()) == (r.better, r.worse), r
+        assert r.ci_low <= r.ci_high, r
+checked["report.against_static"] = len(against)
+
+
 def text(xs):
     return [None if math.isnan(x) else repr(float(x)) for x in xs]
 
