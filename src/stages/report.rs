@@ -409,6 +409,18 @@ fn against_markdown(rows: &[AgainstRow], confidence: f64) -> String {
                 == (r.method, r.surrogate, r.list_size, split)
         })
     };
+    // Four decimals, as the other tables, unless the differences are small (case A's losses
+    // are of order 1e-3): then enough for two significant digits of the largest.
+    let largest = rows
+        .iter()
+        .map(|r| r.diff.abs())
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    let dec = if largest > 0.0 && largest < 0.01 {
+        ((-largest.log10()).ceil() as usize + 2).min(8)
+    } else {
+        4
+    };
     let mut keys: Vec<&AgainstRow> = rows.iter().filter(|r| r.split == Split::Test).collect();
     keys.sort_by_key(|r| {
         (
@@ -423,11 +435,14 @@ fn against_markdown(rows: &[AgainstRow], confidence: f64) -> String {
         );
         let cells = |o: Option<&AgainstRow>| match o {
             Some(o) if o.ci_low.is_nan() => (
-                format!("{:+.4}", o.diff),
+                format!("{:+.dec$}", o.diff),
                 format!("{} / {} of {}", o.better, o.worse, o.n),
             ),
             Some(o) => (
-                format!("{:+.4} [{:+.4}, {:+.4}]", o.diff, o.ci_low, o.ci_high),
+                format!(
+                    "{:+.dec$} [{:+.dec$}, {:+.dec$}]",
+                    o.diff, o.ci_low, o.ci_high
+                ),
                 format!("{} / {} of {}", o.better, o.worse, o.n),
             ),
             None => (String::new(), String::new()),
