@@ -188,20 +188,20 @@ pub struct Against {
 
 /// Every list of `losses` but the baseline's, the oracle's and `random`'s (an expectation),
 /// against `baseline`'s list of the same size; keys in [`RowKey`] order. A list size the
-/// baseline lacks, or an environment either list lacks, is left out. The interval's
-/// resampling is seeded by the row, so a report is the same every time.
+/// baseline lacks, or an environment either list lacks, is left out. Each row's
+/// resampling is seeded by `seed_of(key)`, so a row's interval depends on that row alone.
 pub fn against(
     losses: &RunLosses,
     baseline: Method,
     resamples: usize,
     confidence: f64,
+    seed_of: impl Fn(&RowKey) -> u64,
 ) -> Vec<Against> {
     losses
         .losses
         .iter()
         .filter(|((m, _, _), _)| !matches!(m, Method::Oracle | Method::Random) && *m != baseline)
-        .enumerate()
-        .filter_map(|(row, (&key, l))| {
+        .filter_map(|(&key, l)| {
             let base = losses.losses.get(&(baseline, None, key.2))?;
             let d: Vec<f64> = losses
                 .env_ids
@@ -214,7 +214,7 @@ pub fn against(
             Some(Against {
                 key,
                 diff: learn::mean(&d),
-                ci: learn::bootstrap_ci(&d, resamples, confidence, row as u64),
+                ci: learn::bootstrap_ci(&d, resamples, confidence, seed_of(&key)),
                 better: d.iter().filter(|&&x| x < 0.0).count(),
                 worse: d.iter().filter(|&&x| x > 0.0).count(),
                 n: d.len(),
@@ -294,7 +294,7 @@ mod tests {
             .insert((Method::Oracle, None, 1), HashMap::new());
         let size2 = (Method::Conseqopt, Some(Surrogate::Hinge), 2);
         losses.losses.insert(size2, [(0, 0.0)].into());
-        let rows = against(&losses, Method::Static, 500, 0.9);
+        let rows = against(&losses, Method::Static, 500, 0.9, |_| 7);
         assert_eq!(rows.len(), 1, "{rows:?}");
         let r = &rows[0];
         assert_eq!(r.key, key);
@@ -307,7 +307,7 @@ mod tests {
             "{lo} {hi}"
         );
         // The same rows every time (the resampling is seeded).
-        assert_eq!(against(&losses, Method::Static, 500, 0.9), rows);
+        assert_eq!(against(&losses, Method::Static, 500, 0.9, |_| 7), rows);
     }
 
     #[test]

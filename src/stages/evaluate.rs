@@ -80,7 +80,8 @@ struct List {
     levels: Vec<Vec<u32>>,
 }
 
-fn seed_for(seed: u64, parts: &[&str]) -> u64 {
+/// A bootstrap seed from the config's seed and a row's identity.
+pub(crate) fn seed_for(seed: u64, parts: &[&str]) -> u64 {
     let mut h = blake3::Hasher::new();
     h.update(&seed.to_le_bytes());
     for p in parts {

@@ -17,7 +17,7 @@ use std::fmt::Write;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::evaluate::EvaluateParams;
+use super::evaluate::{seed_for, EvaluateParams};
 use super::rows::{AgainstRow, LambdaRow, LevelRow, ListPredictionRow, MetricRow, ReportRow};
 use crate::compare;
 use crate::domains;
@@ -232,7 +232,7 @@ impl StageImpl for Report {
         let predictions = eval
             .table("predictions")
             .ok_or_else(|| StageError("evaluate has no predictions table".into()))?;
-        let against = against_static(predictions, &intervals)?;
+        let against = against_static(predictions, &intervals, job.resolved.seed)?;
         if !against.is_empty() {
             md.push_str(&against_markdown(&against, intervals.confidence));
         }
@@ -362,12 +362,29 @@ impl StageImpl for Report {
     }
 }
 
-/// `compare::against` the static list on test and on validation, as rows.
-fn against_static(predictions: &Table, p: &EvaluateParams) -> Result<Vec<AgainstRow>, StageError> {
+/// `compare::against` the static list on test and on validation, as rows; each row's
+/// resampling seeded by the config's seed and the row (as `evaluate` seeds its intervals).
+fn against_static(
+    predictions: &Table,
+    p: &EvaluateParams,
+    seed: u64,
+) -> Result<Vec<AgainstRow>, StageError> {
     let mut rows = Vec::new();
     for split in [Split::Test, Split::Validation] {
         let losses = compare::split_losses(predictions, split).map_err(StageError)?;
-        for a in compare::against(&losses, Method::Static, p.bootstrap, p.confidence) {
+        let seed_of = |&(m, s, k): &compare::RowKey| {
+            seed_for(
+                seed,
+                &[
+                    "against_static",
+                    m.as_str(),
+                    s.map_or("none", |s| s.as_str()),
+                    split.as_str(),
+                    &k.to_string(),
+                ],
+            )
+        };
+        for a in compare::against(&losses, Method::Static, p.bootstrap, p.confidence, seed_of) {
             let (ci_low, ci_high) = a.ci.unwrap_or((f64::NAN, f64::NAN));
             rows.push(AgainstRow {
                 method: a.key.0,
@@ -395,8 +412,11 @@ fn against_markdown(rows: &[AgainstRow], confidence: f64) -> String {
         "\n## Against the static list, environment by environment\n\n\
          The mean of each environment's loss minus the static list's (of the same size; \
          negative: the learned list is better), with a {:.0}% paired bootstrap interval, and how \
-         many environments it does better / worse on (the rest tie). An interval wholly below 0 \
-         is a difference beyond the split's sampling noise.\n",
+         many environments it does better / worse on (the rest tie). On test, an interval wholly \
+         below 0 is a difference beyond the split's sampling noise. Validation chose each level's \
+         lambda (and marginals and bias) while the static list was fitted on train alone, so the \
+         validation columns lean towards the learned lists: read them as the evidence the \
+         choices were made on, not as a second test.\n",
         confidence * 100.0
     );
     let _ = writeln!(
@@ -417,9 +437,18 @@ fn against_markdown(rows: &[AgainstRow], confidence: f64) -> String {
         .filter(|x| x.is_finite())
         .fold(0.0, f64::max);
     let dec = if largest > 0.0 && largest < 0.01 {
-        ((-largest.log10()).ceil() as usize + 2).min(8)
+        ((-largest.log10()).floor() as usize + 2).min(8)
     } else {
         4
+    };
+    // A nonzero value that would print as 0 at those decimals (an interval's end just
+    // below or above 0) is written in scientific notation, so its side of 0 shows.
+    let num = |v: f64| {
+        if v != 0.0 && v.abs() < 0.5 * 10f64.powi(-(dec as i32)) {
+            format!("{v:+.1e}")
+        } else {
+            format!("{v:+.dec$}")
+        }
     };
     let mut keys: Vec<&AgainstRow> = rows.iter().filter(|r| r.split == Split::Test).collect();
     keys.sort_by_key(|r| {
@@ -435,14 +464,11 @@ fn against_markdown(rows: &[AgainstRow], confidence: f64) -> String {
         );
         let cells = |o: Option<&AgainstRow>| match o {
             Some(o) if o.ci_low.is_nan() => (
-                format!("{:+.dec$}", o.diff),
+                num(o.diff),
                 format!("{} / {} of {}", o.better, o.worse, o.n),
             ),
             Some(o) => (
-                format!(
-                    "{:+.dec$} [{:+.dec$}, {:+.dec$}]",
-                    o.diff, o.ci_low, o.ci_high
-                ),
+                format!("{} [{}, {}]", num(o.diff), num(o.ci_low), num(o.ci_high)),
                 format!("{} / {} of {}", o.better, o.worse, o.n),
             ),
             None => (String::new(), String::new()),

@@ -63,8 +63,15 @@ assert set(j["split"].unique()) == {"train", "validation", "test"}
 # predictions: per environment, min cost over levels 1..k minus the oracle's cost, the
 # learned list's minus the static list's.
 against = pd.read_parquet(paths["report"] / "against_static.parquet")
-assert len(against) > 0
 preds = pd.read_parquet(paths["evaluate"] / "predictions.parquet")
+# Exactly one row per learned list (every method with predictions but the oracle and the
+# static list itself), list size and split (test, validation).
+learned = preds[~preds.method.isin(["oracle", "static"])][["method", "surrogate"]].drop_duplicates()
+budget = int(preds.level.max())
+want = {(m, s, k, split) for m, s in learned.itertuples(index=False)
+        for k in range(1, budget + 1) for split in ("test", "validation")}
+have = list(zip(against.method, against.surrogate, against.list_size, against.split))
+assert len(have) == len(set(have)) and set(have) == want, (sorted(have), sorted(want))
 for split, rows in against.groupby("split"):
     p = preds[preds.split == split]
     best = p[p.method == "oracle"].groupby("env_id").cost.min()
@@ -78,7 +85,8 @@ for split, rows in against.groupby("split"):
         assert len(d) == r.n, (r, len(d))
         assert abs(d.mean() - r.diff) <= 1e-12 * max(1.0, abs(r.diff)), (r, d.mean())
         assert ((d < 0).sum(), (d > 0).sum()) == (r.better, r.worse), r
-        assert r.ci_low <= r.ci_high, r
+        # A percentile interval of resampled means lies within the differences' range.
+        assert d.min() <= r.ci_low <= r.ci_high <= d.max(), r
 checked["report.against_static"] = len(against)
 
 
