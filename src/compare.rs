@@ -34,12 +34,12 @@ type LevelCosts = HashMap<u32, Vec<(u32, f64)>>;
 /// The test losses of every method in an `evaluate` predictions table (the methods it
 /// lists: learned, static, oracle; `random` is an expectation and has no predictions).
 pub fn run_losses(predictions: &Table) -> Result<RunLosses, String> {
-    split_losses(predictions, Split::Test)
+    let rows = ListPredictionRow::from_table(predictions).map_err(|e| e.to_string())?;
+    split_losses(&rows, Split::Test)
 }
 
-/// [`run_losses`] on another split.
-pub fn split_losses(predictions: &Table, split: Split) -> Result<RunLosses, String> {
-    let rows = ListPredictionRow::from_table(predictions).map_err(|e| e.to_string())?;
+/// [`run_losses`] on any split, from the predictions table's rows.
+pub fn split_losses(rows: &[ListPredictionRow], split: Split) -> Result<RunLosses, String> {
     let mut best: HashMap<u32, f64> = HashMap::new();
     let mut env_ids = Vec::new();
     // Per method: env -> cost of each level, in level order.

@@ -733,16 +733,13 @@ fn status_calls_what_a_run_in_progress_will_compute_running() {
     assert_eq!(other.stdout().lines().count(), table.lines().count());
     assert!(!other.stdout().contains("running"), "{}", other.stdout());
     // A sharded stage (the job file a Slurm run writes) says how far its shards are.
+    let status_shows = |line: &str| {
+        let status = p.lp(&["status", "configs/s.yaml"]);
+        assert!(status.stdout().contains(line), "{}", status.stdout());
+    };
     let costs = key_of(&p, "costs", &[]);
     write_costs_job(&p, &costs, 3);
-    let status = p.lp(&["status", "configs/s.yaml"]);
-    assert!(
-        status
-            .stdout()
-            .contains("costs            running (0/3 shards)"),
-        "{}",
-        status.stdout()
-    );
+    status_shows("costs            running (0/3 shards)");
     let (code, stderr) = run.finish(Duration::from_secs(120));
     assert_eq!(code, 0, "{stderr}");
     let after = p.lp(&["status", "configs/s.yaml"]);
@@ -754,12 +751,5 @@ fn status_calls_what_a_run_in_progress_will_compute_running() {
     );
     // With no run computing it, a stage whose shards are partly there is `partial`.
     std::fs::remove_dir_all(p.dir.join(format!("artifacts/objects/{costs}"))).unwrap();
-    let status = p.lp(&["status", "configs/s.yaml"]);
-    assert!(
-        status
-            .stdout()
-            .contains("costs            partial (0/3 shards)"),
-        "{}",
-        status.stdout()
-    );
+    status_shows("costs            partial (0/3 shards)");
 }

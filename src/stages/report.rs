@@ -232,7 +232,8 @@ impl StageImpl for Report {
         let predictions = eval
             .table("predictions")
             .ok_or_else(|| StageError("evaluate has no predictions table".into()))?;
-        let against = against_static(predictions, &intervals, job.resolved.seed)?;
+        let predictions = ListPredictionRow::from_table(predictions)?;
+        let against = against_static(&predictions, &intervals, job.resolved.seed)?;
         if !against.is_empty() {
             md.push_str(&against_markdown(&against, intervals.confidence));
         }
@@ -328,7 +329,7 @@ impl StageImpl for Report {
         // Figures: environments the list solves better than its first level.
         if params.figures > 0 {
             let costs = job.input("costs")?.data();
-            if let Some(fig) = figures(job, eval, sample, library, costs, params.figures)? {
+            if let Some(fig) = figures(job, &predictions, sample, library, costs, params.figures)? {
                 files.push(("figures.png".to_string(), fig.0));
                 let _ = writeln!(
                     md,
@@ -365,7 +366,7 @@ impl StageImpl for Report {
 /// `compare::against` the static list on test and on validation, as rows; each row's
 /// resampling seeded by the config's seed and the row (as `evaluate` seeds its intervals).
 fn against_static(
-    predictions: &Table,
+    predictions: &[ListPredictionRow],
     p: &EvaluateParams,
     seed: u64,
 ) -> Result<Vec<AgainstRow>, StageError> {
@@ -463,10 +464,6 @@ fn against_markdown(rows: &[AgainstRow], confidence: f64) -> String {
             |l| l.1.to_string(),
         );
         let cells = |o: Option<&AgainstRow>| match o {
-            Some(o) if o.ci_low.is_nan() => (
-                num(o.diff),
-                format!("{} / {} of {}", o.better, o.worse, o.n),
-            ),
             Some(o) => (
                 format!("{} [{}, {}]", num(o.diff), num(o.ci_low), num(o.ci_high)),
                 format!("{} / {} of {}", o.better, o.worse, o.n),
@@ -613,7 +610,7 @@ fn lambda_chart(
 /// it), then the ones where later levels helped most. Returns the PNG and a caption.
 fn figures(
     job: &Job,
-    eval: &crate::pipeline::stage::Artifact,
+    pred: &[ListPredictionRow],
     sample: &Table,
     library: &Table,
     costs: &Table,
@@ -634,10 +631,6 @@ fn figures(
     let Some(domain) = domains::lookup(&job.resolved.domain) else {
         return Ok(None);
     };
-    let Some(pred) = eval.table("predictions") else {
-        return Ok(None);
-    };
-    let pred = ListPredictionRow::from_table(pred)?;
     let hinge = Some(Surrogate::Hinge);
     let surrogate = if pred
         .iter()
