@@ -118,6 +118,33 @@ fn compare_pairs_runs_on_their_shared_test_environments() {
     let u = json(&p, &["a", "a9", "--unpaired"]);
     assert_eq!(u["paired"], false);
     assert!(u["rows"][0]["diff"][0]["ci_low"].is_null());
+    // Unpaired runs with test sets of different sizes: each run's count is said.
+    let a25 = ["sample.n_test=25", "name=a25"];
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/a.yaml",
+        "--set",
+        a25[0],
+        "--set",
+        a25[1],
+    ])
+    .ok();
+    let md = p.lp(&["compare", "a", "a25", "--unpaired"]);
+    md.ok();
+    assert!(
+        md.stdout()
+            .contains("(30 / 25 environments; test sets differ: unpaired)"),
+        "{}",
+        md.stdout()
+    );
+    // A recorded run whose artifacts are gone: the hint is its own command, overrides too.
+    std::fs::remove_dir_all(p.artifact_dir("configs/a.yaml", "evaluate", &a25[..])).unwrap();
+    p.lp(&["compare", "a", "a25"]).fails(
+        2,
+        "a25: its artifacts are not in the cache; `lp run configs/a.yaml --set \
+         sample.n_test=25 --set name=a25` computes them",
+    );
     // Bad input.
     p.lp(&["compare", "a"]).fails(2, "at least two runs");
     p.lp(&["compare", "a", "nope"]).fails(

@@ -309,6 +309,13 @@ fn predict_refuses_bad_input_with_exit_2() {
             "- {env_id: 1, obs: [1, 0, 0, 0]}\n- {obs: [0, 1, 0, 0]}\n",
             "k.yaml: environment 2: its position makes it env_id 1, which k.yaml: environment 1 also has",
         ),
+        (
+            // Finite, but the scores overflow: no element can be predicted.
+            "o.yaml",
+            "obs: [1e308, 1e308, 0, 0]\n",
+            "o.yaml: level 1 of conseqopt/hinge: scores (the features are too far outside the \
+             training range): non-finite value",
+        ),
     ];
     for (name, text, needle) in cases {
         p.write(name, text);
@@ -341,6 +348,8 @@ fn predict_refuses_bad_input_with_exit_2() {
     to("envs.parquet", "./envs.parquet").fails(2, "--out ./envs.parquet is the --env file");
     assert_eq!(std::fs::read(&envs).unwrap(), before, "the input was kept");
     to("ok.yaml", "no/such/p.parquet").fails(2, "--out no/such/p.parquet: no such folder no/such");
+    std::fs::create_dir_all(p.dir.join("dir.parquet")).unwrap();
+    to("ok.yaml", "dir.parquet").fails(2, "--out dir.parquet is a folder");
     // A device that never ends (it used to fill memory) and a folder.
     p.lp(&["predict", "configs/s.yaml", "--env", "/dev/zero"])
         .fails(

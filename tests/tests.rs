@@ -118,6 +118,35 @@ fn an_override_reruns_only_downstream_stages() {
             "{s} not reused (in-sample marginals)"
         );
     }
+    // Nor does their number matter then: the same keys, and no check against n_train.
+    let ins3 = p.keys(
+        "configs/s.yaml",
+        &["train.marginals=in_sample", "train.folds=3"],
+    );
+    assert_eq!(
+        ins3, ins,
+        "train.folds changed keys under in-sample marginals"
+    );
+    let few = [
+        "--set",
+        "sample.n_train=3",
+        "--set",
+        "train.marginals=in_sample",
+    ];
+    p.lp(&[&["status", "configs/s.yaml"][..], &few[..]].concat())
+        .ok();
+    p.lp(&[
+        "status",
+        "configs/s.yaml",
+        "--set",
+        "sample.n_train=3",
+        "--set",
+        "train.marginals=out_of_fold",
+    ])
+    .fails(
+        2,
+        "train.folds: is 5, more than the 3 training environments",
+    );
     // A change upstream changes the keys of everything below it.
     let seeded = p.keys("configs/s.yaml", &["seed=4"]);
     let changed: Vec<&str> = seeded

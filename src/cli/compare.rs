@@ -117,7 +117,7 @@ fn run_column(store: &Store, target: &str) -> Result<Col, Failure> {
     };
     Ok(Col {
         label: target.to_string(),
-        what: format!("`lp run {}`", rec.config),
+        what: format!("`{}`", super::run_command_of(&rec.config, &rec.set)),
         evaluate: get("evaluate")?,
         sample: get("sample")?,
         split: get("split")?,
@@ -244,14 +244,21 @@ pub fn cmd_compare(
         });
         serde_json::to_string_pretty(&v).map_err(failed)? + "\n"
     } else {
+        let envs = if paired {
+            format!("{} environments, shared", first_envs.n_rows())
+        } else {
+            // Each run's own count, in the order of the columns.
+            let mut counts = Vec::with_capacity(cols.len());
+            for c in &cols {
+                counts.push(test_envs(&store, c)?.n_rows().to_string());
+            }
+            format!(
+                "{} environments; test sets differ: unpaired",
+                counts.join(" / ")
+            )
+        };
         format!(
-            "Test mean loss ({} environments{}).\n\n{}",
-            first_envs.n_rows(),
-            if paired {
-                ", shared"
-            } else {
-                "; test sets differ: unpaired"
-            },
+            "Test mean loss ({envs}).\n\n{}",
             compare::markdown(&labels, &rows, paired, args.confidence)
         )
     };

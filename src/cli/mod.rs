@@ -406,7 +406,7 @@ fn cmd_run(
         &store,
         registry,
         &reporter,
-        &cfg.path,
+        (&cfg.path, &args.set),
         &project.reports(),
         n_threads,
         exec.as_ref(),
@@ -438,6 +438,11 @@ fn cmd_run(
 /// The `lp run` command line that computes what `args` names (its overrides included),
 /// quoted for a POSIX shell so that it can be pasted: for the messages that suggest it.
 fn run_command(args: &ConfigArgs) -> String {
+    run_command_of(&args.config.display().to_string(), &args.set)
+}
+
+/// [`run_command`] of a config path and its `--set` overrides.
+pub(crate) fn run_command_of(config: &str, set: &[String]) -> String {
     let word = |w: &str| {
         let plain = !w.is_empty()
             && w.chars()
@@ -448,8 +453,8 @@ fn run_command(args: &ConfigArgs) -> String {
             lp::pipeline::slurm::quote(w)
         }
     };
-    let mut s = format!("lp run {}", word(&args.config.display().to_string()));
-    for o in &args.set {
+    let mut s = format!("lp run {}", word(config));
+    for o in set {
         s.push_str(&format!(" --set {}", word(o)));
     }
     s

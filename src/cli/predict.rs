@@ -62,6 +62,12 @@ pub fn cmd_predict(
                 out.display()
             )));
         }
+        if out.is_dir() {
+            return Err(usage(format!(
+                "--out {} is a folder; name the Parquet file to write",
+                out.display()
+            )));
+        }
         if same_file(out, &args.env) {
             return Err(usage(format!(
                 "--out {} is the --env file: writing the predictions would overwrite the \

@@ -221,4 +221,17 @@ pub trait Domain: Send + Sync {
         let _ = p;
         Ok(())
     }
+
+    /// Checks that the library, costs and features params agree with each other, for
+    /// what a mismatch would otherwise fail in a stage, after the stages before it had
+    /// run. Error paths are from the config's top (`costs.n_waypoints`).
+    fn check_sections(
+        &self,
+        library: &Self::LibraryParams,
+        costs: &Self::CostParams,
+        features: &Self::FeatureParams,
+    ) -> Result<(), ParamError> {
+        let _ = (library, costs, features);
+        Ok(())
+    }
 }

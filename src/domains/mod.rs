@@ -60,6 +60,14 @@ pub trait AnyDomain: Send + Sync {
     /// The library size the resolved `library` params give, when known before
     /// the library is built (checks `train.budget` up front).
     fn library_size(&self, library_params: &Value) -> Option<usize>;
+    /// See [`Domain::check_sections`], on the resolved sections (sections that do not
+    /// parse are left to their own checks).
+    fn check_sections(
+        &self,
+        library: &Value,
+        costs: &Value,
+        features: &Value,
+    ) -> Result<(), ParamError>;
     /// See [`Domain::figure`]; `cost_params` are the resolved `costs` section.
     fn figure(
         &self,
@@ -117,6 +125,18 @@ impl<D: Domain> AnyDomain for D {
 
     fn library_size(&self, library_params: &Value) -> Option<usize> {
         Domain::library_size(self, &parse(library_params).ok()?)
+    }
+
+    fn check_sections(
+        &self,
+        library: &Value,
+        costs: &Value,
+        features: &Value,
+    ) -> Result<(), ParamError> {
+        match (parse(library), parse(costs), parse(features)) {
+            (Ok(l), Ok(c), Ok(f)) => Domain::check_sections(self, &l, &c, &f),
+            _ => Ok(()),
+        }
     }
 
     fn resolve(&self, stage: DomainStage, section: Value) -> Result<Value, ParamError> {

@@ -135,6 +135,15 @@ impl Scorer {
         } else {
             out.chunks_mut(chunk * l).enumerate().for_each(score_chunk);
         }
+        // Finite features can still overflow once standardised and weighted (a value of
+        // 1e308 where training saw values near 1): no element can be predicted from those.
+        if let Some(k) = out.iter().position(|s| !s.is_finite()) {
+            return Err(LearnError::NonFinite {
+                what: "scores (the features are too far outside the training range)",
+                index: rows[k / l],
+                value: out[k],
+            });
+        }
         Ok(out)
     }
 

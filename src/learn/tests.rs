@@ -1042,6 +1042,31 @@ fn scorer_roundtrip_and_centred_scores() {
 }
 
 #[test]
+fn scores_that_overflow_are_an_error_naming_the_row() {
+    // Finite features so far outside the training range that the scores overflow.
+    let std = Standardizer {
+        mean: vec![0.0; 2],
+        scale: vec![1.0; 2],
+    };
+    let s = Scorer::new(
+        FeatureKind::Env,
+        2,
+        std,
+        vec![1.0, 1.0, 0.0, -1.0, -1.0, 0.0],
+    )
+    .unwrap();
+    let x = [1.0, 2.0, 1e308, 1e308];
+    let phi = Phi::Env { n: 2, d: 2, x: &x };
+    assert_eq!(s.scores(&phi, &[0]).unwrap(), vec![3.0, -3.0]);
+    match s.scores(&phi, &[0, 1]) {
+        Err(LearnError::NonFinite { index, value, .. }) => {
+            assert_eq!((index, value), (1, f64::INFINITY))
+        }
+        other => panic!("expected non-finite scores, got {other:?}"),
+    }
+}
+
+#[test]
 fn appended_features_hand_checked() {
     // n = 1, l = 3, d = 2.
     let x = [0.0, 1.0, 2.0, 5.0, -1.0, 3.0];

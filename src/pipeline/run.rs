@@ -77,8 +77,9 @@ pub struct Summary {
     pub published: Option<PathBuf>,
 }
 
-/// The record a run of this DAG writes: its run id and every (instance, key).
-pub fn run_record(dag: &Dag, config_path: &Path) -> RunRecord {
+/// The record a run of this DAG writes: its run id and every (instance, key), and the
+/// command (`config_path` with the `--set` overrides `set`) that ran it.
+pub fn run_record(dag: &Dag, (config_path, set): (&Path, &[String])) -> RunRecord {
     let stages: Vec<(String, String)> = dag
         .nodes
         .iter()
@@ -96,6 +97,7 @@ pub fn run_record(dag: &Dag, config_path: &Path) -> RunRecord {
         name: dag.resolved.name.clone(),
         run_id,
         config: config_path.display().to_string(),
+        set: set.to_vec(),
         finished_unix: 0,
         finished_unix_ms: 0,
         stages,
@@ -132,13 +134,13 @@ pub fn run(
     store: &Store,
     registry: &dyn Registry,
     observer: &dyn Observer,
-    config_path: &Path,
+    command: (&Path, &[String]),
     reports_root: &Path,
     threads: usize,
     executor: &dyn Executor,
 ) -> Result<Summary, RunError> {
     let n = dag.nodes.len();
-    let mut record = run_record(dag, config_path);
+    let mut record = run_record(dag, command);
     let active = Mutex::new(store.begin_run(&record)?);
     let ctx = &RunContext {
         executor,

@@ -220,9 +220,44 @@ fn parse_yaml(path: &Path, source: &str) -> Result<Value, SpecError> {
             }
         }
         let loc = e.location().map(|l| (l.line(), l.column()));
+        if msg.contains("u128") || msg.contains("i128") {
+            // The parser's words for an integer beyond 64 bits.
+            return SpecError::new(path, "a number too large: integers must be below 2^64").at(loc);
+        }
         SpecError::new(path, format!("malformed YAML: {e}")).at(loc)
     })?;
-    yaml_to_json(yaml).map_err(|e| SpecError::new(path, e))
+    let mut keys = Vec::new();
+    to_json(yaml, &mut keys).map_err(|(at, e)| {
+        let keys: Vec<&str> = at.iter().filter_map(|k| k.key.as_deref()).collect();
+        if at.is_empty() {
+            return SpecError::new(path, e);
+        }
+        let line = locate(source, &keys);
+        SpecError::new(path, format!("{}: {e}", KeyPath(&at))).at(line)
+    })
+}
+
+/// One step of the path to a value inside a YAML document: a mapping key or a list index.
+#[derive(Clone, Debug)]
+struct PathStep {
+    key: Option<String>,
+    index: usize,
+}
+
+/// A value's path as written in messages: `train.lambdas[0]`.
+struct KeyPath<'a>(&'a [PathStep]);
+
+impl fmt::Display for KeyPath<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, step) in self.0.iter().enumerate() {
+            match &step.key {
+                Some(k) if i == 0 => write!(f, "{k}")?,
+                Some(k) => write!(f, ".{k}")?,
+                None => write!(f, "[{}]", step.index)?,
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A `--set key=value` override; the value is parsed as YAML (`[0.1, 1]`, `50`, `hinge`).
@@ -301,7 +336,23 @@ pub(crate) fn yaml_key(k: &serde_yaml_ng::Value) -> Result<String, String> {
 
 /// Converts YAML to JSON values (params are JSON-shaped: string keys, no tags).
 pub fn yaml_to_json(v: serde_yaml_ng::Value) -> Result<Value, String> {
+    to_json(v, &mut Vec::new()).map_err(|(at, e)| {
+        if at.is_empty() {
+            e
+        } else {
+            format!("{}: {e}", KeyPath(&at))
+        }
+    })
+}
+
+/// [`yaml_to_json`], with the path to the offending value on error (`path` is the path to
+/// `v` on entry, restored on success).
+fn to_json(
+    v: serde_yaml_ng::Value,
+    path: &mut Vec<PathStep>,
+) -> Result<Value, (Vec<PathStep>, String)> {
     use serde_yaml_ng::Value as Y;
+    let fail = |path: &Vec<PathStep>, e: String| (path.clone(), e);
     Ok(match v {
         Y::Null => Value::Null,
         Y::Bool(b) => Value::Bool(b),
@@ -314,21 +365,39 @@ pub fn yaml_to_json(v: serde_yaml_ng::Value) -> Result<Value, String> {
                 let f = n.as_f64().unwrap_or(f64::NAN);
                 serde_json::Number::from_f64(f)
                     .map(Value::Number)
-                    .ok_or_else(|| format!("number {f} is not finite"))?
+                    .ok_or_else(|| fail(path, format!("number {f} is not finite")))?
             }
         }
         Y::String(s) => Value::String(s),
-        Y::Sequence(s) => Value::Array(s.into_iter().map(yaml_to_json).collect::<Result<_, _>>()?),
+        Y::Sequence(s) => {
+            let mut out = Vec::with_capacity(s.len());
+            for (index, v) in s.into_iter().enumerate() {
+                path.push(PathStep { key: None, index });
+                out.push(to_json(v, path)?);
+                path.pop();
+            }
+            Value::Array(out)
+        }
         Y::Mapping(m) => {
             let mut out = Map::new();
             for (k, v) in m {
-                let key = yaml_key(&k)
-                    .map_err(|what| format!("a mapping key is {what}; keys must be plain names"))?;
-                out.insert(key, yaml_to_json(v)?);
+                let key = yaml_key(&k).map_err(|what| {
+                    fail(
+                        path,
+                        format!("a mapping key is {what}; keys must be plain names"),
+                    )
+                })?;
+                path.push(PathStep {
+                    key: Some(key.clone()),
+                    index: 0,
+                });
+                let value = to_json(v, path)?;
+                path.pop();
+                out.insert(key, value);
             }
             Value::Object(out)
         }
-        Y::Tagged(t) => return Err(format!("YAML tag {} is not supported", t.tag)),
+        Y::Tagged(t) => return Err(fail(path, format!("YAML tag {} is not supported", t.tag))),
     })
 }
 
@@ -560,7 +629,12 @@ pub fn check_name(name: &str) -> Result<(), String> {
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
         && !name.starts_with('.');
-    if ok {
+    if ok && name.ends_with(".sweep") {
+        Err(format!(
+            "`name` {name:?} ends in `.sweep`, which is kept for sweeps' reports \
+             (`lp run CONFIG --sweep ...` writes reports/<name>.sweep/)"
+        ))
+    } else if ok {
         Ok(())
     } else {
         Err(format!(
@@ -602,8 +676,14 @@ fn read_source(path: &Path, what: &str) -> Result<String, SpecError> {
         };
         SpecError::new(path, why)
     })?;
-    String::from_utf8(bytes)
-        .map_err(|e| SpecError::new(path, format!("cannot read {what}: not UTF-8 text ({e})")))
+    let mut text = String::from_utf8(bytes)
+        .map_err(|e| SpecError::new(path, format!("cannot read {what}: not UTF-8 text ({e})")))?;
+    // A UTF-8 byte-order mark (some editors write one) is not part of the YAML: left in,
+    // the parser reads it as a document of its own.
+    if text.starts_with('\u{feff}') {
+        text.drain(..'\u{feff}'.len_utf8());
+    }
+    Ok(text)
 }
 
 /// Serialises JSON with object keys sorted at every level: the canonical form the
@@ -876,6 +956,9 @@ mod tests {
             e.contains("is 101 characters long; a name may have at most 100"),
             "{e}"
         );
+        assert!(check_name("ci-seeds2d.seed-3").is_ok());
+        let e = check_name("ci-seeds2d.sweep").unwrap_err();
+        assert!(e.contains("kept for sweeps"), "{e}");
         let e = check_name("a/b").unwrap_err();
         assert!(e.contains("must be a plain name"), "{e}");
     }
@@ -910,6 +993,39 @@ mod tests {
             find_duplicate_key("top: 1\nlist:\n  - a: 1\n    a: 2\n"),
             Some((4, 5, "a".into()))
         );
+    }
+
+    #[test]
+    fn non_finite_and_too_large_numbers_are_placed_at_their_key() {
+        let p = Path::new("c.yaml");
+        let src = "domain: x\ntrain:\n  lambdas: [0.1, .nan]\n";
+        let e = Config::parse(p, src.into(), &[], SECTIONS).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.yaml:3:3: train.lambdas[1]: number NaN is not finite"
+        );
+        let e = Config::parse(p, "domain: x\nseed: .inf\n".into(), &[], SECTIONS).unwrap_err();
+        assert_eq!(e.to_string(), "c.yaml:2:1: seed: number inf is not finite");
+        let src = "domain: x\nsample:\n  n_train: 18446744073709551616\n";
+        let e = Config::parse(p, src.into(), &[], SECTIONS).unwrap_err();
+        assert_eq!(e.line.map(|l| l.0), Some(3), "{e}");
+        assert_eq!(e.message, "a number too large: integers must be below 2^64");
+        // The largest integer still parses (and is then the section's to judge).
+        let src = "domain: x\nsample:\n  n_train: 18446744073709551615\n";
+        assert!(Config::parse(p, src.into(), &[], SECTIONS).is_ok());
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_not_part_of_the_config() {
+        let dir = std::env::temp_dir().join(format!("lp-bom-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bom.yaml");
+        std::fs::write(&path, b"\xef\xbb\xbfdomain: x\nseed: 3\n").unwrap();
+        let source = read_source(&path, "config").unwrap();
+        assert_eq!(source, "domain: x\nseed: 3\n");
+        let cfg = Config::parse(&path, source, &[], SECTIONS).unwrap();
+        assert_eq!((cfg.domain.as_str(), cfg.seed), ("x", 3));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -117,8 +117,16 @@ impl Registry for Stages {
                 ));
             }
         }
-        let folds = resolved.section("train")["folds"].as_u64().unwrap_or(0);
-        if let Some(n) = sample.get("n_train").and_then(Value::as_u64) {
+        // Folds are fitted only for out-of-fold marginals; unused, their number is free.
+        let train = resolved.section("train");
+        let folds = train["folds"].as_u64().unwrap_or(0);
+        let oof_name = crate::learn::Marginals::OutOfFold.as_str();
+        let oof = match &train["marginals"] {
+            Value::String(m) => m == oof_name,
+            Value::Array(ms) => ms.iter().any(|m| m == oof_name),
+            _ => true,
+        };
+        if let (true, Some(n)) = (oof, sample.get("n_train").and_then(Value::as_u64)) {
             if folds > n {
                 return Err(ParamError::new(
                     "train.folds",
@@ -141,6 +149,10 @@ impl Registry for Stages {
                 ));
             }
         }
-        Ok(())
+        dom.check_sections(
+            &resolved.section("library"),
+            &resolved.section("costs"),
+            &resolved.section("features"),
+        )
     }
 }

@@ -196,6 +196,15 @@ impl Params for TrainParams {
                 format!("{bad} is not a positive number"),
             ));
         }
+        if let Some(bad) = self.bias.iter().find(|b| **b > MAX_BIAS) {
+            return Err(ParamError::new(
+                "bias",
+                format!(
+                    "{bad} is more than {MAX_BIAS}: next to standardised features (of order 1) \
+                     such a feature makes the fit degenerate"
+                ),
+            ));
+        }
         if self.folds < 2 {
             return Err(ParamError::new(
                 "folds",
@@ -217,6 +226,10 @@ impl TrainParams {
         }
     }
 }
+
+/// The largest `train.bias` value (the standardised features are of order 1; case C
+/// tried 40).
+const MAX_BIAS: f64 = 1e6;
 
 /// The longest list lp trains: far beyond any library a case study uses, and a
 /// bound that keeps the DAG of levels (level k reads levels 1..k-1) small.
@@ -322,10 +335,16 @@ impl StageImpl for TrainLevel {
         let mut train = resolved.section("train");
         let level = level.unwrap_or(1);
         let params: Option<TrainParams> = serde_json::from_value(train.clone()).ok();
-        let last = params
-            .is_some_and(|p| level >= p.budget && p.marginals.contains(&Marginals::OutOfFold));
+        let oof = params
+            .as_ref()
+            .is_some_and(|p| p.marginals.contains(&Marginals::OutOfFold));
+        let last = oof && params.is_some_and(|p| level >= p.budget);
         if let Some(m) = train.as_object_mut() {
             m.remove("budget");
+            // Without out-of-fold marginals no level fits folds: their number changes nothing.
+            if !oof {
+                m.remove("folds");
+            }
         }
         if last {
             json!({ "train": train, "level": level, "last": true })
@@ -361,7 +380,7 @@ impl StageImpl for TrainLevel {
         let oof = |m: Method, s: Option<Surrogate>| -> Vec<Vec<u32>> {
             previous_oof.get(&(m, s)).cloned().unwrap_or_default()
         };
-        if params.folds > train_rows.len() {
+        if params.marginals.contains(&Marginals::OutOfFold) && params.folds > train_rows.len() {
             return Err(StageError(format!(
                 "train.folds is {}, more than the {} training environments",
                 params.folds,

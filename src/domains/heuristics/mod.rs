@@ -158,10 +158,13 @@ impl Params for LibraryParams {
                 "must be at least 1 when library.include_no_heuristic is false",
             ));
         }
-        if self.n_attractors >= u32::MAX as usize {
+        if self.n_attractors > MAX_ATTRACTORS {
             return Err(ParamError::new(
                 "n_attractors",
-                format!("must be below 2^32, got {}", self.n_attractors),
+                format!(
+                    "must be at most {MAX_ATTRACTORS}, got {}",
+                    self.n_attractors
+                ),
             ));
         }
         Ok(())
@@ -311,12 +314,25 @@ impl Params for FeatureParams {
                 return Err(ParamError::new(key, "must be at least 1"));
             }
         }
-        self.dim().map(|_| ()).map_err(|e| match e {
+        let dim = self.dim().map_err(|e| match e {
             DomainError::Param(m) => m,
             other => ParamError::whole(other.to_string()),
-        })
+        })?;
+        if dim > MAX_FEATURE_DIM {
+            return Err(ParamError::whole(format!(
+                "the HoG has {dim} dimensions (from px_per_unit, cell_rows, cell_cols, block \
+                 and bins); at most {MAX_FEATURE_DIM} are allowed (the paper's is 1620)"
+            )));
+        }
+        Ok(())
     }
 }
+
+/// Upper bounds far above any useful problem (the paper has 99 attractors and 1620 HoG
+/// dimensions), so that a mistyped value fails before the stages allocate for it: the
+/// costs table holds `n x L` values and the features `n x d`.
+const MAX_ATTRACTORS: usize = 100_000;
+const MAX_FEATURE_DIM: usize = 100_000;
 
 fn check<P: Params>(p: &P) -> Result<(), DomainError> {
     p.validate().map_err(DomainError::Param)

@@ -157,11 +157,20 @@ fn defaults_are_the_papers_and_bad_params_name_their_key() {
     bad(
         FeatureParams {
             cell_rows: 400,
-            ..f
+            ..f.clone()
         }
         .validate(),
         "",
     );
+    // Sizes far beyond any use fail here, before a stage allocates for them.
+    let e = FeatureParams { bins: 100_000, ..f }.validate().unwrap_err();
+    assert!(e.message.contains("the HoG has 18000000 dimensions"), "{e}");
+    let lib = |n_attractors| LibraryParams {
+        n_attractors,
+        include_no_heuristic: true,
+    };
+    assert!(lib(100_000).validate().is_ok());
+    bad(lib(100_001).validate(), "n_attractors");
     // An unknown connectivity names its key and the accepted values.
     let e =
         crate::params::parse_params::<CostParams>(serde_json::json!({"connectivity": "diagonal"}))

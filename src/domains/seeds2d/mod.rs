@@ -185,6 +185,38 @@ impl Domain for Seeds2d {
         Some(p.size as usize)
     }
 
+    /// The seeds have `library.chomp.n_waypoints` waypoints: the costs' CHOMP must
+    /// optimise as many, and the features' stride must sample at least one.
+    fn check_sections(
+        &self,
+        library: &LibraryParams,
+        costs: &CostParams,
+        features: &FeatureParams,
+    ) -> Result<(), ParamError> {
+        let n = library.chomp.n_waypoints;
+        if costs.n_waypoints != n {
+            return Err(ParamError::new(
+                "costs.n_waypoints",
+                format!(
+                    "is {}, but the library's seeds have {n} waypoints \
+                     (library.chomp.n_waypoints)",
+                    costs.n_waypoints
+                ),
+            ));
+        }
+        if features::n_samples(n as usize, features.stride as usize) == 0 {
+            return Err(ParamError::new(
+                "features.stride",
+                format!(
+                    "is {}, more than the seeds' {n} waypoints (library.chomp.n_waypoints): \
+                     no waypoint would be sampled",
+                    features.stride
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn sample(&self, p: &SampleParams, seed: u64) -> Result<Table, DomainError> {
         crate::domains::Params::validate(p).map_err(DomainError::Param)?;
         let sizes = p.sizes();
@@ -229,6 +261,17 @@ impl Domain for Seeds2d {
             let c = r.tuples::<2>("centers", "x, y")?;
             if c.is_empty() {
                 return Err(r.error("centers", "needs at least one square"));
+            }
+            // A sampled environment has up to MAX_SQUARES random squares and the fixed one.
+            if c.len() > params::MAX_SQUARES + 1 {
+                return Err(r.error(
+                    "centers",
+                    format!(
+                        "has {} squares, more than the {} an environment may have",
+                        c.len(),
+                        params::MAX_SQUARES + 1
+                    ),
+                ));
             }
             // One table holds one width: every environment has the same number of squares.
             match width {
@@ -466,6 +509,27 @@ mod tests {
             ..LibraryParams::default()
         };
         (s, l, CostParams::default(), FeatureParams::default())
+    }
+
+    #[test]
+    fn sections_that_disagree_on_the_waypoints_are_refused_up_front() {
+        let (_, l, c, f) = small();
+        assert!(Seeds2d.check_sections(&l, &c, &f).is_ok());
+        let c50 = CostParams {
+            n_waypoints: 50,
+            ..c.clone()
+        };
+        let e = Seeds2d.check_sections(&l, &c50, &f).unwrap_err();
+        assert_eq!(e.key(), "costs.n_waypoints", "{e}");
+        let wide = FeatureParams {
+            stride: 101,
+            ..f.clone()
+        };
+        let e = Seeds2d.check_sections(&l, &c, &wide).unwrap_err();
+        assert_eq!(e.key(), "features.stride", "{e}");
+        // A stride of all the waypoints samples one: allowed.
+        let all = FeatureParams { stride: 100, ..f };
+        assert!(Seeds2d.check_sections(&l, &c, &all).is_ok());
     }
 
     #[test]

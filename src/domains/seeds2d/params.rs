@@ -15,6 +15,10 @@ fn finite_pos(v: f64) -> bool {
     v.is_finite() && v > 0.0
 }
 
+/// The most squares an environment may have (sampled, or given to `lp predict`): far
+/// above the paper's 20, and a bound on every environment's collision checks.
+pub const MAX_SQUARES: usize = 10_000;
+
 /// p(x) of section 5.2: `n_random_squares` squares of side `side`, centres uniform in
 /// `centre_range`^2, plus one fixed square at (0.5, 0.5) (stored last).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -52,10 +56,13 @@ impl EnvParams {
                 format!("must be [lo, hi] with lo <= hi, got [{lo}, {hi}]"),
             ));
         }
-        if self.n_random_squares > 10_000 {
+        if self.n_random_squares as usize > MAX_SQUARES {
             return Err(ParamError::new(
                 &format!("{prefix}n_random_squares"),
-                format!("must be at most 10000, got {}", self.n_random_squares),
+                format!(
+                    "must be at most {MAX_SQUARES}, got {}",
+                    self.n_random_squares
+                ),
             ));
         }
         Ok(())

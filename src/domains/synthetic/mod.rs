@@ -81,15 +81,20 @@ impl Params for SampleParams {
                 ),
             ));
         }
+        // The sum too must be finite: weights of 1e308 each are finite, their sum is not.
+        let sum: f64 = self.group_weights.iter().sum();
         if self
             .group_weights
             .iter()
             .any(|w| !w.is_finite() || *w < 0.0)
-            || (!self.group_weights.is_empty() && self.group_weights.iter().sum::<f64>() <= 0.0)
+            || !(self.group_weights.is_empty() || (sum > 0.0 && sum.is_finite()))
         {
             return Err(ParamError::new(
                 "group_weights",
-                "must be non-negative with a positive sum",
+                format!(
+                    "must be non-negative with a positive, finite sum, got {:?}",
+                    self.group_weights
+                ),
             ));
         }
         if !(0.0..=MAX_SCALE).contains(&self.obs_noise) {
@@ -504,6 +509,16 @@ mod tests {
         };
         assert!(f(MAX_EXTRA_DIMS).validate().is_ok());
         assert!(f(1 << 61).validate().is_err());
+        // Weights that are each finite but whose sum is not.
+        let w = |group_weights: Vec<f64>| SampleParams {
+            n_groups: group_weights.len(),
+            group_weights,
+            ..SampleParams::default()
+        };
+        assert!(w(vec![1e307; 4]).validate().is_ok());
+        let e = w(vec![1e308; 4]).validate().unwrap_err();
+        assert_eq!(e.key(), "group_weights", "{e:?}");
+        assert!(e.message.contains("finite sum"), "{e}");
     }
 
     #[test]
