@@ -165,4 +165,8 @@ fn compare_pairs_runs_on_their_shared_test_environments() {
         2,
         "loop.sweep: neither a config file nor the name of a recorded run",
     );
+    // A sweep report whose points cannot be read is said to be unreadable.
+    p.write("reports/bad.sweep/data.json/x", "");
+    p.lp(&["compare", "bad.sweep", "a"])
+        .fails(2, "bad.sweep/data.json: cannot read the sweep's points");
 }

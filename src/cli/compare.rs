@@ -81,7 +81,18 @@ fn columns(
     }
     if target.ends_with(".sweep") {
         let data = project.reports().join(target).join("data.json");
-        if let Ok(text) = std::fs::read_to_string(&data) {
+        let text = match std::fs::read_to_string(&data) {
+            Ok(text) => Some(text),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            // There, but unreadable (a folder, not UTF-8, no permission): said as such.
+            Err(e) => {
+                return Err(usage(format!(
+                    "{}: cannot read the sweep's points: {e}",
+                    data.display()
+                )))
+            }
+        };
+        if let Some(text) = text {
             let v: serde_json::Value = serde_json::from_str(&text)
                 .map_err(|e| usage(format!("{}: {e}", data.display())))?;
             let names: Vec<String> = v["points"]

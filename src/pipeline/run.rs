@@ -388,7 +388,14 @@ fn set_aside(
     (what, key, instance): (&str, &str, &str),
     why: &str,
 ) -> Result<(), RunError> {
-    let moved = store.quarantine(key)?;
+    let moved = store.quarantine(key).map_err(|e| RunError::Stage {
+        instance: instance.to_string(),
+        message: format!(
+            "its {what} {} is corrupt ({why}), and moving it aside to artifacts/corrupt/ \
+             failed: {e}",
+            &key[..12.min(key.len())]
+        ),
+    })?;
     observer.warn(&format!(
         "{what} {} of stage {instance} is corrupt ({why}); moved it to {} and recomputing",
         &key[..12.min(key.len())],
