@@ -313,8 +313,8 @@ fn predict_refuses_bad_input_with_exit_2() {
             // Finite, but the scores overflow: no element can be predicted.
             "o.yaml",
             "obs: [1e308, 1e308, 0, 0]\n",
-            "o.yaml: level 1 of conseqopt/hinge: scores (the features are too far outside the \
-             training range): non-finite value",
+            "o.yaml: level 1 of conseqopt/hinge: env_id 0: scores (the features are too far \
+             outside the training range): ",
         ),
     ];
     for (name, text, needle) in cases {

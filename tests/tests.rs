@@ -215,6 +215,28 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
             &[],
             "pipeline `nosuch` not found",
         ),
+        (
+            "domain: synthetic\ntrain:\n  lambdas: [.nan]\n",
+            &[],
+            "s.yaml:3:3: train.lambdas: item 1: number NaN is not finite",
+        ),
+        (SYNTH, &["--set", "name=x.sweep"], "ends in `.sweep`"),
+        (
+            SYNTH,
+            &["--set", "train.bias=1e7"],
+            "--set train.bias: 10000000 is more than 1000000",
+        ),
+        // Sections that disagree, refused before any stage runs (nothing is written).
+        (
+            "domain: seeds2d\n",
+            &["--set", "costs.n_waypoints=50"],
+            "--set costs.n_waypoints: is 50, but the library's seeds have 100 waypoints",
+        ),
+        (
+            "domain: heuristics\n",
+            &["--set", "features.bins=100000"],
+            "the HoG has 18000000 dimensions",
+        ),
     ];
     for (cfg, extra, needle) in cases {
         p.write("configs/s.yaml", cfg);

@@ -73,7 +73,7 @@ fn columns(
         };
         return Ok(vec![Col {
             label: cfg.name.clone(),
-            what: format!("`lp run {target}`"),
+            what: format!("`{}`", super::run_command_of(target, &[])),
             evaluate: get("evaluate")?,
             sample: get("sample")?,
             split: get("split")?,
@@ -128,7 +128,15 @@ fn run_column(store: &Store, target: &str) -> Result<Col, Failure> {
     };
     Ok(Col {
         label: target.to_string(),
-        what: format!("`{}`", super::run_command_of(&rec.config, &rec.set)),
+        what: match &rec.set {
+            Some(set) => format!("`{}`", super::run_command_of(&rec.config, set)),
+            // An older record: its overrides were not kept.
+            None => format!(
+                "`{}` with the `--set` values it was run with (this record predates \
+                 their keeping)",
+                super::run_command_of(&rec.config, &[])
+            ),
+        },
         evaluate: get("evaluate")?,
         sample: get("sample")?,
         split: get("split")?,

@@ -104,6 +104,8 @@ fn at_most(
 /// The settings file's keys; a document that is not a mapping is refused in words (serde's
 /// message names the Rust type).
 fn read_settings(text: &str) -> Result<FileSettings, String> {
+    // A byte-order mark is not part of the YAML (left in, it parses as a document).
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let value: serde_yaml_ng::Value = serde_yaml_ng::from_str(text).map_err(|e| e.to_string())?;
     match value {
         serde_yaml_ng::Value::Null => Ok(FileSettings::default()),

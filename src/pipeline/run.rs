@@ -97,7 +97,7 @@ pub fn run_record(dag: &Dag, (config_path, set): (&Path, &[String])) -> RunRecor
         name: dag.resolved.name.clone(),
         run_id,
         config: config_path.display().to_string(),
-        set: set.to_vec(),
+        set: Some(set.to_vec()),
         finished_unix: 0,
         finished_unix_ms: 0,
         stages,

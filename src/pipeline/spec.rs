@@ -212,28 +212,40 @@ fn find_duplicate_key(source: &str) -> Option<(usize, usize, String)> {
 /// Parses YAML source into JSON values, with errors placed in the file.
 fn parse_yaml(path: &Path, source: &str) -> Result<Value, SpecError> {
     precheck(source).map_err(|(m, at)| SpecError::new(path, m).at(at))?;
-    let yaml: serde_yaml_ng::Value = serde_yaml_ng::from_str(source).map_err(|e| {
+    let yaml = read_yaml(source).map_err(|(m, at)| SpecError::new(path, m).at(at))?;
+    to_json(yaml, &mut Vec::new()).map_err(|(at, e)| {
+        if at.is_empty() {
+            return SpecError::new(path, e);
+        }
+        // The line of the innermost key before any list item (`locate` reads keys only).
+        let keys: Vec<&str> = at.iter().map_while(|k| k.key.as_deref()).collect();
+        SpecError::new(path, format!("{}: {e}", KeyPath(&at))).at(locate(source, &keys))
+    })
+}
+
+/// The YAML document of `source`, or the message and place of its syntax error.
+fn read_yaml(source: &str) -> Result<serde_yaml_ng::Value, (String, Option<(usize, usize)>)> {
+    serde_yaml_ng::from_str(source).map_err(|e| {
         let msg = e.to_string();
         if msg.contains("duplicate") {
             if let Some((l, c, key)) = find_duplicate_key(source) {
-                return SpecError::new(path, format!("duplicate key `{key}`")).at(Some((l, c)));
+                return (format!("duplicate key `{key}`"), Some((l, c)));
             }
         }
         let loc = e.location().map(|l| (l.line(), l.column()));
         if msg.contains("u128") || msg.contains("i128") {
-            // The parser's words for an integer beyond 64 bits.
-            return SpecError::new(path, "a number too large: integers must be below 2^64").at(loc);
+            // The parser's words for an integer beyond 64 bits; its message starts with
+            // the key's path when it has one (`sample.n_train: invalid type: ...`).
+            let at = msg
+                .split_once(": invalid")
+                .map(|(k, _)| format!("{k}: "))
+                .unwrap_or_default();
+            return (
+                format!("{at}a number too large: integers must be from -2^63 to 2^64 - 1"),
+                loc,
+            );
         }
-        SpecError::new(path, format!("malformed YAML: {e}")).at(loc)
-    })?;
-    let mut keys = Vec::new();
-    to_json(yaml, &mut keys).map_err(|(at, e)| {
-        let keys: Vec<&str> = at.iter().filter_map(|k| k.key.as_deref()).collect();
-        if at.is_empty() {
-            return SpecError::new(path, e);
-        }
-        let line = locate(source, &keys);
-        SpecError::new(path, format!("{}: {e}", KeyPath(&at))).at(line)
+        (format!("malformed YAML: {e}"), loc)
     })
 }
 
@@ -244,17 +256,24 @@ struct PathStep {
     index: usize,
 }
 
-/// A value's path as written in messages: `train.lambdas[0]`.
+/// A value's path as written in messages, list items counted from 1 as elsewhere in
+/// lp's messages: `train.lambdas: item 2`, `library.planners: item 2: range`.
 struct KeyPath<'a>(&'a [PathStep]);
 
 impl fmt::Display for KeyPath<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut after_key = false;
         for (i, step) in self.0.iter().enumerate() {
+            let sep = match (i, after_key) {
+                (0, _) => "",
+                (_, true) if step.key.is_some() => ".",
+                _ => ": ",
+            };
             match &step.key {
-                Some(k) if i == 0 => write!(f, "{k}")?,
-                Some(k) => write!(f, ".{k}")?,
-                None => write!(f, "[{}]", step.index)?,
+                Some(k) => write!(f, "{sep}{k}")?,
+                None => write!(f, "{sep}item {}", step.index + 1)?,
             }
+            after_key = step.key.is_some();
         }
         Ok(())
     }
@@ -294,10 +313,21 @@ impl Override {
         if path.iter().any(|p| p.is_empty()) {
             return Err(format!("--set {s}: empty key segment in `{k}`"));
         }
-        let value = parse_yaml(Path::new("--set"), v).map_err(|e| {
+        let bad = |m: String| format!("--set {s}: value `{v_shown}` is not valid YAML: {m}");
+        precheck(v).map_err(|(m, _)| bad(m))?;
+        let yaml = read_yaml(v).map_err(|(m, _)| bad(m))?;
+        // Valid YAML whose value lp does not take: placed under the override's key.
+        let mut at: Vec<PathStep> = path
+            .iter()
+            .map(|k| PathStep {
+                key: Some(k.clone()),
+                index: 0,
+            })
+            .collect();
+        let value = to_json(yaml, &mut at).map_err(|(at, e)| {
             format!(
-                "--set {s}: value `{v_shown}` is not valid YAML: {}",
-                e.message
+                "--set {s}: value `{v_shown}` is not accepted: {}: {e}",
+                KeyPath(&at)
             )
         })?;
         Ok(Override {
@@ -334,19 +364,9 @@ pub(crate) fn yaml_key(k: &serde_yaml_ng::Value) -> Result<String, String> {
     }
 }
 
-/// Converts YAML to JSON values (params are JSON-shaped: string keys, no tags).
-pub fn yaml_to_json(v: serde_yaml_ng::Value) -> Result<Value, String> {
-    to_json(v, &mut Vec::new()).map_err(|(at, e)| {
-        if at.is_empty() {
-            e
-        } else {
-            format!("{}: {e}", KeyPath(&at))
-        }
-    })
-}
-
-/// [`yaml_to_json`], with the path to the offending value on error (`path` is the path to
-/// `v` on entry, restored on success).
+/// Converts YAML to JSON values (params are JSON-shaped: string keys, no tags), with the
+/// path to the offending value on error (`path` is the path to `v` on entry, restored on
+/// success).
 fn to_json(
     v: serde_yaml_ng::Value,
     path: &mut Vec<PathStep>,
@@ -632,7 +652,8 @@ pub fn check_name(name: &str) -> Result<(), String> {
     if ok && name.ends_with(".sweep") {
         Err(format!(
             "`name` {name:?} ends in `.sweep`, which is kept for sweeps' reports \
-             (`lp run CONFIG --sweep ...` writes reports/<name>.sweep/)"
+             (`lp run CONFIG --sweep ...` writes reports/<name>.sweep/; a config without \
+             `name` is named after its file)"
         ))
     } else if ok {
         Ok(())
@@ -1002,14 +1023,31 @@ mod tests {
         let e = Config::parse(p, src.into(), &[], SECTIONS).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "c.yaml:3:3: train.lambdas[1]: number NaN is not finite"
+            "c.yaml:3:3: train.lambdas: item 2: number NaN is not finite"
         );
         let e = Config::parse(p, "domain: x\nseed: .inf\n".into(), &[], SECTIONS).unwrap_err();
         assert_eq!(e.to_string(), "c.yaml:2:1: seed: number inf is not finite");
+        // Inside a list of mappings the line is the list's (locate reads keys only).
+        let src = "domain: x\ntrain:\n  grid:\n    - {x: 1}\n    - {x: .nan}\n";
+        let e = Config::parse(p, src.into(), &[], SECTIONS).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.yaml:3:3: train.grid: item 2: x: number NaN is not finite"
+        );
         let src = "domain: x\nsample:\n  n_train: 18446744073709551616\n";
         let e = Config::parse(p, src.into(), &[], SECTIONS).unwrap_err();
         assert_eq!(e.line.map(|l| l.0), Some(3), "{e}");
-        assert_eq!(e.message, "a number too large: integers must be below 2^64");
+        assert_eq!(
+            e.message,
+            "sample.n_train: a number too large: integers must be from -2^63 to 2^64 - 1"
+        );
+        // An override's value: its path starts at the override's key.
+        let e = Override::parse("train.lambdas=[1, .nan]").unwrap_err();
+        assert_eq!(
+            e,
+            "--set train.lambdas=[1, .nan]: value `[1, .nan]` is not accepted: \
+             train.lambdas: item 2: number NaN is not finite"
+        );
         // The largest integer still parses (and is then the section's to judge).
         let src = "domain: x\nsample:\n  n_train: 18446744073709551615\n";
         assert!(Config::parse(p, src.into(), &[], SECTIONS).is_ok());
@@ -1021,6 +1059,9 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("bom.yaml");
         std::fs::write(&path, b"\xef\xbb\xbfdomain: x\nseed: 3\n").unwrap();
+        // Left in, the parser would read the mark as a document of its own.
+        let raw = String::from_utf8(std::fs::read(&path).unwrap()).unwrap();
+        assert!(Config::parse(&path, raw, &[], SECTIONS).is_err());
         let source = read_source(&path, "config").unwrap();
         assert_eq!(source, "domain: x\nseed: 3\n");
         let cfg = Config::parse(&path, source, &[], SECTIONS).unwrap();

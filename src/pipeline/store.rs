@@ -175,9 +175,10 @@ pub struct RunRecord {
     pub run_id: String,
     pub config: String,
     /// The run's `--set` overrides, as given (`train.lambdas=[1]`), so that messages can
-    /// name the command that computes its artifacts again.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub set: Vec<String>,
+    /// name the command that computes its artifacts again; None in records written before
+    /// they were kept (December 2026), whose overrides are unknown.
+    #[serde(default)]
+    pub set: Option<Vec<String>>,
     pub finished_unix: u64,
     /// The same instant in milliseconds: orders runs finished within a second.
     #[serde(default)]

@@ -204,16 +204,26 @@ impl TrainedList {
         }
         let phi = f.phi(&problem);
         let all: Vec<usize> = (0..n).collect();
-        fn err(m: &MethodList, k: usize) -> impl Fn(learn::LearnError) -> ListError + '_ {
-            move |e| {
+        let ids = &problem.env_ids;
+        let err = |m: &MethodList, k: usize| {
+            let (method, surrogate) = (m.method, m.surrogate);
+            move |e: learn::LearnError| {
+                let e = match e {
+                    // Scores name their row: said as the environment's id.
+                    learn::LearnError::NonFinite { what, index, value }
+                        if what.starts_with("scores") && index < ids.len() =>
+                    {
+                        format!("env_id {}: {what}: {value}", ids[index])
+                    }
+                    e => e.to_string(),
+                };
                 ListError(format!(
-                    "level {} of {}/{}: {e}",
+                    "level {} of {method}/{}: {e}",
                     k + 1,
-                    m.method,
-                    m.surrogate.map_or("none", |s| s.as_str())
+                    surrogate.map_or("none", |s| s.as_str())
                 ))
             }
-        }
+        };
         let mut out = Vec::with_capacity(self.methods.len() * n * self.budget());
         for m in &self.methods {
             let mut chosen: Vec<Vec<u32>> = Vec::new();

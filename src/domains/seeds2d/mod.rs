@@ -445,7 +445,10 @@ impl Domain for Seeds2d {
         if !seeds.is_empty() && features::n_samples(n_wp, stride) == 0 {
             return Err(DomainError::Param(ParamError::new(
                 "stride",
-                format!("({stride}) exceeds the seeds' {n_wp} waypoints"),
+                format!(
+                    "is {stride}, more than the seeds' {n_wp} waypoints: no waypoint would be \
+                     sampled"
+                ),
             )));
         }
         let d = features::dim(n_wp, stride);
@@ -509,6 +512,31 @@ mod tests {
             ..LibraryParams::default()
         };
         (s, l, CostParams::default(), FeatureParams::default())
+    }
+
+    #[test]
+    fn predicted_environments_have_at_most_the_squares_a_sampled_one_can() {
+        let rec = |n: usize| crate::domains::EnvRecord {
+            at: "e.yaml".into(),
+            env_id: Some(0),
+            index: 0,
+            fields: serde_json::json!({ "centers": vec![[0.5, 0.5]; n] })
+                .as_object()
+                .unwrap()
+                .clone(),
+        };
+        let lib = Table::new();
+        let p = SampleParams::default();
+        let t = Seeds2d.env_table(&p, &lib, &[rec(params::MAX_SQUARES + 1)]);
+        assert_eq!(t.unwrap().n_rows(), 1);
+        let e = Seeds2d
+            .env_table(&p, &lib, &[rec(params::MAX_SQUARES + 2)])
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("has 10002 squares, more than the 10001"),
+            "{e}"
+        );
     }
 
     #[test]
