@@ -251,5 +251,30 @@ fn a_bad_sweep_is_refused_before_anything_runs() {
         a.extend_from_slice(args);
         p.lp(&a).fails(2, needle);
     }
+    // Too many points: refused before any is resolved (101 x 101 > 10,000).
+    let many: String = (1..=101)
+        .map(|i| i.to_string())
+        .collect::<Vec<_>>()
+        .join(",");
+    let (seeds, tests) = (format!("seed={many}"), format!("sample.n_test={many}"));
+    p.lp(&["run", "configs/s.yaml", "--sweep", &seeds, "--sweep", &tests])
+        .fails(
+            2,
+            "--sweep: 10201 points (values per key: 101 x 101) are more than the 10000 a sweep may have",
+        );
+    // A pipeline without evaluate has nothing to summarise: refused before any point runs.
+    p.write(
+        "pipelines/nolevels.yaml",
+        "stages:\n  sample: {}\n  library:\n    needs: [sample]\n",
+    );
+    p.write(
+        "configs/n.yaml",
+        &format!("{SYNTH}pipeline: nolevels\n").replace("name: sw", "name: nl"),
+    );
+    p.lp(&["run", "configs/n.yaml", "--sweep", "seed=1,2"])
+        .fails(
+            2,
+            "--sweep point seed=1: the pipeline has no evaluate stage",
+        );
     assert!(p.objects().is_empty(), "nothing ran");
 }

@@ -276,6 +276,22 @@ fn pipeline_errors_name_the_file_and_the_cycle() {
     );
     p.lp(&["run", "configs/s.yaml"])
         .fails(2, "unknown stage `wat`");
+    // A second entry of a kind that commands find by kind, and `@` in a name (the
+    // separator of a repeated stage's instances), are refused.
+    p.write(
+        "pipelines/loop.yaml",
+        "stages:\n  sample: {}\n  again:\n    uses: sample\n",
+    );
+    p.lp(&["run", "configs/s.yaml"]).fails(
+        2,
+        "stage `again` uses `sample`, as `sample` does: a pipeline uses each stage kind once",
+    );
+    p.write(
+        "pipelines/loop.yaml",
+        "stages:\n  sample: {}\n  x@2:\n    uses: library\n    needs: [sample]\n",
+    );
+    p.lp(&["run", "configs/s.yaml"])
+        .fails(2, "stage name `x@2` must be non-empty and without `@`");
     assert!(p.objects().is_empty());
 }
 

@@ -154,6 +154,10 @@ pub fn executor(
     if let Some((0, from)) = &shards {
         return Err(usage(format!("{from} must be at least 1")));
     }
+    let one_shard = match &shards {
+        Some((1, from)) => Some(from.clone()),
+        _ => None,
+    };
     let most = lp::pipeline::shard::MAX_SHARDS;
     let shards = at_most(
         shards,
@@ -165,6 +169,13 @@ pub fn executor(
             shards: shards.unwrap_or(1),
         })),
         "slurm" => {
+            if let Some(from) = one_shard {
+                // Only stages split into two or more shards go to the executor.
+                eprintln!(
+                    "lp: warning: {from} is 1: with one shard every stage is computed here, in \
+                     this process, not in Slurm (give 2 or more shards to use Slurm)"
+                );
+            }
             let d = SlurmSettings::default();
             let cpus = match args.cpus_per_task {
                 Some(c) => Some(c),

@@ -8,6 +8,10 @@ use lp::sweep;
 
 use super::{cmd_run, executor, failed, usage, ConfigArgs, Failure, Project};
 
+/// The most points a sweep may have (the product of its keys' value counts): far above
+/// any study, and a bound on what is resolved before the first point runs.
+const MAX_SWEEP_POINTS: usize = 10_000;
+
 #[allow(clippy::too_many_arguments)]
 pub fn cmd_sweep(
     project: &Project,
@@ -64,13 +68,26 @@ pub fn cmd_sweep(
             )));
         }
     }
+    let count = axes
+        .iter()
+        .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+        .filter(|&n| n <= MAX_SWEEP_POINTS);
+    if count.is_none() {
+        let sizes: Vec<String> = axes.iter().map(|a| a.values.len().to_string()).collect();
+        return Err(usage(format!(
+            "--sweep: {} points (values per key: {}) are more than the {MAX_SWEEP_POINTS} a \
+             sweep may have",
+            axes.iter().map(|a| a.values.len() as f64).product::<f64>(),
+            sizes.join(" x ")
+        )));
+    }
     let (base, _) = project.resolve(args, registry)?;
     let points = sweep::points(&axes);
     // Every point is resolved (and so checked) before anything runs.
     let mut runs = Vec::new();
     // What each point computes: two points that compute the same (`seed=1,0x1`,
     // `confidence=0.9,0.90`) would be one run counted twice in the sweep's statistics.
-    let mut seen: Vec<(String, String)> = Vec::new();
+    let mut seen: std::collections::HashMap<String, String> = Default::default();
     for p in &points {
         let label = sweep::label(p);
         let shown: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
@@ -111,14 +128,23 @@ pub fn cmd_sweep(
             .map(|n| n.key.as_str())
             .collect::<Vec<_>>()
             .join(",");
-        if let Some((other, _)) = seen.iter().find(|(_, s)| *s == same) {
+        if let Some(other) = seen.get(&same) {
             return Err(usage(format!(
                 "--sweep: the points {other} and {} compute the same artifacts (one run counted \
                  twice); give each value once",
                 shown.join(" ")
             )));
         }
-        seen.push((shown.join(" "), same));
+        // The statistics read every point's evaluate stage: a pipeline without one is
+        // refused before any point runs.
+        if !dag.nodes.iter().any(|n| n.kind == "evaluate") {
+            return Err(usage(format!(
+                "--sweep point {}: the pipeline has no evaluate stage, whose test metrics a \
+                 sweep summarises",
+                shown.join(" ")
+            )));
+        }
+        seen.insert(same, shown.join(" "));
         runs.push((label, point, dag));
     }
     for (i, (label, point, _)) in runs.iter().enumerate() {

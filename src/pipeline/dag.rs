@@ -213,7 +213,31 @@ pub fn build(
     };
     let entries: HashMap<&str, &StageSpec> =
         pipe.stages.iter().map(|s| (s.name.as_str(), s)).collect();
+    let mut kinds: HashMap<&str, &str> = HashMap::new();
     for s in &pipe.stages {
+        // `@` separates an entry's name from its level (`train_level@2`): a name holding
+        // one would collide with another entry's instances.
+        if s.name.is_empty() || s.name.contains('@') {
+            return Err(err(
+                s,
+                format!(
+                    "stage name `{}` must be non-empty and without `@` (instances of repeated \
+                     stages are named `name@k`)",
+                    s.name
+                ),
+            ));
+        }
+        // `lp predict`, `lp report` and `lp compare` find a pipeline's stages by kind.
+        if let Some(first) = kinds.insert(s.uses.as_str(), s.name.as_str()) {
+            return Err(err(
+                s,
+                format!(
+                    "stage `{}` uses `{}`, as `{first}` does: a pipeline uses each stage kind \
+                     once",
+                    s.name, s.uses
+                ),
+            ));
+        }
         if registry.stage(&s.uses).is_none() {
             return Err(err(
                 s,
