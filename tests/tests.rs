@@ -237,6 +237,17 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
             &["--set", "features.bins=100000"],
             "the HoG has 18000000 dimensions",
         ),
+        // sbatch options lp passes itself, refused whether or not Slurm is there.
+        (
+            SYNTH,
+            &["--executor", "slurm", "--sbatch-arg=--array=0"],
+            "--sbatch-arg --array=0: lp sets that sbatch option itself",
+        ),
+        (
+            SYNTH,
+            &["--executor", "slurm", "--cpus-per-task", "0"],
+            "--cpus-per-task must be at least 1",
+        ),
     ];
     for (cfg, extra, needle) in cases {
         p.write("configs/s.yaml", cfg);

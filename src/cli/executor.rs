@@ -101,6 +101,22 @@ fn at_most(
     }
 }
 
+/// Whether `arg` is one of the sbatch options lp passes itself ([`Slurm`]'s
+/// submission), long or short, with or without its value.
+fn reserved_sbatch_option(arg: &str) -> bool {
+    const LONG: &[&str] = &[
+        "--array",
+        "--output",
+        "--job-name",
+        "--parsable",
+        "--wrap",
+        "--cpus-per-task",
+    ];
+    const SHORT: &[&str] = &["-a", "-o", "-J", "-c"];
+    let name = arg.split('=').next().unwrap_or(arg);
+    LONG.contains(&name) || (!arg.starts_with("--") && SHORT.iter().any(|s| arg.starts_with(s)))
+}
+
 /// The settings file's keys; a document that is not a mapping is refused in words (serde's
 /// message names the Rust type).
 fn read_settings(text: &str) -> Result<FileSettings, String> {
@@ -178,17 +194,39 @@ pub fn executor(
             }
             let d = SlurmSettings::default();
             let cpus = match args.cpus_per_task {
-                Some(c) => Some(c),
-                None => env_num("LP_CPUS_PER_TASK")?.or(file.cpus_per_task),
+                Some(c) => Some((c, "--cpus-per-task".to_string())),
+                None => match env_num("LP_CPUS_PER_TASK")? {
+                    Some(c) => Some((c, "LP_CPUS_PER_TASK".to_string())),
+                    None => file
+                        .cpus_per_task
+                        .map(|c| (c, format!("{file_name}: cpus_per_task"))),
+                },
             };
-            if cpus == Some(0) {
-                return Err(usage("--cpus-per-task must be at least 1"));
+            if let Some((0, from)) = &cpus {
+                return Err(usage(format!("{from} must be at least 1")));
             }
-            let mut extra = file.sbatch_args.unwrap_or_default();
+            let cpus = cpus.map(|c| c.0);
+            let from_file = format!("{file_name}: sbatch_args");
+            let mut extra: Vec<(String, &str)> = file
+                .sbatch_args
+                .unwrap_or_default()
+                .into_iter()
+                .map(|a| (a, from_file.as_str()))
+                .collect();
             if let Some(v) = env("LP_SBATCH_ARGS") {
-                extra.extend(v.split_whitespace().map(str::to_string));
+                extra.extend(
+                    v.split_whitespace()
+                        .map(|a| (a.to_string(), "LP_SBATCH_ARGS")),
+                );
             }
-            extra.extend(args.sbatch_args.iter().cloned());
+            extra.extend(args.sbatch_args.iter().map(|a| (a.clone(), "--sbatch-arg")));
+            if let Some((a, from)) = extra.iter().find(|(a, _)| reserved_sbatch_option(a)) {
+                return Err(usage(format!(
+                    "{from} {a}: lp sets that sbatch option itself (the array of shards, their \
+                     logs, the job's name and command, the cores of -j)"
+                )));
+            }
+            let extra: Vec<String> = extra.into_iter().map(|(a, _)| a).collect();
             let poll = match file.poll_s {
                 Some(s) if (MIN_POLL_S..=MAX_POLL_S).contains(&s) => Duration::from_secs_f64(s),
                 Some(s) => {
@@ -243,5 +281,41 @@ pub fn executor(
         other => Err(usage(format!(
             "unknown executor `{other}` (expected local or slurm)"
         ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lps_own_sbatch_options_are_reserved_in_every_spelling() {
+        for a in [
+            "--array=0",
+            "--array",
+            "--output=x.log",
+            "-o",
+            "-ox.log",
+            "--job-name=j",
+            "-J",
+            "--parsable",
+            "--wrap",
+            "--cpus-per-task=4",
+            "-c4",
+            "-a",
+            "-a0-3",
+        ] {
+            assert!(reserved_sbatch_option(a), "{a}");
+        }
+        for a in [
+            "--partition=debug",
+            "-p",
+            "--account=x",
+            "-A",
+            "--mem=2G",
+            "--qos=low",
+        ] {
+            assert!(!reserved_sbatch_option(a), "{a}");
+        }
     }
 }
