@@ -68,8 +68,10 @@ const MAX_POLL_S: f64 = 3600.0;
 const MAX_RETRIES: usize = 100;
 
 fn settings_file() -> Option<PathBuf> {
+    // The XDG base directory rules: an empty or relative XDG_CONFIG_HOME is ignored.
     let base = std::env::var_os("XDG_CONFIG_HOME")
         .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
         .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
     Some(base.join("lp").join("executor.yaml"))
 }
@@ -122,6 +124,10 @@ fn reserved_sbatch_option(arg: &str) -> bool {
 fn read_settings(text: &str) -> Result<FileSettings, String> {
     // A byte-order mark is not part of the YAML (left in, it parses as a document).
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    // The YAML parser stops at a NUL byte, which would silently drop what follows.
+    if text.contains('\0') {
+        return Err("contains a NUL byte: not a text file".into());
+    }
     let value: serde_yaml_ng::Value = serde_yaml_ng::from_str(text).map_err(|e| e.to_string())?;
     match value {
         serde_yaml_ng::Value::Null => Ok(FileSettings::default()),
@@ -287,6 +293,14 @@ pub fn executor(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn settings_with_a_nul_byte_or_a_mark_are_read_as_text() {
+        let e = read_settings("shards: 2\n\0\nshards: 0\n").unwrap_err();
+        assert!(e.contains("NUL byte"), "{e}");
+        let s = read_settings("\u{feff}shards: 3\nretries: 1\n").unwrap();
+        assert_eq!((s.shards, s.retries), (Some(3), Some(1)));
+    }
 
     #[test]
     fn lps_own_sbatch_options_are_reserved_in_every_spelling() {
