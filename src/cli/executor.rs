@@ -122,8 +122,7 @@ fn reserved_sbatch_option(arg: &str) -> bool {
 /// The settings file's keys; a document that is not a mapping is refused in words (serde's
 /// message names the Rust type).
 fn read_settings(text: &str) -> Result<FileSettings, String> {
-    // A byte-order mark is not part of the YAML (left in, it parses as a document).
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let text = lp::pipeline::strip_bom(text);
     // The YAML parser stops at a NUL byte, which would silently drop what follows.
     if text.contains('\0') {
         return Err("contains a NUL byte: not a text file".into());

@@ -46,7 +46,7 @@ pub use metrics::{
     bootstrap_ci, bootstrap_ci_with, gap_remaining, list_losses, mean, solved_fraction,
     static_list_losses, SplitMix64, SOLVED_TOL,
 };
-pub use scorer::{scores, Scorer};
+pub use scorer::{scores, Scorer, SCORES_OVERFLOW};
 pub use solvers::{SolverKind, SolverOpts, Surrogate};
 
 crate::named_enum! {

@@ -139,7 +139,7 @@ impl Scorer {
         // 1e308 where training saw values near 1): no element can be predicted from those.
         if let Some(k) = out.iter().position(|s| !s.is_finite()) {
             return Err(LearnError::NonFinite {
-                what: "scores (the features are too far outside the training range)",
+                what: SCORES_OVERFLOW,
                 index: rows[k / l],
                 value: out[k],
             });
@@ -152,6 +152,10 @@ impl Scorer {
         Ok(argmax_predict(&self.scores(phi, rows)?, self.l))
     }
 }
+
+/// The `what` of the [`LearnError::NonFinite`] that [`Scorer::scores`] returns when a
+/// score overflows; its `index` is then the row (environment) whose scores did.
+pub const SCORES_OVERFLOW: &str = "scores (the features are too far outside the training range)";
 
 /// `sum_t a_t b_t` in a fixed order (four running sums, combined as `(s0 + s2) + (s1 + s3)`,
 /// then the tail; `linalg::dot`): the one summation every score uses. A change to that

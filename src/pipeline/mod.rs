@@ -45,6 +45,13 @@ impl std::fmt::Display for InputFileError {
     }
 }
 
+/// `text` without a leading UTF-8 byte-order mark, which some editors write: it is not
+/// part of the text (JSON's parser refuses it, and YAML's reads it as a document of its
+/// own, so a file of two lines or more fails as "more than one document").
+pub fn strip_bom(text: &str) -> &str {
+    text.strip_prefix('\u{feff}').unwrap_or(text)
+}
+
 /// Reads an input file whole, refusing what is not a regular file and a file larger
 /// than `max_bytes` before reading it.
 pub fn read_input_file(path: &std::path::Path, max_bytes: u64) -> Result<Vec<u8>, InputFileError> {

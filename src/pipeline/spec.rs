@@ -218,7 +218,13 @@ fn parse_yaml(path: &Path, source: &str) -> Result<Value, SpecError> {
             return SpecError::new(path, e);
         }
         // The line of the innermost key before any list item (`locate` reads keys only).
-        let keys: Vec<&str> = at.iter().map_while(|k| k.key.as_deref()).collect();
+        let keys: Vec<&str> = at
+            .iter()
+            .map_while(|step| match step {
+                PathStep::Key(k) => Some(k.as_str()),
+                PathStep::Item(_) => None,
+            })
+            .collect();
         SpecError::new(path, format!("{}: {e}", KeyPath(&at))).at(locate(source, &keys))
     })
 }
@@ -249,11 +255,13 @@ fn read_yaml(source: &str) -> Result<serde_yaml_ng::Value, (String, Option<(usiz
     })
 }
 
-/// One step of the path to a value inside a YAML document: a mapping key or a list index.
+/// One step of the path to a value inside a YAML document.
 #[derive(Clone, Debug)]
-struct PathStep {
-    key: Option<String>,
-    index: usize,
+enum PathStep {
+    /// A mapping's key.
+    Key(String),
+    /// A list's item, from 0.
+    Item(usize),
 }
 
 /// A value's path as written in messages, list items counted from 1 as elsewhere in
@@ -262,18 +270,17 @@ struct KeyPath<'a>(&'a [PathStep]);
 
 impl fmt::Display for KeyPath<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let mut after_key = false;
         for (i, step) in self.0.iter().enumerate() {
-            let sep = match (i, after_key) {
+            // Keys of nested mappings join with `.`, anything after a list item with `: `.
+            let sep = match (i, step) {
                 (0, _) => "",
-                (_, true) if step.key.is_some() => ".",
+                (_, PathStep::Key(_)) if matches!(self.0[i - 1], PathStep::Key(_)) => ".",
                 _ => ": ",
             };
-            match &step.key {
-                Some(k) => write!(f, "{sep}{k}")?,
-                None => write!(f, "{sep}item {}", step.index + 1)?,
+            match step {
+                PathStep::Key(k) => write!(f, "{sep}{k}")?,
+                PathStep::Item(index) => write!(f, "{sep}item {}", index + 1)?,
             }
-            after_key = step.key.is_some();
         }
         Ok(())
     }
@@ -317,13 +324,7 @@ impl Override {
         precheck(v).map_err(|(m, _)| bad(m))?;
         let yaml = read_yaml(v).map_err(|(m, _)| bad(m))?;
         // Valid YAML whose value lp does not take: placed under the override's key.
-        let mut at: Vec<PathStep> = path
-            .iter()
-            .map(|k| PathStep {
-                key: Some(k.clone()),
-                index: 0,
-            })
-            .collect();
+        let mut at: Vec<PathStep> = path.iter().cloned().map(PathStep::Key).collect();
         let value = to_json(yaml, &mut at).map_err(|(at, e)| {
             format!(
                 "--set {s}: value `{v_shown}` is not accepted: {}: {e}",
@@ -392,7 +393,7 @@ fn to_json(
         Y::Sequence(s) => {
             let mut out = Vec::with_capacity(s.len());
             for (index, v) in s.into_iter().enumerate() {
-                path.push(PathStep { key: None, index });
+                path.push(PathStep::Item(index));
                 out.push(to_json(v, path)?);
                 path.pop();
             }
@@ -407,10 +408,7 @@ fn to_json(
                         format!("a mapping key is {what}; keys must be plain names"),
                     )
                 })?;
-                path.push(PathStep {
-                    key: Some(key.clone()),
-                    index: 0,
-                });
+                path.push(PathStep::Key(key.clone()));
                 let value = to_json(v, path)?;
                 path.pop();
                 out.insert(key, value);
@@ -697,14 +695,9 @@ fn read_source(path: &Path, what: &str) -> Result<String, SpecError> {
         };
         SpecError::new(path, why)
     })?;
-    let mut text = String::from_utf8(bytes)
+    let text = String::from_utf8(bytes)
         .map_err(|e| SpecError::new(path, format!("cannot read {what}: not UTF-8 text ({e})")))?;
-    // A UTF-8 byte-order mark (some editors write one) is not part of the YAML: left in,
-    // the parser reads it as a document of its own.
-    if text.starts_with('\u{feff}') {
-        text.drain(..'\u{feff}'.len_utf8());
-    }
-    Ok(text)
+    Ok(super::strip_bom(&text).to_string())
 }
 
 /// Serialises JSON with object keys sorted at every level: the canonical form the

@@ -81,9 +81,7 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
         ));
     }
     let text = std::str::from_utf8(bytes).map_err(|e| format!("{name}: not UTF-8: {e}"))?;
-    // A byte-order mark (as some Windows editors save) is not part of the text: JSON's
-    // parser refuses it, and YAML's reads it as a document of its own.
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let text = crate::pipeline::strip_bom(text);
     let v: Value = if json {
         serde_json::from_str(text).map_err(|e| format!("{name}: {e}"))?
     } else {

@@ -211,7 +211,7 @@ impl TrainedList {
                 let e = match e {
                     // Scores name their row: said as the environment's id.
                     learn::LearnError::NonFinite { what, index, value }
-                        if what.starts_with("scores") && index < ids.len() =>
+                        if what == learn::SCORES_OVERFLOW && index < ids.len() =>
                     {
                         format!("env_id {}: {what}: {value}", ids[index])
                     }

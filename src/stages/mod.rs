@@ -118,15 +118,13 @@ impl Registry for Stages {
             }
         }
         // Folds are fitted only for out-of-fold marginals; unused, their number is free.
-        let train = resolved.section("train");
-        let folds = train["folds"].as_u64().unwrap_or(0);
-        let oof_name = crate::learn::Marginals::OutOfFold.as_str();
-        let oof = match &train["marginals"] {
-            Value::String(m) => m == oof_name,
-            Value::Array(ms) => ms.iter().any(|m| m == oof_name),
-            _ => true,
-        };
-        if let (true, Some(n)) = (oof, sample.get("n_train").and_then(Value::as_u64)) {
+        // (The section is resolved, so it parses; if it did not, its own check says why.)
+        let train: Option<TrainParams> = serde_json::from_value(resolved.section("train")).ok();
+        if let (Some(t), Some(n)) = (
+            train.filter(TrainParams::out_of_fold),
+            sample.get("n_train").and_then(Value::as_u64),
+        ) {
+            let folds = t.folds as u64;
             if folds > n {
                 return Err(ParamError::new(
                     "train.folds",

@@ -216,6 +216,12 @@ impl Params for TrainParams {
 }
 
 impl TrainParams {
+    /// Whether out-of-fold marginals are a candidate: only then are folds fitted, and
+    /// only then does `folds` matter.
+    pub fn out_of_fold(&self) -> bool {
+        self.marginals.contains(&Marginals::OutOfFold)
+    }
+
     fn solver_opts(&self) -> SolverOpts {
         match self.solver {
             SolverName::Fast => SolverOpts {
@@ -335,9 +341,7 @@ impl StageImpl for TrainLevel {
         let mut train = resolved.section("train");
         let level = level.unwrap_or(1);
         let params: Option<TrainParams> = serde_json::from_value(train.clone()).ok();
-        let oof = params
-            .as_ref()
-            .is_some_and(|p| p.marginals.contains(&Marginals::OutOfFold));
+        let oof = params.as_ref().is_some_and(TrainParams::out_of_fold);
         let last = oof && params.is_some_and(|p| level >= p.budget);
         if let Some(m) = train.as_object_mut() {
             m.remove("budget");
@@ -380,7 +384,7 @@ impl StageImpl for TrainLevel {
         let oof = |m: Method, s: Option<Surrogate>| -> Vec<Vec<u32>> {
             previous_oof.get(&(m, s)).cloned().unwrap_or_default()
         };
-        if params.marginals.contains(&Marginals::OutOfFold) && params.folds > train_rows.len() {
+        if params.out_of_fold() && params.folds > train_rows.len() {
             return Err(StageError(format!(
                 "train.folds is {}, more than the {} training environments",
                 params.folds,
@@ -388,7 +392,7 @@ impl StageImpl for TrainLevel {
             )));
         }
         let last = job.params.get("last").and_then(Value::as_bool) == Some(true);
-        let folds = if params.marginals.contains(&Marginals::OutOfFold) && !last {
+        let folds = if params.out_of_fold() && !last {
             params.folds
         } else {
             0
