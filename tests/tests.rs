@@ -127,14 +127,15 @@ fn an_override_reruns_only_downstream_stages() {
         ins3, ins,
         "train.folds changed keys under in-sample marginals"
     );
-    let few = [
+    p.lp(&[
+        "status",
+        "configs/s.yaml",
         "--set",
         "sample.n_train=3",
         "--set",
         "train.marginals=in_sample",
-    ];
-    p.lp(&[&["status", "configs/s.yaml"][..], &few[..]].concat())
-        .ok();
+    ])
+    .ok();
     p.lp(&[
         "status",
         "configs/s.yaml",

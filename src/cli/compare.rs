@@ -215,11 +215,16 @@ pub fn cmd_compare(
     }
     let first_envs = test_envs(&store, &cols[0])?;
     let mut paired = true;
+    // Each run's number of test environments, in the order of the columns.
+    let mut counts = vec![first_envs.n_rows()];
     for c in &cols[1..] {
         if c.sample == cols[0].sample && c.split == cols[0].split {
+            counts.push(first_envs.n_rows());
             continue;
         }
-        if test_envs(&store, c)? != first_envs {
+        let envs = test_envs(&store, c)?;
+        counts.push(envs.n_rows());
+        if envs != first_envs {
             if !args.unpaired {
                 return Err(usage(format!(
                     "{} and {} have different test environments (another seed, size or sample): \
@@ -266,11 +271,7 @@ pub fn cmd_compare(
         let envs = if paired {
             format!("{} environments, shared", first_envs.n_rows())
         } else {
-            // Each run's own count, in the order of the columns.
-            let mut counts = Vec::with_capacity(cols.len());
-            for c in &cols {
-                counts.push(test_envs(&store, c)?.n_rows().to_string());
-            }
+            let counts: Vec<String> = counts.iter().map(usize::to_string).collect();
             format!(
                 "{} environments; test sets differ: unpaired",
                 counts.join(" / ")

@@ -68,16 +68,13 @@ pub fn cmd_sweep(
             )));
         }
     }
-    let count = axes
-        .iter()
-        .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
-        .filter(|&n| n <= MAX_SWEEP_POINTS);
-    if count.is_none() {
+    // In floating point, so that no product of counts overflows (exact to 2^53).
+    let count: f64 = axes.iter().map(|a| a.values.len() as f64).product();
+    if count > MAX_SWEEP_POINTS as f64 {
         let sizes: Vec<String> = axes.iter().map(|a| a.values.len().to_string()).collect();
         return Err(usage(format!(
-            "--sweep: {} points (values per key: {}) are more than the {MAX_SWEEP_POINTS} a \
-             sweep may have",
-            axes.iter().map(|a| a.values.len() as f64).product::<f64>(),
+            "--sweep: {count} points (values per key: {}) are more than the \
+             {MAX_SWEEP_POINTS} a sweep may have",
             sizes.join(" x ")
         )));
     }
@@ -137,15 +134,16 @@ pub fn cmd_sweep(
         }
         // The statistics read every point's evaluate stage: a pipeline without one is
         // refused before any point runs.
-        if !dag.nodes.iter().any(|n| n.kind == "evaluate") {
+        let Some(evaluate) = dag.nodes.iter().find(|n| n.kind == "evaluate") else {
             return Err(usage(format!(
                 "--sweep point {}: the pipeline has no evaluate stage, whose test metrics a \
                  sweep summarises",
                 shown.join(" ")
             )));
-        }
+        };
+        let evaluate = evaluate.key.clone();
         seen.insert(same, shown.join(" "));
-        runs.push((label, point, dag));
+        runs.push((label, point, evaluate));
     }
     for (i, (label, point, _)) in runs.iter().enumerate() {
         if !quiet {
@@ -156,17 +154,8 @@ pub fn cmd_sweep(
     // The points' test metrics, from their evaluate artifacts.
     let store = project.store_read();
     let mut metrics = Vec::new();
-    for (label, _, dag) in &runs {
-        let node = dag
-            .nodes
-            .iter()
-            .find(|n| n.kind == "evaluate")
-            .ok_or_else(|| {
-                failed(format!(
-                    "sweep point {label}: the pipeline has no evaluate stage"
-                ))
-            })?;
-        let art = store.load(&node.key).map_err(failed)?;
+    for (_, _, evaluate) in &runs {
+        let art = store.load(evaluate).map_err(failed)?;
         metrics.push(MetricRow::from_table(art.data()).map_err(failed)?);
     }
     let labels: Vec<String> = runs.iter().map(|r| r.0.clone()).collect();

@@ -388,17 +388,16 @@ fn set_aside(
     (what, key, instance): (&str, &str, &str),
     why: &str,
 ) -> Result<(), RunError> {
+    let short = &key[..12.min(key.len())];
     let moved = store.quarantine(key).map_err(|e| RunError::Stage {
         instance: instance.to_string(),
         message: format!(
-            "its {what} {} is corrupt ({why}), and moving it aside to artifacts/corrupt/ \
-             failed: {e}",
-            &key[..12.min(key.len())]
+            "its {what} {short} is corrupt ({why}), and moving it aside to artifacts/corrupt/ \
+             failed: {e}"
         ),
     })?;
     observer.warn(&format!(
-        "{what} {} of stage {instance} is corrupt ({why}); moved it to {} and recomputing",
-        &key[..12.min(key.len())],
+        "{what} {short} of stage {instance} is corrupt ({why}); moved it to {} and recomputing",
         moved.display()
     ));
     Ok(())
