@@ -680,7 +680,33 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
     )
     .fails(2, "`sbatch` is not on PATH");
     p.lp_env(&["run", "configs/s.yaml"], ("LP_EXECUTOR", "nosuch"))
-        .fails(2, "unknown executor `nosuch`");
+        .fails(2, "LP_EXECUTOR: unknown executor `nosuch`");
+    // Slurm flags mean nothing to the local executor: refused, not ignored.
+    p.lp(&["run", "configs/s.yaml", "--partition", "debug"])
+        .fails(
+            2,
+            "--partition is a Slurm setting, and the executor is local (the default)",
+        );
+    p.lp(&[
+        "run",
+        "configs/s.yaml",
+        "--executor",
+        "local",
+        "--mem",
+        "2G",
+    ])
+    .fails(
+        2,
+        "--mem is a Slurm setting, and the executor is local (--executor local)",
+    );
+    p.lp_env(
+        &["run", "configs/s.yaml", "--sbatch-arg=--qos=low"],
+        ("LP_EXECUTOR", "local"),
+    )
+    .fails(
+        2,
+        "--sbatch-arg is a Slurm setting, and the executor is local (LP_EXECUTOR local)",
+    );
     // The settings file: out-of-range values, a document that is not a mapping, a folder.
     let xdg = p.dir.join("xdg");
     let xdg = xdg.to_str().unwrap();
@@ -698,6 +724,15 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
     settings("executor: slurm\nretries: 1000\n");
     p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
         .fails(2, &named("retries is 1000, more than the 100 allowed"));
+    settings("executor: slurm\ncommand_timeout_s: 0\n");
+    p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
+        .fails(
+            2,
+            &named("command_timeout_s is 0; it must be between 0.1 and 3600"),
+        );
+    settings("executor: nosuch\n");
+    p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
+        .fails(2, &named("executor: unknown executor `nosuch`"));
     settings("- executor\n- slurm\n");
     p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
         .fails(2, &named("must be a mapping of settings"));
@@ -706,6 +741,103 @@ fn issue12_bad_executor_settings_are_refused_before_anything_runs() {
     p.lp_env(&["run", "configs/s.yaml"], ("XDG_CONFIG_HOME", xdg))
         .fails(2, &named("not a file"));
     assert!(p.objects().is_empty(), "a refused run computed something");
+}
+
+#[test]
+fn a_slurm_that_does_not_answer_is_given_up_on_with_the_limit_named() {
+    let p = Project::new("slurm-hang");
+    p.write("configs/s.yaml", SYNTH);
+    // An sbatch that hangs (as with slurmctld down), then would succeed: without the
+    // limit the check passes after 30 s and the run fails later with another message.
+    let sbatch = p.write("fakebin/sbatch", "#!/bin/sh\nsleep 30\nexit 0\n");
+    std::fs::set_permissions(&sbatch, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    p.write("xdg/lp/executor.yaml", "command_timeout_s: 0.5\n");
+    let path = format!(
+        "{}:{}",
+        p.dir.join("fakebin").display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let run = Run(p
+        .cmd(&[
+            "run",
+            "configs/s.yaml",
+            "--executor",
+            "slurm",
+            "--shards",
+            "2",
+        ])
+        .env("PATH", &path)
+        .env("XDG_CONFIG_HOME", p.dir.join("xdg"))
+        .output()
+        .unwrap());
+    run.fails(
+        2,
+        "cannot run sbatch --test-only: no answer within 0.5 s (is slurmctld up?",
+    );
+    assert!(p.objects().is_empty(), "a refused run computed something");
+    // One shard with Slurm: every stage is computed in the lp process, which says so.
+    std::fs::write(&sbatch, "#!/bin/sh\nexit 0\n").unwrap();
+    let run = Run(p
+        .cmd(&[
+            "run",
+            "configs/s.yaml",
+            "--executor",
+            "slurm",
+            "--shards",
+            "1",
+        ])
+        .env("PATH", &path)
+        .env("XDG_CONFIG_HOME", p.dir.join("xdg"))
+        .output()
+        .unwrap());
+    run.ok();
+    assert!(
+        run.stderr()
+            .contains("--shards is 1: with one shard every stage is computed here"),
+        "{}",
+        run.stderr()
+    );
+}
+
+#[test]
+fn a_stage_is_split_into_at_most_one_shard_per_row() {
+    let p = Project::new("shards-rows");
+    p.write("configs/s.yaml", SYNTH);
+    let run = p.lp(&["run", "configs/s.yaml", "--shards", "500"]);
+    run.ok();
+    // SYNTH samples 100 environments: costs and features each in 100 shards, not 500.
+    assert!(
+        run.stderr()
+            .contains("500 shards asked for, 100 rows to split: 100 shards"),
+        "{}",
+        run.stderr()
+    );
+    let whole = Project::new("shards-rows-whole");
+    whole.write("configs/s.yaml", SYNTH);
+    whole.lp(&["run", "-q", "configs/s.yaml"]).ok();
+    assert_eq!(p.objects().len(), whole.objects().len() + 200);
+    for (stage, key, _) in whole.keys("configs/s.yaml", &[]) {
+        assert_eq!(
+            whole.artifact_bytes(&key),
+            p.artifact_bytes(&key),
+            "{stage}"
+        );
+    }
+}
+
+#[test]
+fn a_shard_task_whose_store_is_gone_creates_none() {
+    let p = Project::new("shard-no-store");
+    p.write("configs/s.yaml", SYNTH);
+    let gone = p.dir.join("gone");
+    let job = serde_json::json!({
+        "stage_key": "a".repeat(64), "instance": "costs", "shards": 2,
+        "config": p.dir.join("configs/s.yaml"), "sets": [], "root": gone,
+    });
+    let file = p.write("job.json", &serde_json::to_string(&job).unwrap());
+    p.lp(&["shard", file.to_str().unwrap(), "0"])
+        .fails(2, "holds no store");
+    assert!(!gone.exists(), "lp shard created {}", gone.display());
 }
 
 #[test]

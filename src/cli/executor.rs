@@ -6,7 +6,10 @@
 //! `LP_TIME_LIMIT`, `LP_MEM`, `LP_CPUS_PER_TASK`, `LP_SBATCH_ARGS` split on spaces,
 //! `LP_RETRIES`), then the file `$XDG_CONFIG_HOME/lp/executor.yaml` (default
 //! `~/.config/lp/executor.yaml`), whose keys are `executor`, `shards`, `partition`,
-//! `time_limit`, `mem`, `cpus_per_task`, `sbatch_args` (a list), `retries`, `poll_s`.
+//! `time_limit`, `mem`, `cpus_per_task`, `sbatch_args` (a list), `retries`, `poll_s`,
+//! `command_timeout_s`. The Slurm flags are refused under the local executor (they would
+//! be ignored); the same settings in the environment or the file are not, since they are
+//! there for the runs that do use Slurm.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -45,6 +48,21 @@ pub struct ExecutorArgs {
     sbatch_args: Vec<String>,
 }
 
+impl ExecutorArgs {
+    /// The first Slurm-only flag given (they mean nothing to the local executor).
+    fn slurm_flag(&self) -> Option<&'static str> {
+        [
+            (self.partition.is_some(), "--partition"),
+            (self.time_limit.is_some(), "--time-limit"),
+            (self.mem.is_some(), "--mem"),
+            (self.cpus_per_task.is_some(), "--cpus-per-task"),
+            (!self.sbatch_args.is_empty(), "--sbatch-arg"),
+        ]
+        .into_iter()
+        .find_map(|(given, flag)| given.then_some(flag))
+    }
+}
+
 #[derive(Deserialize, Default, Debug)]
 #[serde(deny_unknown_fields)]
 struct FileSettings {
@@ -57,12 +75,17 @@ struct FileSettings {
     sbatch_args: Option<Vec<String>>,
     retries: Option<usize>,
     poll_s: Option<f64>,
+    command_timeout_s: Option<f64>,
 }
 
 /// The bounds of `poll_s`: often enough to notice a finished task within the hour, and
 /// not so often that `squeue` is polled in a busy loop.
 const MIN_POLL_S: f64 = 0.01;
 const MAX_POLL_S: f64 = 3600.0;
+
+/// The bounds of `command_timeout_s`, how long one `sbatch` or `squeue` may take.
+const MIN_COMMAND_TIMEOUT_S: f64 = 0.1;
+const MAX_COMMAND_TIMEOUT_S: f64 = 3600.0;
 
 /// The most resubmissions of a failed task (`retries`, `LP_RETRIES`).
 const MAX_RETRIES: usize = 100;
@@ -158,12 +181,13 @@ pub fn executor(
         }
         _ => (FileSettings::default(), String::new()),
     };
-    let kind = args
-        .executor
-        .clone()
-        .or_else(|| env("LP_EXECUTOR"))
-        .or(file.executor)
-        .unwrap_or_else(|| "local".into());
+    // The executor and where it came from, for the messages.
+    let (kind, kind_from) = match (&args.executor, env("LP_EXECUTOR"), file.executor) {
+        (Some(k), _, _) => (k.clone(), "--executor".to_string()),
+        (None, Some(k), _) => (k, "LP_EXECUTOR".to_string()),
+        (None, None, Some(k)) => (k, format!("{file_name}: executor")),
+        (None, None, None) => ("local".to_string(), String::new()),
+    };
     // The shard count and where it came from, for the messages.
     let shards = match args.shards {
         Some(n) => Some((n, "--shards".to_string())),
@@ -186,9 +210,22 @@ pub fn executor(
         &format!("the {most} a stage can be split into"),
     )?;
     match kind.as_str() {
-        "local" => Ok(Box::new(Local {
-            shards: shards.unwrap_or(1),
-        })),
+        "local" => {
+            if let Some(flag) = args.slurm_flag() {
+                let from = if kind_from.is_empty() {
+                    "the default".to_string()
+                } else {
+                    format!("{kind_from} local")
+                };
+                return Err(usage(format!(
+                    "{flag} is a Slurm setting, and the executor is local ({from}): add \
+                     --executor slurm, or leave {flag} out"
+                )));
+            }
+            Ok(Box::new(Local {
+                shards: shards.unwrap_or(1),
+            }))
+        }
         "slurm" => {
             if let Some(from) = one_shard {
                 // Only stages split into two or more shards go to the executor.
@@ -243,6 +280,19 @@ pub fn executor(
                 }
                 None => d.poll,
             };
+            let command_timeout = match file.command_timeout_s {
+                Some(s) if (MIN_COMMAND_TIMEOUT_S..=MAX_COMMAND_TIMEOUT_S).contains(&s) => {
+                    Duration::from_secs_f64(s)
+                }
+                Some(s) => {
+                    return Err(usage(format!(
+                        "{file_name}: command_timeout_s is {}; it must be between \
+                         {MIN_COMMAND_TIMEOUT_S} and {MAX_COMMAND_TIMEOUT_S} seconds",
+                        lp::params::short_number(s)
+                    )))
+                }
+                None => d.command_timeout,
+            };
             let settings = SlurmSettings {
                 shards: shards.unwrap_or(d.shards),
                 partition: args
@@ -268,6 +318,7 @@ pub fn executor(
                 )?
                 .unwrap_or(d.retries),
                 poll,
+                command_timeout,
             };
             let lp = std::env::current_exe()
                 .map_err(|e| usage(format!("cannot find the lp binary for the tasks: {e}")))?;
@@ -284,7 +335,7 @@ pub fn executor(
             Ok(Box::new(slurm))
         }
         other => Err(usage(format!(
-            "unknown executor `{other}` (expected local or slurm)"
+            "{kind_from}: unknown executor `{other}` (expected local or slurm)"
         ))),
     }
 }

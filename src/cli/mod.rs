@@ -519,6 +519,17 @@ fn cmd_shard(
     let root = Project {
         root: job.root.clone(),
     };
+    // A task computes into the store its job was submitted from, never into a new one.
+    let objects = root.root.join("artifacts").join("objects");
+    if !objects.is_dir() {
+        return Err(usage(format!(
+            "{}: the job's root {} holds no store ({} is missing): was the store moved or \
+             deleted after the job was submitted?",
+            job_file.display(),
+            root.root.display(),
+            objects.display()
+        )));
+    }
     let (_, dag) = root.resolve(
         &ConfigArgs {
             config: job.config.clone(),

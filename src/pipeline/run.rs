@@ -322,13 +322,22 @@ fn compute_sharded(
     shard_input: &str,
     progress: &dyn Progress,
 ) -> Result<Output, RunError> {
-    let n = ctx.executor.shards();
     let stage_err = |message: String| RunError::Stage {
         instance: node.instance.clone(),
         message,
     };
-    if !inputs.iter().any(|i| i.kind == shard_input) {
+    let Some(over) = inputs.iter().find(|i| i.kind == shard_input) else {
         return Err(stage_err(format!("no `{shard_input}` input to shard over")));
+    };
+    // Never more shards than rows: the rest would be empty tasks.
+    let asked = ctx.executor.shards();
+    let rows = over.artifact.data().n_rows();
+    let n = asked.min(rows.max(1));
+    if n < asked {
+        observer.note(
+            node,
+            &format!("{asked} shards asked for, {rows} rows to split: {n} shards"),
+        );
     }
     let keys: Vec<String> = (0..n).map(|s| shard_key(&node.key, s, n)).collect();
     // The shards are this run's until merged: gc must keep them meanwhile.

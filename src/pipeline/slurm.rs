@@ -17,9 +17,10 @@
 //!
 //! The store must be on a filesystem every node sees (the same path on each).
 
+use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::Duration;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 use super::executor::{Executor, ShardRequest};
 use super::run::RunError;
@@ -43,6 +44,9 @@ pub struct SlurmSettings {
     pub retries: usize,
     /// How often the queue and the store are polled.
     pub poll: Duration,
+    /// How long one `sbatch` or `squeue` may take before Slurm counts as unresponsive
+    /// (a controller that is down can leave them waiting far longer).
+    pub command_timeout: Duration,
 }
 
 impl Default for SlurmSettings {
@@ -56,6 +60,7 @@ impl Default for SlurmSettings {
             extra: Vec::new(),
             retries: 2,
             poll: Duration::from_millis(500),
+            command_timeout: Duration::from_secs(120),
         }
     }
 }
@@ -82,23 +87,96 @@ pub fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
-fn run_cmd(cmd: &mut Command) -> Result<String, String> {
-    let shown = format!("{cmd:?}");
-    let out = cmd
-        .output()
-        .map_err(|e| format!("cannot run {}: {e}", cmd.get_program().to_string_lossy()))?;
-    if out.status.success() {
-        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
-    } else {
-        Err(format!(
-            "{shown} failed ({}): {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
+/// `cmd`'s output, or a `TimedOut` error when it has not exited within `timeout` (it is
+/// then killed). Its output is read while it runs, so a full pipe cannot stall it.
+fn output_within(cmd: &mut Command, timeout: Duration) -> std::io::Result<Output> {
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let reader = |pipe: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut bytes);
+            }
+            bytes
+        })
+    };
+    let out = reader(
+        child
+            .stdout
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let err = reader(
+        child
+            .stderr
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let t0 = Instant::now();
+    let mut nap = Duration::from_millis(5);
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(Output {
+                status,
+                stdout: out.join().unwrap_or_default(),
+                stderr: err.join().unwrap_or_default(),
+            });
+        }
+        if t0.elapsed() >= timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            // The readers end with the pipes (or with whatever the command left running
+            // holding them: they are not waited for).
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                format!("no answer within {}", seconds(timeout)),
+            ));
+        }
+        std::thread::sleep(nap.min(timeout.saturating_sub(t0.elapsed())));
+        nap = (nap * 2).min(Duration::from_millis(100));
     }
 }
 
+/// A duration as lp's messages give it (`120 s`, `0.5 s`).
+fn seconds(d: Duration) -> String {
+    format!("{} s", crate::params::short_number(d.as_secs_f64()))
+}
+
 impl Slurm {
+    fn run_cmd(&self, cmd: &mut Command) -> Result<String, String> {
+        let shown = format!("{cmd:?}");
+        let out = output_within(cmd, self.settings.command_timeout).map_err(|e| {
+            format!(
+                "cannot run {}: {e}{}",
+                cmd.get_program().to_string_lossy(),
+                self.timeout_hint(&e)
+            )
+        })?;
+        if out.status.success() {
+            Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+        } else {
+            Err(format!(
+                "{shown} failed ({}): {}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr).trim()
+            ))
+        }
+    }
+
+    /// What to check when a Slurm command timed out (nothing for other errors).
+    fn timeout_hint(&self, e: &std::io::Error) -> &'static str {
+        if e.kind() == std::io::ErrorKind::TimedOut {
+            " (is slurmctld up? `scontrol ping` says; the limit is command_timeout_s in the \
+             executor settings)"
+        } else {
+            ""
+        }
+    }
+
     /// The `sbatch` options every submission uses.
     fn options(&self) -> Vec<String> {
         let s = &self.settings;
@@ -124,13 +202,16 @@ impl Slurm {
         cmd.arg("--test-only")
             .args(self.options())
             .args(["--array=0-1", "--wrap", "true"]);
-        match cmd.output() {
+        match output_within(&mut cmd, self.settings.command_timeout) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(
                 "--executor slurm: `sbatch` is not on PATH (install Slurm's client, or run \
                  scripts/slurm-up for a single-node cluster)"
                     .into(),
             ),
-            Err(e) => Err(format!("--executor slurm: cannot run sbatch: {e}")),
+            Err(e) => Err(format!(
+                "--executor slurm: cannot run sbatch --test-only: {e}{}",
+                self.timeout_hint(&e)
+            )),
             Ok(out) if !out.status.success() => Err(format!(
                 "--executor slurm: Slurm refuses the job ({}): {}",
                 self.options().join(" "),
@@ -156,7 +237,7 @@ impl Slurm {
             quote(&self.root.to_string_lossy()),
             quote(&job_file.to_string_lossy()),
         );
-        let out = run_cmd(
+        let out = self.run_cmd(
             Command::new("sbatch")
                 .arg("--parsable")
                 .arg(format!("--job-name={}", job_name(instance, stage_key)))
@@ -177,10 +258,10 @@ impl Slurm {
     /// The arrays still queued or running under this stage's job name: they find work
     /// an earlier lp submitted even when it was killed before it wrote the job's id down.
     fn queued_by_name(&self, name: &str) -> Result<Vec<String>, String> {
-        let out = Command::new("squeue")
-            .args(["-h", "-o", "%F", "-n", name])
-            .output()
-            .map_err(|e| format!("cannot run squeue: {e}"))?;
+        let mut cmd = Command::new("squeue");
+        cmd.args(["-h", "-o", "%F", "-n", name]);
+        let out = output_within(&mut cmd, self.settings.command_timeout)
+            .map_err(|e| format!("cannot run squeue: {e}{}", self.timeout_hint(&e)))?;
         if !out.status.success() {
             return Err(format!(
                 "squeue -n {name} failed: {}",
@@ -202,9 +283,8 @@ impl Slurm {
         // A job squeue no longer knows is over: squeue then fails with "Invalid job id".
         let mut cmd = Command::new("squeue");
         cmd.args(["-h", "-r", "-o", "%i", "-j", job]);
-        let out = cmd
-            .output()
-            .map_err(|e| format!("cannot run squeue: {e}"))?;
+        let out = output_within(&mut cmd, self.settings.command_timeout)
+            .map_err(|e| format!("cannot run squeue: {e}{}", self.timeout_hint(&e)))?;
         if !out.status.success() {
             let err = String::from_utf8_lossy(&out.stderr);
             if err.contains("Invalid job id") {
