@@ -160,7 +160,8 @@ fn a_sweep_over_pipelines_compares_what_they_compute() {
         2,
         "the points pipeline=list_prediction and pipeline=copy compute the same",
     );
-    // One level instance instead of B: another computation, so a sweep point of its own.
+    // One level instance instead of B (before December 25 a computation of its own, with
+    // a report that still said B = 3) is refused at the point's pipeline check.
     let one_level: String = shared
         .lines()
         .filter(|l| !l.contains("levels:"))
@@ -174,7 +175,11 @@ fn a_sweep_over_pipelines_compares_what_they_compute() {
         "--sweep",
         "pipeline=list_prediction,one",
     ])
-    .ok();
+    .fails(
+        2,
+        "stage `train_level` (train_level) needs `levels: train.budget`",
+    );
+    assert!(p.objects().is_empty(), "a refused sweep computed something");
 }
 
 #[test]

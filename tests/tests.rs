@@ -304,6 +304,33 @@ fn pipeline_errors_name_the_file_and_the_cycle() {
     );
     p.lp(&["run", "configs/s.yaml"])
         .fails(2, "stage name `x@2` must be non-empty and without `@`");
+    // `levels` repeats train_level once per `train.budget`, and nothing else: another
+    // count gave levels and an evaluate that disagreed with the budget (exit 0, wrong
+    // numbers), and no `levels` one level under a report that said B = 3.
+    let shared = std::fs::read_to_string(p.dir.join("pipelines/list_prediction.yaml")).unwrap();
+    for (from, to, message) in [
+        (
+            "levels: train.budget",
+            "levels: sample.n_groups",
+            "stage `train_level` (train_level): `levels: sample.n_groups`, but train_level \
+             has one instance per `train.budget` (write `levels: train.budget`)",
+        ),
+        (
+            "    levels: train.budget\n",
+            "",
+            "stage `train_level` (train_level) needs `levels: train.budget`",
+        ),
+        (
+            "  sample: {}\n",
+            "  sample:\n    levels: train.budget\n",
+            "stage `sample` (sample) is computed once: `levels: train.budget` is only for a \
+             repeated stage (train_level, with `levels: train.budget`)",
+        ),
+    ] {
+        assert!(shared.contains(from), "{from}");
+        p.write("pipelines/loop.yaml", &shared.replace(from, to));
+        p.lp(&["run", "configs/s.yaml"]).fails(2, message);
+    }
     assert!(p.objects().is_empty());
 }
 

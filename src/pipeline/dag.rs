@@ -199,6 +199,24 @@ fn hash_files(
         .collect()
 }
 
+/// The repeated stage kinds with their keys, for messages (`train_level: levels:
+/// train.budget`).
+fn repeated(registry: &dyn Registry) -> String {
+    let v: Vec<String> = registry
+        .kinds()
+        .into_iter()
+        .filter_map(|k| {
+            let key = registry.stage(k)?.repeat()?;
+            Some(format!("{k}, with `levels: {key}`"))
+        })
+        .collect();
+    if v.is_empty() {
+        "this registry has none".into()
+    } else {
+        v.join("; ")
+    }
+}
+
 pub fn build(
     resolved: &Resolved,
     pipe: &PipelineSpec,
@@ -264,6 +282,41 @@ pub fn build(
     cycle_check(pipe)?;
     for s in &pipe.stages {
         let imp = registry.stage(&s.uses).expect("checked above");
+        match (&s.levels, imp.repeat()) {
+            (None, None) => {}
+            (Some(key), Some(want)) if key == want => {}
+            (Some(key), Some(want)) => {
+                return Err(err(
+                    s,
+                    format!(
+                        "stage `{}` ({}): `levels: {key}`, but {} has one instance per \
+                         `{want}` (write `levels: {want}`)",
+                        s.name, s.uses, s.uses
+                    ),
+                ))
+            }
+            (None, Some(want)) => {
+                return Err(err(
+                    s,
+                    format!(
+                        "stage `{}` ({}) needs `levels: {want}` (one instance per level)",
+                        s.name, s.uses
+                    ),
+                ))
+            }
+            (Some(key), None) => {
+                return Err(err(
+                    s,
+                    format!(
+                        "stage `{}` ({}) is computed once: `levels: {key}` is only for a \
+                         repeated stage ({})",
+                        s.name,
+                        s.uses,
+                        repeated(registry)
+                    ),
+                ))
+            }
+        }
         let mut have: Vec<&str> = s
             .needs
             .iter()

@@ -152,6 +152,15 @@ pub trait StageImpl: Send + Sync {
     fn shard_input(&self) -> Option<&'static str> {
         None
     }
+    /// The dotted config key whose value is this stage's number of instances
+    /// (`train_level`: `train.budget`, one per list level), or None for a stage computed
+    /// once. A pipeline entry of a repeated kind must say `levels: <that key>` and no other
+    /// entry may say `levels`: stages read the count from that key (a level knows whether
+    /// it is the last, `evaluate` how many levels to expect), so another count would give
+    /// them instances that disagree with it.
+    fn repeat(&self) -> Option<&'static str> {
+        None
+    }
     /// Whether the output is a report to publish under `reports/<name>/`.
     fn publishes(&self) -> bool {
         false

@@ -254,6 +254,9 @@ impl StageImpl for TrainLevel {
     fn kind(&self) -> &'static str {
         "train_level"
     }
+    fn repeat(&self) -> Option<&'static str> {
+        Some("train.budget")
+    }
     fn version(&self, _: &Resolved) -> u32 {
         // 2: preconditioned CG (square) and smoothed Newton-CG (hinge) solvers.
         // 3: hinge hands over to ADMM after 300 Newton-CG products; cancellation-free gap.
