@@ -93,6 +93,56 @@ fn a_malformed_dataset_is_named_with_its_line() {
     p.assert_objects_complete();
 }
 
+#[test]
+fn an_imported_dataset_that_training_cannot_use_is_refused_with_its_sizes() {
+    let p = Project::new("import-sizes");
+    // Two elements per environment (a blank line after each), the last feature index
+    // `dim`: VW lines `cost 1 1 env_id|qf index:value ...`.
+    let data = |name: &str, envs: usize, dim: usize| {
+        let mut text = String::new();
+        for e in 0..envs {
+            for j in 0..2 {
+                let cost = (e + j) % 2;
+                text += &format!("{cost} 1 1 {}|qf 1:0.5 {dim}:0.25\n", e + 1);
+            }
+            text += "\n";
+        }
+        p.write(&format!("d/{name}.txt"), &text);
+    };
+    let config = |budget: usize, weights: bool| {
+        p.write(
+            "configs/b.yaml",
+            &format!(
+                "domain: import\nsample:\n  format: vw\n  train: d/train.txt\n  validation: \
+                 d/val.txt\n  test: d/test.txt\ntrain:\n  budget: {budget}\n  \
+                 element_weights: {weights}\n  lambdas: [1]\n"
+            ),
+        );
+    };
+    for (name, envs) in [("train", 6), ("val", 2), ("test", 2)] {
+        data(name, envs, 3);
+    }
+    // The library's size is known from the data only: checked when training starts
+    // (it gave a list of 3 from 2 elements, exit 0).
+    config(3, false);
+    p.lp(&["run", "configs/b.yaml"]).fails(
+        1,
+        "train.budget is 3, longer than the library (L = 2, from the costs)",
+    );
+    // 670 bytes of data with a feature index of a million, times the library with
+    // element weights: 6e7 values to train on (it peaked at 7 GB).
+    for (name, envs) in [("train", 6), ("val", 2), ("test", 2)] {
+        data(name, envs, 1_000_000);
+    }
+    config(2, true);
+    p.lp(&["run", "configs/b.yaml"]).fails(
+        1,
+        "the training features would hold 60000040 values (20 rows of 3000002 features with \
+         train.element_weights), more than lp's limit of 50000000",
+    );
+    p.assert_objects_complete();
+}
+
 fn ci_case(config: &str, stem: &str) -> (Project, Vec<crate::util::MetricRow>) {
     let p = Project::new(stem);
     p.copy_config(config);

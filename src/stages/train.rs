@@ -250,6 +250,48 @@ struct Trained {
     fit: learn::LevelFit,
 }
 
+/// The most feature values the training design may hold (every environment's rows,
+/// phi(x, xi) one per element, with `train.element_weights`' columns): about 400 MB a copy,
+/// of which training keeps several (the fits of the lambdas and folds run in parallel; a
+/// design of 2e7 values peaked at 2.1 GB, one of 6e7 with element weights at 5.3 GB). Case
+/// B's design, the largest of the shipped configs, holds 8.7e6.
+pub const MAX_DESIGN_VALUES: usize = 50_000_000;
+
+/// Refuses a design above [`MAX_DESIGN_VALUES`] before it is built (a tiny dataset with a
+/// feature index of a million, times the library with element weights, made many GB).
+fn check_design_size(
+    features: &Features,
+    l: usize,
+    element_weights: bool,
+) -> Result<(), StageError> {
+    let d = features.d;
+    let (rows, width, how) = if features.pair {
+        let envs = features.x.len() / (d * l).max(1);
+        if element_weights {
+            let w = d.saturating_add(l.saturating_mul(d.saturating_add(1)));
+            (envs.saturating_mul(l), w, " with train.element_weights")
+        } else {
+            (envs.saturating_mul(l), d, "")
+        }
+    } else {
+        (features.x.len() / d.max(1), d, "")
+    };
+    let values = rows.saturating_mul(width);
+    if values > MAX_DESIGN_VALUES {
+        return Err(StageError(format!(
+            "the training features would hold {values} values ({rows} rows of {width} \
+             features{how}), more than lp's limit of {MAX_DESIGN_VALUES}: use fewer feature \
+             dimensions{}",
+            if how.is_empty() {
+                ""
+            } else {
+                ", or leave train.element_weights out"
+            }
+        )));
+    }
+    Ok(())
+}
+
 impl StageImpl for TrainLevel {
     fn kind(&self) -> &'static str {
         "train_level"
@@ -364,7 +406,21 @@ impl StageImpl for TrainLevel {
             .map_err(|e| StageError(format!("train params: {e}")))?;
         let level = job.level.unwrap_or(1);
         let problem = Problem::from_tables(job.input("costs")?.data(), job.input("split")?.data())?;
+        // A domain whose library size is known from its config was checked before any
+        // stage ran (`Stages::check`); an imported dataset's is known from here on.
+        // (The key's params leave the budget out, so that raising it reuses the levels.)
+        let budget = job.resolved.section("train")["budget"]
+            .as_u64()
+            .unwrap_or(0);
+        if budget > problem.l as u64 {
+            return Err(StageError(format!(
+                "train.budget is {budget}, longer than the library (L = {}, from the costs): a \
+                 list never needs more levels than there are elements",
+                problem.l
+            )));
+        }
         let mut features = Features::from_table(job.input("features")?.data(), &problem)?;
+        check_design_size(&features, problem.l, params.element_weights)?;
         if params.element_weights {
             features = features.with_element_weights(problem.l);
         }
