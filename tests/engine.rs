@@ -642,8 +642,16 @@ fn issue12_shards_merge_to_the_same_bytes_as_the_whole_stage() {
             "{stage}"
         );
     }
-    // The shards (7 of costs, 7 of features) are objects of their own until gc.
+    // The shards (7 of costs, 7 of features) are objects of their own until gc, shown
+    // under the names their manifests give them.
     assert_eq!(parts.objects().len(), whole.objects().len() + 14);
+    let shard = parts.lp(&["show", "costs[2/7]", "--config", "configs/s.yaml"]);
+    shard.ok();
+    assert!(
+        shard.stdout().contains("stage     costs[2/7]"),
+        "{}",
+        shard.stdout()
+    );
     let gc = parts.lp(&["gc"]);
     gc.ok();
     assert!(

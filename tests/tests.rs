@@ -512,7 +512,32 @@ fn status_show_dag_and_gc() {
         );
     }
     p.lp(&["show", "nosuchstage", "--config", "configs/s.yaml"])
-        .fails(2, "not a stage");
+        .fails(
+            2,
+            "`nosuchstage` is not a stage of the config (its stages: sample, library, costs,",
+        );
+    p.lp(&["show", "costs"]).fails(
+        2,
+        "`costs` is not a key prefix, and without --config CONFIG not a stage name",
+    );
+    // Key prefixes in either case; an ambiguous one lists its candidates.
+    let costs = &st.iter().find(|s| s.0 == "costs").unwrap().1;
+    let upper = p.lp(&["show", &costs[..12].to_ascii_uppercase()]);
+    upper.ok();
+    assert!(
+        upper.stdout().contains(costs.as_str()),
+        "{}",
+        upper.stdout()
+    );
+    // Two keys with one prefix (folders of another store: nothing else reads them).
+    let other = Project::new("cli-prefix");
+    for k in ["abcd1", "abcd2"] {
+        other.write(&format!("artifacts/objects/{k}{}/x", "0".repeat(59)), "");
+    }
+    other.lp(&["show", "ABCD"]).fails(
+        2,
+        "key prefix abcd is ambiguous (2 artifacts: abcd10000000, abcd20000000); give more digits",
+    );
     // A hand-edited manifest with keys and hashes shorter than the 12 characters `show`
     // prints, or split inside a character. Its digest no longer matches, so it is
     // corrupt; as a manifest from before the digest (none to check) it is printed whole.

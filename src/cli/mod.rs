@@ -310,12 +310,21 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
             let key = match config {
                 Some(config) => {
                     let (_, dag) = project.resolve(&ConfigArgs { config, set }, &registry)?;
-                    match dag.find(&target) {
-                        Some(node) => node.key.clone(),
-                        None => show::key_from_prefix(&store, &target)?,
+                    let shard = show::shard_target(&target).and_then(|(name, i, n)| {
+                        let node = dag.find(name)?;
+                        (i < n).then(|| lp::pipeline::shard::shard_key(&node.key, i, n))
+                    });
+                    match (dag.find(&target), shard) {
+                        (Some(node), _) => node.key.clone(),
+                        (None, Some(key)) => key,
+                        (None, None) => {
+                            let names: Vec<String> =
+                                dag.nodes.iter().map(|n| n.instance.clone()).collect();
+                            show::key_from_prefix(&store, &target, Some(&names))?
+                        }
                     }
                 }
-                None => show::key_from_prefix(&store, &target)?,
+                None => show::key_from_prefix(&store, &target, None)?,
             };
             show::show(&store, &key, table.as_deref(), rows)
         }
@@ -599,7 +608,9 @@ fn cmd_verify(project: &Project) -> Result<(), Failure> {
         Ok(())
     } else {
         Err(failed(format!(
-            "{} of {} artifact(s) are corrupt; `lp run` moves them to artifacts/corrupt/ and recomputes them",
+            "{} of {} artifact(s) are corrupt; `lp run` moves those its config computes to \
+             artifacts/corrupt/ and recomputes them, and `lp gc` removes those no recorded run \
+             uses",
             bad.len(),
             keys.len()
         )))

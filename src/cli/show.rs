@@ -8,23 +8,48 @@ use lp::pipeline::store::Store;
 use super::progress::short;
 use super::{failed, usage, Failure};
 
-pub fn key_from_prefix(store: &Store, prefix: &str) -> Result<String, Failure> {
+/// The key a `lp show` target names without a config's stage: a key prefix of 4 or more
+/// hex digits (either case). `stages` are the config's instances when one was given, for
+/// the message.
+pub fn key_from_prefix(
+    store: &Store,
+    prefix: &str,
+    stages: Option<&[String]>,
+) -> Result<String, Failure> {
     if prefix.len() < 4 || !prefix.chars().all(|c| c.is_ascii_hexdigit()) {
+        let what = match stages {
+            Some(names) => format!("a stage of the config (its stages: {})", names.join(", ")),
+            None => "a key prefix, and without --config CONFIG not a stage name".into(),
+        };
         return Err(usage(format!(
-            "`{prefix}` is not a stage of the config (pass --config CONFIG) nor a key prefix (4+ hex digits)"
+            "`{prefix}` is not {what}; a key prefix has 4 or more hex digits"
         )));
     }
-    let keys = store.find_prefix(prefix).map_err(failed)?;
+    let prefix = prefix.to_ascii_lowercase();
+    let keys = store.find_prefix(&prefix).map_err(failed)?;
     match keys.as_slice() {
         [k] => Ok(k.clone()),
         [] => Err(usage(format!(
             "no artifact has a key starting with {prefix}"
         ))),
-        many => Err(usage(format!(
-            "key prefix {prefix} is ambiguous ({} artifacts)",
-            many.len()
-        ))),
+        many => {
+            let shown: Vec<&str> = many.iter().take(5).map(|k| short(k)).collect();
+            let more = if many.len() > 5 { ", ..." } else { "" };
+            Err(usage(format!(
+                "key prefix {prefix} is ambiguous ({} artifacts: {}{more}); give more digits",
+                many.len(),
+                shown.join(", ")
+            )))
+        }
     }
+}
+
+/// A shard's name as `lp show` and the manifests give it, `costs[2/8]`: the stage
+/// instance, the shard index and the count.
+pub fn shard_target(target: &str) -> Option<(&str, usize, usize)> {
+    let (name, rest) = target.strip_suffix(']')?.split_once('[')?;
+    let (i, n) = rest.split_once('/')?;
+    Some((name, i.parse().ok()?, n.parse().ok()?))
 }
 
 pub fn show(store: &Store, key: &str, table: Option<&str>, rows: usize) -> Result<(), Failure> {

@@ -225,18 +225,24 @@ fn parse_vw_bounded(
         phi: Vec::new(),
     };
     // The feature dimension, once the first line has set it (it may be 0 there).
-    let mut dims: Option<usize> = None;
+    // With the line that set it, for the message when another line disagrees (the odd
+    // one may be either).
+    let mut dims: Option<(usize, usize)> = None;
     let mut cur: Option<VwEnv> = None;
-    let flush = |cur: &mut Option<VwEnv>, ds: &mut Dataset| -> Result<(), DomainError> {
+    // The first environment's id and line, which set the library size.
+    let mut first: Option<(i64, usize)> = None;
+    let mut flush = |cur: &mut Option<VwEnv>, ds: &mut Dataset| -> Result<(), DomainError> {
         if let Some(env) = cur.take() {
             if ds.l == 0 {
                 ds.l = env.costs.len();
+                first = Some((env.id, env.line));
             } else if env.costs.len() != ds.l {
+                let (id0, line0) = first.unwrap_or_default();
                 return Err(data_err(
                     file,
                     env.line,
                     format!(
-                        "environment {} has {} elements, earlier environments have {}",
+                        "environment {} has {} elements, environment {id0} (line {line0}) has {}",
                         env.id,
                         env.costs.len(),
                         ds.l
@@ -342,12 +348,17 @@ fn parse_vw_bounded(
         }
         let d = feats.last().map_or(0, |f| f.0);
         match dims {
-            None => dims = Some(d),
-            Some(d0) if d0 != d => {
+            None => dims = Some((d, lineno)),
+            Some((d0, line0)) if d0 != d => {
                 return Err(data_err(
                     file,
                     lineno,
-                    format!("line has {d} feature dimensions, earlier lines have {d0}"),
+                    format!(
+                        "line has {d} feature dimensions (its last index), line {line0} has \
+                         {d0}: every line must end at the same index (write trailing zeros, \
+                         as `{}:0`)",
+                        d0.max(d)
+                    ),
                 ))
             }
             Some(_) => {}
@@ -394,7 +405,7 @@ fn parse_vw_bounded(
     if ds.envs.is_empty() {
         return Err(data_err(file, 0, "no environments in the file"));
     }
-    ds.d = dims.unwrap_or(0);
+    ds.d = dims.map_or(0, |(d, _)| d);
     if ds.d == 0 {
         return Err(data_err(file, 0, "no feature values on any line"));
     }
@@ -1294,13 +1305,27 @@ mod tests {
     }
 
     #[test]
+    fn vw_a_disagreeing_size_names_the_line_or_environment_that_set_it() {
+        // The odd one out may be the first: both are named.
+        let text = "1 1 1 7|qf 1:0.5\n0 1 1 7|qf 1:0.5\n\n1 1 1 8|qf 1:0.5\n";
+        let e = parse_vw("t.txt", text, "train", None)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "t.txt:4: environment 8 has 1 elements, environment 7 (line 1) has 2"
+        );
+    }
+
+    #[test]
     fn vw_a_first_line_without_features_fixes_the_dimension() {
         let e = parse_vw("t.txt", "1 1 1 7|qf\n0 1 1 7|qf 1:0.5 2:1\n", "train", None)
             .unwrap_err()
             .to_string();
         assert_eq!(
             e,
-            "t.txt:2: line has 2 feature dimensions, earlier lines have 0"
+            "t.txt:2: line has 2 feature dimensions (its last index), line 1 has 0: every \
+             line must end at the same index (write trailing zeros, as `2:0`)"
         );
         let e = parse_vw("t.txt", "1 1 1 7|qf\n", "train", None)
             .unwrap_err()
