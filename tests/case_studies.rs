@@ -87,8 +87,10 @@ fn a_malformed_dataset_is_named_with_its_line() {
     p.lp(&["run", "configs/b.yaml"])
         .fails(1, "d/train.txt:2: line has 1 feature dimensions");
     p.write("configs/b.yaml", "domain: import\nsample:\n  format: vw\n  train: d/nope.txt\n  validation: d/val.txt\n  test: d/test.txt\n");
-    p.lp(&["run", "configs/b.yaml"])
-        .fails(2, "cannot read data file d/nope.txt");
+    p.lp(&["run", "configs/b.yaml"]).fails(
+        2,
+        "configs/b.yaml:4:3: sample.train: cannot read data file d/nope.txt",
+    );
     // Nothing half-written: only complete objects (the sample stage failed).
     p.assert_objects_complete();
 }

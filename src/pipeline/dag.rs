@@ -183,17 +183,29 @@ pub fn resolve(
     )
 }
 
-/// Reads and hashes a stage's data files; errors name the file.
+/// Reads and hashes a stage's data files; errors name the file, at the key of the stage's
+/// section that gives it (`sample.train`) when there is one.
 fn hash_files(
     files: Vec<String>,
     root: &Path,
-) -> Result<Vec<(String, std::path::PathBuf, String)>, String> {
+    section: (&str, &Value),
+) -> Result<Vec<(String, std::path::PathBuf, String)>, ParamError> {
     files
         .into_iter()
         .map(|f| {
             let p = root.join(&f);
-            let bytes = super::read_input_file(&p, super::MAX_INPUT_FILE_BYTES)
-                .map_err(|e| format!("cannot read data file {f}: {e}"))?;
+            let bytes = super::read_input_file(&p, super::MAX_INPUT_FILE_BYTES).map_err(|e| {
+                let message = format!("cannot read data file {f}: {e}");
+                let key = section.1.as_object().and_then(|m| {
+                    m.iter()
+                        .find(|(_, v)| v.as_str() == Some(f.as_str()))
+                        .map(|(k, _)| format!("{}.{k}", section.0))
+                });
+                match key {
+                    Some(key) => ParamError::new(&key, message),
+                    None => ParamError::whole(message).within(section.0),
+                }
+            })?;
             Ok((f, p, blake3::hash(&bytes).to_hex().to_string()))
         })
         .collect()
@@ -410,10 +422,12 @@ pub fn build(
                 key_inputs.extend(earlier.last().copied());
             }
             let mut params = imp.params(resolved, level);
+            let section = resolved.section(&s.uses);
             let files = imp
                 .files(resolved)
-                .and_then(|f| hash_files(f, root))
-                .map_err(|e| config_error(ParamError::whole(e).within(&s.uses)))?;
+                .map_err(|e| ParamError::whole(e).within(&s.uses))
+                .and_then(|f| hash_files(f, root, (&s.uses, &section)))
+                .map_err(config_error)?;
             if !files.is_empty() {
                 // Content, not path: moving a dataset does not invalidate its artifacts.
                 params["data_files"] = Value::Array(files.iter().map(|f| json!(f.2)).collect());
