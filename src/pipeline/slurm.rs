@@ -95,27 +95,8 @@ fn output_within(cmd: &mut Command, timeout: Duration) -> std::io::Result<Output
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()?;
-    let reader = |pipe: Option<Box<dyn Read + Send>>| {
-        std::thread::spawn(move || {
-            let mut bytes = Vec::new();
-            if let Some(mut p) = pipe {
-                let _ = p.read_to_end(&mut bytes);
-            }
-            bytes
-        })
-    };
-    let out = reader(
-        child
-            .stdout
-            .take()
-            .map(|p| Box::new(p) as Box<dyn Read + Send>),
-    );
-    let err = reader(
-        child
-            .stderr
-            .take()
-            .map(|p| Box::new(p) as Box<dyn Read + Send>),
-    );
+    let out = read_all(child.stdout.take());
+    let err = read_all(child.stderr.take());
     let t0 = Instant::now();
     let mut nap = Duration::from_millis(5);
     loop {
@@ -141,6 +122,27 @@ fn output_within(cmd: &mut Command, timeout: Duration) -> std::io::Result<Output
     }
 }
 
+/// A thread reading `pipe` to its end.
+fn read_all<R: Read + Send + 'static>(pipe: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
+    std::thread::spawn(move || {
+        let mut bytes = Vec::new();
+        if let Some(mut p) = pipe {
+            let _ = p.read_to_end(&mut bytes);
+        }
+        bytes
+    })
+}
+
+/// What to check when a Slurm command timed out (nothing for other errors).
+fn timeout_hint(e: &std::io::Error) -> &'static str {
+    if e.kind() == std::io::ErrorKind::TimedOut {
+        " (is slurmctld up? `scontrol ping` says; the limit is command_timeout_s in the \
+         executor settings)"
+    } else {
+        ""
+    }
+}
+
 /// A duration as lp's messages give it (`120 s`, `0.5 s`).
 fn seconds(d: Duration) -> String {
     format!("{} s", crate::params::short_number(d.as_secs_f64()))
@@ -153,7 +155,7 @@ impl Slurm {
             format!(
                 "cannot run {}: {e}{}",
                 cmd.get_program().to_string_lossy(),
-                self.timeout_hint(&e)
+                timeout_hint(&e)
             )
         })?;
         if out.status.success() {
@@ -164,16 +166,6 @@ impl Slurm {
                 out.status,
                 String::from_utf8_lossy(&out.stderr).trim()
             ))
-        }
-    }
-
-    /// What to check when a Slurm command timed out (nothing for other errors).
-    fn timeout_hint(&self, e: &std::io::Error) -> &'static str {
-        if e.kind() == std::io::ErrorKind::TimedOut {
-            " (is slurmctld up? `scontrol ping` says; the limit is command_timeout_s in the \
-             executor settings)"
-        } else {
-            ""
         }
     }
 
@@ -210,7 +202,7 @@ impl Slurm {
             ),
             Err(e) => Err(format!(
                 "--executor slurm: cannot run sbatch --test-only: {e}{}",
-                self.timeout_hint(&e)
+                timeout_hint(&e)
             )),
             Ok(out) if !out.status.success() => Err(format!(
                 "--executor slurm: Slurm refuses the job ({}): {}",
@@ -261,7 +253,7 @@ impl Slurm {
         let mut cmd = Command::new("squeue");
         cmd.args(["-h", "-o", "%F", "-n", name]);
         let out = output_within(&mut cmd, self.settings.command_timeout)
-            .map_err(|e| format!("cannot run squeue: {e}{}", self.timeout_hint(&e)))?;
+            .map_err(|e| format!("cannot run squeue: {e}{}", timeout_hint(&e)))?;
         if !out.status.success() {
             return Err(format!(
                 "squeue -n {name} failed: {}",
@@ -284,7 +276,7 @@ impl Slurm {
         let mut cmd = Command::new("squeue");
         cmd.args(["-h", "-r", "-o", "%i", "-j", job]);
         let out = output_within(&mut cmd, self.settings.command_timeout)
-            .map_err(|e| format!("cannot run squeue: {e}{}", self.timeout_hint(&e)))?;
+            .map_err(|e| format!("cannot run squeue: {e}{}", timeout_hint(&e)))?;
         if !out.status.success() {
             let err = String::from_utf8_lossy(&out.stderr);
             if err.contains("Invalid job id") {
