@@ -131,6 +131,14 @@ fn an_imported_dataset_that_training_cannot_use_is_refused_with_its_sizes() {
         1,
         "train.budget is 3, longer than the library (L = 2, from the costs)",
     );
+    // Fewer training environments than the default folds: the fix is in the message.
+    data("train", 3, 3);
+    config(2, false);
+    p.lp(&["run", "configs/b.yaml"]).fails(
+        1,
+        "train.folds is 5, more than the 3 training environments: set train.folds to at most \
+         3, or train.marginals: [in_sample]",
+    );
     // 670 bytes of data with a feature index of a million, times the library with
     // element weights: 6e7 values to train on (it peaked at 7 GB).
     for (name, envs) in [("train", 6), ("val", 2), ("test", 2)] {

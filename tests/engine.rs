@@ -434,6 +434,11 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         &["dag", "configs/s.yaml", "--set", "sample.obs_noise=-1"],
         "sample.obs_noise: must be from 0 to 1e6, got -1",
     );
+    // Lambdas where the solvers' products overflow (1e300 stored an infinite objective).
+    quick(
+        &["dag", "configs/s.yaml", "--set", "train.lambdas=[1, 1e300]"],
+        "train.lambdas: 1e300 is outside 1e-100..=1e100",
+    );
     // A grid value twice would be one candidate fitted twice.
     for (set, needle) in [
         (

@@ -14,7 +14,7 @@
 //! Composition is two functions, [`panel_grid`] and
 //! [`with_caption`], over plain canvases, so any drawing can become a panel.
 
-use super::canvas::{Canvas, PixelRect, Rgb, Viewport, MAX_SIDE};
+use super::canvas::{Canvas, PixelRect, Rgb, Viewport};
 use super::font::{self, metrics, text_width, LineMetrics};
 use super::PlotError;
 
@@ -153,8 +153,20 @@ fn ticks(lo: f64, hi: f64, step: f64) -> Vec<f64> {
     (a..=b).map(|k| k as f64 * step).collect()
 }
 
-/// `v` with as many decimals as `step` needs, never "-0".
+/// Tick steps outside [`FIXED_STEPS`] get labels in scientific notation: fixed-point
+/// labels of steps of 1e100 or 1e-100 are a hundred digits wide and leave no room to plot.
+const FIXED_STEPS: std::ops::Range<f64> = 1e-4..1e5;
+
+/// `v` with as many decimals as `step` needs (in scientific notation, with as many
+/// mantissa digits, for steps outside [`FIXED_STEPS`]), never "-0".
 fn label(v: f64, step: f64) -> String {
+    if !FIXED_STEPS.contains(&step) && step > 0.0 {
+        if v.abs() < step * 1e-9 {
+            return "0".into();
+        }
+        let digits = ((v.abs().log10() + 1e-9).floor() - (step.log10() + 1e-9).floor()).max(0.0);
+        return format!("{v:.*e}", digits as usize);
+    }
     let d = (-(step.log10() + 1e-9).floor()).max(0.0) as usize;
     let s = format!("{v:.d$}");
     if s.trim_start_matches('-')
@@ -456,11 +468,7 @@ fn draw(
     let (pw, ph) = (width - left - right, spec.height as i64 - top - bottom);
     if pw < 20 || ph < 20 {
         let (width, height) = (spec.width, spec.height);
-        return Err(PlotError::BadSize {
-            width,
-            height,
-            max: MAX_SIDE,
-        });
+        return Err(PlotError::NoRoom { width, height });
     }
     let (l, t, w, h) = (left as f64, top as f64, pw as f64, ph as f64);
     let rect = PixelRect {
@@ -807,6 +815,11 @@ mod tests {
         assert_eq!(label(0.15000000000000002, 0.05), "0.15");
         assert_eq!(label(-1e-17, 0.05), "0.00");
         assert_eq!(label(3.0, 1.0), "3");
+        // Far from 1, scientific notation with the digits the step needs.
+        assert_eq!(label(2.5e100, 5e99), "2.5e100");
+        assert_eq!(label(3e-300, 1e-300), "3e-300");
+        assert_eq!(label(1e-317, 1e-300), "0");
+        assert_eq!(label(-4e6, 2e6), "-4e6");
     }
 
     #[test]

@@ -40,6 +40,8 @@ pub enum PlotError {
         height: usize,
         max: usize,
     },
+    #[error("the axis labels of a {width}x{height} chart leave no room to plot in")]
+    NoRoom { width: usize, height: usize },
     #[error("{axis} range [{min}, {max}] is empty or not finite")]
     BadRange {
         axis: &'static str,

@@ -149,6 +149,9 @@ fn twice<T: PartialEq + std::fmt::Debug + serde::Serialize>(
     Ok(())
 }
 
+/// The lambdas a grid may hold.
+const LAMBDA_RANGE: std::ops::RangeInclusive<f64> = 1e-100..=1e100;
+
 impl Params for TrainParams {
     fn validate(&self) -> Result<(), ParamError> {
         if self.budget == 0 || self.budget > MAX_BUDGET {
@@ -170,6 +173,16 @@ impl Params for TrainParams {
             return Err(ParamError::new(
                 "lambdas",
                 format!("{bad} is not a positive number"),
+            ));
+        }
+        if let Some(bad) = self.lambdas.iter().find(|l| !LAMBDA_RANGE.contains(*l)) {
+            return Err(ParamError::new(
+                "lambdas",
+                format!(
+                    "{} is outside 1e-100..=1e100: the solvers' products over- or underflow \
+                     there (lambda = 1e300 stored an infinite objective)",
+                    crate::params::short_number(*bad)
+                ),
             ));
         }
         if self.max_iterations == 0 {
@@ -443,9 +456,17 @@ impl StageImpl for TrainLevel {
         let oof = |m: Method, s: Option<Surrogate>| -> Vec<Vec<u32>> {
             previous_oof.get(&(m, s)).cloned().unwrap_or_default()
         };
+        // Checked before any stage ran when the config gives the training size; an
+        // imported dataset's is known from here on.
         if params.out_of_fold() && params.folds > train_rows.len() {
+            let fix = if train_rows.len() >= 2 {
+                format!("set train.folds to at most {}, or", train_rows.len())
+            } else {
+                "out-of-fold marginals need 2 or more; set".to_string()
+            };
             return Err(StageError(format!(
-                "train.folds is {}, more than the {} training environments",
+                "train.folds is {}, more than the {} training environments: {fix} \
+                 train.marginals: [in_sample]",
                 params.folds,
                 train_rows.len()
             )));
