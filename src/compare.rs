@@ -131,12 +131,14 @@ pub fn compare(
                 .collect::<Vec<_>>(),
         )
     };
-    let mut keys: Vec<RowKey> = first.losses.keys().copied().collect();
-    keys.sort();
+    // Every run's rows (runs of other budgets or methods have rows the others lack: those
+    // cells are NaN).
+    let keys: std::collections::BTreeSet<RowKey> =
+        runs.iter().flat_map(|r| r.losses.keys().copied()).collect();
     keys.into_iter()
         .enumerate()
         .map(|(row, key)| {
-            let a = &first.losses[&key];
+            let a = first.losses.get(&key);
             let means: Vec<f64> = runs
                 .iter()
                 .map(|r| r.losses.get(&key).map_or(f64::NAN, |m| mean_of(r, m)))
@@ -147,7 +149,7 @@ pub fn compare(
                 .map(|(i, r)| {
                     let diff = means[i + 1] - means[0];
                     let ci = if paired {
-                        r.losses.get(&key).and_then(|b| {
+                        a.zip(r.losses.get(&key)).and_then(|(a, b)| {
                             let d: Vec<f64> = first
                                 .env_ids
                                 .iter()
@@ -249,11 +251,17 @@ pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence
             "| {m} | {} | {k} |",
             sur.map_or("none", |s| s.as_str())
         ));
+        // A run without the row (another budget, other methods): n/a.
         for v in &r.means {
-            s.push_str(&format!(" {v:.4} |"));
+            if v.is_nan() {
+                s.push_str(" n/a |");
+            } else {
+                s.push_str(&format!(" {v:.4} |"));
+            }
         }
         for d in &r.diffs {
             match d.ci {
+                _ if d.diff.is_nan() => s.push_str(" n/a |"),
                 Some((lo, hi)) => s.push_str(&format!(" {:+.4} [{lo:+.4}, {hi:+.4}] |", d.diff)),
                 None => s.push_str(&format!(" {:+.4} |", d.diff)),
             }
@@ -279,6 +287,24 @@ mod tests {
                 .collect(),
         );
         RunLosses { losses: m, env_ids }
+    }
+
+    #[test]
+    fn rows_a_run_lacks_are_shown_as_not_available_whichever_run_is_first() {
+        let short = run(&[0.5, 1.0]);
+        let mut long = short.clone();
+        let key = (Method::Static, None, 2);
+        long.losses.insert(key, [(0, 0.0), (1, 0.5)].into());
+        for runs in [[short.clone(), long.clone()], [long, short]] {
+            let rows = compare(&runs, true, 100, 0.95);
+            assert_eq!(rows.len(), 2);
+            let md = markdown(&["a".into(), "b".into()], &rows, true, 0.95);
+            let line = md
+                .lines()
+                .find(|l| l.starts_with("| static | none | 2 |"))
+                .unwrap();
+            assert!(line.contains("n/a") && !line.contains("NaN"), "{line}");
+        }
     }
 
     #[test]
