@@ -95,6 +95,22 @@ fn the_report_has_the_paper_table_and_a_plot() {
     }
     let png = std::fs::read(p.dir.join("reports/s/loss_vs_list_size.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // Fits stopped before their certificate are said so under the lambdas table.
+    p.lp(&[
+        "run",
+        "-q",
+        "configs/s.yaml",
+        "--set",
+        "train.max_iterations=1",
+        "--set",
+        "name=s1",
+    ])
+    .ok();
+    let md1 = std::fs::read_to_string(p.dir.join("reports/s1/results.md")).unwrap();
+    assert!(
+        md1.contains("fits did not reach their certificate** (`converged = false`"),
+        "{md1}"
+    );
     // `lp report` rebuilds from the cache; with a stage missing it refuses.
     std::fs::remove_dir_all(p.dir.join("reports/s")).unwrap();
     p.lp(&["report", "configs/s.yaml"]).ok();

@@ -98,7 +98,59 @@ fn cell(m: Option<&MetricRow>, f: impl Fn(&MetricRow) -> String) -> String {
 }
 
 fn loss_cell(m: &MetricRow) -> String {
-    format!("{:.4} [{:.4}, {:.4}]", m.mean_loss, m.ci_low, m.ci_high)
+    format!(
+        "{} [{}, {}]",
+        four(m.mean_loss),
+        four(m.ci_low),
+        four(m.ci_high)
+    )
+}
+
+/// `v` to 4 decimals, without the sign of a value that rounds to zero (a mean of
+/// `-1e-16`, rounding in a sum of equal costs, is `0.0000`).
+fn four(v: f64) -> String {
+    let s = format!("{v:.4}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => s,
+    }
+}
+
+/// The fits of the levels' grids that stopped without their certificate, as a sentence
+/// for the report (None when every fit certified). Their scorers are the best points the
+/// solvers reached, and validation compared them as they are.
+fn uncertified(levels: &[&Input]) -> Result<Option<String>, StageError> {
+    let (mut all, mut bad) = (0usize, Vec::new());
+    for (k, input) in levels.iter().enumerate() {
+        let Some(table) = input.artifact.table("lambdas") else {
+            continue;
+        };
+        for r in LambdaRow::from_table(table)? {
+            all += 1;
+            if !r.converged {
+                bad.push(format!(
+                    "level {} {}{} at lambda {}",
+                    k + 1,
+                    r.method,
+                    r.surrogate.map_or(String::new(), |s| format!(" {s}")),
+                    crate::params::short_number(r.lambda)
+                ));
+            }
+        }
+    }
+    if bad.is_empty() {
+        return Ok(None);
+    }
+    let n = bad.len();
+    let more = if n > 10 { ", ..." } else { "" };
+    bad.truncate(10);
+    Ok(Some(format!(
+        "**{n} of {all} fits did not reach their certificate** (`converged = false`: the \
+         solvers stopped at `train.max_iterations` or where their numerics gave out; each \
+         scorer is the best point found, and validation compared them as they are): \
+         {}{more}.",
+        bad.join("; ")
+    )))
 }
 
 fn size_label(k: u32) -> String {
@@ -119,7 +171,9 @@ impl StageImpl for Report {
         // 3: the lambdas table shows the bias feature (train.bias).
         // 4: validation_vs_lambda.png from the levels' lambdas tables.
         // 5: the learned lists against the static list, paired (`against_static`).
-        5
+        // 6: a sentence on the fits that did not certify; lambdas and tick labels far
+        //    from 1 in scientific notation; no `-0.0000`.
+        6
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["evaluate", "sample", "library", "costs", "train_level"]
@@ -255,12 +309,16 @@ impl StageImpl for Report {
                     r.level,
                     r.marginals,
                     r.bias,
-                    r.lambda,
+                    crate::params::short_number(r.lambda),
                     r.validation_loss,
                     r.iterations,
                     r.converged
                 );
             }
+        }
+        let levels = job.inputs_of("train_level");
+        if let Some(note) = uncertified(&levels)? {
+            let _ = writeln!(md, "\n{note}");
         }
 
         let mut files = Vec::new();
@@ -309,7 +367,6 @@ impl StageImpl for Report {
             let i = i.or_else(|| method_label(m, s).map(|l| l.0));
             plot::PALETTE[i.unwrap_or(0) % plot::PALETTE.len()]
         };
-        let levels = job.inputs_of("train_level");
         if let Some(fig) = lambda_chart(name, &levels, &chosen, colour)? {
             files.push(("validation_vs_lambda.png".to_string(), fig.png));
             let _ = writeln!(
