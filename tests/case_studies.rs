@@ -153,6 +153,38 @@ fn an_imported_dataset_that_training_cannot_use_is_refused_with_its_sizes() {
     p.assert_objects_complete();
 }
 
+#[test]
+fn imported_costs_whose_losses_overflow_are_refused_naming_the_environment() {
+    let p = Project::new("import-overflow");
+    let mut costs = String::from("env_id,element_id,cost,split\n");
+    let mut features = String::from("env_id,a\n");
+    for (e, split) in ["train", "train", "validation", "test"].iter().enumerate() {
+        for j in 0..2 {
+            // Environment 1's costs span 3.4e308: its losses would be infinite.
+            let cost = match (e, j) {
+                (1, 0) => "-1.7e308".to_string(),
+                (1, 1) => "1.7e308".to_string(),
+                _ => format!("{}", (e + j) % 2),
+            };
+            costs += &format!("{e},{j},{cost},{split}\n");
+        }
+        features += &format!("{e},{}\n", e as f64 * 0.5);
+    }
+    p.write("d/costs.csv", &costs);
+    p.write("d/features.csv", &features);
+    p.write(
+        "configs/b.yaml",
+        "domain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  features: \
+         d/features.csv\ntrain:\n  budget: 2\n  marginals: [in_sample]\n",
+    );
+    p.lp(&["run", "configs/b.yaml"]).fails(
+        1,
+        "d/costs.csv: environment 1: its costs run from -1.7e308 to 1.7e308, further apart \
+         than a double can hold",
+    );
+    p.assert_objects_complete();
+}
+
 fn ci_case(config: &str, stem: &str) -> (Project, Vec<crate::util::MetricRow>) {
     let p = Project::new(stem);
     p.copy_config(config);

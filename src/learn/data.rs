@@ -129,19 +129,35 @@ impl Standardizer {
                 }
             }
         }
-        let scale = var
+        // Constant up to rounding (relative to the feature's magnitude): scale 1.
+        let scale_of = |sd: f64, m: f64| {
+            if sd <= 1e-12 * m.abs().max(1e-300) || sd == 0.0 {
+                1.0
+            } else {
+                sd
+            }
+        };
+        let mut scale: Vec<f64> = var
             .iter()
             .zip(&mean)
-            .map(|(s, m)| {
-                let sd = (s / count).sqrt();
-                // Constant up to rounding: relative to the feature's magnitude.
-                if sd <= 1e-12 * m.abs().max(1e-300) || sd == 0.0 {
-                    1.0
-                } else {
-                    sd
-                }
-            })
+            .map(|(s, &m)| scale_of((s / count).sqrt(), m))
             .collect();
+        // A column whose sums overflow (finite values beyond about 1e154) is summed again
+        // in units of its largest magnitude; the others keep the plain sums' bits.
+        for k in 0..d {
+            if mean[k].is_finite() && scale[k].is_finite() {
+                continue;
+            }
+            let column = || {
+                rows.iter()
+                    .flat_map(move |&i| (0..per_row).map(move |j| phi.row(i, j)[k]))
+            };
+            let c = column().fold(0.0_f64, |a, v| a.max(v.abs()));
+            let m = column().map(|v| v / c).sum::<f64>() / count;
+            let v = column().map(|v| (v / c - m) * (v / c - m)).sum::<f64>() / count;
+            mean[k] = m * c;
+            scale[k] = scale_of(v.sqrt() * c, mean[k]);
+        }
         Ok(Standardizer { mean, scale })
     }
 

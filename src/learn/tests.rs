@@ -2102,3 +2102,21 @@ fn kkt_solves_are_refined_only_when_their_residual_is_large() {
         "plain {p1} + {p2}, refined {r1} + {r2}"
     );
 }
+
+#[test]
+fn standardising_features_beyond_1e154_does_not_overflow() {
+    // Column 0 at 1e160 (its squares overflow), column 1 ordinary.
+    let x = [1e160, 1.0, 3e160, 2.0, 2e160, 4.0];
+    let phi = Phi::Env { n: 3, d: 2, x: &x };
+    let s = Standardizer::fit(&phi, &[0, 1, 2]).unwrap();
+    let sd0 = (2.0f64 / 3.0).sqrt() * 1e160;
+    assert!((s.mean[0] / 2e160 - 1.0).abs() < 1e-15, "{}", s.mean[0]);
+    assert!((s.scale[0] / sd0 - 1.0).abs() < 1e-15, "{}", s.scale[0]);
+    // The ordinary column by the plain formula, bit for bit.
+    let m1 = (1.0 + 2.0 + 4.0) / 3.0;
+    let v1 = ((1.0 - m1) * (1.0 - m1) + (2.0 - m1) * (2.0 - m1) + (4.0 - m1) * (4.0 - m1)) / 3.0;
+    assert_eq!((s.mean[1], s.scale[1]), (m1, f64::sqrt(v1)));
+    let mut out = [0.0; 2];
+    s.apply(&x[2..4], &mut out);
+    assert!(out.iter().all(|v| v.is_finite()), "{out:?}");
+}

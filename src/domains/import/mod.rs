@@ -170,6 +170,20 @@ impl Domain for Import {
             }
             Format::Long => parse_long(&files[0], &files[1])?,
         };
+        // Losses are differences of costs: one that overflows would be infinite.
+        for (i, (_, file, id)) in ds.envs.iter().enumerate() {
+            let row = &ds.costs[i * ds.l..(i + 1) * ds.l];
+            let lo = row.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if !(hi - lo).is_finite() {
+                return Err(DomainError::Data(format!(
+                    "{file}: environment {id}: its costs run from {} to {}, further apart than \
+                     a double can hold (losses are their differences); rescale the costs",
+                    crate::params::short_number(lo),
+                    crate::params::short_number(hi)
+                )));
+            }
+        }
         ds.to_table()
     }
 
