@@ -136,8 +136,7 @@ pub fn compare(
     let keys: std::collections::BTreeSet<RowKey> =
         runs.iter().flat_map(|r| r.losses.keys().copied()).collect();
     keys.into_iter()
-        .enumerate()
-        .map(|(row, key)| {
+        .map(|key| {
             let a = first.losses.get(&key);
             let means: Vec<f64> = runs
                 .iter()
@@ -155,12 +154,7 @@ pub fn compare(
                                 .iter()
                                 .filter_map(|e| Some(b.get(e)? - a.get(e)?))
                                 .collect();
-                            learn::bootstrap_ci(
-                                &d,
-                                resamples,
-                                confidence,
-                                row as u64 * 1000 + i as u64,
-                            )
+                            learn::bootstrap_ci(&d, resamples, confidence, row_seed(&key, i))
                         })
                     } else {
                         None
@@ -171,6 +165,19 @@ pub fn compare(
             CompareRow { key, means, diffs }
         })
         .collect()
+}
+
+/// The resampling seed of run `i + 1`'s interval on row `key`: a function of the row and
+/// the run alone, so an interval does not move with the rows other runs have.
+fn row_seed(&(m, s, k): &RowKey, i: usize) -> u64 {
+    let mut h = blake3::Hasher::new();
+    for part in [m.as_str(), s.map_or("none", |s| s.as_str())] {
+        h.update(part.as_bytes());
+        h.update(&[0]);
+    }
+    h.update(&k.to_le_bytes());
+    h.update(&(i as u64).to_le_bytes());
+    u64::from_le_bytes(h.finalize().as_bytes()[..8].try_into().expect("8 bytes"))
 }
 
 /// One learned list against the baseline's list of the same size, environment by
@@ -305,6 +312,23 @@ mod tests {
                 .unwrap();
             assert!(line.contains("n/a") && !line.contains("NaN"), "{line}");
         }
+        // A row's interval does not depend on the rows the runs do not share.
+        let values = |f: f64| -> Vec<f64> { (0..30).map(|i| (i as f64 * f) % 2.0).collect() };
+        let (a, b) = (run(&values(0.37)), run(&values(0.61)));
+        let mut wide = a.clone();
+        wide.losses.insert(
+            (Method::Conseqopt, Some(Surrogate::Hinge), 1),
+            [(0, 1.0)].into(),
+        );
+        let ci = |runs: &[RunLosses]| {
+            compare(runs, true, 200, 0.9)
+                .into_iter()
+                .find(|r| r.key == (Method::Static, None, 1))
+                .unwrap()
+                .diffs[0]
+                .ci
+        };
+        assert_eq!(ci(&[a.clone(), b.clone()]), ci(&[wide, b]));
     }
 
     #[test]

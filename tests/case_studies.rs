@@ -185,6 +185,54 @@ fn imported_costs_whose_losses_overflow_are_refused_naming_the_environment() {
     p.assert_objects_complete();
 }
 
+#[test]
+fn a_report_says_when_the_features_left_nothing_to_fit() {
+    let p = Project::new("import-cancel");
+    let (mut costs, mut features) = (
+        String::from("env_id,element_id,cost,split\n"),
+        String::from("env_id,element_id,a\n"),
+    );
+    for e in 0..40 {
+        let split = ["train", "train", "validation", "test"][e % 4];
+        for j in 0..3 {
+            costs += &format!("{e},{j},{},{split}\n", (e * 7 + j * 3) % 5);
+            // The same for every element: centring over the library cancels it.
+            features += &format!("{e},{j},{}\n", (e % 3) as f64);
+        }
+    }
+    p.write("d/costs.csv", &costs);
+    p.write("d/features.csv", &features);
+    let config = |weights: bool| {
+        p.write(
+            "configs/b.yaml",
+            &format!(
+                "domain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  features: \
+                 d/features.csv\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: \
+                 [in_sample]\n  element_weights: {weights}\nevaluate:\n  bootstrap: 20\n"
+            ),
+        );
+    };
+    let report = || std::fs::read_to_string(p.dir.join("reports/b/results.md")).unwrap();
+    config(false);
+    p.lp(&["run", "-q", "configs/b.yaml"]).ok();
+    let md = report();
+    assert!(
+        md.contains(
+            "**Scorers that are all zeros** (every score 0, so the level predicts \
+             element 0 everywhere): level 1 conseqopt hinge; level 1 conseqopt square;"
+        ),
+        "{md}"
+    );
+    // With per-element weights the features no longer cancel.
+    config(true);
+    p.lp(&["run", "-q", "configs/b.yaml"]).ok();
+    let md = report();
+    assert!(
+        !md.contains("conseqopt hinge; level 1 conseqopt square"),
+        "{md}"
+    );
+}
+
 fn ci_case(config: &str, stem: &str) -> (Project, Vec<crate::util::MetricRow>) {
     let p = Project::new(stem);
     p.copy_config(config);

@@ -761,8 +761,16 @@ fn a_slurm_that_does_not_answer_is_given_up_on_with_the_limit_named() {
     let p = Project::new("slurm-hang");
     p.write("configs/s.yaml", SYNTH);
     // An sbatch that hangs (as with slurmctld down), then would succeed: without the
-    // limit the check passes after 30 s and the run fails later with another message.
-    let sbatch = p.write("fakebin/sbatch", "#!/bin/sh\nsleep 30\nexit 0\n");
+    // limit the check passes after 30 s and the run fails later with another message. It
+    // writes down its sleep's pid: the whole process group is killed at the limit.
+    let pids = p.dir.join("pids");
+    let sbatch = p.write(
+        "fakebin/sbatch",
+        &format!(
+            "#!/bin/sh\nsleep 30 &\necho $! >> {}\nwait\nexit 0\n",
+            pids.display()
+        ),
+    );
     std::fs::set_permissions(&sbatch, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     p.write("xdg/lp/executor.yaml", "command_timeout_s: 0.5\n");
     let path = format!(
@@ -787,7 +795,45 @@ fn a_slurm_that_does_not_answer_is_given_up_on_with_the_limit_named() {
         2,
         "cannot run sbatch --test-only: no answer within 0.5 s (is slurmctld up?",
     );
+    // One that exits at once but leaves a job holding its output pipe (a wrapper's
+    // background process): its output never ends, which is a timeout too.
+    std::fs::write(
+        &sbatch,
+        format!(
+            "#!/bin/sh\nsleep 30 &\necho $! >> {}\nexit 0\n",
+            pids.display()
+        ),
+    )
+    .unwrap();
+    let run = Run(p
+        .cmd(&[
+            "run",
+            "configs/s.yaml",
+            "--executor",
+            "slurm",
+            "--shards",
+            "2",
+        ])
+        .env("PATH", &path)
+        .env("XDG_CONFIG_HOME", p.dir.join("xdg"))
+        .output()
+        .unwrap());
+    run.fails(2, "cannot run sbatch --test-only: no answer within 0.5 s");
     assert!(p.objects().is_empty(), "a refused run computed something");
+    // Neither sleep outlived its command (killed with its group; init reaps them).
+    let text = std::fs::read_to_string(&pids).unwrap();
+    let alive = |pid: &str| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .is_ok_and(|stat| !stat.contains(") Z "))
+    };
+    for pid in text.split_whitespace() {
+        let t0 = Instant::now();
+        while alive(pid) && t0.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(!alive(pid), "sleep {pid} outlived its timed-out command");
+    }
+    assert_eq!(text.split_whitespace().count(), 2, "{text}");
     // One shard with Slurm: every stage is computed in the lp process, which says so.
     std::fs::write(&sbatch, "#!/bin/sh\nexit 0\n").unwrap();
     let run = Run(p
@@ -821,7 +867,7 @@ fn a_stage_is_split_into_at_most_one_shard_per_row() {
     // SYNTH samples 100 environments: costs and features each in 100 shards, not 500.
     assert!(
         run.stderr()
-            .contains("500 shards asked for, 100 rows to split: 100 shards"),
+            .contains("500 shards asked for, one per row of `sample`: 100"),
         "{}",
         run.stderr()
     );

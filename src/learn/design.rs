@@ -289,13 +289,38 @@ impl Reduced<EnvDesign> {
     }
 }
 
+/// The energy of a centred Pair design, relative to the uncentred one's, at or below which
+/// it is rounding residue ([`Reduced::pair`]): residues are about 1e-32 of it, and a
+/// feature's real variation over the library this small (1e-10 of its size) is below what
+/// its doubles can tell apart from the centring's rounding anyway.
+const CANCELLED: f64 = 1e-20;
+
 impl Reduced<PairDesign> {
     /// Builds the Pair design from all-row losses (`n x l`) and training rows.
     pub fn pair(phi: &Phi, std: &Standardizer, losses: &[f64], l: usize, rows: &[usize]) -> Self {
         let (act, act_losses) = active(losses, l, rows);
         let d = phi.d();
         let x = pair_rows(phi, l, std, &act);
-        let b = basis(&x, act.len() * l, d);
+        // Features the same for every element centre to rounding residuals, about 1e-16 of
+        // their size. When nothing else is left, the basis would be those residuals (the
+        // rank test is relative to the largest of them) and the scores their noise: a
+        // centred design below [`CANCELLED`] of the uncentred one's energy has no direction.
+        let centred: f64 = x.iter().map(|v| v * v).sum();
+        let uncentred = || {
+            let mut out = vec![0.0; d];
+            act.iter()
+                .flat_map(|&i| (0..l).map(move |j| (i, j)))
+                .map(|(i, j)| {
+                    std.apply(phi.row(i, j), &mut out);
+                    out.iter().map(|v| v * v).sum::<f64>()
+                })
+                .sum::<f64>()
+        };
+        let b = if centred > 0.0 && centred <= CANCELLED * uncentred() {
+            basis(&[], 0, d)
+        } else {
+            basis(&x, act.len() * l, d)
+        };
         Reduced {
             design: PairDesign {
                 n: act.len(),

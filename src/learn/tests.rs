@@ -2106,16 +2106,22 @@ fn kkt_solves_are_refined_only_when_their_residual_is_large() {
 #[test]
 fn standardising_features_beyond_1e154_does_not_overflow() {
     // Column 0 at 1e160 (its squares overflow), column 1 ordinary.
-    let x = [1e160, 1.0, 3e160, 2.0, 2e160, 4.0];
+    let x = [1e160, 1.7, 3e160, 0.23, 2e160, 5.3];
     let phi = Phi::Env { n: 3, d: 2, x: &x };
     let s = Standardizer::fit(&phi, &[0, 1, 2]).unwrap();
     let sd0 = (2.0f64 / 3.0).sqrt() * 1e160;
     assert!((s.mean[0] / 2e160 - 1.0).abs() < 1e-15, "{}", s.mean[0]);
     assert!((s.scale[0] / sd0 - 1.0).abs() < 1e-15, "{}", s.scale[0]);
-    // The ordinary column by the plain formula, bit for bit.
-    let m1 = (1.0 + 2.0 + 4.0) / 3.0;
-    let v1 = ((1.0 - m1) * (1.0 - m1) + (2.0 - m1) * (2.0 - m1) + (4.0 - m1) * (4.0 - m1)) / 3.0;
-    assert_eq!((s.mean[1], s.scale[1]), (m1, f64::sqrt(v1)));
+    // The ordinary column by the plain sums, bit for bit; the sums in units of its
+    // largest value round differently, so this tells the two apart.
+    let col = [1.7, 0.23, 5.3];
+    let plain = |c: f64| {
+        let m = col.iter().map(|v| v / c).sum::<f64>() / 3.0;
+        let v = col.iter().map(|v| (v / c - m) * (v / c - m)).sum::<f64>() / 3.0;
+        (m * c, v.sqrt() * c)
+    };
+    assert_ne!(plain(1.0), plain(5.3), "the check below could not tell");
+    assert_eq!((s.mean[1], s.scale[1]), plain(1.0));
     let mut out = [0.0; 2];
     s.apply(&x[2..4], &mut out);
     assert!(out.iter().all(|v| v.is_finite()), "{out:?}");

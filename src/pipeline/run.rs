@@ -309,6 +309,13 @@ pub fn run(
     Ok(summary)
 }
 
+/// The shards a stage is split into: as many as asked, but never more than the rows of
+/// its shard input (the rest would be empty tasks). None without that input.
+fn shard_count(asked: usize, inputs: &[Input], shard_input: &str) -> Option<usize> {
+    let over = inputs.iter().find(|i| i.kind == shard_input)?;
+    Some(asked.min(over.artifact.data().n_rows().max(1)))
+}
+
 /// Computes a sharded stage: the executor makes its missing shards exist (each an
 /// object of the store), then they are merged in order (see `pipeline::shard`).
 #[allow(clippy::too_many_arguments)]
@@ -326,17 +333,15 @@ fn compute_sharded(
         instance: node.instance.clone(),
         message,
     };
-    let Some(over) = inputs.iter().find(|i| i.kind == shard_input) else {
-        return Err(stage_err(format!("no `{shard_input}` input to shard over")));
-    };
-    // Never more shards than rows: the rest would be empty tasks.
-    let asked = ctx.executor.shards();
-    let rows = over.artifact.data().n_rows();
-    let n = asked.min(rows.max(1));
-    if n < asked {
+    let n = shard_count(ctx.executor.shards(), inputs, shard_input)
+        .ok_or_else(|| stage_err(format!("no `{shard_input}` input to shard over")))?;
+    if n < ctx.executor.shards() {
         observer.note(
             node,
-            &format!("{asked} shards asked for, {rows} rows to split: {n} shards"),
+            &format!(
+                "{} shards asked for, one per row of `{shard_input}`: {n}",
+                ctx.executor.shards()
+            ),
         );
     }
     let keys: Vec<String> = (0..n).map(|s| shard_key(&node.key, s, n)).collect();
@@ -554,8 +559,12 @@ fn compute(
         files: &files,
         progress: progress.as_ref(),
     };
+    // Only a stage split into two or more shards goes to the executor.
+    // (Without the shard input, compute_sharded says so.)
+    let split =
+        |kind: &str| shard_count(ctx.executor.shards(), &inputs, kind).is_none_or(|n| n > 1);
     let out = match imp.shard_input() {
-        Some(kind) if ctx.executor.shards() > 1 => compute_sharded(
+        Some(kind) if split(kind) => compute_sharded(
             dag,
             node,
             store,

@@ -87,50 +87,80 @@ pub fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
-/// `cmd`'s output, or a `TimedOut` error when it has not exited within `timeout` (it is
-/// then killed). Its output is read while it runs, so a full pipe cannot stall it.
+/// `cmd`'s output, or a `TimedOut` error when it and its output have not ended within
+/// `timeout`. It runs in a process group of its own, killed whole at the limit: whatever
+/// it left running (a wrapper's background job holding its pipes) goes with it. Its output
+/// is read while it runs, so a full pipe cannot stall it.
 fn output_within(cmd: &mut Command, timeout: Duration) -> std::io::Result<Output> {
+    use std::os::unix::process::CommandExt;
+    let deadline = Instant::now() + timeout;
     let mut child = cmd
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
+        .process_group(0)
         .spawn()?;
-    let out = read_all(child.stdout.take());
-    let err = read_all(child.stderr.take());
-    let t0 = Instant::now();
+    let group = child.id() as libc::pid_t;
+    let kill_group = || {
+        // SAFETY: kill(2) with a negative pid signals that process group; no memory is
+        // touched. The group id cannot be reused while a member lives.
+        unsafe { libc::kill(-group, libc::SIGKILL) };
+    };
+    let timed_out = || {
+        std::io::Error::new(
+            std::io::ErrorKind::TimedOut,
+            format!("no answer within {}", seconds(timeout)),
+        )
+    };
+    let (tx, rx) = std::sync::mpsc::channel();
+    read_all(child.stdout.take(), 0, tx.clone());
+    read_all(child.stderr.take(), 1, tx);
     let mut nap = Duration::from_millis(5);
-    loop {
-        if let Some(status) = child.try_wait()? {
-            return Ok(Output {
-                status,
-                stdout: out.join().unwrap_or_default(),
-                stderr: err.join().unwrap_or_default(),
-            });
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break status,
+            Ok(None) if Instant::now() < deadline => {}
+            other => {
+                kill_group();
+                let _ = child.wait();
+                return Err(other.err().unwrap_or_else(timed_out));
+            }
         }
-        if t0.elapsed() >= timeout {
-            let _ = child.kill();
-            let _ = child.wait();
-            // The readers end with the pipes (or with whatever the command left running
-            // holding them: they are not waited for).
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::TimedOut,
-                format!("no answer within {}", seconds(timeout)),
-            ));
-        }
-        std::thread::sleep(nap.min(timeout.saturating_sub(t0.elapsed())));
+        std::thread::sleep(nap.min(deadline.saturating_duration_since(Instant::now())));
         nap = (nap * 2).min(Duration::from_millis(100));
+    };
+    // Both pipes to their end, within the same limit.
+    let mut pipes: [Option<Vec<u8>>; 2] = [None, None];
+    while pipes.iter().any(Option::is_none) {
+        match rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+            Ok((which, bytes)) => pipes[which] = Some(bytes),
+            Err(_) => {
+                kill_group();
+                return Err(timed_out());
+            }
+        }
     }
+    let [stdout, stderr] = pipes.map(Option::unwrap_or_default);
+    Ok(Output {
+        status,
+        stdout,
+        stderr,
+    })
 }
 
-/// A thread reading `pipe` to its end.
-fn read_all<R: Read + Send + 'static>(pipe: Option<R>) -> std::thread::JoinHandle<Vec<u8>> {
+/// A thread reading `pipe` to its end, then sending `(which, bytes)`.
+fn read_all<R: Read + Send + 'static>(
+    pipe: Option<R>,
+    which: usize,
+    to: std::sync::mpsc::Sender<(usize, Vec<u8>)>,
+) {
     std::thread::spawn(move || {
         let mut bytes = Vec::new();
         if let Some(mut p) = pipe {
             let _ = p.read_to_end(&mut bytes);
         }
-        bytes
-    })
+        let _ = to.send((which, bytes));
+    });
 }
 
 /// What to check when a Slurm command timed out (nothing for other errors).
@@ -149,15 +179,21 @@ fn seconds(d: Duration) -> String {
 }
 
 impl Slurm {
-    fn run_cmd(&self, cmd: &mut Command) -> Result<String, String> {
-        let shown = format!("{cmd:?}");
-        let out = output_within(cmd, self.settings.command_timeout).map_err(|e| {
+    /// `cmd`'s output within the command limit (a message naming the command otherwise).
+    fn output(&self, cmd: &mut Command) -> Result<Output, String> {
+        output_within(cmd, self.settings.command_timeout).map_err(|e| {
             format!(
                 "cannot run {}: {e}{}",
                 cmd.get_program().to_string_lossy(),
                 timeout_hint(&e)
             )
-        })?;
+        })
+    }
+
+    /// `cmd`'s standard output when it succeeds.
+    fn run_cmd(&self, cmd: &mut Command) -> Result<String, String> {
+        let shown = format!("{cmd:?}");
+        let out = self.output(cmd)?;
         if out.status.success() {
             Ok(String::from_utf8_lossy(&out.stdout).into_owned())
         } else {
@@ -252,8 +288,7 @@ impl Slurm {
     fn queued_by_name(&self, name: &str) -> Result<Vec<String>, String> {
         let mut cmd = Command::new("squeue");
         cmd.args(["-h", "-o", "%F", "-n", name]);
-        let out = output_within(&mut cmd, self.settings.command_timeout)
-            .map_err(|e| format!("cannot run squeue: {e}{}", timeout_hint(&e)))?;
+        let out = self.output(&mut cmd)?;
         if !out.status.success() {
             return Err(format!(
                 "squeue -n {name} failed: {}",
@@ -275,8 +310,7 @@ impl Slurm {
         // A job squeue no longer knows is over: squeue then fails with "Invalid job id".
         let mut cmd = Command::new("squeue");
         cmd.args(["-h", "-r", "-o", "%i", "-j", job]);
-        let out = output_within(&mut cmd, self.settings.command_timeout)
-            .map_err(|e| format!("cannot run squeue: {e}{}", timeout_hint(&e)))?;
+        let out = self.output(&mut cmd)?;
         if !out.status.success() {
             let err = String::from_utf8_lossy(&out.stderr);
             if err.contains("Invalid job id") {
@@ -311,11 +345,17 @@ impl Slurm {
             match self.queued(job) {
                 Ok(q) if q.is_empty() => return Ok(()),
                 Ok(_) => failures = 0,
-                // A transient failure of the controller: try again a few times.
+                // A transient failure of the controller: try again a few times, saying so.
                 Err(e) => {
                     failures += 1;
-                    if failures > 20 {
-                        return Err(e);
+                    if failures >= SQUEUE_FAILURES {
+                        return Err(format!("{e} ({failures} times in a row)"));
+                    }
+                    if failures == 1 {
+                        (req.note)(&format!(
+                            "{e}; asking again (the stage fails after {SQUEUE_FAILURES} \
+                             failures in a row)"
+                        ));
                     }
                 }
             }
@@ -323,6 +363,9 @@ impl Slurm {
         }
     }
 }
+
+/// Failed `squeue` calls in a row after which a stage's wait gives up.
+const SQUEUE_FAILURES: usize = 20;
 
 impl Executor for Slurm {
     fn name(&self) -> &'static str {
@@ -359,16 +402,29 @@ impl Executor for Slurm {
             .as_ref()
             .map(|o| o.submitted.clone())
             .unwrap_or_default();
-        for id in self
-            .queued_by_name(&job_name(req.instance, req.stage_key))
-            .unwrap_or_default()
-        {
-            if !earlier.contains(&id) {
-                earlier.push(id);
+        // Slurm not answering here is said, not taken for "nothing queued" in silence (the
+        // per-key locks still keep a shard from being computed twice).
+        let unknown = |e: String| {
+            (req.note)(&format!(
+                "{e}; an array an earlier run submitted may run again beside this one"
+            ))
+        };
+        match self.queued_by_name(&job_name(req.instance, req.stage_key)) {
+            Ok(ids) => {
+                for id in ids {
+                    if !earlier.contains(&id) {
+                        earlier.push(id);
+                    }
+                }
             }
+            Err(e) => unknown(e),
         }
         for id in &earlier {
-            if self.queued(id).map(|q| !q.is_empty()).unwrap_or(false) {
+            let queued = self.queued(id).unwrap_or_else(|e| {
+                unknown(e);
+                Vec::new()
+            });
+            if !queued.is_empty() {
                 (req.note)(&format!(
                     "waiting for Slurm job {id}, submitted by an earlier run"
                 ));

@@ -18,7 +18,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use super::evaluate::{seed_for, EvaluateParams};
-use super::rows::{AgainstRow, LambdaRow, LevelRow, ListPredictionRow, MetricRow, ReportRow};
+use super::rows::{
+    AgainstRow, LambdaRow, LevelRow, ListPredictionRow, MetricRow, ReportRow, WeightRow,
+};
 use crate::compare;
 use crate::domains;
 use crate::learn::{Method, Split, Surrogate};
@@ -116,6 +118,58 @@ fn four(v: f64) -> String {
     }
 }
 
+/// The levels' chosen scorers that are all zeros (every score 0: the level predicts the
+/// library's first element everywhere), as sentences for the report: those with a positive
+/// objective had features that leave nothing to fit, the others nothing left to learn.
+fn zero_scorers(levels: &[&Input]) -> Result<Option<String>, StageError> {
+    let (mut no_signal, mut nothing_left) = (Vec::new(), Vec::new());
+    for (k, input) in levels.iter().enumerate() {
+        let Some(table) = input.artifact.table("data") else {
+            continue;
+        };
+        // Per method: whether every weight is zero, and the objective.
+        let mut by: BTreeMap<(Method, Option<Surrogate>), (bool, f64)> = BTreeMap::new();
+        for r in WeightRow::from_table(table)? {
+            let e = by
+                .entry((r.method, r.surrogate))
+                .or_insert((true, r.objective));
+            e.0 &= r.beta.iter().all(|&b| b == 0.0);
+        }
+        for ((m, s), (zero, objective)) in by {
+            if zero {
+                let name = format!(
+                    "level {} {m}{}",
+                    k + 1,
+                    s.map_or(String::new(), |s| format!(" {s}"))
+                );
+                if objective > 0.0 {
+                    no_signal.push(name);
+                } else {
+                    nothing_left.push(name);
+                }
+            }
+        }
+    }
+    let mut out = Vec::new();
+    if !no_signal.is_empty() {
+        out.push(format!(
+            "**Scorers that are all zeros** (every score 0, so the level predicts element 0 \
+             everywhere): {}. Their features leave nothing to fit: phi(x, xi) features that \
+             are the same for every element cancel in the centring over the library \
+             (`train.element_weights` adds columns that do not), as constant features do.",
+            no_signal.join("; ")
+        ));
+    }
+    if !nothing_left.is_empty() {
+        out.push(format!(
+            "Nothing was left to learn at {}: the levels before solved every training \
+             environment, so the scorer is zero and the level predicts element 0.",
+            nothing_left.join("; ")
+        ));
+    }
+    Ok((!out.is_empty()).then(|| out.join("\n\n")))
+}
+
 /// The fits of the levels' grids that stopped without their certificate, as a sentence
 /// for the report (None when every fit certified). Their scorers are the best points the
 /// solvers reached, and validation compared them as they are.
@@ -171,8 +225,8 @@ impl StageImpl for Report {
         // 3: the lambdas table shows the bias feature (train.bias).
         // 4: validation_vs_lambda.png from the levels' lambdas tables.
         // 5: the learned lists against the static list, paired (`against_static`).
-        // 6: a sentence on the fits that did not certify; lambdas and tick labels far
-        //    from 1 in scientific notation; no `-0.0000`.
+        // 6: sentences on the fits that did not certify and on all-zero scorers; lambdas
+        //    and tick labels far from 1 in scientific notation; no `-0.0000`.
         6
     }
     fn inputs(&self) -> &'static [&'static str] {
@@ -318,6 +372,9 @@ impl StageImpl for Report {
         }
         let levels = job.inputs_of("train_level");
         if let Some(note) = uncertified(&levels)? {
+            let _ = writeln!(md, "\n{note}");
+        }
+        if let Some(note) = zero_scorers(&levels)? {
             let _ = writeln!(md, "\n{note}");
         }
 

@@ -264,7 +264,8 @@ struct Trained {
 }
 
 /// The most feature values the training design may hold (every environment's rows,
-/// phi(x, xi) one per element, with `train.element_weights`' columns): about 400 MB a copy,
+/// phi(x, xi) one per element, with `train.element_weights`' columns, and from level 2 on
+/// three times as many for the appended method's features): about 400 MB a copy,
 /// of which training keeps several (the fits of the lambdas and folds run in parallel; a
 /// design of 2e7 values peaked at 2.1 GB, one of 6e7 with element weights at 5.3 GB). Case
 /// B's design, the largest of the shipped configs, holds 8.7e6.
@@ -276,10 +277,21 @@ fn check_design_size(
     features: &Features,
     l: usize,
     element_weights: bool,
+    appended: bool,
 ) -> Result<(), StageError> {
-    let d = features.d;
-    let (rows, width, how) = if features.pair {
-        let envs = features.x.len() / (d * l).max(1);
+    let shape = (features.pair, features.d, features.x.len());
+    design_size(shape, l, element_weights, appended)
+}
+
+/// [`check_design_size`] on the features' shape: phi(x, xi) or not, `d`, values held.
+fn design_size(
+    (pair, d, held): (bool, usize, usize),
+    l: usize,
+    element_weights: bool,
+    appended: bool,
+) -> Result<(), StageError> {
+    let (rows, width, how) = if pair {
+        let envs = held / (d * l).max(1);
         if element_weights {
             let w = d.saturating_add(l.saturating_mul(d.saturating_add(1)));
             (envs.saturating_mul(l), w, " with train.element_weights")
@@ -287,19 +299,27 @@ fn check_design_size(
             (envs.saturating_mul(l), d, "")
         }
     } else {
-        (features.x.len() / d.max(1), d, "")
+        (held / d.max(1), d, "")
+    };
+    let (width, how, fix) = match (appended, how.is_empty()) {
+        (false, true) => (width, how.to_string(), ""),
+        (false, false) => (
+            width,
+            how.to_string(),
+            ", or leave train.element_weights out",
+        ),
+        (true, _) => (
+            width.saturating_mul(3),
+            format!("{how}, 3 times as wide for the appended method (train.appended)"),
+            ", or set train.appended: false",
+        ),
     };
     let values = rows.saturating_mul(width);
     if values > MAX_DESIGN_VALUES {
         return Err(StageError(format!(
             "the training features would hold {values} values ({rows} rows of {width} \
              features{how}), more than lp's limit of {MAX_DESIGN_VALUES}: use fewer feature \
-             dimensions{}",
-            if how.is_empty() {
-                ""
-            } else {
-                ", or leave train.element_weights out"
-            }
+             dimensions{fix}"
         )));
     }
     Ok(())
@@ -384,7 +404,10 @@ impl StageImpl for TrainLevel {
         //    was; the iterates' rounding differs, so the certified point can differ).
         // 29: the per-element inverses' triangular inverse and T T^T by column slices,
         //    each packed once (rounding differs, so the certified point can differ).
-        29
+        // 30: a phi(x, xi) design that cancels in the centring has no direction (it was
+        //    the centring's rounding residue); features beyond 1e154 standardised without
+        //    overflow. Every other design is computed as in 29, bit for bit.
+        30
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
@@ -433,7 +456,9 @@ impl StageImpl for TrainLevel {
             )));
         }
         let mut features = Features::from_table(job.input("features")?.data(), &problem)?;
-        check_design_size(&features, problem.l, params.element_weights)?;
+        // From level 2 on, the appended method's features are 3 times as wide (eq. 25).
+        let appended = params.appended && features.pair && level > 1;
+        check_design_size(&features, problem.l, params.element_weights, appended)?;
         if params.element_weights {
             features = features.with_element_weights(problem.l);
         }
@@ -664,4 +689,35 @@ fn lambdas_table(trained: &[Trained]) -> Result<Table, StageError> {
         })
         .collect();
     Ok(LambdaRow::to_table(&rows)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_design_size_counts_element_weights_and_the_appended_features() {
+        // 10 environments x 2 elements of 1e6 features: 2e7 values.
+        let shape = (true, 1_000_000, 20_000_000);
+        assert!(design_size(shape, 2, false, false).is_ok());
+        // Element weights: 1e6 + 2 (1e6 + 1) columns.
+        let e = design_size(shape, 2, true, false).unwrap_err().0;
+        assert!(
+            e.starts_with(
+                "the training features would hold 60000040 values (20 rows of 3000002 features \
+                 with train.element_weights)"
+            ),
+            "{e}"
+        );
+        // The appended method from level 2 on: 3 times as wide.
+        let e = design_size(shape, 2, false, true).unwrap_err().0;
+        assert!(
+            e.contains("(20 rows of 3000000 features, 3 times as wide for the appended method")
+                && e.ends_with("or set train.appended: false"),
+            "{e}"
+        );
+        // phi(x): a row per environment.
+        assert!(design_size((false, 1_000, 50_000_000), 100, false, false).is_ok());
+        assert!(design_size((false, 1_000, 50_001_000), 100, false, false).is_err());
+    }
 }
