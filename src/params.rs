@@ -106,6 +106,16 @@ pub fn parse_params<P: Params>(raw: Value) -> Result<P, ParamError> {
 
 /// A number as a user would write it in a message: `1e20` and `1e-300`, not twenty or
 /// three hundred digits.
+/// `v` with `decimals` decimals, without the sign of a value that rounds to zero (a
+/// sum's rounding gives `-1e-17`, printed `0.0000`, not `-0.0000`).
+pub fn fixed(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => s,
+    }
+}
+
 pub fn short_number(v: f64) -> String {
     if v != 0.0 && v.is_finite() && !(1e-3..1e6).contains(&v.abs()) {
         format!("{v:e}")

@@ -182,6 +182,19 @@ fn imported_costs_whose_losses_overflow_are_refused_naming_the_environment() {
         "d/costs.csv: environment 1: its costs run from -1.7e308 to 1.7e308, further apart \
          than a double can hold",
     );
+    // Each span finite, their sum (a mean's numerator) not.
+    p.write(
+        "d/costs.csv",
+        &costs
+            .replace("-1.7e308", "0")
+            .replace("1.7e308", "1e308")
+            .replace("0,1,1,train", "0,1,1e308,train"),
+    );
+    p.lp(&["run", "configs/b.yaml"]).fails(
+        1,
+        "d/costs.csv: environment 1: its costs run from 0 to 1e308, the costs' spans (largest \
+         minus smallest per environment) add up beyond what a double can hold by here",
+    );
     p.assert_objects_complete();
 }
 

@@ -657,6 +657,12 @@ fn issue12_shards_merge_to_the_same_bytes_as_the_whole_stage() {
         "{}",
         shard.stdout()
     );
+    parts
+        .lp(&["show", "costs[7/7]", "--config", "configs/s.yaml"])
+        .fails(
+            2,
+            "costs[7/7]: there is no shard 7 of 7 (shards count from 0 to 6)",
+        );
     let gc = parts.lp(&["gc"]);
     gc.ok();
     assert!(

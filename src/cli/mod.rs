@@ -310,10 +310,20 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
             let key = match config {
                 Some(config) => {
                     let (_, dag) = project.resolve(&ConfigArgs { config, set }, &registry)?;
-                    let shard = show::shard_target(&target).and_then(|(name, i, n)| {
-                        let node = dag.find(name)?;
-                        (i < n).then(|| lp::pipeline::shard::shard_key(&node.key, i, n))
-                    });
+                    let shard = match show::shard_target(&target) {
+                        Some((name, i, n)) => match dag.find(name) {
+                            Some(_) if i >= n || n == 0 => {
+                                return Err(usage(format!(
+                                    "{target}: there is no shard {i} of {n} (shards count from \
+                                     0 to {})",
+                                    n.saturating_sub(1)
+                                )))
+                            }
+                            Some(node) => Some(lp::pipeline::shard::shard_key(&node.key, i, n)),
+                            None => None,
+                        },
+                        None => None,
+                    };
                     match (dag.find(&target), shard) {
                         (Some(node), _) => node.key.clone(),
                         (None, Some(key)) => key,
@@ -529,14 +539,14 @@ fn cmd_shard(
         root: job.root.clone(),
     };
     // A task computes into the store its job was submitted from, never into a new one.
-    let objects = root.root.join("artifacts").join("objects");
-    if !objects.is_dir() {
+    let artifacts = root.root.join("artifacts");
+    if !Store::is_at(&artifacts) {
         return Err(usage(format!(
-            "{}: the job's root {} holds no store ({} is missing): was the store moved or \
-             deleted after the job was submitted?",
+            "{}: the job's root {} holds no store (no {}): was the store moved or deleted \
+             after the job was submitted?",
             job_file.display(),
             root.root.display(),
-            objects.display()
+            artifacts.display()
         )));
     }
     let (_, dag) = root.resolve(

@@ -228,15 +228,20 @@ impl AnyReduced {
 }
 
 pub(crate) fn check_lambda(lambda: f64) -> Result<()> {
-    if !(lambda.is_finite() && lambda > 0.0) {
+    if !LAMBDA_RANGE.contains(&lambda) {
         return Err(LearnError::Parameter {
             name: "lambda",
             value: lambda.to_string(),
-            why: "must be finite and positive",
+            why: "must be from 1e-100 to 1e100 (the solvers' products over- or underflow \
+                  beyond)",
         });
     }
     Ok(())
 }
+
+/// The L2 weights the learner accepts (`train.lambdas` is held to them too): at 1e300 a
+/// fit stored an infinite objective.
+pub const LAMBDA_RANGE: std::ops::RangeInclusive<f64> = 1e-100..=1e100;
 
 /// Checks features, losses and rows against each other; returns n.
 fn check_inputs(phi: &Phi, values: &[f64], l: usize, rows: &[usize]) -> Result<usize> {

@@ -40,7 +40,7 @@ pub use baselines::{
 pub use data::{argmax_predict, best_so_far, marginal_losses, FeatureKind, Phi, Standardizer};
 pub use levels::{
     fit, fit_standardized, fold_of, train_level, train_level_cv, CrossFit, Fit, LambdaResult,
-    LevelFit, Marginals,
+    LevelFit, Marginals, LAMBDA_RANGE,
 };
 pub use metrics::{
     bootstrap_ci, bootstrap_ci_with, gap_remaining, list_losses, mean, solved_fraction,

@@ -319,6 +319,12 @@ impl Store {
         })
     }
 
+    /// Whether a store is at `root` (its objects folder is), for a command that must not
+    /// start a new one where it expected an old one (`lp shard`).
+    pub fn is_at(root: &Path) -> bool {
+        root.join("objects").is_dir()
+    }
+
     /// The store at `root` as it is, creating nothing (for commands that only
     /// read: a missing store reads as empty).
     pub fn at(root: &Path) -> Store {

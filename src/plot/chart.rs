@@ -153,30 +153,23 @@ fn ticks(lo: f64, hi: f64, step: f64) -> Vec<f64> {
     (a..=b).map(|k| k as f64 * step).collect()
 }
 
-/// Tick steps outside [`FIXED_STEPS`] get labels in scientific notation: fixed-point
-/// labels of steps of 1e100 or 1e-100 are a hundred digits wide and leave no room to plot.
-const FIXED_STEPS: std::ops::Range<f64> = 1e-4..1e5;
+/// The longest fixed-point tick label: longer ones (steps of 1e100 or 1e-100 give a
+/// hundred digits, which leave no room to plot) are written in scientific notation.
+const MAX_FIXED_LABEL: usize = 8;
 
 /// `v` with as many decimals as `step` needs (in scientific notation, with as many
-/// mantissa digits, for steps outside [`FIXED_STEPS`]), never "-0".
+/// mantissa digits, when that is longer than [`MAX_FIXED_LABEL`]), never "-0".
 fn label(v: f64, step: f64) -> String {
-    if !FIXED_STEPS.contains(&step) && step > 0.0 {
-        if v.abs() < step * 1e-9 {
-            return "0".into();
-        }
-        let digits = ((v.abs().log10() + 1e-9).floor() - (step.log10() + 1e-9).floor()).max(0.0);
-        return format!("{v:.*e}", digits as usize);
-    }
     let d = (-(step.log10() + 1e-9).floor()).max(0.0) as usize;
-    let s = format!("{v:.d$}");
-    if s.trim_start_matches('-')
-        .chars()
-        .all(|c| c == '0' || c == '.')
-    {
-        s.trim_start_matches('-').to_string()
-    } else {
-        s
+    let fixed = crate::params::fixed(v, d.min(400));
+    if fixed.len() <= MAX_FIXED_LABEL || !(step > 0.0) {
+        return fixed;
     }
+    if v.abs() < step * 1e-9 {
+        return "0".into();
+    }
+    let digits = ((v.abs().log10() + 1e-9).floor() - (step.log10() + 1e-9).floor()).max(0.0);
+    format!("{v:.*e}", digits as usize)
 }
 
 /// `10^k`, parsed from its decimal text so that it is the double nearest the power.
@@ -819,7 +812,10 @@ mod tests {
         assert_eq!(label(2.5e100, 5e99), "2.5e100");
         assert_eq!(label(3e-300, 1e-300), "3e-300");
         assert_eq!(label(1e-317, 1e-300), "0");
-        assert_eq!(label(-4e6, 2e6), "-4e6");
+        assert_eq!(label(-4e6, 2e6), "-4000000");
+        assert_eq!(label(-4e8, 2e8), "-4e8");
+        // A narrow axis around 1 keeps its fixed labels.
+        assert_eq!(label(0.9999, 5e-5), "0.99990");
     }
 
     #[test]

@@ -108,14 +108,9 @@ fn loss_cell(m: &MetricRow) -> String {
     )
 }
 
-/// `v` to 4 decimals, without the sign of a value that rounds to zero (a mean of
-/// `-1e-16`, rounding in a sum of equal costs, is `0.0000`).
+/// `v` to 4 decimals (never `-0.0000`).
 fn four(v: f64) -> String {
-    let s = format!("{v:.4}");
-    match s.strip_prefix('-') {
-        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
-        _ => s,
-    }
+    crate::params::fixed(v, 4)
 }
 
 /// The levels' chosen scorers that are all zeros (every score 0: the level predicts the
@@ -124,6 +119,7 @@ fn four(v: f64) -> String {
 fn zero_scorers(levels: &[&Input]) -> Result<Option<String>, StageError> {
     let (mut no_signal, mut nothing_left) = (Vec::new(), Vec::new());
     for (k, input) in levels.iter().enumerate() {
+        let level = input.level.unwrap_or(k + 1);
         let Some(table) = input.artifact.table("data") else {
             continue;
         };
@@ -138,8 +134,7 @@ fn zero_scorers(levels: &[&Input]) -> Result<Option<String>, StageError> {
         for ((m, s), (zero, objective)) in by {
             if zero {
                 let name = format!(
-                    "level {} {m}{}",
-                    k + 1,
+                    "level {level} {m}{}",
                     s.map_or(String::new(), |s| format!(" {s}"))
                 );
                 if objective > 0.0 {
@@ -176,6 +171,7 @@ fn zero_scorers(levels: &[&Input]) -> Result<Option<String>, StageError> {
 fn uncertified(levels: &[&Input]) -> Result<Option<String>, StageError> {
     let (mut all, mut bad) = (0usize, Vec::new());
     for (k, input) in levels.iter().enumerate() {
+        let level = input.level.unwrap_or(k + 1);
         let Some(table) = input.artifact.table("lambdas") else {
             continue;
         };
@@ -183,8 +179,7 @@ fn uncertified(levels: &[&Input]) -> Result<Option<String>, StageError> {
             all += 1;
             if !r.converged {
                 bad.push(format!(
-                    "level {} {}{} at lambda {}",
-                    k + 1,
+                    "level {level} {}{} at lambda {}",
                     r.method,
                     r.surrogate.map_or(String::new(), |s| format!(" {s}")),
                     crate::params::short_number(r.lambda)
@@ -326,9 +321,9 @@ impl StageImpl for Report {
                 for m in &present {
                     let c = cell(get(m.0, m.1, split, k), |v| match f {
                         0 => loss_cell(v),
-                        1 => format!("{:.3}", v.solved_fraction),
+                        1 => crate::params::fixed(v.solved_fraction, 3),
                         _ if v.gap_remaining.is_nan() => "n/a".into(),
-                        _ => format!("{:.3}", v.gap_remaining),
+                        _ => crate::params::fixed(v.gap_remaining, 3),
                     });
                     let _ = write!(row, " {c} |");
                 }
@@ -346,6 +341,7 @@ impl StageImpl for Report {
             md.push_str(&against_markdown(&against, intervals.confidence));
         }
 
+        let levels = job.inputs_of("train_level");
         let chosen = eval
             .table("levels")
             .map(LevelRow::from_table)
@@ -357,25 +353,24 @@ impl StageImpl for Report {
             for r in &chosen {
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {} | {} | {} | {} | {:.4} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                     r.method,
                     r.surrogate.map_or("none", |s| s.as_str()),
                     r.level,
                     r.marginals,
                     r.bias,
                     crate::params::short_number(r.lambda),
-                    r.validation_loss,
+                    four(r.validation_loss),
                     r.iterations,
                     r.converged
                 );
             }
-        }
-        let levels = job.inputs_of("train_level");
-        if let Some(note) = uncertified(&levels)? {
-            let _ = writeln!(md, "\n{note}");
-        }
-        if let Some(note) = zero_scorers(&levels)? {
-            let _ = writeln!(md, "\n{note}");
+            for note in [uncertified(&levels)?, zero_scorers(&levels)?]
+                .into_iter()
+                .flatten()
+            {
+                let _ = writeln!(md, "\n{note}");
+            }
         }
 
         let mut files = Vec::new();
@@ -660,7 +655,10 @@ fn lambda_chart(
                 let edge = (i == 0 && n >= 3 && points[0].1 < points[1].1)
                     || (i + 1 == n && n >= 3 && points[n - 1].1 < points[n - 2].1);
                 if edge {
-                    at_edge.push(format!("level {level} {label} (lambda = {})", points[i].0));
+                    at_edge.push(format!(
+                        "level {level} {label} (lambda = {})",
+                        crate::params::short_number(points[i].0)
+                    ));
                 }
             }
             let mut ser = Series::new(

@@ -149,9 +149,6 @@ fn twice<T: PartialEq + std::fmt::Debug + serde::Serialize>(
     Ok(())
 }
 
-/// The lambdas a grid may hold.
-const LAMBDA_RANGE: std::ops::RangeInclusive<f64> = 1e-100..=1e100;
-
 impl Params for TrainParams {
     fn validate(&self) -> Result<(), ParamError> {
         if self.budget == 0 || self.budget > MAX_BUDGET {
@@ -175,7 +172,11 @@ impl Params for TrainParams {
                 format!("{bad} is not a positive number"),
             ));
         }
-        if let Some(bad) = self.lambdas.iter().find(|l| !LAMBDA_RANGE.contains(*l)) {
+        if let Some(bad) = self
+            .lambdas
+            .iter()
+            .find(|l| !learn::LAMBDA_RANGE.contains(*l))
+        {
             return Err(ParamError::new(
                 "lambdas",
                 format!(

@@ -170,15 +170,25 @@ impl Domain for Import {
             }
             Format::Long => parse_long(&files[0], &files[1])?,
         };
-        // Losses are differences of costs: one that overflows would be infinite.
+        // Losses are differences of costs, and means sum them over environments: each
+        // loss is at most its environment's span, so spans that sum to a finite number
+        // keep every loss and every mean finite.
+        let mut total = 0.0_f64;
         for (i, (_, file, id)) in ds.envs.iter().enumerate() {
             let row = &ds.costs[i * ds.l..(i + 1) * ds.l];
             let lo = row.iter().copied().fold(f64::INFINITY, f64::min);
             let hi = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            if !(hi - lo).is_finite() {
+            total += hi - lo;
+            if !total.is_finite() {
+                let what = if (hi - lo).is_finite() {
+                    "the costs' spans (largest minus smallest per environment) add up beyond \
+                     what a double can hold by here"
+                } else {
+                    "further apart than a double can hold"
+                };
                 return Err(DomainError::Data(format!(
-                    "{file}: environment {id}: its costs run from {} to {}, further apart than \
-                     a double can hold (losses are their differences); rescale the costs",
+                    "{file}: environment {id}: its costs run from {} to {}, {what} (losses are \
+                     differences of costs, and means sum them); rescale the costs",
                     crate::params::short_number(lo),
                     crate::params::short_number(hi)
                 )));
