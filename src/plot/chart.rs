@@ -162,7 +162,7 @@ const MAX_FIXED_LABEL: usize = 8;
 fn label(v: f64, step: f64) -> String {
     let d = (-(step.log10() + 1e-9).floor()).max(0.0) as usize;
     let fixed = crate::params::fixed(v, d.min(400));
-    if fixed.len() <= MAX_FIXED_LABEL || !(step > 0.0) {
+    if fixed.len() <= MAX_FIXED_LABEL || step.is_nan() || step <= 0.0 {
         return fixed;
     }
     if v.abs() < step * 1e-9 {
