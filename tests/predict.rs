@@ -324,6 +324,17 @@ fn predict_refuses_bad_input_with_exit_2() {
     }
     p.lp(&["predict", "configs/s.yaml", "--env", "missing.yaml"])
         .fails(2, "--env missing.yaml: cannot read the file");
+    // Only the list asked for is scored: the hinge list's overflow is not square's.
+    let square = p.lp(&[
+        "predict",
+        "configs/s.yaml",
+        "--env",
+        "o.yaml",
+        "--surrogate",
+        "square",
+    ]);
+    let said = format!("{}{}", square.stdout(), square.stderr());
+    assert!(!said.contains("conseqopt/hinge"), "{said}");
     // A pipeline with no level stage has no list to predict with: named, exit 2.
     p.write(
         "pipelines/nolevels.yaml",

@@ -120,15 +120,12 @@ pub fn cmd_predict(
             )
         })
         .collect();
-    let records = lp::predict::decode(&env_name, bytes).map_err(usage)?;
-    let envs = predictor.env_table(&records).map_err(usage)?;
-    let mut rows = predictor
-        .predict(&envs)
-        .map_err(|e| usage(format!("{env_name}: {e}")))?;
-    rows.retain(|r| {
-        method.is_none_or(|m| r.method == m) && surrogate.is_none_or(|s| r.surrogate == Some(s))
+    // Only the lists asked for are scored: another's overflow does not stop this one's.
+    let mut predictor = predictor;
+    predictor.list.methods.retain(|m| {
+        method.is_none_or(|x| m.method == x) && surrogate.is_none_or(|s| m.surrogate == Some(s))
     });
-    if rows.is_empty() {
+    if predictor.list.methods.is_empty() {
         return Err(usage(format!(
             "no trained list is {}{} (trained: {})",
             args.method,
@@ -138,6 +135,11 @@ pub fn cmd_predict(
             learned.join(", ")
         )));
     }
+    let records = lp::predict::decode(&env_name, bytes).map_err(usage)?;
+    let envs = predictor.env_table(&records).map_err(usage)?;
+    let rows = predictor
+        .predict(&envs)
+        .map_err(|e| usage(format!("{env_name}: {e}")))?;
     let table = predictor.output_table(&rows).map_err(failed)?;
     if let Some(out) = &args.out {
         let meta = vec![
