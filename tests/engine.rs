@@ -528,6 +528,11 @@ fn issue9_bad_input_is_refused_fast_with_exit_2() {
         "no such directory",
     );
     assert!(!missing.exists(), "status created the root");
+    let file = p.write("a-file", "");
+    quick(
+        &["--root", file.to_str().unwrap(), "status", "configs/s.yaml"],
+        ": not a directory (the project directory holding artifacts/ and reports/)",
+    );
     assert!(
         !p.dir.join("artifacts").exists(),
         "a failed command created a store"

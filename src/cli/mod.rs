@@ -249,10 +249,15 @@ fn threads(jobs: Option<u64>) -> Result<usize, Failure> {
 fn run_cli(cli: Cli) -> Result<(), Failure> {
     let root = match &cli.root {
         Some(r) if !r.is_dir() => {
+            let what = if r.exists() {
+                "not a directory"
+            } else {
+                "no such directory"
+            };
             return Err(usage(format!(
-            "--root {}: no such directory (the project directory holding artifacts/ and reports/)",
-            r.display()
-        )))
+                "--root {}: {what} (the project directory holding artifacts/ and reports/)",
+                r.display()
+            )));
         }
         Some(r) => r.clone(),
         None => std::env::current_dir().map_err(failed)?,

@@ -312,7 +312,26 @@ impl Store {
     pub fn open(root: &Path) -> Result<Store, StoreError> {
         for sub in ["objects", "locks", "runs/active", "tmp"] {
             let p = root.join(sub);
-            fs::create_dir_all(&p).map_err(io_err(&p))?;
+            fs::create_dir_all(&p).map_err(|source| {
+                // "File exists" for a file or a dangling link where a folder must be.
+                let what = match fs::symlink_metadata(&p) {
+                    Ok(m) if m.file_type().is_symlink() && !p.is_dir() => {
+                        Some("a symbolic link to no folder")
+                    }
+                    Ok(m) if !m.is_dir() && !m.file_type().is_symlink() => Some("not a folder"),
+                    _ => None,
+                };
+                match what {
+                    Some(what) => StoreError::Other(format!(
+                        "{}: {what}; the store needs a folder there",
+                        p.display()
+                    )),
+                    None => StoreError::Io {
+                        path: p.clone(),
+                        source,
+                    },
+                }
+            })?;
         }
         Ok(Store {
             root: root.to_path_buf(),
@@ -1111,6 +1130,27 @@ mod tests {
                    folders)";
         assert_eq!(store.state(&key), ObjectState::Incomplete(why.into()));
         assert_eq!(corrupt_why(store.verify(&key)), why);
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_file_or_a_dangling_link_where_a_store_folder_must_be_is_named() {
+        let (dir, store) = temp_store("not-a-folder");
+        let tmp = store.root().join("tmp");
+        fs::remove_dir_all(&tmp).unwrap();
+        std::os::unix::fs::symlink(dir.join("nowhere"), &tmp).unwrap();
+        let e = Store::open(store.root()).err().unwrap().to_string();
+        assert!(
+            e.ends_with("tmp: a symbolic link to no folder; the store needs a folder there"),
+            "{e}"
+        );
+        fs::remove_file(&tmp).unwrap();
+        fs::write(&tmp, "").unwrap();
+        let e = Store::open(store.root()).err().unwrap().to_string();
+        assert!(
+            e.ends_with("tmp: not a folder; the store needs a folder there"),
+            "{e}"
+        );
         let _ = fs::remove_dir_all(&dir);
     }
 
