@@ -246,6 +246,44 @@ fn a_report_says_when_the_features_left_nothing_to_fit() {
     );
 }
 
+#[test]
+fn solved_is_relative_to_the_costs_scale() {
+    // Costs of about 1e-13: an absolute tolerance of 1e-12 called every list "solved".
+    let p = Project::new("import-tiny");
+    let (mut costs, mut features) = (
+        String::from("env_id,element_id,cost,split\n"),
+        String::from("env_id,a\n"),
+    );
+    for e in 0..40 {
+        let split = ["train", "train", "validation", "test"][e % 4];
+        for j in 0..4 {
+            costs += &format!("{e},{j},{}e-13,{split}\n", (e * 7 + j * 3) % 5);
+        }
+        features += &format!("{e},{}\n", (e % 5) as f64);
+    }
+    p.write("d/costs.csv", &costs);
+    p.write("d/features.csv", &features);
+    p.write(
+        "configs/b.yaml",
+        "domain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  features: \
+         d/features.csv\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\n\
+         evaluate:\n  bootstrap: 20\n",
+    );
+    p.lp(&["run", "-q", "configs/b.yaml"]).ok();
+    let m = p.metrics("configs/b.yaml", &[]);
+    let solved = |method: &str| {
+        m.iter()
+            .find(|r| r.method == method && r.split == "test" && r.list_size == 1)
+            .unwrap()
+            .solved_fraction
+    };
+    // Each element is best in a fifth to a half of the environments: a random one is not
+    // always right, nor is the first element.
+    assert!(solved("random") < 0.9, "random {}", solved("random"));
+    assert!(solved("static") < 1.0, "static {}", solved("static"));
+    assert_eq!(solved("oracle"), 1.0);
+}
+
 fn ci_case(config: &str, stem: &str) -> (Project, Vec<crate::util::MetricRow>) {
     let p = Project::new(stem);
     p.copy_config(config);

@@ -19,7 +19,7 @@ use super::levels::{
     check_lambda, check_level_inputs, choose, list_loss_with, LambdaResult, LevelFit,
 };
 use super::linalg::{basis, cholesky, cholesky_solve, dot, gemm_nt, transpose};
-use super::metrics::SOLVED_TOL;
+use super::metrics::solved_tol;
 use super::scorer::Scorer;
 use super::{LearnError, Result};
 
@@ -122,13 +122,14 @@ pub fn oracle_list(costs: &[f64], l: usize) -> Result<Vec<u32>> {
 }
 
 /// Probability that a uniformly random list of `k` distinct elements contains an
-/// optimal element of `row` (cost within [`SOLVED_TOL`] of the best):
+/// optimal element of `row` (cost within [`solved_tol`] of the best):
 /// `1 - C(L - z, k) / C(L, k)` with `z` optimal elements, computed as
 /// `1 - prod_{t<k} (L - z - t) / (L - t)`.
 pub fn random_solve_probability(row: &[f64], k: usize) -> f64 {
     let l = row.len();
     let best = row.iter().copied().fold(f64::INFINITY, f64::min);
-    let z = row.iter().filter(|&&c| c - best <= SOLVED_TOL).count();
+    let tol = solved_tol(row);
+    let z = row.iter().filter(|&&c| c - best <= tol).count();
     let k = k.min(l);
     let mut p_miss = 1.0;
     for t in 0..k {
@@ -407,7 +408,10 @@ pub fn train_level_regression(
     let unsolved: Vec<usize> = train_rows
         .iter()
         .copied()
-        .filter(|&i| losses[i * l..(i + 1) * l].iter().any(|&v| v > SOLVED_TOL))
+        .filter(|&i| {
+            let tol = solved_tol(&costs[i * l..(i + 1) * l]);
+            losses[i * l..(i + 1) * l].iter().any(|&v| v > tol)
+        })
         .collect();
     let reg = if unsolved.is_empty() {
         None

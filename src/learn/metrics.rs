@@ -9,8 +9,23 @@
 use super::data::{check_costs, check_predictions, check_rows};
 use super::{LearnError, Result};
 
-/// A loss at or below this counts as solved (`loss == 0` up to rounding).
+/// A loss at or below this fraction of its environment's cost span (largest minus smallest
+/// cost) counts as solved: `loss == 0` up to rounding ([`solved_tol`]). Relative, so that
+/// costs of 1e-13 are not all "solved" (an absolute 1e-12 made them so) and costs of 1e6
+/// keep their rounding ties.
 pub const SOLVED_TOL: f64 = 1e-12;
+
+/// The loss at or below which an environment with costs `row` is solved: [`SOLVED_TOL`]
+/// times its cost span (0 when every element costs the same, where every loss is 0).
+pub fn solved_tol(row: &[f64]) -> f64 {
+    let lo = row.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if hi > lo {
+        SOLVED_TOL * (hi - lo)
+    } else {
+        0.0
+    }
+}
 
 /// SplitMix64 (Steele, Lea, Flood 2014): a tiny, fast, well-mixed 64-bit generator.
 #[derive(Clone, Debug)]
@@ -112,21 +127,23 @@ pub fn mean(values: &[f64]) -> f64 {
     values.iter().sum::<f64>() / values.len() as f64
 }
 
-/// Fraction of environments with loss `<= SOLVED_TOL`; NaN for an empty slice.
-pub fn solved_fraction(losses: &[f64]) -> f64 {
+/// Fraction of environments whose loss is within its tolerance (`tols`, one per loss, from
+/// [`solved_tol`]); NaN for an empty slice.
+pub fn solved_fraction(losses: &[f64], tols: &[f64]) -> f64 {
     if losses.is_empty() {
         return f64::NAN;
     }
-    losses.iter().filter(|&&v| v <= SOLVED_TOL).count() as f64 / losses.len() as f64
+    let solved = losses.iter().zip(tols).filter(|(v, t)| v <= t).count();
+    solved as f64 / losses.len() as f64
 }
 
 /// Gap remaining `(m - oracle) / (static - oracle)` with oracle = 0.
 ///
-/// `None` when the static list already has zero loss (within `SOLVED_TOL`), where the ratio
-/// is undefined; 0 means the method closed the whole gap to the oracle, 1 means it is no
-/// better than the static list.
-pub fn gap_remaining(mean_loss: f64, static_loss: f64) -> Option<f64> {
-    if static_loss.is_nan() || static_loss.abs() <= SOLVED_TOL || !mean_loss.is_finite() {
+/// `None` when the static list already has zero loss (within `tol`, [`SOLVED_TOL`] times
+/// the environments' mean cost span), where the ratio is undefined; 0 means the method
+/// closed the whole gap to the oracle, 1 means it is no better than the static list.
+pub fn gap_remaining(mean_loss: f64, static_loss: f64, tol: f64) -> Option<f64> {
+    if static_loss.is_nan() || static_loss.abs() <= tol || !mean_loss.is_finite() {
         return None;
     }
     Some(mean_loss / static_loss)
@@ -212,10 +229,14 @@ mod tests {
 
     #[test]
     fn solved_gap_and_mean() {
-        assert_eq!(solved_fraction(&[0.0, 1e-13, 0.5, 2.0]), 0.5);
+        assert_eq!(solved_fraction(&[0.0, 1e-13, 0.5, 2.0], &[1e-12; 4]), 0.5);
+        // Relative to each environment's span: costs of 1e-13 are not all solved.
+        assert_eq!(solved_tol(&[1e-13, 3e-13]), SOLVED_TOL * (3e-13 - 1e-13));
+        assert_eq!(solved_tol(&[5.0, 5.0]), 0.0);
+        assert_eq!(solved_fraction(&[1e-13, 0.0], &[2e-25, 2e-25]), 0.5);
         assert_eq!(mean(&[1.0, 2.0, 6.0]), 3.0);
-        assert_eq!(gap_remaining(0.25, 1.0), Some(0.25));
-        assert_eq!(gap_remaining(0.0, 0.0), None);
+        assert_eq!(gap_remaining(0.25, 1.0, 1e-12), Some(0.25));
+        assert_eq!(gap_remaining(0.0, 0.0, 1e-12), None);
         assert!(mean(&[]).is_nan());
     }
 

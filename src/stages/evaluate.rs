@@ -103,7 +103,9 @@ impl StageImpl for Evaluate {
         // 2: rows in the methods' declaration order (typed rows), same values.
         // 3: the levels table says which marginals each level was trained on.
         // 4: ... and with which bias feature (train.bias).
-        4
+        // 5: solved within each environment's tolerance, relative to its cost span
+        //    (`learn::solved_tol`; an absolute 1e-12 made costs of 1e-13 all solved).
+        5
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "split", "train_level"]
@@ -214,6 +216,12 @@ impl StageImpl for Evaluate {
             if rows.is_empty() {
                 continue;
             }
+            // Solved: a loss within its environment's tolerance (relative to its costs).
+            let tols: Vec<f64> = rows
+                .iter()
+                .map(|&i| learn::solved_tol(&problem.costs[i * l..(i + 1) * l]))
+                .collect();
+            let gap_tol = learn::mean(&tols);
             for k in 1..=budget {
                 let static_mean = learn::mean(
                     &learn::list_losses(&problem.costs, l, &static_levels[..k], &rows)
@@ -230,7 +238,7 @@ impl StageImpl for Evaluate {
                             split,
                             losses,
                             solved,
-                            static_mean,
+                            (static_mean, gap_tol),
                         )
                     };
                 for list in &lists {
@@ -238,7 +246,7 @@ impl StageImpl for Evaluate {
                     let size = k.min(list.levels.len());
                     let losses = learn::list_losses(&problem.costs, l, &list.levels[..size], &rows)
                         .map_err(learn_err)?;
-                    let solved = learn::solved_fraction(&losses);
+                    let solved = learn::solved_fraction(&losses, &tols);
                     metrics.push(metric(list.method, list.surrogate, &losses, solved));
                 }
                 let random = learn::random_list_expected_loss(&problem.costs, l, &rows, k.min(l))
@@ -281,7 +289,7 @@ fn metric_row(
     split: Split,
     losses: &[f64],
     solved: f64,
-    static_mean: f64,
+    (static_mean, gap_tol): (f64, f64),
 ) -> MetricRow {
     let mean = learn::mean(losses);
     let s = seed_for(
@@ -302,7 +310,7 @@ fn metric_row(
         split,
         mean_loss: mean,
         solved_fraction: solved,
-        gap_remaining: learn::gap_remaining(mean, static_mean).unwrap_or(f64::NAN),
+        gap_remaining: learn::gap_remaining(mean, static_mean, gap_tol).unwrap_or(f64::NAN),
         ci_low,
         ci_high,
         n: losses.len() as u32,

@@ -221,7 +221,8 @@ impl StageImpl for Report {
         // 4: validation_vs_lambda.png from the levels' lambdas tables.
         // 5: the learned lists against the static list, paired (`against_static`).
         // 6: sentences on the fits that did not certify and on all-zero scorers; lambdas
-        //    and tick labels far from 1 in scientific notation; no `-0.0000`.
+        //    and tick labels far from 1 in scientific notation; no `-0.0000`; figures
+        //    take "solved" relative to each environment's cost span (learn::solved_tol).
         6
     }
     fn inputs(&self) -> &'static [&'static str] {
@@ -735,10 +736,13 @@ fn figures(
             .or_insert((f64::INFINITY, f64::NEG_INFINITY));
         *s = (s.0.min(c), s.1.max(c));
     }
-    let trivial = |e: &u32| {
-        spread
-            .get(e)
-            .is_none_or(|&(lo, hi)| hi - lo <= crate::learn::SOLVED_TOL)
+    // Every element costs the same (then every list solves it), and the loss at or below
+    // which an environment counts as solved (`learn::solved_tol`: relative to its span).
+    let trivial = |e: &u32| spread.get(e).is_none_or(|&(lo, hi)| hi <= lo);
+    let tol = |e: &u32| {
+        spread.get(e).map_or(0.0, |&(lo, hi)| {
+            crate::learn::SOLVED_TOL * (hi - lo).max(0.0)
+        })
     };
     let Some(domain) = domains::lookup(&job.resolved.domain) else {
         return Ok(None);
@@ -773,7 +777,7 @@ fn figures(
         let b = best.get(e).copied().unwrap_or(0.0);
         let first = l.first().map_or(f64::INFINITY, |x| x.2) - b;
         let all = l.iter().map(|x| x.2).fold(f64::INFINITY, f64::min) - b;
-        if first <= crate::learn::SOLVED_TOL && solved_first.is_none() && !trivial(e) {
+        if first <= tol(e) && solved_first.is_none() && !trivial(e) {
             solved_first = Some(*e);
         } else if all < first {
             helped.push((first - all, *e));

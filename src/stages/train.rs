@@ -408,7 +408,9 @@ impl StageImpl for TrainLevel {
         // 30: a phi(x, xi) design that cancels in the centring has no direction (it was
         //    the centring's rounding residue); features beyond 1e154 standardised without
         //    overflow. Every other design is computed as in 29, bit for bit.
-        30
+        // 31: loss regression's unsolved rows relative to each environment's cost span
+        //    (`learn::solved_tol`).
+        31
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
