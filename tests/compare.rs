@@ -170,3 +170,47 @@ fn compare_pairs_runs_on_their_shared_test_environments() {
     p.lp(&["compare", "bad.sweep", "a"])
         .fails(2, "bad.sweep/data.json: cannot read the sweep's points");
 }
+
+#[test]
+fn a_feature_ablation_on_imported_data_is_paired() {
+    // One costs file, two feature sets: the same environments, so the runs pair (the
+    // sample of imported data holds the features too, which made them "different").
+    let p = Project::new("compare-ablation");
+    let mut costs = String::from("env_id,element_id,cost,split\n");
+    let (mut full, mut half) = (String::from("env_id,a,b\n"), String::from("env_id,a\n"));
+    for e in 0..40 {
+        let split = ["train", "train", "validation", "test"][e % 4];
+        for j in 0..3 {
+            costs += &format!("{e},{j},{},{split}\n", (e * 7 + j * 3) % 5);
+        }
+        full += &format!("{e},{},{}\n", e % 5, e % 3);
+        half += &format!("{e},{}\n", e % 5);
+    }
+    p.write("d/costs.csv", &costs);
+    p.write("d/full.csv", &full);
+    p.write("d/half.csv", &half);
+    for (name, features) in [("full", "d/full.csv"), ("half", "d/half.csv")] {
+        p.write(
+            &format!("configs/{name}.yaml"),
+            &format!(
+                "name: {name}\ndomain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  \
+                 features: {features}\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: \
+                 [in_sample]\nevaluate:\n  bootstrap: 20\n"
+            ),
+        );
+        p.lp(&["run", "-q", &format!("configs/{name}.yaml")]).ok();
+    }
+    let v = json(&p, &["configs/full.yaml", "configs/half.yaml"]);
+    assert_eq!(v["paired"], true, "{v}");
+    // Other costs are other environments: still refused.
+    p.write("d/costs2.csv", &costs.replace(",4,test", ",3,test"));
+    p.write(
+        "configs/other.yaml",
+        "name: other\ndomain: import\nsample:\n  format: long\n  costs: d/costs2.csv\n  \
+         features: d/full.csv\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\n\
+         evaluate:\n  bootstrap: 20\n",
+    );
+    p.lp(&["run", "-q", "configs/other.yaml"]).ok();
+    p.lp(&["compare", "configs/full.yaml", "configs/other.yaml"])
+        .fails(2, "full and other have different test environments");
+}

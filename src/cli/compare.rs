@@ -31,13 +31,14 @@ pub struct CompareArgs {
     pub confidence: f64,
 }
 
-/// One column: a label and the keys of its evaluate, sample and split artifacts.
+/// One column: a label and the keys of its evaluate, sample, split and costs artifacts.
 struct Col {
     label: String,
     what: String,
     evaluate: String,
     sample: String,
     split: String,
+    costs: String,
 }
 
 fn key_of(stages: &[(String, String)], instance: &str) -> Option<String> {
@@ -77,6 +78,7 @@ fn columns(
             evaluate: get("evaluate")?,
             sample: get("sample")?,
             split: get("split")?,
+            costs: get("costs")?,
         }]);
     }
     if target.ends_with(".sweep") {
@@ -140,13 +142,16 @@ fn run_column(store: &Store, target: &str) -> Result<Col, Failure> {
         evaluate: get("evaluate")?,
         sample: get("sample")?,
         split: get("split")?,
+        costs: get("costs")?,
     })
 }
 
-/// The sample rows of the test environments, without `split`.
+/// The test environments as a paired comparison needs them the same: their ids and every
+/// element's cost there (the rows of the costs table on test, in its order). Features are
+/// not part of it: a feature ablation compares the same environments.
 fn test_envs(store: &Store, col: &Col) -> Result<Table, Failure> {
-    let sample = store.load(&col.sample).map_err(failed)?;
     let split = store.load(&col.split).map_err(failed)?;
+    let costs = store.load(&col.costs).map_err(failed)?;
     let s = split.data();
     let (ids, labels) = (
         s.u32("env_id").map_err(failed)?,
@@ -158,19 +163,26 @@ fn test_envs(store: &Store, col: &Col) -> Result<Table, Failure> {
         .filter(|(_, l)| l.as_str() == "test")
         .map(|(&i, _)| i)
         .collect();
-    let t = sample.data();
-    let env = t.u32("env_id").map_err(failed)?;
-    let parts: Vec<Table> = (0..t.n_rows())
+    let t = costs.data();
+    let (env, element, cost) = (
+        t.u32("env_id").map_err(failed)?,
+        t.u32("element_id").map_err(failed)?,
+        t.f64("cost").map_err(failed)?,
+    );
+    let keep: Vec<usize> = (0..t.n_rows())
         .filter(|&r| test.contains(&env[r]))
-        .map(|r| t.slice_rows(r..r + 1))
         .collect();
-    let all = Table::concat(&parts).map_err(failed)?;
-    let mut out = Table::new();
-    for (name, c) in all.columns() {
-        if name != "split" {
-            out.push(name.clone(), c.clone()).map_err(failed)?;
-        }
-    }
+    let pick_u32 = |c: &[u32]| keep.iter().map(|&r| c[r]).collect();
+    let out = Table::new()
+        .with("env_id", lp::table::Column::U32(pick_u32(env)))
+        .and_then(|t| t.with("element_id", lp::table::Column::U32(pick_u32(element))))
+        .and_then(|t| {
+            t.with(
+                "cost",
+                lp::table::Column::F64(keep.iter().map(|&r| cost[r]).collect()),
+            )
+        })
+        .map_err(failed)?;
     Ok(out)
 }
 
@@ -204,7 +216,7 @@ pub fn cmd_compare(
         return Err(usage("lp compare needs at least two runs to compare"));
     }
     for c in &cols {
-        for k in [&c.evaluate, &c.sample, &c.split] {
+        for k in [&c.evaluate, &c.sample, &c.split, &c.costs] {
             if !store.exists(k) {
                 return Err(usage(format!(
                     "{}: its artifacts are not in the cache; {} computes them",
@@ -214,22 +226,28 @@ pub fn cmd_compare(
         }
     }
     let first_envs = test_envs(&store, &cols[0])?;
+    let n_envs = |t: &Table| -> Result<usize, Failure> {
+        let ids = t.u32("env_id").map_err(failed)?;
+        Ok(ids.iter().collect::<std::collections::HashSet<_>>().len())
+    };
     let mut paired = true;
     // Each run's number of test environments, in the order of the columns.
-    let mut counts = vec![first_envs.n_rows()];
+    let mut counts = vec![n_envs(&first_envs)?];
     for c in &cols[1..] {
+        // The same environments; or, where a sample also holds features (imported data),
+        // the same test environments with the same costs.
         if c.sample == cols[0].sample && c.split == cols[0].split {
-            counts.push(first_envs.n_rows());
+            counts.push(counts[0]);
             continue;
         }
         let envs = test_envs(&store, c)?;
-        counts.push(envs.n_rows());
+        counts.push(n_envs(&envs)?);
         if envs != first_envs {
             if !args.unpaired {
                 return Err(usage(format!(
-                    "{} and {} have different test environments (another seed, size or sample): \
-                     a paired comparison needs the same ones; pass --unpaired to compare the means \
-                     without pairing",
+                    "{} and {} have different test environments (another seed, size or sample; \
+                     for imported data, other environments or costs): a paired comparison needs \
+                     the same ones; pass --unpaired to compare the means without pairing",
                     cols[0].label, c.label
                 )));
             }
@@ -269,7 +287,7 @@ pub fn cmd_compare(
         serde_json::to_string_pretty(&v).map_err(failed)? + "\n"
     } else {
         let envs = if paired {
-            format!("{} environments, shared", first_envs.n_rows())
+            format!("{} environments, shared", counts[0])
         } else {
             let counts: Vec<String> = counts.iter().map(usize::to_string).collect();
             format!(
