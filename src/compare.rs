@@ -170,14 +170,8 @@ pub fn compare(
 /// The resampling seed of run `i + 1`'s interval on row `key`: a function of the row and
 /// the run alone, so an interval does not move with the rows other runs have.
 fn row_seed(&(m, s, k): &RowKey, i: usize) -> u64 {
-    let mut h = blake3::Hasher::new();
-    for part in [m.as_str(), s.map_or("none", |s| s.as_str())] {
-        h.update(part.as_bytes());
-        h.update(&[0]);
-    }
-    h.update(&k.to_le_bytes());
-    h.update(&(i as u64).to_le_bytes());
-    u64::from_le_bytes(h.finalize().as_bytes()[..8].try_into().expect("8 bytes"))
+    let (k, i) = (k.to_string(), i.to_string());
+    learn::seed_for(0, &[m.as_str(), s.map_or("none", |s| s.as_str()), &k, &i])
 }
 
 /// One learned list against the baseline's list of the same size, environment by

@@ -104,8 +104,6 @@ pub fn parse_params<P: Params>(raw: Value) -> Result<P, ParamError> {
     Ok(p)
 }
 
-/// A number as a user would write it in a message: `1e20` and `1e-300`, not twenty or
-/// three hundred digits.
 /// `v` with `decimals` decimals, without the sign of a value that rounds to zero (a
 /// sum's rounding gives `-1e-17`, printed `0.0000`, not `-0.0000`).
 pub fn fixed(v: f64, decimals: usize) -> String {
@@ -116,6 +114,8 @@ pub fn fixed(v: f64, decimals: usize) -> String {
     }
 }
 
+/// A number as a user would write it in a message: `1e20` and `1e-300`, not twenty or
+/// three hundred digits.
 pub fn short_number(v: f64) -> String {
     if v != 0.0 && v.is_finite() && !(1e-3..1e6).contains(&v.abs()) {
         format!("{v:e}")

@@ -4,7 +4,7 @@
 use crate::predict::{
     assert_numpy_agrees, assert_predict_matches_evaluate, of_env, predict, test_envs,
 };
-use crate::util::{loss, Project};
+use crate::util::{import_config, long_costs, loss, Project};
 
 #[test]
 fn manipulator_real_data_beats_the_static_list() {
@@ -140,7 +140,7 @@ fn an_imported_dataset_that_training_cannot_use_is_refused_with_its_sizes() {
          3, or train.marginals: [in_sample]",
     );
     // 670 bytes of data with a feature index of a million, times the library with
-    // element weights: 6e7 values to train on (it peaked at 7 GB).
+    // element weights: 6e7 values to train on (5,168 MiB peak with one lambda, hinge only).
     for (name, envs) in [("train", 6), ("val", 2), ("test", 2)] {
         data(name, envs, 1_000_000);
     }
@@ -156,26 +156,24 @@ fn an_imported_dataset_that_training_cannot_use_is_refused_with_its_sizes() {
 #[test]
 fn imported_costs_whose_losses_overflow_are_refused_naming_the_environment() {
     let p = Project::new("import-overflow");
-    let mut costs = String::from("env_id,element_id,cost,split\n");
-    let mut features = String::from("env_id,a\n");
-    for (e, split) in ["train", "train", "validation", "test"].iter().enumerate() {
-        for j in 0..2 {
-            // Environment 1's costs span 3.4e308: its losses would be infinite.
-            let cost = match (e, j) {
-                (1, 0) => "-1.7e308".to_string(),
-                (1, 1) => "1.7e308".to_string(),
-                _ => format!("{}", (e + j) % 2),
-            };
-            costs += &format!("{e},{j},{cost},{split}\n");
-        }
-        features += &format!("{e},{}\n", e as f64 * 0.5);
-    }
+    // Environment 1's costs span 3.4e308: its losses would be infinite.
+    let costs = long_costs(4, 2, |e, j| match (e, j) {
+        (1, 0) => "-1.7e308".to_string(),
+        (1, 1) => "1.7e308".to_string(),
+        _ => format!("{}", (e + j) % 2),
+    });
+    let features: String = (0..4)
+        .map(|e| format!("{e},{}\n", e as f64 * 0.5))
+        .collect();
     p.write("d/costs.csv", &costs);
-    p.write("d/features.csv", &features);
+    p.write("d/features.csv", &format!("env_id,a\n{features}"));
     p.write(
         "configs/b.yaml",
-        "domain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  features: \
-         d/features.csv\ntrain:\n  budget: 2\n  marginals: [in_sample]\n",
+        &import_config(
+            "d/costs.csv",
+            "d/features.csv",
+            "train:\n  budget: 2\n  marginals: [in_sample]\n",
+        ),
     );
     p.lp(&["run", "configs/b.yaml"]).fails(
         1,
@@ -201,27 +199,26 @@ fn imported_costs_whose_losses_overflow_are_refused_naming_the_environment() {
 #[test]
 fn a_report_says_when_the_features_left_nothing_to_fit() {
     let p = Project::new("import-cancel");
-    let (mut costs, mut features) = (
-        String::from("env_id,element_id,cost,split\n"),
-        String::from("env_id,element_id,a\n"),
-    );
-    for e in 0..40 {
-        let split = ["train", "train", "validation", "test"][e % 4];
-        for j in 0..3 {
-            costs += &format!("{e},{j},{},{split}\n", (e * 7 + j * 3) % 5);
-            // The same for every element: centring over the library cancels it.
-            features += &format!("{e},{j},{}\n", (e % 3) as f64);
-        }
-    }
+    let costs = long_costs(40, 3, |e, j| ((e * 7 + j * 3) % 5).to_string());
+    // The same for every element: centring over the library cancels it.
+    let features: String = (0..40)
+        .flat_map(|e| (0..3).map(move |j| format!("{e},{j},{}\n", (e % 3) as f64)))
+        .collect();
     p.write("d/costs.csv", &costs);
-    p.write("d/features.csv", &features);
+    p.write(
+        "d/features.csv",
+        &format!("env_id,element_id,a\n{features}"),
+    );
     let config = |weights: bool| {
         p.write(
             "configs/b.yaml",
-            &format!(
-                "domain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  features: \
-                 d/features.csv\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: \
-                 [in_sample]\n  element_weights: {weights}\nevaluate:\n  bootstrap: 20\n"
+            &import_config(
+                "d/costs.csv",
+                "d/features.csv",
+                &format!(
+                    "train:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\n  \
+                     element_weights: {weights}\nevaluate:\n  bootstrap: 20\n"
+                ),
             ),
         );
     };
@@ -250,24 +247,20 @@ fn a_report_says_when_the_features_left_nothing_to_fit() {
 fn solved_is_relative_to_the_costs_scale() {
     // Costs of about 1e-13: an absolute tolerance of 1e-12 called every list "solved".
     let p = Project::new("import-tiny");
-    let (mut costs, mut features) = (
-        String::from("env_id,element_id,cost,split\n"),
-        String::from("env_id,a\n"),
-    );
-    for e in 0..40 {
-        let split = ["train", "train", "validation", "test"][e % 4];
-        for j in 0..4 {
-            costs += &format!("{e},{j},{}e-13,{split}\n", (e * 7 + j * 3) % 5);
-        }
-        features += &format!("{e},{}\n", (e % 5) as f64);
-    }
+    let costs = long_costs(40, 4, |e, j| format!("{}e-13", (e * 7 + j * 3) % 5));
+    let features: String = (0..40)
+        .map(|e| format!("{e},{}\n", (e % 5) as f64))
+        .collect();
     p.write("d/costs.csv", &costs);
-    p.write("d/features.csv", &features);
+    p.write("d/features.csv", &format!("env_id,a\n{features}"));
     p.write(
         "configs/b.yaml",
-        "domain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  features: \
-         d/features.csv\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\n\
-         evaluate:\n  bootstrap: 20\n",
+        &import_config(
+            "d/costs.csv",
+            "d/features.csv",
+            "train:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\nevaluate:\n  \
+             bootstrap: 20\n",
+        ),
     );
     p.lp(&["run", "-q", "configs/b.yaml"]).ok();
     let m = p.metrics("configs/b.yaml", &[]);

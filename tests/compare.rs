@@ -2,7 +2,7 @@
 //! the first and a paired bootstrap interval over the shared test environments; runs over
 //! different test sets are refused unless --unpaired.
 
-use crate::util::{loss, Project};
+use crate::util::{import_config, long_costs, loss, Project};
 
 const A: &str = "name: a\ndomain: synthetic\nseed: 3\nsample:\n  n_train: 60\n  n_validation: 20\n  n_test: 30\nlibrary:\n  n_elements: 6\ntrain:\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n";
 
@@ -176,40 +176,32 @@ fn a_feature_ablation_on_imported_data_is_paired() {
     // One costs file, two feature sets: the same environments, so the runs pair (the
     // sample of imported data holds the features too, which made them "different").
     let p = Project::new("compare-ablation");
-    let mut costs = String::from("env_id,element_id,cost,split\n");
-    let (mut full, mut half) = (String::from("env_id,a,b\n"), String::from("env_id,a\n"));
-    for e in 0..40 {
-        let split = ["train", "train", "validation", "test"][e % 4];
-        for j in 0..3 {
-            costs += &format!("{e},{j},{},{split}\n", (e * 7 + j * 3) % 5);
-        }
-        full += &format!("{e},{},{}\n", e % 5, e % 3);
-        half += &format!("{e},{}\n", e % 5);
-    }
+    let costs = long_costs(40, 3, |e, j| ((e * 7 + j * 3) % 5).to_string());
+    let full: String = (0..40)
+        .map(|e| format!("{e},{},{}\n", e % 5, e % 3))
+        .collect();
+    let half: String = (0..40).map(|e| format!("{e},{}\n", e % 5)).collect();
     p.write("d/costs.csv", &costs);
-    p.write("d/full.csv", &full);
-    p.write("d/half.csv", &half);
-    for (name, features) in [("full", "d/full.csv"), ("half", "d/half.csv")] {
+    p.write("d/full.csv", &format!("env_id,a,b\n{full}"));
+    p.write("d/half.csv", &format!("env_id,a\n{half}"));
+    let train = "train:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\nevaluate:\n  \
+                 bootstrap: 20\n";
+    let config = |name: &str, costs: &str, features: &str| {
+        let text = import_config(costs, features, train);
         p.write(
             &format!("configs/{name}.yaml"),
-            &format!(
-                "name: {name}\ndomain: import\nsample:\n  format: long\n  costs: d/costs.csv\n  \
-                 features: {features}\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: \
-                 [in_sample]\nevaluate:\n  bootstrap: 20\n"
-            ),
+            &format!("name: {name}\n{text}"),
         );
+    };
+    for (name, features) in [("full", "d/full.csv"), ("half", "d/half.csv")] {
+        config(name, "d/costs.csv", features);
         p.lp(&["run", "-q", &format!("configs/{name}.yaml")]).ok();
     }
     let v = json(&p, &["configs/full.yaml", "configs/half.yaml"]);
     assert_eq!(v["paired"], true, "{v}");
     // Other costs are other environments: still refused.
     p.write("d/costs2.csv", &costs.replace(",4,test", ",3,test"));
-    p.write(
-        "configs/other.yaml",
-        "name: other\ndomain: import\nsample:\n  format: long\n  costs: d/costs2.csv\n  \
-         features: d/full.csv\ntrain:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\n\
-         evaluate:\n  bootstrap: 20\n",
-    );
+    config("other", "d/costs2.csv", "d/full.csv");
     p.lp(&["run", "-q", "configs/other.yaml"]).ok();
     p.lp(&["compare", "configs/full.yaml", "configs/other.yaml"])
         .fails(2, "full and other have different test environments");

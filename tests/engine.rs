@@ -789,19 +789,23 @@ fn a_slurm_that_does_not_answer_is_given_up_on_with_the_limit_named() {
         p.dir.join("fakebin").display(),
         std::env::var("PATH").unwrap_or_default()
     );
-    let run = Run(p
-        .cmd(&[
-            "run",
-            "configs/s.yaml",
-            "--executor",
-            "slurm",
-            "--shards",
-            "2",
-        ])
-        .env("PATH", &path)
-        .env("XDG_CONFIG_HOME", p.dir.join("xdg"))
-        .output()
-        .unwrap());
+    // `lp run` with the fake sbatch first on PATH and the settings above.
+    let slurm_run = |shards: &str| {
+        Run(p
+            .cmd(&[
+                "run",
+                "configs/s.yaml",
+                "--executor",
+                "slurm",
+                "--shards",
+                shards,
+            ])
+            .env("PATH", &path)
+            .env("XDG_CONFIG_HOME", p.dir.join("xdg"))
+            .output()
+            .unwrap())
+    };
+    let run = slurm_run("2");
     run.fails(
         2,
         "cannot run sbatch --test-only: no answer within 0.5 s (is slurmctld up?",
@@ -816,19 +820,7 @@ fn a_slurm_that_does_not_answer_is_given_up_on_with_the_limit_named() {
         ),
     )
     .unwrap();
-    let run = Run(p
-        .cmd(&[
-            "run",
-            "configs/s.yaml",
-            "--executor",
-            "slurm",
-            "--shards",
-            "2",
-        ])
-        .env("PATH", &path)
-        .env("XDG_CONFIG_HOME", p.dir.join("xdg"))
-        .output()
-        .unwrap());
+    let run = slurm_run("2");
     run.fails(2, "cannot run sbatch --test-only: no answer within 0.5 s");
     assert!(p.objects().is_empty(), "a refused run computed something");
     // Neither sleep outlived its command (killed with its group; init reaps them).
@@ -847,19 +839,7 @@ fn a_slurm_that_does_not_answer_is_given_up_on_with_the_limit_named() {
     assert_eq!(text.split_whitespace().count(), 2, "{text}");
     // One shard with Slurm: every stage is computed in the lp process, which says so.
     std::fs::write(&sbatch, "#!/bin/sh\nexit 0\n").unwrap();
-    let run = Run(p
-        .cmd(&[
-            "run",
-            "configs/s.yaml",
-            "--executor",
-            "slurm",
-            "--shards",
-            "1",
-        ])
-        .env("PATH", &path)
-        .env("XDG_CONFIG_HOME", p.dir.join("xdg"))
-        .output()
-        .unwrap());
+    let run = slurm_run("1");
     run.ok();
     assert!(
         run.stderr()

@@ -335,6 +335,11 @@ fn predict_refuses_bad_input_with_exit_2() {
     ]);
     let said = format!("{}{}", square.stdout(), square.stderr());
     assert!(!said.contains("conseqopt/hinge"), "{said}");
+    // It predicts, or refuses over the square list's own scores.
+    assert!(
+        square.0.status.success() || said.contains("level 1 of conseqopt/square: env_id 0"),
+        "{said}"
+    );
     // A pipeline with no level stage has no list to predict with: named, exit 2.
     p.write(
         "pipelines/nolevels.yaml",

@@ -127,24 +127,19 @@ fn an_override_reruns_only_downstream_stages() {
         ins3, ins,
         "train.folds changed keys under in-sample marginals"
     );
-    p.lp(&[
-        "status",
-        "configs/s.yaml",
-        "--set",
-        "sample.n_train=3",
-        "--set",
-        "train.marginals=in_sample",
-    ])
-    .ok();
-    p.lp(&[
-        "status",
-        "configs/s.yaml",
-        "--set",
-        "sample.n_train=3",
-        "--set",
-        "train.marginals=out_of_fold",
-    ])
-    .fails(
+    let three = |marginals: &str| {
+        let m = format!("train.marginals={marginals}");
+        p.lp(&[
+            "status",
+            "configs/s.yaml",
+            "--set",
+            "sample.n_train=3",
+            "--set",
+            &m,
+        ])
+    };
+    three("in_sample").ok();
+    three("out_of_fold").fails(
         2,
         "train.folds: is 5, more than the 3 training environments",
     );

@@ -416,3 +416,24 @@ pub fn chromatic(
         .filter(|p| !(p[0] == p[1] && p[1] == p[2]) && keep(*p))
         .count()
 }
+
+/// A costs file of the import domain's `long` format (CSV): `envs` environments of `l`
+/// elements each, split train, train, validation, test in turn, `cost(e, j)` as written.
+pub fn long_costs(envs: usize, l: usize, cost: impl Fn(usize, usize) -> String) -> String {
+    let mut out = String::from("env_id,element_id,cost,split\n");
+    for e in 0..envs {
+        let split = ["train", "train", "validation", "test"][e % 4];
+        for j in 0..l {
+            out += &format!("{e},{j},{},{split}\n", cost(e, j));
+        }
+    }
+    out
+}
+
+/// A config of the import domain over `long` files `costs` and `features`, with `rest`
+/// (more sections, each line ending in a newline) after the sample section.
+pub fn import_config(costs: &str, features: &str, rest: &str) -> String {
+    format!(
+        "domain: import\nsample:\n  format: long\n  costs: {costs}\n  features: {features}\n{rest}"
+    )
+}

@@ -7,7 +7,6 @@ use lp::compare;
 use lp::names::Named;
 use lp::pipeline::store::Store;
 use lp::stages::Stages;
-use lp::table::Table;
 
 use super::{failed, usage, ConfigArgs, Failure, Project};
 
@@ -146,10 +145,16 @@ fn run_column(store: &Store, target: &str) -> Result<Col, Failure> {
     })
 }
 
-/// The test environments as a paired comparison needs them the same: their ids and every
-/// element's cost there (the rows of the costs table on test, in its order). Features are
-/// not part of it: a feature ablation compares the same environments.
-fn test_envs(store: &Store, col: &Col) -> Result<Table, Failure> {
+/// The test environments as a paired comparison needs them the same: their ids, and every
+/// element's cost there (the costs table's test rows, in its order). Features are not part
+/// of it: a feature ablation compares the same environments.
+#[derive(PartialEq)]
+struct TestEnvs {
+    ids: std::collections::BTreeSet<u32>,
+    costs: Vec<(u32, u32, f64)>,
+}
+
+fn test_envs(store: &Store, col: &Col) -> Result<TestEnvs, Failure> {
     let split = store.load(&col.split).map_err(failed)?;
     let costs = store.load(&col.costs).map_err(failed)?;
     let s = split.data();
@@ -157,7 +162,7 @@ fn test_envs(store: &Store, col: &Col) -> Result<Table, Failure> {
         s.u32("env_id").map_err(failed)?,
         s.str("split").map_err(failed)?,
     );
-    let test: std::collections::HashSet<u32> = ids
+    let ids: std::collections::BTreeSet<u32> = ids
         .iter()
         .zip(labels)
         .filter(|(_, l)| l.as_str() == "test")
@@ -169,21 +174,11 @@ fn test_envs(store: &Store, col: &Col) -> Result<Table, Failure> {
         t.u32("element_id").map_err(failed)?,
         t.f64("cost").map_err(failed)?,
     );
-    let keep: Vec<usize> = (0..t.n_rows())
-        .filter(|&r| test.contains(&env[r]))
+    let costs = (0..t.n_rows())
+        .filter(|&r| ids.contains(&env[r]))
+        .map(|r| (env[r], element[r], cost[r]))
         .collect();
-    let pick_u32 = |c: &[u32]| keep.iter().map(|&r| c[r]).collect();
-    let out = Table::new()
-        .with("env_id", lp::table::Column::U32(pick_u32(env)))
-        .and_then(|t| t.with("element_id", lp::table::Column::U32(pick_u32(element))))
-        .and_then(|t| {
-            t.with(
-                "cost",
-                lp::table::Column::F64(keep.iter().map(|&r| cost[r]).collect()),
-            )
-        })
-        .map_err(failed)?;
-    Ok(out)
+    Ok(TestEnvs { ids, costs })
 }
 
 pub fn cmd_compare(
@@ -226,13 +221,9 @@ pub fn cmd_compare(
         }
     }
     let first_envs = test_envs(&store, &cols[0])?;
-    let n_envs = |t: &Table| -> Result<usize, Failure> {
-        let ids = t.u32("env_id").map_err(failed)?;
-        Ok(ids.iter().collect::<std::collections::HashSet<_>>().len())
-    };
     let mut paired = true;
     // Each run's number of test environments, in the order of the columns.
-    let mut counts = vec![n_envs(&first_envs)?];
+    let mut counts = vec![first_envs.ids.len()];
     for c in &cols[1..] {
         // The same environments; or, where a sample also holds features (imported data),
         // the same test environments with the same costs.
@@ -241,7 +232,7 @@ pub fn cmd_compare(
             continue;
         }
         let envs = test_envs(&store, c)?;
-        counts.push(n_envs(&envs)?);
+        counts.push(envs.ids.len());
         if envs != first_envs {
             if !args.unpaired {
                 return Err(usage(format!(

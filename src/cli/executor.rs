@@ -113,6 +113,38 @@ fn env_num<T: std::str::FromStr>(name: &str) -> Result<Option<T>, Failure> {
     }
 }
 
+/// A count and where it came from, for the messages: the flag (`flag`, named
+/// `flag_name`), else the environment variable `var`, else the settings file's `key`.
+fn sourced(
+    (flag, flag_name): (Option<usize>, &str),
+    var: &str,
+    (file, file_name, key): (Option<usize>, &str, &str),
+) -> Result<Option<(usize, String)>, Failure> {
+    if let Some(n) = flag {
+        return Ok(Some((n, flag_name.to_string())));
+    }
+    if let Some(n) = env_num(var)? {
+        return Ok(Some((n, var.to_string())));
+    }
+    Ok(file.map(|n| (n, format!("{file_name}: {key}"))))
+}
+
+/// The settings file's `key` of seconds, within `bounds` (`default` when not given).
+fn file_seconds(
+    (value, file_name, key): (Option<f64>, &str, &str),
+    (min, max): (f64, f64),
+    default: Duration,
+) -> Result<Duration, Failure> {
+    match value {
+        None => Ok(default),
+        Some(s) if (min..=max).contains(&s) => Ok(Duration::from_secs_f64(s)),
+        Some(s) => Err(usage(format!(
+            "{file_name}: {key} is {}; it must be between {min} and {max} seconds",
+            lp::params::short_number(s)
+        ))),
+    }
+}
+
 /// A setting with where it came from (for the message), refused above `most` ("`from` is
 /// N, more than `limit`").
 fn at_most(
@@ -189,13 +221,11 @@ pub fn executor(
         (None, None, None) => ("local".to_string(), String::new()),
     };
     // The shard count and where it came from, for the messages.
-    let shards = match args.shards {
-        Some(n) => Some((n, "--shards".to_string())),
-        None => match env_num("LP_SHARDS")? {
-            Some(n) => Some((n, "LP_SHARDS".to_string())),
-            None => file.shards.map(|n| (n, format!("{file_name}: shards"))),
-        },
-    };
+    let shards = sourced(
+        (args.shards, "--shards"),
+        "LP_SHARDS",
+        (file.shards, &file_name, "shards"),
+    )?;
     if let Some((0, from)) = &shards {
         return Err(usage(format!("{from} must be at least 1")));
     }
@@ -235,15 +265,11 @@ pub fn executor(
                 );
             }
             let d = SlurmSettings::default();
-            let cpus = match args.cpus_per_task {
-                Some(c) => Some((c, "--cpus-per-task".to_string())),
-                None => match env_num("LP_CPUS_PER_TASK")? {
-                    Some(c) => Some((c, "LP_CPUS_PER_TASK".to_string())),
-                    None => file
-                        .cpus_per_task
-                        .map(|c| (c, format!("{file_name}: cpus_per_task"))),
-                },
-            };
+            let cpus = sourced(
+                (args.cpus_per_task, "--cpus-per-task"),
+                "LP_CPUS_PER_TASK",
+                (file.cpus_per_task, &file_name, "cpus_per_task"),
+            )?;
             if let Some((0, from)) = &cpus {
                 return Err(usage(format!("{from} must be at least 1")));
             }
@@ -269,30 +295,16 @@ pub fn executor(
                 )));
             }
             let extra: Vec<String> = extra.into_iter().map(|(a, _)| a).collect();
-            let poll = match file.poll_s {
-                Some(s) if (MIN_POLL_S..=MAX_POLL_S).contains(&s) => Duration::from_secs_f64(s),
-                Some(s) => {
-                    return Err(usage(format!(
-                        "{file_name}: poll_s is {}; it must be between {MIN_POLL_S} and \
-                         {MAX_POLL_S} seconds",
-                        lp::params::short_number(s)
-                    )))
-                }
-                None => d.poll,
-            };
-            let command_timeout = match file.command_timeout_s {
-                Some(s) if (MIN_COMMAND_TIMEOUT_S..=MAX_COMMAND_TIMEOUT_S).contains(&s) => {
-                    Duration::from_secs_f64(s)
-                }
-                Some(s) => {
-                    return Err(usage(format!(
-                        "{file_name}: command_timeout_s is {}; it must be between \
-                         {MIN_COMMAND_TIMEOUT_S} and {MAX_COMMAND_TIMEOUT_S} seconds",
-                        lp::params::short_number(s)
-                    )))
-                }
-                None => d.command_timeout,
-            };
+            let poll = file_seconds(
+                (file.poll_s, &file_name, "poll_s"),
+                (MIN_POLL_S, MAX_POLL_S),
+                d.poll,
+            )?;
+            let command_timeout = file_seconds(
+                (file.command_timeout_s, &file_name, "command_timeout_s"),
+                (MIN_COMMAND_TIMEOUT_S, MAX_COMMAND_TIMEOUT_S),
+                d.command_timeout,
+            )?;
             let settings = SlurmSettings {
                 shards: shards.unwrap_or(d.shards),
                 partition: args
@@ -309,10 +321,11 @@ pub fn executor(
                 cpus_per_task: cpus.unwrap_or(d.cpus_per_task),
                 extra,
                 retries: at_most(
-                    match env_num("LP_RETRIES")? {
-                        Some(r) => Some((r, "LP_RETRIES".to_string())),
-                        None => file.retries.map(|r| (r, format!("{file_name}: retries"))),
-                    },
+                    sourced(
+                        (None, ""),
+                        "LP_RETRIES",
+                        (file.retries, &file_name, "retries"),
+                    )?,
                     MAX_RETRIES,
                     &format!("the {MAX_RETRIES} allowed"),
                 )?

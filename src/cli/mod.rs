@@ -317,7 +317,7 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
                     let (_, dag) = project.resolve(&ConfigArgs { config, set }, &registry)?;
                     let shard = match show::shard_target(&target) {
                         Some((name, i, n)) => match dag.find(name) {
-                            Some(_) if i >= n || n == 0 => {
+                            Some(_) if i >= n => {
                                 return Err(usage(format!(
                                     "{target}: there is no shard {i} of {n} (shards count from \
                                      0 to {})",

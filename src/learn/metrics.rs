@@ -20,11 +20,29 @@ pub const SOLVED_TOL: f64 = 1e-12;
 pub fn solved_tol(row: &[f64]) -> f64 {
     let lo = row.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    solved_tol_of_span(lo, hi)
+}
+
+/// [`solved_tol`] of an environment whose costs run from `lo` to `hi`.
+pub fn solved_tol_of_span(lo: f64, hi: f64) -> f64 {
     if hi > lo {
         SOLVED_TOL * (hi - lo)
     } else {
         0.0
     }
+}
+
+/// A bootstrap seed from a config's seed and a row's identity (`parts`, each ended by a
+/// NUL so that `["ab", "c"]` and `["a", "bc"]` differ): a row's resampling depends on that
+/// row alone.
+pub fn seed_for(seed: u64, parts: &[&str]) -> u64 {
+    let mut h = blake3::Hasher::new();
+    h.update(&seed.to_le_bytes());
+    for p in parts {
+        h.update(p.as_bytes());
+        h.update(&[0]);
+    }
+    u64::from_le_bytes(h.finalize().as_bytes()[..8].try_into().expect("8 bytes"))
 }
 
 /// SplitMix64 (Steele, Lea, Flood 2014): a tiny, fast, well-mixed 64-bit generator.

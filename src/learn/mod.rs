@@ -43,8 +43,8 @@ pub use levels::{
     LevelFit, Marginals, LAMBDA_RANGE,
 };
 pub use metrics::{
-    bootstrap_ci, bootstrap_ci_with, gap_remaining, list_losses, mean, solved_fraction, solved_tol,
-    static_list_losses, SplitMix64, SOLVED_TOL,
+    bootstrap_ci, bootstrap_ci_with, gap_remaining, list_losses, mean, seed_for, solved_fraction,
+    solved_tol, solved_tol_of_span, static_list_losses, SplitMix64, SOLVED_TOL,
 };
 pub use scorer::{scores, Scorer, SCORES_OVERFLOW};
 pub use solvers::{SolverKind, SolverOpts, Surrogate};

@@ -318,23 +318,19 @@ fn shard_count(asked: usize, inputs: &[Input], shard_input: &str) -> Option<usiz
 
 /// Computes a sharded stage: the executor makes its missing shards exist (each an
 /// object of the store), then they are merged in order (see `pipeline::shard`).
-#[allow(clippy::too_many_arguments)]
 fn compute_sharded(
     dag: &Dag,
     node: &Node,
     store: &Store,
     ctx: &RunContext,
     observer: &dyn Observer,
-    inputs: &[Input],
-    shard_input: &str,
+    (shard_input, n): (&str, usize),
     progress: &dyn Progress,
 ) -> Result<Output, RunError> {
     let stage_err = |message: String| RunError::Stage {
         instance: node.instance.clone(),
         message,
     };
-    let n = shard_count(ctx.executor.shards(), inputs, shard_input)
-        .ok_or_else(|| stage_err(format!("no `{shard_input}` input to shard over")))?;
     if n < ctx.executor.shards() {
         observer.note(
             node,
@@ -559,21 +555,20 @@ fn compute(
         files: &files,
         progress: progress.as_ref(),
     };
+    // Into how many shards, when the executor splits stages (never more than rows).
+    let shards = match imp.shard_input() {
+        Some(kind) if ctx.executor.shards() > 1 => {
+            let n = shard_count(ctx.executor.shards(), &inputs, kind)
+                .ok_or_else(|| stage_err(format!("no `{kind}` input to shard over")))?;
+            Some((kind, n))
+        }
+        _ => None,
+    };
     // Only a stage split into two or more shards goes to the executor.
-    // (Without the shard input, compute_sharded says so.)
-    let split =
-        |kind: &str| shard_count(ctx.executor.shards(), &inputs, kind).is_none_or(|n| n > 1);
-    let out = match imp.shard_input() {
-        Some(kind) if split(kind) => compute_sharded(
-            dag,
-            node,
-            store,
-            ctx,
-            observer,
-            &inputs,
-            kind,
-            progress.as_ref(),
-        )?,
+    let out = match shards {
+        Some(split) if split.1 > 1 => {
+            compute_sharded(dag, node, store, ctx, observer, split, progress.as_ref())?
+        }
         _ => imp.run(&job).map_err(|StageError(m)| stage_err(m))?,
     };
     drop(progress);

@@ -80,17 +80,6 @@ struct List {
     levels: Vec<Vec<u32>>,
 }
 
-/// A bootstrap seed from the config's seed and a row's identity.
-pub(crate) fn seed_for(seed: u64, parts: &[&str]) -> u64 {
-    let mut h = blake3::Hasher::new();
-    h.update(&seed.to_le_bytes());
-    for p in parts {
-        h.update(p.as_bytes());
-        h.update(&[0]);
-    }
-    u64::from_le_bytes(h.finalize().as_bytes()[..8].try_into().unwrap())
-}
-
 fn learn_err(e: learn::LearnError) -> StageError {
     StageError(e.to_string())
 }
@@ -292,7 +281,7 @@ fn metric_row(
     (static_mean, gap_tol): (f64, f64),
 ) -> MetricRow {
     let mean = learn::mean(losses);
-    let s = seed_for(
+    let s = learn::seed_for(
         seed,
         &[
             method.as_str(),

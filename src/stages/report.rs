@@ -17,7 +17,7 @@ use std::fmt::Write;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::evaluate::{seed_for, EvaluateParams};
+use super::evaluate::EvaluateParams;
 use super::rows::{
     AgainstRow, LambdaRow, LevelRow, ListPredictionRow, MetricRow, ReportRow, WeightRow,
 };
@@ -113,6 +113,14 @@ fn four(v: f64) -> String {
     crate::params::fixed(v, 4)
 }
 
+/// A level's method as the report's sentences name it: `level 2 conseqopt hinge`.
+fn fit_name(level: usize, m: Method, s: Option<Surrogate>) -> String {
+    format!(
+        "level {level} {m}{}",
+        s.map_or(String::new(), |s| format!(" {s}"))
+    )
+}
+
 /// The levels' chosen scorers that are all zeros (every score 0: the level predicts the
 /// library's first element everywhere), as sentences for the report: those with a positive
 /// objective had features that leave nothing to fit, the others nothing left to learn.
@@ -133,10 +141,7 @@ fn zero_scorers(levels: &[&Input]) -> Result<Option<String>, StageError> {
         }
         for ((m, s), (zero, objective)) in by {
             if zero {
-                let name = format!(
-                    "level {level} {m}{}",
-                    s.map_or(String::new(), |s| format!(" {s}"))
-                );
+                let name = fit_name(level, m, s);
                 if objective > 0.0 {
                     no_signal.push(name);
                 } else {
@@ -179,9 +184,8 @@ fn uncertified(levels: &[&Input]) -> Result<Option<String>, StageError> {
             all += 1;
             if !r.converged {
                 bad.push(format!(
-                    "level {level} {}{} at lambda {}",
-                    r.method,
-                    r.surrogate.map_or(String::new(), |s| format!(" {s}")),
+                    "{} at lambda {}",
+                    fit_name(level, r.method, r.surrogate),
                     crate::params::short_number(r.lambda)
                 ));
             }
@@ -484,7 +488,7 @@ fn against_static(
     for split in [Split::Test, Split::Validation] {
         let losses = compare::split_losses(predictions, split).map_err(StageError)?;
         let seed_of = |&(m, s, k): &compare::RowKey| {
-            seed_for(
+            crate::learn::seed_for(
                 seed,
                 &[
                     "against_static",
@@ -740,9 +744,9 @@ fn figures(
     // which an environment counts as solved (`learn::solved_tol`: relative to its span).
     let trivial = |e: &u32| spread.get(e).is_none_or(|&(lo, hi)| hi <= lo);
     let tol = |e: &u32| {
-        spread.get(e).map_or(0.0, |&(lo, hi)| {
-            crate::learn::SOLVED_TOL * (hi - lo).max(0.0)
-        })
+        spread
+            .get(e)
+            .map_or(0.0, |&(lo, hi)| crate::learn::solved_tol_of_span(lo, hi))
     };
     let Some(domain) = domains::lookup(&job.resolved.domain) else {
         return Ok(None);

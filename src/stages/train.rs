@@ -267,24 +267,16 @@ struct Trained {
 /// The most feature values the training design may hold (every environment's rows,
 /// phi(x, xi) one per element, with `train.element_weights`' columns, and from level 2 on
 /// three times as many for the appended method's features): about 400 MB a copy,
-/// of which training keeps several (the fits of the lambdas and folds run in parallel; a
-/// design of 2e7 values peaked at 2.1 GB, one of 6e7 with element weights at 5.3 GB). Case
-/// B's design, the largest of the shipped configs, holds 8.7e6.
+/// of which training keeps several (the fits of the lambdas and folds run in parallel).
+/// Measured on a dataset of 10 environments, 2 elements and a feature index of a million,
+/// one lambda, hinge only: 2,112 MiB peak for its 2e7 values, 5,168 MiB for 6e7 with
+/// element weights. Case B's design, the largest of the shipped configs, holds 8.7e6
+/// (519 environments x 30 elements x 557 columns).
 pub const MAX_DESIGN_VALUES: usize = 50_000_000;
 
-/// Refuses a design above [`MAX_DESIGN_VALUES`] before it is built (a tiny dataset with a
-/// feature index of a million, times the library with element weights, made many GB).
-fn check_design_size(
-    features: &Features,
-    l: usize,
-    element_weights: bool,
-    appended: bool,
-) -> Result<(), StageError> {
-    let shape = (features.pair, features.d, features.x.len());
-    design_size(shape, l, element_weights, appended)
-}
-
-/// [`check_design_size`] on the features' shape: phi(x, xi) or not, `d`, values held.
+/// Refuses a design above [`MAX_DESIGN_VALUES`] before it is built, from the features'
+/// shape (phi(x, xi) or not, `d`, values held): a tiny dataset with a feature index of a
+/// million, times the library with element weights, made many GB.
 fn design_size(
     (pair, d, held): (bool, usize, usize),
     l: usize,
@@ -461,7 +453,8 @@ impl StageImpl for TrainLevel {
         let mut features = Features::from_table(job.input("features")?.data(), &problem)?;
         // From level 2 on, the appended method's features are 3 times as wide (eq. 25).
         let appended = params.appended && features.pair && level > 1;
-        check_design_size(&features, problem.l, params.element_weights, appended)?;
+        let shape = (features.pair, features.d, features.x.len());
+        design_size(shape, problem.l, params.element_weights, appended)?;
         if params.element_weights {
             features = features.with_element_weights(problem.l);
         }
