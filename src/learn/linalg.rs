@@ -707,6 +707,27 @@ pub(crate) fn matvec(a: &[f64], m: usize, n: usize, x: &[f64], y: &mut [f64]) {
 /// (an axpy), in one pass. Half the memory traffic of [`matvec`], which is what bounds
 /// the interior-point method's solves with its per-element inverses.
 pub(crate) fn symv_lower(a: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU has AVX2.
+        unsafe { symv_lower_avx2(a, n, x, y) };
+        return;
+    }
+    symv_lower_body(a, n, x, y);
+}
+
+/// [`symv_lower`] compiled for AVX2: the same multiplications and additions in the same
+/// order (Rust does not fuse them), four lanes to a register instead of two, so the same
+/// bits at about twice the rate where the matrix is in cache (the solves' passes over C's
+/// 100 inverses are then bound by memory instead of by the SSE2 arithmetic).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn symv_lower_avx2(a: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
+    symv_lower_body(a, n, x, y);
+}
+
+#[inline(always)]
+fn symv_lower_body(a: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
     y[..n].fill(0.0);
     for i in 0..n {
         let row = &a[i * n..i * n + i];
@@ -768,6 +789,11 @@ mod tests {
                     "n = {n}: {g} vs {w}"
                 );
             }
+            // The AVX2 build of the loop (where the CPU has it) and the portable one give
+            // the same bits.
+            let mut portable = vec![7.0; n];
+            symv_lower_body(&lower, n, &x, &mut portable);
+            assert_eq!(got, portable, "n = {n}");
         }
     }
 
