@@ -41,6 +41,7 @@ enum Kernel {
 }
 
 /// A micro-panels per AVX-512 register tile (24 rows of C).
+#[cfg(target_arch = "x86_64")]
 const WIDE: usize = 4;
 // The wide kernel holds one B micro-panel row in one 512-bit vector.
 const _: () = assert!(NR == 8);
@@ -186,6 +187,12 @@ fn gemm_nt_kernel(
     (c, ldc): (&mut [f64], usize),
     parallel: bool,
 ) {
+    // A kernel the CPU lacks would run instructions it does not have.
+    assert!(
+        kern == Kernel::Portable
+            || kern == Kernel::detect()
+            || kern == Kernel::Avx2 && has_avx2_fma()
+    );
     if m == 0 || n == 0 || k == 0 || alpha == 0.0 {
         return;
     }
@@ -249,7 +256,9 @@ fn gemm_nt_kernel(
             }
         };
         if parallel {
-            c[..m * ldc]
+            // C may end right after its last row's n values (the asserted length).
+            let len = c.len().min(m * ldc);
+            c[..len]
                 .par_chunks_mut(PAR_ROWS * ldc)
                 .enumerate()
                 .for_each_init(
@@ -823,31 +832,65 @@ mod tests {
             return;
         }
         let mut s = SplitMix64::new(17);
+        // Rows left per pass of 1, 2, 3 and 4 panels (13-18 rows give 3), in serial blocks
+        // of 96 rows and parallel ones of 24.
         let shapes = [
             (1, 1, 1),
             (5, 3, 7),
             (6, 8, 37),
             (7, 9, 256),
+            (13, 5, 3),
+            (17, 7, 1),
             (23, 15, 257),
             (24, 16, 64),
             (25, 17, 300),
+            (40, 9, 300),
             (49, 1, 5),
+            (88, 23, 257),
             (97, 70, 600),
         ];
+        // Bit patterns, so that NaN compares equal to itself.
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for &(m, n, k) in &shapes {
-            let a: Vec<f64> = (0..m * k).map(|_| uniform(&mut s)).collect();
-            let b: Vec<f64> = (0..n * k).map(|_| uniform(&mut s)).collect();
+            let a: Vec<f64> = (0..(m + MR) * k).map(|_| uniform(&mut s)).collect();
+            let b: Vec<f64> = (0..(n + NR) * k).map(|_| uniform(&mut s)).collect();
+            // Packed from a panel boundary on, as the designs' operands are read.
+            let (pa, pb) = (
+                PackedA::new(&a, m + MR, k, k),
+                PackedB::new(&b, n + NR, k, k),
+            );
             let ldc = n + 2;
-            let c0: Vec<f64> = (0..m * ldc).map(|_| uniform(&mut s)).collect();
-            for parallel in [false, true] {
-                let run = |kern: Kernel| {
-                    let mut c = c0.clone();
-                    let ops = (Operand::Rows(&a, k), Operand::Rows(&b, k));
-                    gemm_nt_kernel(kern, (m, n, k), -0.75, ops, (&mut c, ldc), parallel);
-                    c
-                };
-                let (wide, avx2) = (run(Kernel::Avx512), run(Kernel::Avx2));
-                assert_eq!(wide, avx2, "{m}x{n}x{k}, parallel {parallel}");
+            // C ends right after its last row's n values, then a NaN tail that no kernel
+            // may touch, as no kernel may touch the two columns past n in each row.
+            let mut c0: Vec<f64> = (0..(m - 1) * ldc + n).map(|_| uniform(&mut s)).collect();
+            c0.extend([f64::NAN; 9]);
+            let len = (m - 1) * ldc + n;
+            let operands = [
+                (
+                    Operand::Rows(&a[MR * k..], k),
+                    Operand::Rows(&b[NR * k..], k),
+                ),
+                (Operand::Packed(&pa, MR), Operand::Packed(&pb, NR)),
+            ];
+            for (which, &(ao, bo)) in operands.iter().enumerate() {
+                for parallel in [false, true] {
+                    let alpha = if which == 0 { -0.75 } else { 1.0 };
+                    let run = |kern: Kernel| {
+                        let mut c = c0.clone();
+                        let ops = (ao, bo);
+                        let cc = (&mut c[..len], ldc);
+                        gemm_nt_kernel(kern, (m, n, k), alpha, ops, cc, parallel);
+                        c
+                    };
+                    let (wide, avx2) = (run(Kernel::Avx512), run(Kernel::Avx2));
+                    let what = format!("{m}x{n}x{k}, operands {which}, parallel {parallel}");
+                    assert_eq!(bits(&wide), bits(&avx2), "{what}");
+                    assert_eq!(bits(&wide[len..]), bits(&c0[len..]), "{what}: tail");
+                    for i in 0..m - 1 {
+                        let pad = &wide[i * ldc + n..(i + 1) * ldc];
+                        assert_eq!(bits(pad), bits(&c0[i * ldc + n..(i + 1) * ldc]), "{what}");
+                    }
+                }
             }
         }
     }
