@@ -366,6 +366,19 @@ fn predict_refuses_bad_input_with_exit_2() {
     to("ok.yaml", "no/such/p.parquet").fails(2, "--out no/such/p.parquet: no such folder no/such");
     std::fs::create_dir_all(p.dir.join("dir.parquet")).unwrap();
     to("ok.yaml", "dir.parquet").fails(2, "--out dir.parquet is a folder");
+    // Nor inside the store, over an artifact or beside one: the store stays whole.
+    let object = std::fs::read_dir(p.dir.join("artifacts/objects"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|d| d.join("data.parquet").is_file())
+        .expect("a stored artifact");
+    let data = object.join("data.parquet");
+    let kept = std::fs::read(&data).unwrap();
+    let over = data.to_str().unwrap().to_string();
+    to("ok.yaml", &over).fails(2, "inside the store");
+    assert_eq!(std::fs::read(&data).unwrap(), kept, "the artifact was kept");
+    to("ok.yaml", "artifacts/p.parquet").fails(2, "inside the store");
+    p.lp(&["verify"]).ok();
     // A device that never ends (it used to fill memory) and a folder.
     p.lp(&["predict", "configs/s.yaml", "--env", "/dev/zero"])
         .fails(

@@ -87,6 +87,25 @@ pub fn cmd_predict(
                     .unwrap_or_default()
             )));
         }
+        // The store's files are written by lp alone: a prediction written over one would
+        // leave a corrupt artifact behind.
+        let parent = match out.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        if let (Ok(dir), Ok(store)) = (
+            std::fs::canonicalize(&parent),
+            std::fs::canonicalize(project.root.join("artifacts")),
+        ) {
+            if dir.starts_with(&store) {
+                return Err(usage(format!(
+                    "--out {}: inside the store ({}), whose files only lp writes; choose a \
+                     path outside artifacts/",
+                    out.display(),
+                    store.display()
+                )));
+            }
+        }
     }
     let env_name = args.env.display().to_string();
     let bytes = lp::pipeline::read_input_file(&args.env, lp::pipeline::MAX_INPUT_FILE_BYTES)

@@ -8,6 +8,7 @@
 //! `split`, is a file of environments. `env_id` (an integer) and `split` are taken out
 //! of every record; the domain checks the rest.
 
+use serde::Deserialize as _;
 use serde_json::{Map, Value};
 
 use crate::domains::envs::as_u32;
@@ -83,9 +84,13 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
     let text = std::str::from_utf8(bytes).map_err(|e| format!("{name}: not UTF-8: {e}"))?;
     let text = crate::pipeline::strip_bom(text);
     let v: Value = if json {
-        serde_json::from_str(text).map_err(|e| format!("{name}: {e}"))?
+        serde_json::from_str::<Strict>(text)
+            .map_err(|e| format!("{name}: {e}"))?
+            .0
     } else {
-        let v = serde_yaml_ng::from_str(text).map_err(|e| format!("{name}: {e}"))?;
+        let v = serde_yaml_ng::from_str::<Strict>(text)
+            .map_err(|e| format!("{name}: {e}"))?
+            .0;
         // YAML's .nan and .inf have no JSON form and read as null above: name them.
         if let Ok(y) = serde_yaml_ng::from_str::<serde_yaml_ng::Value>(text) {
             if let Some(at) = non_finite(&y) {
@@ -108,6 +113,76 @@ fn text_records(name: &str, bytes: &[u8], json: bool) -> Result<Vec<Raw>, String
             .map(|(i, v)| one(v, format!("{name}: environment {}", i + 1)))
             .collect(),
         v => Ok(vec![one(v, name.to_string())?]),
+    }
+}
+
+/// A JSON value read from JSON or YAML as `serde_json::Value` reads it, except that a key
+/// given twice in one mapping is an error (serde_json keeps the last silently), as in
+/// configs and CSV headers.
+struct Strict(Value);
+
+impl<'de> serde::Deserialize<'de> for Strict {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(StrictVisitor).map(Strict)
+    }
+}
+
+struct StrictVisitor;
+
+impl<'de> serde::de::Visitor<'de> for StrictVisitor {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON or YAML value")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+        // As serde_json::Value: a non-finite number has no JSON form (YAML's are named by
+        // `non_finite`).
+        Ok(serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+        Ok(Value::String(v.to_string()))
+    }
+    fn visit_string<E>(self, v: String) -> Result<Value, E> {
+        Ok(Value::String(v))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_some<D: serde::Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+        Strict::deserialize(d).map(|s| s.0)
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+        let mut items = Vec::new();
+        while let Some(Strict(v)) = seq.next_element()? {
+            items.push(v);
+        }
+        Ok(Value::Array(items))
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+        let mut out = Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            let Strict(v) = map.next_value()?;
+            if out.contains_key(&key) {
+                return Err(serde::de::Error::custom(format!(
+                    "field `{key}` given twice in one environment"
+                )));
+            }
+            out.insert(key, v);
+        }
+        Ok(Value::Object(out))
     }
 }
 
@@ -200,9 +275,13 @@ fn csv_records(name: &str, bytes: &[u8]) -> Result<Vec<Raw>, String> {
         return Err(format!("{name}:1: column `{d}` appears twice"));
     }
     let mut out = Vec::new();
+    // Lines counted by lp (the csv crate's count lags by one per CRLF line end).
+    let mut cursor = crate::domains::import::LineCursor::default();
     for rec in rdr.records() {
         let rec = rec.map_err(|e| format!("{name}: {e}"))?;
-        let line = rec.position().map_or(0, |p| p.line());
+        let line = rec
+            .position()
+            .map_or(0, |p| cursor.line_at(bytes, p.byte()));
         let at = format!("{name}:{line}");
         let mut m = Map::new();
         for (h, cell) in header.iter().zip(rec.iter()) {
@@ -333,5 +412,24 @@ mod tests {
         assert!(e.starts_with("e.parquet: not an environment table"), "{e}");
         let e = decode("e.json", b"[]".to_vec()).unwrap_err();
         assert!(e.contains("no environments"), "{e}");
+        // A field given twice is refused (serde_json alone keeps the last), at any depth.
+        for (f, text) in [
+            ("d.yaml", "{obs: [1, 2], group: 0, group: 1}"),
+            ("d.yaml", "- a: 1\n- a: 2\n  b: {c: 1, c: 2}\n"),
+            ("d.json", r#"{"obs": [1, 2], "obs": [9, 9]}"#),
+            ("d.json", r#"[{"a": 1}, {"a": 2, "a": 3}]"#),
+        ] {
+            let e = decode(f, text.as_bytes().to_vec()).unwrap_err();
+            assert!(
+                e.starts_with(f) && e.contains("given twice"),
+                "{f} {text}: {e}"
+            );
+        }
+        // Lines of a CRLF file (the csv crate's own count lags by one per line end).
+        for ends in ["\n", "\r\n"] {
+            let text = ["obs", "\"[1, 2]\"", "\"[1, x]\"", ""].join(ends);
+            let e = decode("c.csv", text.into_bytes()).unwrap_err();
+            assert!(e.starts_with("c.csv:3: column `obs`"), "{ends:?}: {e}");
+        }
     }
 }

@@ -467,14 +467,14 @@ struct Columns<'a> {
 /// whole file is scanned once). The csv crate's own line count lags by one
 /// after a CRLF line end, so lp counts itself: a line ends at LF, CRLF or a lone CR.
 #[derive(Default)]
-struct LineCursor {
+pub(crate) struct LineCursor {
     byte: usize,
     line: usize,
 }
 
 impl LineCursor {
     /// The line of the first character at or after `byte` that is not a line end.
-    fn line_at(&mut self, bytes: &[u8], byte: u64) -> usize {
+    pub(crate) fn line_at(&mut self, bytes: &[u8], byte: u64) -> usize {
         let mut start = (byte as usize).min(bytes.len());
         while start < bytes.len() && matches!(bytes[start], b'\r' | b'\n') {
             start += 1;
