@@ -212,6 +212,11 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
             "pipeline `nosuch` not found",
         ),
         (
+            SYNTH,
+            &["--set", "pipeline=../list_prediction"],
+            "pipeline `../list_prediction` is not a pipeline name",
+        ),
+        (
             "domain: synthetic\ntrain:\n  lambdas: [.nan]\n",
             &[],
             "s.yaml:3:3: train.lambdas: item 1: number NaN is not finite",

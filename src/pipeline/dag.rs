@@ -480,6 +480,17 @@ pub fn find_pipeline(cfg: &Config, root: &Path) -> Result<std::path::PathBuf, Sp
             ))
         };
     }
+    // A name is one file name under pipelines/; a path is written with its extension.
+    if name.is_empty() || name.starts_with('.') || name.contains(['/', '\\']) {
+        return Err(cfg.error_at(
+            &["pipeline"],
+            format!(
+                "pipeline `{name}` is not a pipeline name (one file name under pipelines/, \
+                 without `.yaml`); for a file elsewhere give its path, ending in .yaml, \
+                 relative to the config"
+            ),
+        ));
+    }
     let file = format!("{name}.yaml");
     let mut candidates = vec![root.join("pipelines").join(&file)];
     let abs = std::fs::canonicalize(&cfg.path).unwrap_or_else(|_| cfg.path.clone());
