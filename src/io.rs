@@ -527,8 +527,10 @@ fn check_footer(
             let start = c.dictionary_page_offset().unwrap_or(c.data_page_offset()) as i128;
             let data = c.data_page_offset() as i128;
             let len = c.compressed_size() as i128;
+            // pyarrow writes an empty chunk (no values) with a dictionary page and a data
+            // page offset of 0: nothing is read from it.
             if start < 0
-                || data < start
+                || (data < start && c.num_values() > 0)
                 || len < 0
                 || start + len > file_len
                 || c.uncompressed_size() < 0

@@ -503,6 +503,21 @@ fn import_reads_what_polars_pandas_pyarrow_and_csv_write() {
         assert_eq!(c, costs, "{tool} costs differ from polars'");
         assert_eq!(f, features, "{tool} features differ from polars'");
     }
+    // A header without rows is named as such, whichever tool wrote it (pandas' row group
+    // with no rows was called a corrupt file).
+    for tool in ["pandas", "polars"] {
+        let config = format!("configs/empty_{tool}.yaml");
+        p.write(
+            &config,
+            &format!(
+                "domain: import\nsample:\n  format: long\n  costs: d/empty/costs_{tool}.parquet\n  features: d/polars/features.parquet\n"
+            ),
+        );
+        p.lp(&["run", "-q", &config]).fails(
+            1,
+            &format!("costs_{tool}.parquet: no rows: the costs file has a header but no data"),
+        );
+    }
 }
 
 /// `scripts/ompl/compare.py`'s intervals against OMPL C++: identical runs give a difference

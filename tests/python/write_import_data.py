@@ -14,7 +14,8 @@ OUTDIR/<tool>/costs.* and OUTDIR/<tool>/features.* for
            CRLF line ends and every string quoted (a note with a comma in it);
            features by pandas' to_csv(index=False).
 All four hold the same numbers (multiples of 1/8, exact in f32), so lp must
-give identical costs and features tables for each. Prints the tools' versions.
+give identical costs and features tables for each. OUTDIR/empty/ holds the
+costs' header alone, as pandas and polars write it. Prints the tools' versions.
 """
 import csv
 import json
@@ -83,6 +84,12 @@ pq.write_table(
     ),
     out / "pyarrow/features.parquet",
 )
+
+# Header only: pandas and pyarrow write one row group with no rows (its column chunks
+# have a dictionary page and a data page offset of 0); polars writes none.
+(out / "empty").mkdir(parents=True, exist_ok=True)
+pd.DataFrame(costs).iloc[:0].to_parquet(out / "empty/costs_pandas.parquet", index=False)
+pl.DataFrame(costs).head(0).write_parquet(out / "empty/costs_polars.parquet")
 
 # CSV: BOM, CRLF (the csv module's default line end), quoted strings, a quoted comma.
 with open(out / "csv/costs.csv", "w", newline="", encoding="utf-8-sig") as f:
