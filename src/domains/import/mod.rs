@@ -4,6 +4,8 @@
 //! - `vw`: the Vowpal Wabbit text of the ConSeqOpt data (data/conseqopt_manipulator):
 //!   one line per (environment, element), `LABEL IMPORTANCE SIZE ENV_ID|ns i:v ...`,
 //!   environments separated by blank lines, one file per split; cost = 1 - LABEL.
+//!   Every IMPORTANCE must be 1 (lp does not weight examples), and an ENV_ID appears in
+//!   one block of its file (ids may repeat across the split files).
 //!   Feature indices run from 1 to [`MAX_FEATURE_DIM`]; UTF-8, with or without a
 //!   byte-order mark.
 //! - `long`: a costs file with columns `env_id, element_id, cost, split` and a

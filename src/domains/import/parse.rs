@@ -231,8 +231,23 @@ fn parse_vw_bounded(
     let mut cur: Option<VwEnv> = None;
     // The first environment's id and line, which set the library size.
     let mut first: Option<(i64, usize)> = None;
+    // Each environment's first line: an id that comes back later in the file would
+    // count its environment twice.
+    let mut starts: std::collections::HashMap<i64, usize> = Default::default();
     let mut flush = |cur: &mut Option<VwEnv>, ds: &mut Dataset| -> Result<(), DomainError> {
         if let Some(env) = cur.take() {
+            if let Some(&earlier) = starts.get(&env.id) {
+                return Err(data_err(
+                    file,
+                    env.line,
+                    format!(
+                        "environment {} appears twice in the file (its first block starts at \
+                         line {earlier})",
+                        env.id
+                    ),
+                ));
+            }
+            starts.insert(env.id, env.line);
             if ds.l == 0 {
                 ds.l = env.costs.len();
                 first = Some((env.id, env.line));
@@ -287,6 +302,17 @@ fn parse_vw_bounded(
                 file,
                 lineno,
                 format!("label {} is not 0 or 1", shown(h[0])),
+            ));
+        }
+        // lp does not weight examples: a weight other than 1 would be dropped silently.
+        if h[1].parse::<f64>().ok() != Some(1.0) {
+            return Err(data_err(
+                file,
+                lineno,
+                format!(
+                    "importance {} is not 1 (lp gives every example the same weight)",
+                    shown(h[1])
+                ),
             ));
         }
         let env: i64 = h[3].parse().map_err(|_| {
@@ -970,6 +996,28 @@ mod tests {
             e.contains("t.txt:1:") && e.contains("not a finite number"),
             "{e}"
         );
+        // An environment whose block comes back later in the file would count twice.
+        let again = format!("{VW}\n1 1 1 7|qf 1:0.5 2:1.0\n0 1 1 7|qf 1:0.25 2:0.0\n");
+        let e = parse_vw("t.txt", &again, "train", None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("t.txt:7:")
+                && e.contains("environment 7 appears twice")
+                && e.contains("line 1"),
+            "{e}"
+        );
+        // Example weights are not used, so a weight other than 1 is refused.
+        for w in ["0", "5", "x"] {
+            let weighted = VW.replace("0 1 1 8|qf 1:0.3", &format!("0 {w} 1 8|qf 1:0.3"));
+            let e = parse_vw("t.txt", &weighted, "train", None)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("t.txt:5:") && e.contains("importance"),
+                "{w}: {e}"
+            );
+        }
     }
 
     #[test]
