@@ -14,6 +14,7 @@ use std::collections::{BTreeMap, HashMap};
 
 use crate::learn::{self, Method, Split, Surrogate};
 use crate::names::Named;
+use crate::params::cell_number;
 use crate::stages::rows::ListPredictionRow;
 use crate::table::Table;
 
@@ -257,14 +258,19 @@ pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence
             if v.is_nan() {
                 s.push_str(" n/a |");
             } else {
-                s.push_str(&format!(" {v:.4} |"));
+                s.push_str(&format!(" {} |", cell_number(*v, 4, false)));
             }
         }
         for d in &r.diffs {
             match d.ci {
                 _ if d.diff.is_nan() => s.push_str(" n/a |"),
-                Some((lo, hi)) => s.push_str(&format!(" {:+.4} [{lo:+.4}, {hi:+.4}] |", d.diff)),
-                None => s.push_str(&format!(" {:+.4} |", d.diff)),
+                Some((lo, hi)) => s.push_str(&format!(
+                    " {} [{}, {}] |",
+                    cell_number(d.diff, 4, true),
+                    cell_number(lo, 4, true),
+                    cell_number(hi, 4, true)
+                )),
+                None => s.push_str(&format!(" {} |", cell_number(d.diff, 4, true))),
             }
         }
         s.push('\n');

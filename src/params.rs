@@ -114,6 +114,28 @@ pub fn fixed(v: f64, decimals: usize) -> String {
     }
 }
 
+/// A table cell: `v` with `decimals` decimals ([`fixed`]), except a nonzero value that
+/// would print as zero there, or one of a billion or more, which is written in scientific
+/// notation with four significant digits (`2.5000e-7`, `1.8873e200`): costs of any scale
+/// are valid, and a table of `0.0000` or of 200-digit numbers says nothing. `signed` puts
+/// a `+` before values that are not negative.
+pub fn cell_number(v: f64, decimals: usize, signed: bool) -> String {
+    if !v.is_finite() {
+        return fixed(v, decimals);
+    }
+    let tiny = v != 0.0 && v.abs() < 0.5 * 10f64.powi(-(decimals.min(300) as i32));
+    let s = match (tiny || v.abs() >= 1e9, signed) {
+        (true, true) => format!("{v:+.4e}"),
+        (true, false) => format!("{v:.4e}"),
+        (false, _) => fixed(v, decimals),
+    };
+    if signed && !s.starts_with(['-', '+']) {
+        format!("+{s}")
+    } else {
+        s
+    }
+}
+
 /// A number as a user would write it in a message: `1e20` and `1e-300`, not twenty or
 /// three hundred digits.
 pub fn short_number(v: f64) -> String {
@@ -267,6 +289,31 @@ pub fn field_names<T: DeserializeOwned>() -> Option<&'static [&'static str]> {
 mod tests {
     use super::*;
     use serde::Deserialize;
+
+    #[test]
+    fn table_cells_are_fixed_unless_they_would_read_zero_or_huge() {
+        let cases = [
+            (0.0123456, false, "0.0123"),
+            (0.0, false, "0.0000"),
+            (-1e-17, false, "-1.0000e-17"),
+            (2.5e-7, false, "2.5000e-7"),
+            (0.00005, false, "0.0001"),
+            (0.00004999, false, "4.9990e-5"),
+            (123456.0, false, "123456.0000"),
+            (1.8873e200, false, "1.8873e200"),
+            (-3e9, false, "-3.0000e9"),
+            (f64::NAN, false, "NaN"),
+            (0.0123456, true, "+0.0123"),
+            (-0.0123456, true, "-0.0123"),
+            (0.0, true, "+0.0000"),
+            (-0.0, true, "+0.0000"),
+            (2.5e-7, true, "+2.5000e-7"),
+            (-2.5e-7, true, "-2.5000e-7"),
+        ];
+        for (v, signed, want) in cases {
+            assert_eq!(cell_number(v, 4, signed), want, "{v} signed {signed}");
+        }
+    }
 
     #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
     #[serde(default)]

@@ -12,6 +12,7 @@
 
 use crate::learn::{Method, Split, Surrogate};
 use crate::names::Named;
+use crate::params::cell_number;
 use crate::plot::{self, LineChartSpec, PlotError, Point, Series};
 use crate::stages::rows::MetricRow;
 use crate::stages::{dashed, method_label};
@@ -283,15 +284,15 @@ pub fn markdown(
         s.push('\n');
         for r in rows {
             s.push_str(&format!(
-                "| {} | {} | {} | {:.4} ± {:.4} |",
+                "| {} | {} | {} | {} ± {} |",
                 r.method,
                 r.surrogate.map_or("none", |s| s.as_str()),
                 r.list_size,
-                r.mean,
-                r.sd
+                cell_number(r.mean, 4, false),
+                cell_number(r.sd, 4, false)
             ));
             for v in &r.values {
-                s.push_str(&format!(" {v:.4} |"));
+                s.push_str(&format!(" {} |", cell_number(*v, 4, false)));
             }
             s.push('\n');
         }

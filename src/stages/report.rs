@@ -108,9 +108,10 @@ fn loss_cell(m: &MetricRow) -> String {
     )
 }
 
-/// `v` to 4 decimals (never `-0.0000`).
+/// `v` to 4 decimals (never `-0.0000`), or in scientific notation where 4 decimals would
+/// show 0 or a billion or more ([`crate::params::cell_number`]).
 fn four(v: f64) -> String {
-    crate::params::fixed(v, 4)
+    crate::params::cell_number(v, 4, false)
 }
 
 /// A level's method as the report's sentences name it: `level 2 conseqopt hinge`.
@@ -227,7 +228,9 @@ impl StageImpl for Report {
         // 6: sentences on the fits that did not certify and on all-zero scorers; lambdas
         //    and tick labels far from 1 in scientific notation; no `-0.0000`; figures
         //    take "solved" relative to each environment's cost span (learn::solved_tol).
-        6
+        // 7: losses that would print as 0.0000, or as a billion or more, in scientific
+        //    notation (costs far from 1 in scale).
+        7
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["evaluate", "sample", "library", "costs", "train_level"]
