@@ -241,6 +241,23 @@ fn a_report_says_when_the_features_left_nothing_to_fit() {
         !md.contains("conseqopt hinge; level 1 conseqopt square"),
         "{md}"
     );
+    // A bias feature is for phi(x): on these phi(x, xi) features it would change nothing
+    // but the levels' cache key, so it is refused, as per-element weights on phi(x) are.
+    p.lp(&["run", "-q", "configs/b.yaml", "--set", "train.bias=[1,2]"])
+        .fails(1, "train.bias is for phi(x) features");
+    p.write(
+        "configs/x.yaml",
+        &import_config(
+            "d/costs.csv",
+            "d/envfeatures.csv",
+            "train:\n  budget: 2\n  lambdas: [1]\n  element_weights: true\n",
+        ),
+    );
+    let rows: String = (0..40).map(|e| format!("{e},{}\n", e % 3)).collect();
+    p.write("d/envfeatures.csv", &format!("env_id,a\n{rows}"));
+    p.lp(&["run", "-q", "configs/x.yaml"])
+        .fails(1, "train.element_weights is for phi(x, xi) features");
+    p.assert_objects_complete();
 }
 
 #[test]

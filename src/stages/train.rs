@@ -451,6 +451,28 @@ impl StageImpl for TrainLevel {
             )));
         }
         let mut features = Features::from_table(job.input("features")?.data(), &problem)?;
+        // A setting for the other kind of features would change nothing but the cache key.
+        if params.element_weights && !features.pair {
+            return Err(StageError(
+                "train.element_weights is for phi(x, xi) features (per-element weights on the \
+                 environment's mean features); these are phi(x), which have one weight vector \
+                 per element already: leave it out"
+                    .into(),
+            ));
+        }
+        if features.pair && params.bias != [1.0] {
+            return Err(StageError(format!(
+                "train.bias is for phi(x) features (each element's bias feature); these are \
+                 phi(x, xi), centred over the library, where a constant feature cancels: \
+                 leave it out (it is {})",
+                params
+                    .bias
+                    .iter()
+                    .map(|b| crate::params::short_number(*b))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
         // From level 2 on, the appended method's features are 3 times as wide (eq. 25).
         let appended = params.appended && features.pair && level > 1;
         let shape = (features.pair, features.d, features.x.len());
