@@ -32,6 +32,10 @@ pub fn decode(name: &str, bytes: Vec<u8>) -> Result<Vec<EnvRecord>, String> {
         "parquet" => {
             let (t, _) = crate::io::read_parquet_import(bytes)
                 .map_err(|e| format!("{name}: not an environment table lp can read: {e}"))?;
+            // NaN and infinities have no JSON form (they would read as missing): named.
+            if let Some(at) = non_finite_cell(&t) {
+                return Err(format!("{name}: {at}"));
+            }
             table_records(&t)
                 .into_iter()
                 .enumerate()
@@ -241,6 +245,55 @@ fn non_finite(v: &serde_yaml_ng::Value) -> Option<String> {
     }
 }
 
+/// Where the first NaN or infinity of a table is, worded as [`non_finite`]'s
+/// (`row 2: field `x_upper` is NaN, not a finite number`; list items numbered from 1).
+fn non_finite_cell(t: &Table) -> Option<String> {
+    let spelt = |x: f64| {
+        if x.is_nan() {
+            "NaN"
+        } else if x > 0.0 {
+            "inf"
+        } else {
+            "-inf"
+        }
+    };
+    let mut first: Option<(usize, String)> = None;
+    for (name, col) in t.columns() {
+        let found = match col {
+            Column::F64(v) => v
+                .iter()
+                .position(|x| !x.is_finite())
+                .map(|r| (r, format!("field `{name}` is {}", spelt(v[r])))),
+            Column::F64Fixed { width, values } => {
+                values.iter().position(|x| !x.is_finite()).map(|k| {
+                    let item = k % width.max(&1) + 1;
+                    (
+                        k / width.max(&1),
+                        format!("field `{name}`: item {item} is {}", spelt(values[k])),
+                    )
+                })
+            }
+            Column::F64List { offsets, values } => {
+                values.iter().position(|x| !x.is_finite()).map(|k| {
+                    let r = offsets.partition_point(|&o| o <= k) - 1;
+                    let item = k - offsets[r] + 1;
+                    (
+                        r,
+                        format!("field `{name}`: item {item} is {}", spelt(values[k])),
+                    )
+                })
+            }
+            _ => None,
+        };
+        if let Some((r, what)) = found {
+            if first.as_ref().is_none_or(|(r0, _)| r < *r0) {
+                first = Some((r, what));
+            }
+        }
+    }
+    first.map(|(r, what)| format!("row {}: {what}, not a finite number", r + 1))
+}
+
 fn kind(v: &Value) -> &'static str {
     match v {
         Value::Null => "nothing",
@@ -425,6 +478,23 @@ mod tests {
                 "{f} {text}: {e}"
             );
         }
+        // NaN and infinities in a Parquet file are named where they are (they read as
+        // missing fields).
+        let f64s = |col: Column| {
+            let t = Table::new().with("x", col).unwrap();
+            let bytes = crate::io::write_parquet(&t, &[]).unwrap();
+            decode("n.parquet", bytes).unwrap_err()
+        };
+        let e = f64s(Column::F64(vec![0.1, f64::NAN]));
+        assert_eq!(e, "n.parquet: row 2: field `x` is NaN, not a finite number");
+        let e = f64s(Column::F64List {
+            offsets: vec![0, 2, 5],
+            values: vec![1.0, 2.0, 3.0, f64::NEG_INFINITY, 4.0],
+        });
+        assert_eq!(
+            e,
+            "n.parquet: row 2: field `x`: item 2 is -inf, not a finite number"
+        );
         // Lines of a CRLF file (the csv crate's own count lags by one per line end).
         for ends in ["\n", "\r\n"] {
             let text = ["obs", "\"[1, 2]\"", "\"[1, x]\"", ""].join(ends);
