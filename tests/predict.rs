@@ -404,7 +404,11 @@ fn predict_refuses_bad_input_with_exit_2() {
         "--method",
         "static",
     ])
-    .fails(2, "no trained list is static (trained: conseqopt/hinge");
+    .fails(
+        2,
+        "--method static: a baseline, not a trained list to predict with; --method takes \
+         conseqopt, loss_regression, appended or all",
+    );
     p.lp(&[
         "predict",
         "configs/s.yaml",
@@ -413,7 +417,10 @@ fn predict_refuses_bad_input_with_exit_2() {
         "--method",
         "nope",
     ])
-    .fails(2, "--method: unknown method `nope`");
+    .fails(
+        2,
+        "--method: unknown method `nope` (expected conseqopt, loss_regression, appended or all)",
+    );
     // A sample table of another domain's rows: the missing field is named.
     let other = Table::new()
         .with("env_id", Column::U32(vec![0]))

@@ -46,9 +46,24 @@ pub fn cmd_predict(
     args: &PredictArgs,
 ) -> Result<(), Failure> {
     let (cfg, dag) = project.resolve(&args.config, registry)?;
+    // The trained lists' methods (the baselines are not scorers to predict with).
+    const TRAINED: &str = "conseqopt, loss_regression, appended or all";
     let method = match args.method.as_str() {
         "all" => None,
-        m => Some(Method::parse_or_explain(m).map_err(|e| usage(format!("--method: {e}")))?),
+        m => match Method::parse(m) {
+            Some(Method::Static | Method::Random | Method::Oracle) => {
+                return Err(usage(format!(
+                    "--method {m}: a baseline, not a trained list to predict with; \
+                     --method takes {TRAINED}"
+                )))
+            }
+            Some(method) => Some(method),
+            None => {
+                return Err(usage(format!(
+                    "--method: unknown method `{m}` (expected {TRAINED})"
+                )))
+            }
+        },
     };
     let surrogate = args
         .surrogate
