@@ -225,7 +225,7 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
         (
             SYNTH,
             &["--set", "train.bias=1e7"],
-            "--set train.bias: 10000000 is more than 1000000",
+            "--set train.bias: 1e7 is more than 1000000",
         ),
         // Sections that disagree, refused before any stage runs (nothing is written).
         (

@@ -169,7 +169,10 @@ impl Params for TrainParams {
         if let Some(bad) = self.lambdas.iter().find(|l| !(l.is_finite() && **l > 0.0)) {
             return Err(ParamError::new(
                 "lambdas",
-                format!("{bad} is not a positive number"),
+                format!(
+                    "{} is not a positive number",
+                    crate::params::short_number(*bad)
+                ),
             ));
         }
         if let Some(bad) = self
@@ -207,15 +210,19 @@ impl Params for TrainParams {
         if let Some(bad) = self.bias.iter().find(|b| !(b.is_finite() && **b > 0.0)) {
             return Err(ParamError::new(
                 "bias",
-                format!("{bad} is not a positive number"),
+                format!(
+                    "{} is not a positive number",
+                    crate::params::short_number(*bad)
+                ),
             ));
         }
         if let Some(bad) = self.bias.iter().find(|b| **b > MAX_BIAS) {
             return Err(ParamError::new(
                 "bias",
                 format!(
-                    "{bad} is more than {MAX_BIAS}: next to standardised features (of order 1) \
-                     such a feature makes the fit degenerate"
+                    "{} is more than {MAX_BIAS}: next to standardised features (of order 1) \
+                     such a feature makes the fit degenerate",
+                    crate::params::short_number(*bad)
                 ),
             ));
         }
