@@ -538,6 +538,12 @@ fn status_show_dag_and_gc() {
         2,
         "key prefix abcd is ambiguous (2 artifacts: abcd10000000, abcd20000000); give more digits",
     );
+    // A folder without its manifest is corrupt, as `lp status` and `lp verify` say.
+    other.lp(&["show", "abcd1"]).fails(
+        1,
+        "artifact abcd10000000 is corrupt (incomplete object: it has no manifest.json); `lp run` \
+         moves it to artifacts/corrupt/",
+    );
     // A hand-edited manifest with keys and hashes shorter than the 12 characters `show`
     // prints, or split inside a character. Its digest no longer matches, so it is
     // corrupt; as a manifest from before the digest (none to check) it is printed whole.

@@ -3,7 +3,7 @@
 
 use polars::prelude::{ParquetReader, SerReader};
 
-use lp::pipeline::store::Store;
+use lp::pipeline::store::{ObjectState, Store};
 
 use super::progress::short;
 use super::{failed, usage, Failure};
@@ -53,11 +53,22 @@ pub fn shard_target(target: &str) -> Option<(&str, usize, usize)> {
 }
 
 pub fn show(store: &Store, key: &str, table: Option<&str>, rows: usize) -> Result<(), Failure> {
-    if !store.exists(key) {
-        return Err(usage(format!(
-            "artifact {} is not computed yet (run `lp run` first)",
-            short(key)
-        )));
+    match store.state(key) {
+        ObjectState::Complete => {}
+        ObjectState::Absent => {
+            return Err(usage(format!(
+                "artifact {} is not computed yet (run `lp run` first)",
+                short(key)
+            )))
+        }
+        // What `lp status` and `lp verify` call it, with what repairs it.
+        ObjectState::Incomplete(why) => {
+            return Err(failed(format!(
+                "artifact {} is corrupt ({why}); `lp run` moves it to artifacts/corrupt/ and \
+                 computes it again",
+                short(key)
+            )))
+        }
     }
     let m = store.verify(key).map_err(failed)?;
     if let Some(name) = table {
