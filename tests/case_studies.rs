@@ -91,6 +91,21 @@ fn a_malformed_dataset_is_named_with_its_line() {
         2,
         "configs/b.yaml:4:3: sample.train: cannot read data file d/nope.txt",
     );
+    // From another directory, with --root: the path read under the root is named too.
+    let root = p.dir.to_str().unwrap().to_string();
+    let elsewhere = std::process::Command::new(crate::util::LP)
+        .args(["--root", &root, "run", &format!("{root}/configs/b.yaml")])
+        .current_dir(std::env::temp_dir())
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&elsewhere.stderr);
+    assert_eq!(elsewhere.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains(&format!(
+            "d/nope.txt (read as {root}/d/nope.txt, under the project root)"
+        )),
+        "{said}"
+    );
     // Nothing half-written: only complete objects (the sample stage failed).
     p.assert_objects_complete();
 }

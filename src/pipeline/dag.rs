@@ -195,7 +195,19 @@ fn hash_files(
         .map(|f| {
             let p = root.join(&f);
             let bytes = super::read_input_file(&p, super::MAX_INPUT_FILE_BYTES).map_err(|e| {
-                let message = format!("cannot read data file {f}: {e}");
+                // Relative data paths are read under the project root (`--root`): where
+                // that is not the working directory, the path read is named too.
+                let message = if Path::new(&f).is_relative()
+                    && root != Path::new(".")
+                    && !root.as_os_str().is_empty()
+                {
+                    format!(
+                        "cannot read data file {f} (read as {}, under the project root): {e}",
+                        p.display()
+                    )
+                } else {
+                    format!("cannot read data file {f}: {e}")
+                };
                 let key = section.1.as_object().and_then(|m| {
                     m.iter()
                         .find(|(_, v)| v.as_str() == Some(f.as_str()))
