@@ -288,6 +288,21 @@ fn pipeline_errors_name_the_file_and_the_cycle() {
     );
     p.lp(&["run", "configs/s.yaml"])
         .fails(2, "unknown stage `wat`");
+    // A description is text, and a stage needs another once.
+    p.write(
+        "pipelines/loop.yaml",
+        "description: 5\nstages:\n  sample: {}\n",
+    );
+    p.lp(&["run", "configs/s.yaml"]).fails(
+        2,
+        "loop.yaml:1:1: `description` must be a string, found a number",
+    );
+    p.write(
+        "pipelines/loop.yaml",
+        "stages:\n  sample: {}\n  library:\n    needs: [sample, sample]\n",
+    );
+    p.lp(&["run", "configs/s.yaml"])
+        .fails(2, "stage `library`: needs `sample` twice");
     // A second entry of a kind that commands find by kind, and `@` in a name (the
     // separator of a repeated stage's instances), are refused.
     p.write(

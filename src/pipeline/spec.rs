@@ -778,6 +778,12 @@ impl PipelineSpec {
                 ));
             }
         }
+        if let Some(d) = top.get("description").filter(|d| !d.is_string()) {
+            return Err(err(
+                &["description"],
+                format!("`description` must be a string, found {}", kind(d)),
+            ));
+        }
         let stages = top
             .get("stages")
             .and_then(Value::as_object)
@@ -819,6 +825,12 @@ impl PipelineSpec {
                     ("needs", Value::Array(a)) => {
                         for x in a {
                             match x {
+                                Value::String(s) if spec.needs.contains(&s) => {
+                                    return Err(err(
+                                        &["stages", name, "needs"],
+                                        format!("stage `{name}`: needs `{s}` twice"),
+                                    ))
+                                }
                                 Value::String(s) => spec.needs.push(s),
                                 other => {
                                     return Err(err(
