@@ -634,3 +634,59 @@ fn ompl_comparison_intervals_resample_environments() {
         .unwrap_or_else(|| panic!("no interval in {cell}"));
     assert!(lo > 0.0, "{row}");
 }
+
+/// A long-format file's element ids (here 10, 20, 30) name the library's elements, and
+/// `lp predict` takes phi(x, xi) rows by them: they were renumbered 0..L-1 without a word,
+/// so predictions named elements the user's data does not have.
+#[test]
+fn imported_elements_keep_their_ids() {
+    let p = Project::new("import-ids");
+    let ids = [10, 20, 30];
+    let mut costs = String::from("env_id,element_id,cost,split\n");
+    let mut features = String::from("env_id,element_id,a,b\n");
+    for e in 0..40 {
+        let split = ["train", "train", "validation", "test"][e % 4];
+        for (k, j) in ids.iter().enumerate() {
+            costs += &format!("{e},{j},{},{split}\n", (e * 7 + k * 3) % 5);
+            features += &format!("{e},{j},{},{}\n", (e + k) % 3, (e * k) % 4);
+        }
+    }
+    p.write("d/costs.csv", &costs);
+    p.write("d/features.csv", &features);
+    p.write(
+        "configs/b.yaml",
+        &import_config(
+            "d/costs.csv",
+            "d/features.csv",
+            "train:\n  budget: 2\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n",
+        ),
+    );
+    p.lp(&["run", "-q", "configs/b.yaml"]).ok();
+    let library = p.artifact_dir("configs/b.yaml", "library", &[]);
+    let t = lp::io::read_parquet(std::fs::read(library.join("data.parquet")).unwrap())
+        .unwrap()
+        .0;
+    assert_eq!(t.u32("element_id").unwrap(), &[0, 1, 2]);
+    assert_eq!(t.i64("source_element").unwrap(), &[10, 20, 30]);
+    assert_eq!(
+        t.str("name").unwrap(),
+        &["element_10", "element_20", "element_30"]
+    );
+    let rows = |ids: [u32; 3]| -> String {
+        let mut s = String::from("env_id,element_id,a,b\n");
+        for (k, j) in ids.iter().enumerate() {
+            s += &format!("0,{j},{},{}\n", k % 3, k % 4);
+        }
+        s
+    };
+    p.write("envs.csv", &rows([10, 20, 30]));
+    let out = p.lp(&["predict", "configs/b.yaml", "--env", "envs.csv"]);
+    out.ok();
+    assert!(out.stdout().contains("element_"), "{}", out.stdout());
+    p.write("zero.csv", &rows([0, 1, 2]));
+    p.lp(&["predict", "configs/b.yaml", "--env", "zero.csv"])
+        .fails(
+            2,
+            "zero.csv:2: field `element_id`: is 0; the library's elements are 10, 20, 30",
+        );
+}

@@ -150,6 +150,15 @@ impl Domain for Import {
         }
     }
 
+    fn version(&self, stage: &str) -> u32 {
+        match stage {
+            // 2: the source's element ids kept (`source_elements`, the library's names and
+            //    `source_element`): they were renumbered 0..L-1 without a word.
+            "sample" | "library" => 2,
+            _ => 1,
+        }
+    }
+
     fn sample(&self, _p: &SampleParams, _seed: u64) -> Result<Table, DomainError> {
         Err(DomainError::Param(ParamError::whole(
             "the import domain needs data files",
@@ -212,6 +221,11 @@ impl Domain for Import {
         envs: &[crate::domains::EnvRecord],
     ) -> Result<Table, DomainError> {
         let l = library.n_rows();
+        let source: Vec<i64> = if library.has("source_element") {
+            library.i64("source_element")?.to_vec()
+        } else {
+            (0..l as i64).collect()
+        };
         let sample_form = envs.iter().any(|r| r.fields.contains_key("pair_features"));
         let pair_rows = !sample_form && envs.iter().any(|r| r.fields.contains_key("element_id"));
         // Each record's features: `phi`, or the other fields in order.
@@ -269,7 +283,14 @@ impl Domain for Import {
         let mut pair = pair_rows;
         if sample_form {
             for r in envs {
-                r.check_fields(&["costs", "phi", "pair_features", "source_file", "source_env"])?;
+                r.check_fields(&[
+                    "costs",
+                    "phi",
+                    "pair_features",
+                    "source_file",
+                    "source_env",
+                    "source_elements",
+                ])?;
                 pair = r.opt_bool("pair_features")?.unwrap_or(false);
                 let v = r
                     .opt_f64_list("phi")?
@@ -298,15 +319,20 @@ impl Domain for Import {
                         "is required with element_id (one row per environment and element)",
                     )
                 })?;
-                let j = r
+                let given = r
                     .opt_u32("element_id")?
                     .ok_or_else(|| r.error("element_id", "is required"))?;
-                if j as usize >= l {
+                // Elements are named by the source's ids (the training data's `element_id`).
+                let Some(j) = source.iter().position(|&s| s == i64::from(given)) else {
                     return Err(r.error(
                         "element_id",
-                        format!("is {j}; the library has elements 0..{l}"),
+                        format!(
+                            "is {given}; the library's elements are {}",
+                            shown_ids(&source)
+                        ),
                     ));
-                }
+                };
+                let j = j as u32;
                 let v = features(r, &["element_id"], &mut names)?;
                 check_width(r, v.len())?;
                 let slots = rows.entry(env).or_insert_with(|| {
@@ -373,12 +399,22 @@ impl Domain for Import {
         _progress: &dyn Progress,
     ) -> Result<Table, DomainError> {
         let (l, _) = envs.f64_fixed("costs")?;
+        // The source's element ids (a long-format file's `element_id`s), else 0..L-1.
+        let source: Vec<i64> = if envs.has("source_elements") && envs.n_rows() > 0 {
+            envs.f64_row("source_elements", 0)?
+                .iter()
+                .map(|&j| j as i64)
+                .collect()
+        } else {
+            (0..l as i64).collect()
+        };
         Ok(Table::new()
             .with("element_id", Column::U32((0..l as u32).collect()))?
             .with(
                 "name",
-                Column::Str((0..l).map(|j| format!("element_{j}")).collect()),
-            )?)
+                Column::Str(source.iter().map(|j| format!("element_{j}")).collect()),
+            )?
+            .with("source_element", Column::I64(source))?)
     }
 
     fn costs(
@@ -451,4 +487,13 @@ impl Domain for Import {
         }
         Ok(t)
     }
+}
+
+/// Element ids for a message: `10, 20, 30, 40`, or the first 8 and how many more.
+fn shown_ids(ids: &[i64]) -> String {
+    let mut s: Vec<String> = ids.iter().take(8).map(i64::to_string).collect();
+    if ids.len() > 8 {
+        s.push(format!("... ({} in all)", ids.len()));
+    }
+    s.join(", ")
 }

@@ -20,6 +20,9 @@ pub struct Dataset {
     pub costs: Vec<f64>,
     /// n x l x d (pair) or n x d.
     pub phi: Vec<f64>,
+    /// The elements' ids in the source, in element order, where they are not 0..L-1 (a
+    /// long-format costs file's `element_id`s, sorted; VW has none).
+    pub elements: Option<Vec<i64>>,
 }
 
 fn data_err(file: &str, line: usize, msg: impl std::fmt::Display) -> DomainError {
@@ -73,7 +76,9 @@ impl Dataset {
         Ok(out)
     }
 
-    /// The sample table: `env_id, split, source_file, source_env, costs f64[L], phi, pair_features`.
+    /// The sample table: `env_id, split, source_file, source_env, costs f64[L], phi,
+    /// pair_features`, and `source_elements f64[L]` where the source's element ids are not
+    /// 0..L-1.
     pub fn to_table(&self) -> Result<Table, DomainError> {
         let n = self.envs.len();
         Ok(Table::new()
@@ -104,7 +109,18 @@ impl Dataset {
                     values: self.phi.clone(),
                 },
             )?
-            .with("pair_features", Column::Bool(vec![self.pair; n]))?)
+            .with("pair_features", Column::Bool(vec![self.pair; n]))
+            .and_then(|t| match &self.elements {
+                // The library names the elements by these (an f64 holds every u32 id).
+                Some(ids) => t.with(
+                    "source_elements",
+                    Column::F64Fixed {
+                        width: self.l,
+                        values: (0..n).flat_map(|_| ids.iter().map(|&j| j as f64)).collect(),
+                    },
+                ),
+                None => Ok(t),
+            })?)
     }
 }
 
@@ -223,6 +239,7 @@ fn parse_vw_bounded(
         pair: true,
         costs: Vec::new(),
         phi: Vec::new(),
+        elements: None,
     };
     // The feature dimension, once the first line has set it (it may be 0 there).
     // With the line that set it, for the message when another line disagrees (the odd
@@ -786,6 +803,7 @@ pub fn parse_long(costs: &DataFile, features: &DataFile) -> Result<Dataset, Doma
     let el_index: BTreeMap<i64, usize> =
         elements.iter().enumerate().map(|(i, &j)| (j, i)).collect();
     let env_index: BTreeMap<i64, usize> = by_env.keys().enumerate().map(|(i, &e)| (e, i)).collect();
+    let ids: Vec<i64> = elements.iter().copied().collect();
     let mut ds = Dataset {
         envs: Vec::new(),
         l,
@@ -793,6 +811,7 @@ pub fn parse_long(costs: &DataFile, features: &DataFile) -> Result<Dataset, Doma
         pair: false,
         costs: Vec::new(),
         phi: Vec::new(),
+        elements: (!ids.iter().copied().eq(0..l as i64)).then_some(ids),
     };
     for (e, (s, m)) in &by_env {
         if m.len() != l {
