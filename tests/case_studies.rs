@@ -682,7 +682,44 @@ fn imported_elements_keep_their_ids() {
     p.write("envs.csv", &rows([10, 20, 30]));
     let out = p.lp(&["predict", "configs/b.yaml", "--env", "envs.csv"]);
     out.ok();
+    // The text table gives the file's id beside lp's.
+    let head = out.stdout().lines().next().unwrap_or_default().to_string();
+    assert!(head.contains("element_id  source_element  name"), "{head}");
     assert!(out.stdout().contains("element_"), "{}", out.stdout());
+    // The sample table of a dataset with other elements (0, 1, 2) is not this one's.
+    let mut other = String::from("env_id,element_id,cost,split\n");
+    let mut other_features = String::from("env_id,element_id,a,b\n");
+    for e in 0..40 {
+        let split = ["train", "train", "validation", "test"][e % 4];
+        for k in 0..3 {
+            other += &format!("{e},{k},{},{split}\n", (e + k) % 4);
+            other_features += &format!("{e},{k},{},{}\n", k % 3, e % 2);
+        }
+    }
+    p.write("d/c.csv", &other);
+    p.write("d/cf.csv", &other_features);
+    p.write(
+        "configs/c.yaml",
+        &import_config(
+            "d/c.csv",
+            "d/cf.csv",
+            "train:\n  budget: 2\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n",
+        ),
+    );
+    p.lp(&["run", "-q", "configs/c.yaml"]).ok();
+    let sample = p
+        .artifact_dir("configs/c.yaml", "sample", &[])
+        .join("data.parquet");
+    p.lp(&[
+        "predict",
+        "configs/b.yaml",
+        "--env",
+        sample.to_str().unwrap(),
+    ])
+    .fails(
+        2,
+        "field `source_elements`: names the elements 0, 1, 2; the library's are 10, 20, 30",
+    );
     p.write("zero.csv", &rows([0, 1, 2]));
     p.lp(&["predict", "configs/b.yaml", "--env", "zero.csv"])
         .fails(

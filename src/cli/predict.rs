@@ -211,13 +211,25 @@ pub fn cmd_predict(
             text = serde_json::to_string_pretty(&v).map_err(failed)? + "\n";
         } else {
             let names = table.str("name").ok();
+            // Imported data whose element ids are not 0..L-1: the file's id beside lp's.
+            let source = table.i64("source_element").ok().filter(|s| {
+                rows.iter()
+                    .zip(*s)
+                    .any(|(r, &j)| i64::from(r.element_id) != j)
+            });
+            let source_head = if source.is_some() {
+                "  source_element"
+            } else {
+                ""
+            };
             text.push_str(&format!(
-                "{:>8}  {:<16} {:<9} {:>5}  {:>10}  {:<24} {:>12}\n",
+                "{:>8}  {:<16} {:<9} {:>5}  {:>10}{source_head}  {:<24} {:>12}\n",
                 "env_id", "method", "surrogate", "level", "element_id", "name", "score"
             ));
             for (i, r) in rows.iter().enumerate() {
+                let source_cell = source.map_or(String::new(), |s| format!("  {:>14}", s[i]));
                 text.push_str(&format!(
-                    "{:>8}  {:<16} {:<9} {:>5}  {:>10}  {:<24} {:>12.6}\n",
+                    "{:>8}  {:<16} {:<9} {:>5}  {:>10}{source_cell}  {:<24} {:>12.6}\n",
                     r.env_id,
                     r.method.as_str(),
                     r.surrogate.map_or("none", |s| s.as_str()),

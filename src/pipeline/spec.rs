@@ -778,7 +778,10 @@ impl PipelineSpec {
                 ));
             }
         }
-        if let Some(d) = top.get("description").filter(|d| !d.is_string()) {
+        if let Some(d) = top
+            .get("description")
+            .filter(|d| !(d.is_string() || d.is_null()))
+        {
             return Err(err(
                 &["description"],
                 format!("`description` must be a string, found {}", kind(d)),

@@ -148,6 +148,12 @@ impl<'de> serde::de::Visitor<'de> for StrictVisitor {
     fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
         Ok(Value::from(v))
     }
+    fn visit_i128<E: serde::de::Error>(self, v: i128) -> Result<Value, E> {
+        Err(E::custom(format!("number {v} out of range")))
+    }
+    fn visit_u128<E: serde::de::Error>(self, v: u128) -> Result<Value, E> {
+        Err(E::custom(format!("number {v} out of range")))
+    }
     fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
         // As serde_json::Value: a non-finite number has no JSON form (YAML's are named by
         // `non_finite`).
@@ -495,6 +501,9 @@ mod tests {
             e,
             "n.parquet: row 2: field `x`: item 2 is -inf, not a finite number"
         );
+        // Integers beyond 64 bits are out of range, in YAML as in JSON.
+        let e = decode("b.yaml", b"a: 18446744073709551616\n".to_vec()).unwrap_err();
+        assert!(e.contains("number 18446744073709551616 out of range"), "{e}");
         // Lines of a CRLF file (the csv crate's own count lags by one per line end).
         for ends in ["\n", "\r\n"] {
             let text = ["obs", "\"[1, 2]\"", "\"[1, x]\"", ""].join(ends);

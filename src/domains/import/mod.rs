@@ -292,6 +292,22 @@ impl Domain for Import {
                     "source_elements",
                 ])?;
                 pair = r.opt_bool("pair_features")?.unwrap_or(false);
+                // A sample table of another dataset names other elements.
+                // (Without `source_elements` a sample's elements are 0..L-1.)
+                let elems: Vec<i64> = match r.opt_f64_list("source_elements")? {
+                    Some(ids) => ids.iter().map(|&j| j as i64).collect(),
+                    None => (0..l as i64).collect(),
+                };
+                if elems != source {
+                    return Err(r.error(
+                        "source_elements",
+                        format!(
+                            "names the elements {}; the library's are {}",
+                            shown_ids(&elems),
+                            shown_ids(&source)
+                        ),
+                    ));
+                }
                 let v = r
                     .opt_f64_list("phi")?
                     .ok_or_else(|| r.error("phi", "is required"))?;
