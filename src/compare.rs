@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, HashMap};
 
 use crate::learn::{self, Method, Split, Surrogate};
 use crate::names::Named;
-use crate::params::cell_number;
+use crate::params::{cell_in, table_is_scientific};
 use crate::stages::rows::ListPredictionRow;
 use crate::table::Table;
 
@@ -247,6 +247,17 @@ pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence
     s.push_str("\n|---|---|---|");
     s.push_str(&"---|".repeat(labels.len() * 2 - 1));
     s.push('\n');
+    // One format for the table's numbers: scientific where any needs it.
+    let sci = table_is_scientific(
+        rows.iter().flat_map(|r| {
+            let diffs = r.diffs.iter().flat_map(|d| {
+                let (lo, hi) = d.ci.unwrap_or((0.0, 0.0));
+                [d.diff, lo, hi]
+            });
+            r.means.iter().copied().chain(diffs).collect::<Vec<_>>()
+        }),
+        4,
+    );
     for r in rows {
         let (m, sur, k) = r.key;
         s.push_str(&format!(
@@ -258,7 +269,7 @@ pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence
             if v.is_nan() {
                 s.push_str(" n/a |");
             } else {
-                s.push_str(&format!(" {} |", cell_number(*v, 4, false)));
+                s.push_str(&format!(" {} |", cell_in(*v, 4, false, sci)));
             }
         }
         for d in &r.diffs {
@@ -266,11 +277,11 @@ pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence
                 _ if d.diff.is_nan() => s.push_str(" n/a |"),
                 Some((lo, hi)) => s.push_str(&format!(
                     " {} [{}, {}] |",
-                    cell_number(d.diff, 4, true),
-                    cell_number(lo, 4, true),
-                    cell_number(hi, 4, true)
+                    cell_in(d.diff, 4, true, sci),
+                    cell_in(lo, 4, true, sci),
+                    cell_in(hi, 4, true, sci)
                 )),
-                None => s.push_str(&format!(" {} |", cell_number(d.diff, 4, true))),
+                None => s.push_str(&format!(" {} |", cell_in(d.diff, 4, true, sci))),
             }
         }
         s.push('\n');

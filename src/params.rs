@@ -114,19 +114,33 @@ pub fn fixed(v: f64, decimals: usize) -> String {
     }
 }
 
-/// A table cell: `v` with `decimals` decimals ([`fixed`]), except a nonzero value that
-/// would print as zero there, or one of a billion or more, which is written in scientific
-/// notation with four significant digits (`2.5000e-7`, `1.8873e200`): costs of any scale
-/// are valid, and a table of `0.0000` or of 200-digit numbers says nothing. `signed` puts
-/// a `+` before values that are not negative.
-pub fn cell_number(v: f64, decimals: usize, signed: bool) -> String {
+/// Whether `v` needs scientific notation in a table of `decimals` decimals: it is nonzero
+/// and would print as zero there, or it is a billion or more. Costs of any scale are
+/// valid, and a table of `0.0000` or of 200-digit numbers says nothing.
+fn needs_scientific(v: f64, decimals: usize) -> bool {
+    v.is_finite()
+        && v != 0.0
+        && (v.abs() < 0.5 * 10f64.powi(-(decimals.min(300) as i32)) || v.abs() >= 1e9)
+}
+
+/// Whether a table of these values is written in scientific notation: where any of them
+/// needs it ([`needs_scientific`]), all of them, so that the table's cells share one
+/// format and none shows fewer significant digits than its neighbours.
+pub fn table_is_scientific(values: impl IntoIterator<Item = f64>, decimals: usize) -> bool {
+    values.into_iter().any(|v| needs_scientific(v, decimals))
+}
+
+/// A table cell: `v` with `decimals` decimals ([`fixed`]), or with `scientific` in
+/// scientific notation to four significant digits (`2.500e-7`, `1.887e200`; 0 stays `0`
+/// written with `decimals` decimals). `signed` puts a `+` before values that are not
+/// negative. NaN and infinities are written as Rust writes them.
+pub fn cell_in(v: f64, decimals: usize, signed: bool, scientific: bool) -> String {
     if !v.is_finite() {
         return fixed(v, decimals);
     }
-    let tiny = v != 0.0 && v.abs() < 0.5 * 10f64.powi(-(decimals.min(300) as i32));
-    let s = match (tiny || v.abs() >= 1e9, signed) {
-        (true, true) => format!("{v:+.4e}"),
-        (true, false) => format!("{v:.4e}"),
+    let s = match (scientific && v != 0.0, signed) {
+        (true, true) => format!("{v:+.3e}"),
+        (true, false) => format!("{v:.3e}"),
         (false, _) => fixed(v, decimals),
     };
     if signed && !s.starts_with(['-', '+']) {
@@ -134,6 +148,12 @@ pub fn cell_number(v: f64, decimals: usize, signed: bool) -> String {
     } else {
         s
     }
+}
+
+/// One value as a table cell ([`cell_in`]), in scientific notation where it alone needs
+/// it.
+pub fn cell_number(v: f64, decimals: usize, signed: bool) -> String {
+    cell_in(v, decimals, signed, needs_scientific(v, decimals))
 }
 
 /// A number as a user would write it in a message: `1e20` and `1e-300`, not twenty or
@@ -295,24 +315,31 @@ mod tests {
         let cases = [
             (0.0123456, false, "0.0123"),
             (0.0, false, "0.0000"),
-            (-1e-17, false, "-1.0000e-17"),
-            (2.5e-7, false, "2.5000e-7"),
+            (-1e-17, false, "-1.000e-17"),
+            (2.5e-7, false, "2.500e-7"),
             (0.00005, false, "0.0001"),
-            (0.00004999, false, "4.9990e-5"),
+            (0.00004999, false, "4.999e-5"),
             (123456.0, false, "123456.0000"),
-            (1.8873e200, false, "1.8873e200"),
-            (-3e9, false, "-3.0000e9"),
+            (1.8873e200, false, "1.887e200"),
+            (-3e9, false, "-3.000e9"),
             (f64::NAN, false, "NaN"),
             (0.0123456, true, "+0.0123"),
             (-0.0123456, true, "-0.0123"),
             (0.0, true, "+0.0000"),
             (-0.0, true, "+0.0000"),
-            (2.5e-7, true, "+2.5000e-7"),
-            (-2.5e-7, true, "-2.5000e-7"),
+            (2.5e-7, true, "+2.500e-7"),
+            (-2.5e-7, true, "-2.500e-7"),
         ];
         for (v, signed, want) in cases {
             assert_eq!(cell_number(v, 4, signed), want, "{v} signed {signed}");
         }
+        // A table takes one format for all its cells: scientific where any needs it.
+        assert!(!table_is_scientific([0.0009, 0.0, 0.0023], 4));
+        assert!(table_is_scientific([3.87e-5, 1e-4, 0.0], 4));
+        assert!(table_is_scientific([2e9, 1.0], 4));
+        assert_eq!(cell_in(1e-4, 4, false, true), "1.000e-4");
+        assert_eq!(cell_in(0.0, 4, false, true), "0.0000");
+        assert_eq!(cell_in(0.0123, 4, true, false), "+0.0123");
     }
 
     #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]

@@ -12,7 +12,7 @@
 
 use crate::learn::{Method, Split, Surrogate};
 use crate::names::Named;
-use crate::params::cell_number;
+use crate::params::{cell_in, table_is_scientific};
 use crate::plot::{self, LineChartSpec, PlotError, Point, Series};
 use crate::stages::rows::MetricRow;
 use crate::stages::{dashed, method_label};
@@ -282,17 +282,23 @@ pub fn markdown(
         s.push_str("\n|---|---|---|---|");
         s.push_str(&"---|".repeat(labels.len()));
         s.push('\n');
+        // One format for the table's numbers: scientific where any needs it.
+        let sci = table_is_scientific(
+            rows.iter()
+                .flat_map(|r| [r.mean, r.sd].into_iter().chain(r.values.iter().copied())),
+            4,
+        );
         for r in rows {
             s.push_str(&format!(
                 "| {} | {} | {} | {} ± {} |",
                 r.method,
                 r.surrogate.map_or("none", |s| s.as_str()),
                 r.list_size,
-                cell_number(r.mean, 4, false),
-                cell_number(r.sd, 4, false)
+                cell_in(r.mean, 4, false, sci),
+                cell_in(r.sd, 4, false, sci)
             ));
             for v in &r.values {
-                s.push_str(&format!(" {} |", cell_number(*v, 4, false)));
+                s.push_str(&format!(" {} |", cell_in(*v, 4, false, sci)));
             }
             s.push('\n');
         }

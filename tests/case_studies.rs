@@ -307,6 +307,27 @@ fn solved_is_relative_to_the_costs_scale() {
     assert!(solved("random") < 0.9, "random {}", solved("random"));
     assert!(solved("static") < 1.0, "static {}", solved("static"));
     assert_eq!(solved("oracle"), 1.0);
+    // The report writes these losses in scientific notation, every one of them (at 4
+    // decimals each read 0.0000); the oracle's zeros stay zeros.
+    let md = std::fs::read_to_string(p.dir.join("reports/b/results.md")).unwrap();
+    let paper = md
+        .lines()
+        .skip_while(|l| !l.starts_with("## The paper's table"))
+        .find(|l| l.starts_with("| single element"))
+        .unwrap();
+    assert!(
+        paper.contains("e-13 [") && paper.contains("e-14"),
+        "{paper}"
+    );
+    let oracle_col = md
+        .lines()
+        .skip_while(|l| !l.starts_with("## Every method, test split: mean loss"))
+        .find(|l| l.starts_with("| single element"))
+        .unwrap();
+    assert!(
+        oracle_col.ends_with("0.0000 [0.0000, 0.0000] |"),
+        "{oracle_col}"
+    );
 }
 
 fn ci_case(config: &str, stem: &str) -> (Project, Vec<crate::util::MetricRow>) {

@@ -503,7 +503,10 @@ mod tests {
         );
         // Integers beyond 64 bits are out of range, in YAML as in JSON.
         let e = decode("b.yaml", b"a: 18446744073709551616\n".to_vec()).unwrap_err();
-        assert!(e.contains("number 18446744073709551616 out of range"), "{e}");
+        assert!(
+            e.contains("number 18446744073709551616 out of range"),
+            "{e}"
+        );
         // Lines of a CRLF file (the csv crate's own count lags by one per line end).
         for ends in ["\n", "\r\n"] {
             let text = ["obs", "\"[1, 2]\"", "\"[1, x]\"", ""].join(ends);

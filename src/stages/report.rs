@@ -99,19 +99,20 @@ fn cell(m: Option<&MetricRow>, f: impl Fn(&MetricRow) -> String) -> String {
     m.map_or("".into(), f)
 }
 
-fn loss_cell(m: &MetricRow) -> String {
+fn loss_cell(m: &MetricRow, sci: bool) -> String {
     format!(
         "{} [{}, {}]",
-        four(m.mean_loss),
-        four(m.ci_low),
-        four(m.ci_high)
+        four(m.mean_loss, sci),
+        four(m.ci_low, sci),
+        four(m.ci_high, sci)
     )
 }
 
-/// `v` to 4 decimals (never `-0.0000`), or in scientific notation where 4 decimals would
-/// show 0 or a billion or more ([`crate::params::cell_number`]).
-fn four(v: f64) -> String {
-    crate::params::cell_number(v, 4, false)
+/// A loss to 4 decimals (never `-0.0000`), or with `sci` in scientific notation: the
+/// report's losses take one format, scientific where any would show 0 at 4 decimals or is
+/// a billion or more ([`crate::params::table_is_scientific`]).
+fn four(v: f64, sci: bool) -> String {
+    crate::params::cell_in(v, 4, false, sci)
 }
 
 /// A level's method as the report's sentences name it: `level 2 conseqopt hinge`.
@@ -228,8 +229,8 @@ impl StageImpl for Report {
         // 6: sentences on the fits that did not certify and on all-zero scorers; lambdas
         //    and tick labels far from 1 in scientific notation; no `-0.0000`; figures
         //    take "solved" relative to each environment's cost span (learn::solved_tol).
-        // 7: losses that would print as 0.0000, or as a billion or more, in scientific
-        //    notation (costs far from 1 in scale).
+        // 7: the losses in scientific notation where any would print as 0.0000, or as a
+        //    billion or more (costs far from 1 in scale).
         7
     }
     fn inputs(&self) -> &'static [&'static str] {
@@ -264,6 +265,19 @@ impl StageImpl for Report {
             .collect();
         let get =
             |m: Method, s: Option<Surrogate>, split: Split, k: u32| metrics.get(&(m, s, split, k));
+        let chosen = eval
+            .table("levels")
+            .map(LevelRow::from_table)
+            .transpose()?
+            .unwrap_or_default();
+        // One format for every loss of the report (costs of any scale are valid).
+        let sci = crate::params::table_is_scientific(
+            metrics
+                .values()
+                .flat_map(|m| [m.mean_loss, m.ci_low, m.ci_high])
+                .chain(chosen.iter().map(|r| r.validation_loss)),
+            4,
+        );
         let n_of = |split: Split| {
             metrics
                 .iter()
@@ -305,7 +319,8 @@ impl StageImpl for Report {
         for k in 1..=budget {
             let mut row = format!("| {} |", size_label(k));
             for m in &conseq {
-                let _ = write!(row, " {} |", cell(get(m.0, m.1, Split::Test, k), loss_cell));
+                let c = cell(get(m.0, m.1, Split::Test, k), |v| loss_cell(v, sci));
+                let _ = write!(row, " {c} |");
             }
             let _ = writeln!(md, "{row}");
         }
@@ -328,7 +343,7 @@ impl StageImpl for Report {
                 let mut row = format!("| {} |", size_label(k));
                 for m in &present {
                     let c = cell(get(m.0, m.1, split, k), |v| match f {
-                        0 => loss_cell(v),
+                        0 => loss_cell(v, sci),
                         1 => crate::params::fixed(v.solved_fraction, 3),
                         _ if v.gap_remaining.is_nan() => "n/a".into(),
                         _ => crate::params::fixed(v.gap_remaining, 3),
@@ -350,11 +365,6 @@ impl StageImpl for Report {
         }
 
         let levels = job.inputs_of("train_level");
-        let chosen = eval
-            .table("levels")
-            .map(LevelRow::from_table)
-            .transpose()?
-            .unwrap_or_default();
         if eval.table("levels").is_some() {
             let _ = writeln!(md, "\n## Lambda chosen per level (on validation)\n");
             let _ = writeln!(md, "| method | surrogate | level | marginals | bias | lambda | validation loss | solver iterations | converged |\n|---|---|---|---|---|---|---|---|---|");
@@ -368,7 +378,7 @@ impl StageImpl for Report {
                     r.marginals,
                     r.bias,
                     crate::params::short_number(r.lambda),
-                    four(r.validation_loss),
+                    four(r.validation_loss, sci),
                     r.iterations,
                     r.converged
                 );
