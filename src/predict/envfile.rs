@@ -336,11 +336,27 @@ fn csv_records(name: &str, bytes: &[u8]) -> Result<Vec<Raw>, String> {
     let mut out = Vec::new();
     // Lines counted by lp (the csv crate's count lags by one per CRLF line end).
     let mut cursor = crate::domains::import::LineCursor::default();
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| format!("{name}: {e}"))?;
-        let line = rec
-            .position()
-            .map_or(0, |p| cursor.line_at(bytes, p.byte()));
+    let records: Vec<csv::StringRecord> = rdr
+        .records()
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{name}: {e}"))?;
+    let line_of = |rec: &csv::StringRecord, cursor: &mut crate::domains::import::LineCursor| {
+        rec.position()
+            .map_or(0, |p| cursor.line_at(bytes, p.byte()))
+    };
+    // An unclosed quote reads as one field of the rest of the file: said where it opens.
+    if let Some(last) = records
+        .last()
+        .filter(|r| crate::domains::import::runs_to_the_end(bytes, r))
+    {
+        let line = line_of(last, &mut crate::domains::import::LineCursor::default());
+        return Err(format!(
+            "{name}:{line}: {}",
+            crate::domains::import::UNTERMINATED
+        ));
+    }
+    for rec in records {
+        let line = line_of(&rec, &mut cursor);
         let at = format!("{name}:{line}");
         let mut m = Map::new();
         for (h, cell) in header.iter().zip(rec.iter()) {

@@ -49,8 +49,8 @@ use serde::{Deserialize, Serialize};
 use crate::domains::{DataFile, Domain, DomainError, ParamError, Params, Progress};
 use crate::table::{Column, Table};
 
-pub(crate) use parse::LineCursor;
 pub use parse::{parse_long, parse_vw, utf8, Dataset, MAX_FEATURE_DIM, MAX_VALUES};
+pub(crate) use parse::{runs_to_the_end, LineCursor, UNTERMINATED};
 
 pub struct Import;
 

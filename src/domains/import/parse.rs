@@ -509,6 +509,19 @@ struct Columns<'a> {
 /// Line numbers from byte offsets, for records met in increasing order (so the
 /// whole file is scanned once). The csv crate's own line count lags by one
 /// after a CRLF line end, so lp counts itself: a line ends at LF, CRLF or a lone CR.
+/// The message for a CSV record whose quoted field [`runs_to_the_end`].
+pub(crate) const UNTERMINATED: &str =
+    "a quoted field runs from here to the end of the file: a quote is not closed";
+
+/// Whether `last`, the last record of the CSV text `bytes`, holds a field that an
+/// unclosed quote ran to the end of the file: a field with a line end in it, where the
+/// file does not end with the closing quote. (The csv crate reads an unclosed quote as a
+/// field of everything after it, and reports nothing.)
+pub(crate) fn runs_to_the_end(bytes: &[u8], last: &csv::StringRecord) -> bool {
+    let end = bytes.trim_ascii_end().last().copied();
+    end != Some(b'"') && last.iter().any(|f| f.contains(['\n', '\r']))
+}
+
 #[derive(Default)]
 pub(crate) struct LineCursor {
     byte: usize,
@@ -629,6 +642,14 @@ impl<'a> Columns<'a> {
             }
         }
         let names = names.ok_or_else(|| data_err(file, 0, "empty file"))?;
+        if let Some(line) = records
+            .last()
+            .zip(lines.last())
+            .filter(|(r, _)| runs_to_the_end(bytes, r))
+            .map(|(_, &l)| l)
+        {
+            return Err(data_err(file, line, UNTERMINATED));
+        }
         Ok(Columns {
             file,
             names,
@@ -1096,6 +1117,23 @@ mod tests {
         let c = "env_id,element_id,cost,split,note\n5,0,1.0,\"train\",\"a, b\"\n\"5\",1,0.0,train,\"say \"\"hi\"\"\"\n9,0,0.5,test,x\n9,1,-2.0,test,\"two\nlines\"\n";
         let f = "\"env_id\",\"a\",\"b\"\n9,\"1\",2\n5,3,4\n";
         assert_eq!(long(c, f).unwrap(), long(COSTS, FEATS).unwrap());
+    }
+
+    #[test]
+    fn csv_unclosed_quote_is_named_where_it_opens() {
+        // The csv crate reads the rest of the file into the field, and says nothing.
+        let f = "env_id,a,b\n9,1,\"2\n5,3,4\n";
+        let e = long(COSTS, f).unwrap_err();
+        assert!(
+            e.starts_with("f.csv:2: a quoted field runs from here"),
+            "{e}"
+        );
+        let e = crate::predict::decode("e.csv", b"obs,x\n1,\"a\n2,b\n".to_vec()).unwrap_err();
+        assert!(
+            e.starts_with("e.csv:2: a quoted field runs from here"),
+            "{e}"
+        );
+        // A closed multi-line field at the end is a field (see the test above).
     }
 
     #[test]
