@@ -513,13 +513,14 @@ struct Columns<'a> {
 pub(crate) const UNTERMINATED: &str =
     "a quoted field runs from here to the end of the file: a quote is not closed";
 
-/// Whether `last`, the last record of the CSV text `bytes`, holds a field that an
-/// unclosed quote ran to the end of the file: a field with a line end in it, where the
-/// file does not end with the closing quote. (The csv crate reads an unclosed quote as a
-/// field of everything after it, and reports nothing.)
+/// Whether an unclosed quote ran the last field of `last`, the CSV text `bytes`'s last
+/// record, to the end of the file: that field holds a line end, and the file does not end
+/// with the closing quote. (The csv crate reads an unclosed quote as a field of everything
+/// after it, and reports nothing; a closed multi-line field ends in its quote, or has
+/// fields after it.)
 pub(crate) fn runs_to_the_end(bytes: &[u8], last: &csv::StringRecord) -> bool {
     let end = bytes.trim_ascii_end().last().copied();
-    end != Some(b'"') && last.iter().any(|f| f.contains(['\n', '\r']))
+    end != Some(b'"') && last.iter().last().is_some_and(|f| f.contains(['\n', '\r']))
 }
 
 #[derive(Default)]
@@ -1133,7 +1134,14 @@ mod tests {
             e.starts_with("e.csv:2: a quoted field runs from here"),
             "{e}"
         );
-        // A closed multi-line field at the end is a field (see the test above).
+        // A closed multi-line field is a field, at the end (see the test above) or before
+        // the last.
+        let c = "env_id,element_id,cost,split,note\n5,0,1.0,train,x\n5,1,0.0,train,x\n9,0,0.5,test,x\n9,1,-2.0,\"te\nst\",x\n";
+        let e = long(c, FEATS).unwrap_err();
+        assert!(
+            e.contains("`split` must be train, validation or test"),
+            "{e}"
+        );
     }
 
     #[test]
