@@ -520,7 +520,11 @@ pub(crate) const UNTERMINATED: &str =
 /// fields after it.)
 pub(crate) fn runs_to_the_end(bytes: &[u8], last: &csv::StringRecord) -> bool {
     let end = bytes.trim_ascii_end().last().copied();
-    end != Some(b'"') && last.iter().last().is_some_and(|f| f.contains(['\n', '\r']))
+    end != Some(b'"')
+        && last
+            .iter()
+            .next_back()
+            .is_some_and(|f| f.contains(['\n', '\r']))
 }
 
 #[derive(Default)]
