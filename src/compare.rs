@@ -254,7 +254,7 @@ pub fn markdown(labels: &[String], rows: &[CompareRow], paired: bool, confidence
                 let (lo, hi) = d.ci.unwrap_or((0.0, 0.0));
                 [d.diff, lo, hi]
             });
-            r.means.iter().copied().chain(diffs).collect::<Vec<_>>()
+            r.means.iter().copied().chain(diffs)
         }),
         4,
     );

@@ -150,12 +150,6 @@ pub fn cell_in(v: f64, decimals: usize, signed: bool, scientific: bool) -> Strin
     }
 }
 
-/// One value as a table cell ([`cell_in`]), in scientific notation where it alone needs
-/// it.
-pub fn cell_number(v: f64, decimals: usize, signed: bool) -> String {
-    cell_in(v, decimals, signed, needs_scientific(v, decimals))
-}
-
 /// A number as a user would write it in a message: `1e20` and `1e-300`, not twenty or
 /// three hundred digits.
 pub fn short_number(v: f64) -> String {
@@ -331,7 +325,8 @@ mod tests {
             (-2.5e-7, true, "-2.500e-7"),
         ];
         for (v, signed, want) in cases {
-            assert_eq!(cell_number(v, 4, signed), want, "{v} signed {signed}");
+            let one = cell_in(v, 4, signed, table_is_scientific([v], 4));
+            assert_eq!(one, want, "{v} signed {signed}");
         }
         // A table takes one format for all its cells: scientific where any needs it.
         assert!(!table_is_scientific([0.0009, 0.0, 0.0023], 4));

@@ -47,15 +47,21 @@ const WIDE: usize = 4;
 const _: () = assert!(NR == 8);
 
 impl Kernel {
+    /// Whether this CPU can run the kernel.
+    fn available(self) -> bool {
+        match self {
+            Kernel::Portable => true,
+            Kernel::Avx2 => has_avx2_fma(),
+            Kernel::Avx512 => has_avx2_fma() && has_avx512f(),
+        }
+    }
+
+    /// The fastest kernel this CPU can run.
     fn detect() -> Kernel {
-        if !has_avx2_fma() {
-            return Kernel::Portable;
-        }
-        if has_avx512f() {
-            Kernel::Avx512
-        } else {
-            Kernel::Avx2
-        }
+        [Kernel::Avx512, Kernel::Avx2]
+            .into_iter()
+            .find(|k| k.available())
+            .unwrap_or(Kernel::Portable)
     }
 }
 
@@ -188,11 +194,7 @@ fn gemm_nt_kernel(
     parallel: bool,
 ) {
     // A kernel the CPU lacks would run instructions it does not have.
-    assert!(
-        kern == Kernel::Portable
-            || kern == Kernel::detect()
-            || kern == Kernel::Avx2 && has_avx2_fma()
-    );
+    assert!(kern.available(), "the CPU has no {kern:?} kernel");
     if m == 0 || n == 0 || k == 0 || alpha == 0.0 {
         return;
     }

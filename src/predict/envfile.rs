@@ -254,47 +254,29 @@ fn non_finite(v: &serde_yaml_ng::Value) -> Option<String> {
 /// Where the first NaN or infinity of a table is, worded as [`non_finite`]'s
 /// (`row 2: field `x_upper` is NaN, not a finite number`; list items numbered from 1).
 fn non_finite_cell(t: &Table) -> Option<String> {
-    let spelt = |x: f64| {
-        if x.is_nan() {
-            "NaN"
-        } else if x > 0.0 {
-            "inf"
-        } else {
-            "-inf"
-        }
-    };
+    // (row, list item from 1, value) of each float column's first; the earliest row wins.
     let mut first: Option<(usize, String)> = None;
     for (name, col) in t.columns() {
+        let bad = |v: &[f64]| v.iter().position(|x| !x.is_finite());
         let found = match col {
-            Column::F64(v) => v
-                .iter()
-                .position(|x| !x.is_finite())
-                .map(|r| (r, format!("field `{name}` is {}", spelt(v[r])))),
+            Column::F64(v) => bad(v).map(|r| (r, None, v[r])),
             Column::F64Fixed { width, values } => {
-                values.iter().position(|x| !x.is_finite()).map(|k| {
-                    let item = k % width.max(&1) + 1;
-                    (
-                        k / width.max(&1),
-                        format!("field `{name}`: item {item} is {}", spelt(values[k])),
-                    )
-                })
+                bad(values).map(|k| (k / width, Some(k % width + 1), values[k]))
             }
-            Column::F64List { offsets, values } => {
-                values.iter().position(|x| !x.is_finite()).map(|k| {
-                    let r = offsets.partition_point(|&o| o <= k) - 1;
-                    let item = k - offsets[r] + 1;
-                    (
-                        r,
-                        format!("field `{name}`: item {item} is {}", spelt(values[k])),
-                    )
-                })
-            }
+            Column::F64List { offsets, values } => bad(values).map(|k| {
+                let r = offsets.partition_point(|&o| o <= k) - 1;
+                (r, Some(k - offsets[r] + 1), values[k])
+            }),
             _ => None,
         };
-        if let Some((r, what)) = found {
-            if first.as_ref().is_none_or(|(r0, _)| r < *r0) {
-                first = Some((r, what));
-            }
+        if let Some((r, item, x)) = found.filter(|f| first.as_ref().is_none_or(|(r0, _)| f.0 < *r0))
+        {
+            // f64's Display spells NaN, inf and -inf.
+            let what = match item {
+                Some(i) => format!("field `{name}`: item {i} is {x}"),
+                None => format!("field `{name}` is {x}"),
+            };
+            first = Some((r, what));
         }
     }
     first.map(|(r, what)| format!("row {}: {what}, not a finite number", r + 1))
@@ -340,7 +322,7 @@ fn csv_records(name: &str, bytes: &[u8]) -> Result<Vec<Raw>, String> {
         .records()
         .collect::<Result<_, _>>()
         .map_err(|e| format!("{name}: {e}"))?;
-    let line_of = |rec: &csv::StringRecord, cursor: &mut crate::domains::import::LineCursor| {
+    let mut line_of = |rec: &csv::StringRecord| {
         rec.position()
             .map_or(0, |p| cursor.line_at(bytes, p.byte()))
     };
@@ -349,14 +331,14 @@ fn csv_records(name: &str, bytes: &[u8]) -> Result<Vec<Raw>, String> {
         .last()
         .filter(|r| crate::domains::import::runs_to_the_end(bytes, r))
     {
-        let line = line_of(last, &mut crate::domains::import::LineCursor::default());
+        let line = line_of(last);
         return Err(format!(
             "{name}:{line}: {}",
             crate::domains::import::UNTERMINATED
         ));
     }
     for rec in records {
-        let line = line_of(&rec, &mut cursor);
+        let line = line_of(&rec);
         let at = format!("{name}:{line}");
         let mut m = Map::new();
         for (h, cell) in header.iter().zip(rec.iter()) {
