@@ -180,15 +180,13 @@ fn imported_costs_whose_losses_overflow_are_refused_naming_the_environment() {
     let features: String = (0..4)
         .map(|e| format!("{e},{}\n", e as f64 * 0.5))
         .collect();
-    p.write("d/costs.csv", &costs);
-    p.write("d/features.csv", &format!("env_id,a\n{features}"));
-    p.write(
+    p.write_import(
         "configs/b.yaml",
-        &import_config(
-            "d/costs.csv",
-            "d/features.csv",
-            "train:\n  budget: 2\n  marginals: [in_sample]\n",
-        ),
+        [
+            ("d/costs.csv", &costs),
+            ("d/features.csv", &format!("env_id,a\n{features}")),
+        ],
+        "train:\n  budget: 2\n  marginals: [in_sample]\n",
     );
     p.lp(&["run", "configs/b.yaml"]).fails(
         1,
@@ -283,16 +281,14 @@ fn solved_is_relative_to_the_costs_scale() {
     let features: String = (0..40)
         .map(|e| format!("{e},{}\n", (e % 5) as f64))
         .collect();
-    p.write("d/costs.csv", &costs);
-    p.write("d/features.csv", &format!("env_id,a\n{features}"));
-    p.write(
+    p.write_import(
         "configs/b.yaml",
-        &import_config(
-            "d/costs.csv",
-            "d/features.csv",
-            "train:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\nevaluate:\n  \
-             bootstrap: 20\n",
-        ),
+        [
+            ("d/costs.csv", &costs),
+            ("d/features.csv", &format!("env_id,a\n{features}")),
+        ],
+        "train:\n  budget: 2\n  lambdas: [1]\n  marginals: [in_sample]\nevaluate:\n  \
+         bootstrap: 20\n",
     );
     p.lp(&["run", "-q", "configs/b.yaml"]).ok();
     let m = p.metrics("configs/b.yaml", &[]);
@@ -662,25 +658,25 @@ fn ompl_comparison_intervals_resample_environments() {
 #[test]
 fn imported_elements_keep_their_ids() {
     let p = Project::new("import-ids");
-    let ids = [10, 20, 30];
-    let mut costs = String::from("env_id,element_id,cost,split\n");
-    let mut features = String::from("env_id,element_id,a,b\n");
-    for e in 0..40 {
-        let split = ["train", "train", "validation", "test"][e % 4];
-        for (k, j) in ids.iter().enumerate() {
-            costs += &format!("{e},{j},{},{split}\n", (e * 7 + k * 3) % 5);
-            features += &format!("{e},{j},{},{}\n", (e + k) % 3, (e * k) % 4);
+    // 40 environments' costs and phi(x, xi) features over the elements `ids`.
+    let dataset = |ids: [u32; 3]| {
+        let mut costs = String::from("env_id,element_id,cost,split\n");
+        let mut features = String::from("env_id,element_id,a,b\n");
+        for e in 0..40 {
+            let split = ["train", "train", "validation", "test"][e % 4];
+            for (k, j) in ids.iter().enumerate() {
+                costs += &format!("{e},{j},{},{split}\n", (e * 7 + k * 3) % 5);
+                features += &format!("{e},{j},{},{}\n", (e + k) % 3, (e * k) % 4);
+            }
         }
-    }
-    p.write("d/costs.csv", &costs);
-    p.write("d/features.csv", &features);
-    p.write(
+        (costs, features)
+    };
+    let (costs, features) = dataset([10, 20, 30]);
+    let train = "train:\n  budget: 2\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n";
+    p.write_import(
         "configs/b.yaml",
-        &import_config(
-            "d/costs.csv",
-            "d/features.csv",
-            "train:\n  budget: 2\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n",
-        ),
+        [("d/costs.csv", &costs), ("d/features.csv", &features)],
+        train,
     );
     p.lp(&["run", "-q", "configs/b.yaml"]).ok();
     let library = p.artifact_dir("configs/b.yaml", "library", &[]);
@@ -708,24 +704,11 @@ fn imported_elements_keep_their_ids() {
     assert!(head.contains("element_id  source_element  name"), "{head}");
     assert!(out.stdout().contains("element_"), "{}", out.stdout());
     // The sample table of a dataset with other elements (0, 1, 2) is not this one's.
-    let mut other = String::from("env_id,element_id,cost,split\n");
-    let mut other_features = String::from("env_id,element_id,a,b\n");
-    for e in 0..40 {
-        let split = ["train", "train", "validation", "test"][e % 4];
-        for k in 0..3 {
-            other += &format!("{e},{k},{},{split}\n", (e + k) % 4);
-            other_features += &format!("{e},{k},{},{}\n", k % 3, e % 2);
-        }
-    }
-    p.write("d/c.csv", &other);
-    p.write("d/cf.csv", &other_features);
-    p.write(
+    let (other, other_features) = dataset([0, 1, 2]);
+    p.write_import(
         "configs/c.yaml",
-        &import_config(
-            "d/c.csv",
-            "d/cf.csv",
-            "train:\n  budget: 2\n  lambdas: [1]\nevaluate:\n  bootstrap: 20\n",
-        ),
+        [("d/c.csv", &other), ("d/cf.csv", &other_features)],
+        train,
     );
     p.lp(&["run", "-q", "configs/c.yaml"]).ok();
     let sample = p

@@ -437,3 +437,14 @@ pub fn import_config(costs: &str, features: &str, rest: &str) -> String {
         "domain: import\nsample:\n  format: long\n  costs: {costs}\n  features: {features}\n{rest}"
     )
 }
+
+impl Project {
+    /// An import project's `long` files, each `(path, text)` (costs, then features), and
+    /// `config` over them ([`import_config`] with `rest`).
+    pub fn write_import(&self, config: &str, files: [(&str, &str); 2], rest: &str) {
+        let [(costs, costs_text), (features, features_text)] = files;
+        self.write(costs, costs_text);
+        self.write(features, features_text);
+        self.write(config, &import_config(costs, features, rest));
+    }
+}
