@@ -17,14 +17,18 @@
 //! - `LP_BENCH_SURROGATES=hinge` (or `square`), `LP_BENCH_LEVELS=2`: fewer fits.
 //! - `LP_BENCH_MAX_ITER`: the product cap (default: the pipeline's 2000).
 //! - `LP_BENCH_PER_LAMBDA=1`: also refit every lambda of every level alone, one after the
-//!   other, and print its products, seconds, objective and certificate (the level fits run
-//!   the lambdas in parallel, so their wall time is not per lambda).
+//!   other, and print its products, seconds, objective and certificate (a level fits its
+//!   lambdas as a path, largest first, so these cold fits do not take its route).
+//! - `LP_BENCH_FOLDS=5`: train as the pipeline's default does: both marginals as
+//!   candidates, and that many fold fits per level but the last for the out-of-fold
+//!   predictions (without it: in-sample marginals, no folds).
 
 use std::time::Instant;
 
 use lp::learn::{
     best_so_far, fit, list_losses, marginal_losses, mean, static_list, static_list_losses,
-    train_level, Phi, SolverOpts, Split, SplitMix64, Surrogate,
+    train_level, train_level_cv, CrossFit, Marginals, Phi, SolverOpts, Split, SplitMix64,
+    Surrogate,
 };
 
 const N_TRAIN: usize = 675;
@@ -192,6 +196,7 @@ fn run(bench: &Bench) {
         Err(_) => vec![Surrogate::Hinge, Surrogate::Square],
     };
     let per_lambda = std::env::var("LP_BENCH_PER_LAMBDA").is_ok_and(|v| v == "1");
+    let folds = env_usize("LP_BENCH_FOLDS");
     let lambdas: Vec<f64> = match std::env::var("LP_BENCH_LAMBDAS") {
         Ok(list) => list
             .split(',')
@@ -226,6 +231,7 @@ fn run(bench: &Bench) {
     let t_all = Instant::now();
     for &sur in &surrogates {
         let mut previous: Vec<Vec<u32>> = Vec::new();
+        let mut previous_oof: Vec<Vec<u32>> = Vec::new();
         for k in 1..=levels {
             if per_lambda {
                 let m = best_so_far(costs, l, &previous).unwrap();
@@ -256,10 +262,25 @@ fn run(bench: &Bench) {
                 }
             }
             let t = Instant::now();
-            let fit =
-                train_level(&phi, costs, l, train, val, &previous, sur, &lambdas, &opts).unwrap();
+            let fit = match folds {
+                Some(folds) => {
+                    let cv = CrossFit {
+                        marginals: &[Marginals::InSample, Marginals::OutOfFold],
+                        bias: &[1.0],
+                        // The last level's out-of-fold predictions are read by no level.
+                        folds: if k < levels { folds } else { 0 },
+                        previous_oof: &previous_oof,
+                    };
+                    train_level_cv(
+                        &phi, costs, l, train, val, &previous, &cv, sur, &lambdas, &opts,
+                    )
+                }
+                None => train_level(&phi, costs, l, train, val, &previous, sur, &lambdas, &opts),
+            }
+            .unwrap();
             let secs = t.elapsed().as_secs_f64();
             previous.push(fit.predictions.clone());
+            previous_oof.push(fit.oof_predictions.clone());
             let test_loss = mean(&list_losses(costs, l, &previous, test).unwrap());
             let per: Vec<String> = fit
                 .per_lambda

@@ -25,7 +25,7 @@ use super::data::{
 };
 use super::design::{centre, scale_bias, Design, EnvDesign, PairDesign, Reduced};
 use super::scorer::Scorer;
-use super::solvers::{solve, solve_from, Solution, SolverOpts, Surrogate};
+use super::solvers::{solve_from_path, Central, LambdaPath, Solution, SolverOpts, Surrogate};
 use super::{LearnError, Result};
 
 /// A fitted scorer and how the solver ended.
@@ -91,6 +91,14 @@ pub struct LevelFit {
     /// folds were fitted.
     pub oof_predictions: Vec<u32>,
 }
+
+/// A fit of a lambda path and the central point the path held after it (its own, or an
+/// earlier lambda's).
+type PathFit = (Solution, Option<Central>);
+
+/// What starts a fold fit at the chosen candidate: the full fit's duals, and its path's
+/// central point with the design rows it is indexed by.
+type FoldStart = (Option<PairDuals>, Option<(Vec<usize>, Central)>);
 
 /// Feasible hinge duals of a fit, keyed by environment: `a[p * l + j]` for the
 /// environment `rows[p]` and element j.
@@ -166,17 +174,19 @@ impl AnyReduced {
         }
     }
 
-    /// [`AnyReduced::solve`] for a design built with bias feature `bias`: the weights
-    /// returned score with the constant 1, as [`Scorer`] does.
+    /// [`AnyReduced::solve`] for a design built with bias feature `bias` (the weights
+    /// returned score with the constant 1, as [`Scorer`] does), as one fit of `path`
+    /// ([`solve_from_path`]: the grid's lambdas, fitted largest first, or a fold fit
+    /// from its full fit's central point).
     fn solve_unbiased(
         &self,
         sur: Surrogate,
-        lambda: f64,
+        (lambda, bias): (f64, f64),
         opts: &SolverOpts,
-        bias: f64,
         start: Option<&PairDuals>,
+        path: &mut LambdaPath,
     ) -> Solution {
-        let mut sol = self.solve(sur, lambda, opts, start);
+        let mut sol = self.solve_in(sur, lambda, opts, start, Some(path));
         if let AnyReduced::Env(r) = self {
             if bias != 1.0 {
                 scale_bias(&mut sol.w, r.full_dim, bias);
@@ -195,12 +205,25 @@ impl AnyReduced {
         opts: &SolverOpts,
         start: Option<&PairDuals>,
     ) -> Solution {
+        self.solve_in(sur, lambda, opts, start, None)
+    }
+
+    /// [`AnyReduced::solve`] as one fit of `path`, when given.
+    fn solve_in(
+        &self,
+        sur: Surrogate,
+        lambda: f64,
+        opts: &SolverOpts,
+        start: Option<&PairDuals>,
+        path: Option<&mut LambdaPath>,
+    ) -> Solution {
         let mut sol = match self {
             AnyReduced::Env(r) => {
                 let a = start.and_then(|p| p.on(&r.rows, r.design.l()));
-                solve_from(&r.design, sur, lambda, opts, a.as_deref())
+                solve_from_path(&r.design, sur, lambda, opts, a.as_deref(), path)
             }
-            AnyReduced::Pair(r) => solve(&r.design, sur, lambda, opts),
+            // The solvers take no start duals on phi(x, xi).
+            AnyReduced::Pair(r) => solve_from_path(&r.design, sur, lambda, opts, None, path),
         };
         sol.w = self.full_weights(&sol.w);
         sol
@@ -518,20 +541,46 @@ pub fn train_level_cv(
         .par_iter()
         .map(|&(_, losses, bias)| AnyReduced::build_biased(phi, &std, losses, l, train_rows, bias))
         .collect();
-    let jobs: Vec<(usize, f64)> = (0..candidates.len())
-        .flat_map(|c| lambdas.iter().map(move |&lambda| (c, lambda)))
+    // Each candidate's lambdas are fitted one after the other, largest first, as a path
+    // (`solvers::LambdaPath`); the candidates in parallel (each fit is parallel inside).
+    let mut order: Vec<usize> = (0..lambdas.len()).collect();
+    order.sort_by(|&x, &y| lambdas[y].total_cmp(&lambdas[x]));
+    let paths: Vec<Vec<(usize, PathFit)>> = (0..candidates.len())
+        .into_par_iter()
+        .map(|c| {
+            let bias = candidates[c].2;
+            let mut path = LambdaPath::default();
+            order
+                .iter()
+                .map(|&i| {
+                    let fit = (lambdas[i], bias);
+                    let sol = reds[c].solve_unbiased(surrogate, fit, opts, None, &mut path);
+                    (i, (sol, path.central().cloned()))
+                })
+                .collect()
+        })
         .collect();
-    let fits: Vec<Result<(Scorer, LambdaResult, Option<PairDuals>)>> = jobs
-        .par_iter()
-        .map(|&(c, lambda)| {
+    // Back in candidate-major, lambda-minor order.
+    let mut jobs: Vec<(usize, usize, PathFit)> = paths
+        .into_iter()
+        .enumerate()
+        .flat_map(|(c, fits)| fits.into_iter().map(move |(i, sol)| (c, i, sol)))
+        .collect();
+    jobs.sort_by_key(|&(c, i, _)| (c, i));
+    let fits: Vec<Result<(Scorer, LambdaResult, FoldStart)>> = jobs
+        .into_par_iter()
+        .map(|(c, i, (sol, central))| {
             let (mode, _, bias) = candidates[c];
-            let sol = reds[c].solve_unbiased(surrogate, lambda, opts, bias, None);
+            let lambda = lambdas[i];
             let (objective, iterations, converged) = (sol.objective, sol.iterations, sol.converged);
             // The duals start the fold fits; kept only when there are folds to fit.
             let duals = if cv.folds >= 2 {
-                PairDuals::new(reds[c].rows(), sol.dual)
+                (
+                    PairDuals::new(reds[c].rows(), sol.dual),
+                    central.map(|x| (reds[c].rows().to_vec(), x)),
+                )
             } else {
-                None
+                (None, None)
             };
             let scorer = Scorer::new(phi.kind(), l, std.clone(), sol.w)?;
             let pred = scorer.predict(phi, val_rows)?;
@@ -594,8 +643,16 @@ pub fn train_level_cv(
                 let red = AnyReduced::build_biased(phi, &std_f, losses, l, &rows_in, chosen.bias);
                 // From the chosen fit's duals of the same pairs: the fold's problem drops a
                 // fifth of the environments, so its optimum is near theirs.
-                let start = chosen_duals.as_ref();
-                let sol = red.solve_unbiased(surrogate, chosen.lambda, opts, chosen.bias, start);
+                // The interior-point method from the chosen fit's central point of the
+                // same pairs where it left one, else from those duals.
+                let start = chosen_duals.0.as_ref();
+                let central = chosen_duals
+                    .1
+                    .as_ref()
+                    .and_then(|(rows, c)| c.on(rows, red.rows(), l));
+                let mut path = LambdaPath::from_central(central);
+                let fit = (chosen.lambda, chosen.bias);
+                let sol = red.solve_unbiased(surrogate, fit, opts, start, &mut path);
                 let s = Scorer::new(phi.kind(), l, std_f, sol.w)?;
                 let pred = s.predict(phi, &held)?;
                 Ok(held.into_iter().zip(pred).collect())

@@ -178,8 +178,51 @@ fn objective_grad<D: Design>(
 }
 
 /// Dispatches to the solver `opts` names.
+#[cfg(test)]
 pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &SolverOpts) -> Solution {
     solve_from(d, sur, lambda, opts, None)
+}
+
+/// A point near the central path of a cold interior-point run ([`ipm_hinge_from`]): its
+/// duals and both slacks at the first iterate whose certified relative gap was at most
+/// [`IPM_CENTRAL_GAP`], and the lambda it was fitted at. On the same design at a smaller
+/// lambda `lambda'`, the duals scaled by `lambda' / lambda` with the same slacks give the
+/// same primal point `w = -A^T a / lambda`, the same scores, so the same dual residual, and
+/// complementarity products scaled by the ratio: a point as well centred as the original,
+/// at a smaller `mu`, where the cold start spends most of its iterations getting there (on
+/// case C's level 1, the relative gap stays above 1 for the first 15 of 27 iterations at
+/// lambda = 0.1 and the first 28 of 41 at 0.001).
+#[derive(Clone)]
+pub(crate) struct Central {
+    lambda: f64,
+    a: Vec<f64>,
+    zl: Vec<f64>,
+    zh: Vec<f64>,
+}
+
+/// What a fit along a lambda path passes to the next one: the last [`Central`] point its
+/// interior-point method left ([`solve_from_path`]).
+#[derive(Default)]
+pub(crate) struct LambdaPath {
+    central: Option<Central>,
+}
+
+impl LambdaPath {
+    /// The central point kept, if any.
+    pub(crate) fn central(&self) -> Option<&Central> {
+        self.central.as_ref()
+    }
+
+    /// A path that starts from `central`.
+    pub(crate) fn from_central(central: Option<Central>) -> LambdaPath {
+        LambdaPath { central }
+    }
+
+    /// Whether a central point is kept (for tests).
+    #[cfg(test)]
+    pub(crate) fn has_central(&self) -> bool {
+        self.central.is_some()
+    }
 }
 
 /// [`solve`] warm-started from the feasible hinge duals `start` (`rows x l`, each in
@@ -188,12 +231,31 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
 /// ([`hinge_warm`]). Ignored by the other solvers, and when its length is not the
 /// design's pairs'. The optimum is unique, so the start changes only the path (and the
 /// certified point within the tolerance).
+#[cfg(test)]
 pub(crate) fn solve_from<D: Design>(
     d: &D,
     sur: Surrogate,
     lambda: f64,
     opts: &SolverOpts,
     start: Option<&[f64]>,
+) -> Solution {
+    solve_from_path(d, sur, lambda, opts, start, None)
+}
+
+/// [`solve_from`] as one fit of a lambda path on one design (`path`; the lambdas fitted
+/// largest first): a hinge fit whose interior-point method would start cold starts from the
+/// path's [`Central`] point instead, scaled to this lambda, and so does a warm-started fit
+/// (a fold's, whose path holds its full fit's point) in place of its start's duals; every
+/// cold or central-started run leaves its own point for the next fit. The optimum is
+/// unique, so the path changes only the route (and the certified point within the
+/// tolerance). Without `path`, [`solve_from`].
+pub(crate) fn solve_from_path<D: Design>(
+    d: &D,
+    sur: Surrogate,
+    lambda: f64,
+    opts: &SolverOpts,
+    start: Option<&[f64]>,
+    path: Option<&mut LambdaPath>,
 ) -> Solution {
     if d.dim() == 0 || d.rows() == 0 {
         let w = vec![0.0; d.dim()];
@@ -214,8 +276,10 @@ pub(crate) fn solve_from<D: Design>(
     match (opts.kind, sur, warm) {
         (SolverKind::Subgradient, _, _) => subgradient(d, sur, lambda, opts),
         (SolverKind::Fast, Surrogate::Square, _) => pcg_square(d, lambda, opts),
-        (SolverKind::Fast, Surrogate::Hinge, Some((env, a))) => hinge_warm(d, env, lambda, opts, a),
-        (SolverKind::Fast, Surrogate::Hinge, None) => hinge_fast(d, lambda, opts),
+        (SolverKind::Fast, Surrogate::Hinge, Some((env, a))) => {
+            hinge_warm(d, env, lambda, opts, a, path)
+        }
+        (SolverKind::Fast, Surrogate::Hinge, None) => hinge_fast(d, lambda, opts, path),
     }
 }
 
@@ -649,11 +713,18 @@ const ADMM_BUDGET: usize = 700;
 /// ill-conditioned as `mu -> 0`, while ADMM's steps stay exact and cheap; block ascent's
 /// passes cost the same however many pairs end at the kink (small lambda); the
 /// interior-point method's cost does not depend on the conditioning at all.
-fn hinge_fast<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> Solution {
+/// With `path` (a fit of [`solve_from_path`]), a cold interior-point start becomes the
+/// path's central point.
+fn hinge_fast<D: Design>(
+    d: &D,
+    lambda: f64,
+    opts: &SolverOpts,
+    path: Option<&mut LambdaPath>,
+) -> Solution {
     let Some(env) = d.as_env() else {
-        return hinge_chain(d, lambda, opts, true);
+        return hinge_chain(d, lambda, opts, true, path);
     };
-    active_set_then(d, env, lambda, opts, None)
+    active_set_then(d, env, lambda, opts, None, path)
 }
 
 /// The fast hinge solver on phi(x) from the feasible duals `start` of a related problem
@@ -670,6 +741,7 @@ fn hinge_warm<D: Design>(
     lambda: f64,
     opts: &SolverOpts,
     start: &[f64],
+    path: Option<&mut LambdaPath>,
 ) -> Solution {
     // Clipped into the box (a start from other losses, or rounding, could leave it).
     let losses = d.losses();
@@ -678,7 +750,7 @@ fn hinge_warm<D: Design>(
         .zip(losses)
         .map(|(&a, &l)| if l > 0.0 { a.clamp(0.0, l) } else { 0.0 })
         .collect();
-    active_set_then(d, env, lambda, opts, Some(&start))
+    active_set_then(d, env, lambda, opts, Some(&start), path)
 }
 
 /// The hinge solver on phi(x) from `start` (a warm start) or from 0 (cold).
@@ -714,6 +786,7 @@ fn active_set_then<D: Design>(
     lambda: f64,
     opts: &SolverOpts,
     start: Option<&[f64]>,
+    path: Option<&mut LambdaPath>,
 ) -> Solution {
     if start.is_none() && env.inverse_gram().is_some() {
         let budget = opts.max_iter.min(BCD_FIRST_BUDGET);
@@ -725,7 +798,7 @@ fn active_set_then<D: Design>(
             max_iter: opts.max_iter - bcd.iterations,
             ..*opts
         };
-        return hand_over(bcd, hinge_chain(d, lambda, &rest, false));
+        return hand_over(bcd, hinge_chain(d, lambda, &rest, false, path));
     }
     let budget = opts.max_iter.min(ACTIVE_SET_BUDGET);
     let run = active_set_hinge(env, lambda, opts.tol, budget, start);
@@ -736,19 +809,25 @@ fn active_set_then<D: Design>(
     let warm = start.is_some();
     if warm || run.free_fraction >= ACTIVE_SET_INTERPOLATING {
         // Most pairs at the kink (cold): block ascent with jumps from the active set's duals.
-        return bcd_then_ipm(d, lambda, opts, act, Some(&run.a), warm);
+        return bcd_then_ipm_path(d, lambda, opts, act, (Some(&run.a), warm), path);
     }
     let rest = SolverOpts {
         max_iter: opts.max_iter - act.iterations,
         ..*opts
     };
-    hand_over(act, hinge_chain(d, lambda, &rest, true))
+    hand_over(act, hinge_chain(d, lambda, &rest, true, path))
 }
 
 /// [`hinge_fast`] without its active-set stage: Newton-CG, ADMM, block ascent (phi(x); left
 /// out without `with_bcd`) and the interior-point method, each from the best point of the
 /// ones before.
-fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts, with_bcd: bool) -> Solution {
+fn hinge_chain<D: Design>(
+    d: &D,
+    lambda: f64,
+    opts: &SolverOpts,
+    with_bcd: bool,
+    path: Option<&mut LambdaPath>,
+) -> Solution {
     let (newton, hopeless) = newton_hinge(
         d,
         lambda,
@@ -780,9 +859,9 @@ fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts, with_bcd: bool)
         }
     }
     if with_bcd {
-        bcd_then_ipm(d, lambda, opts, best, None, false)
+        bcd_then_ipm_path(d, lambda, opts, best, (None, false), path)
     } else {
-        then_ipm(d, lambda, opts, best, false)
+        then_ipm(d, lambda, opts, best, false, path)
     }
 }
 
@@ -793,13 +872,26 @@ fn hinge_chain<D: Design>(d: &D, lambda: f64, opts: &SolverOpts, with_bcd: bool)
 /// the best stage's duals with `warm_ipm` (a warm-started fit, [`hinge_warm`]) or when
 /// their certificate is already within [`IPM_WARM_GAP`] ([`close_duals`]), else from its
 /// cold start.
+#[cfg(test)]
 pub(crate) fn bcd_then_ipm<D: Design>(
     d: &D,
     lambda: f64,
     opts: &SolverOpts,
-    mut best: Solution,
+    best: Solution,
     start: Option<&[f64]>,
     warm_ipm: bool,
+) -> Solution {
+    bcd_then_ipm_path(d, lambda, opts, best, (start, warm_ipm), None)
+}
+
+/// [`bcd_then_ipm`] in a fit of [`solve_from_path`].
+fn bcd_then_ipm_path<D: Design>(
+    d: &D,
+    lambda: f64,
+    opts: &SolverOpts,
+    mut best: Solution,
+    (start, warm_ipm): (Option<&[f64]>, bool),
+    path: Option<&mut LambdaPath>,
 ) -> Solution {
     if let Some(env) = d.as_env() {
         if best.iterations < opts.max_iter {
@@ -810,27 +902,42 @@ pub(crate) fn bcd_then_ipm<D: Design>(
             }
         }
     }
-    then_ipm(d, lambda, opts, best, warm_ipm)
+    then_ipm(d, lambda, opts, best, warm_ipm, path)
 }
 
-/// The interior-point end of [`bcd_then_ipm`], after `best`.
+/// The interior-point end of [`bcd_then_ipm`], after `best`. A start that would be cold
+/// is the central point of `path` when it has one from a larger lambda, and a cold or
+/// central-started run leaves its own there.
 fn then_ipm<D: Design>(
     d: &D,
     lambda: f64,
     opts: &SolverOpts,
     mut best: Solution,
     warm_ipm: bool,
+    path: Option<&mut LambdaPath>,
 ) -> Solution {
     if best.iterations >= opts.max_iter {
         return best;
     }
-    let warm = !best.dual.is_empty() && (warm_ipm || close_duals(d, lambda, &mut best));
-    let budget = opts.max_iter.saturating_sub(best.iterations);
-    let ipm = if warm {
-        ipm_hinge_from(d, lambda, opts.tol, budget, Some(&best.dual))
-    } else {
-        ipm_hinge(d, lambda, opts.tol, budget)
+    let central = path
+        .as_ref()
+        .and_then(|p| p.central.as_ref())
+        .filter(|c| c.fits(d, lambda));
+    // A warm-started fit (a fold's) takes the central point over its start's duals; a
+    // cold one takes its stages' duals when they are close, else the central point.
+    let start = match central {
+        Some(c) if warm_ipm => IpmStart::Central(c),
+        _ if !best.dual.is_empty() && (warm_ipm || close_duals(d, lambda, &mut best)) => {
+            IpmStart::Duals(&best.dual)
+        }
+        Some(c) => IpmStart::Central(c),
+        None => IpmStart::Cold,
     };
+    let budget = opts.max_iter.saturating_sub(best.iterations);
+    let (ipm, central) = ipm_run(d, lambda, opts.tol, budget, start);
+    if let (Some(p), Some(c)) = (path, central) {
+        p.central = Some(c);
+    }
     hand_over(best, ipm)
 }
 
@@ -1552,8 +1659,9 @@ pub(crate) fn kkt_solve_refined<D: Design>(
 /// `sum_k [l_k (1 + s_k)_+ - a_k (1 + s_k)]` (`lambda w + A^T a = 0`); the method stops when it
 /// is below `tol * J(w)`. Work is reported in products: the factorisation and solves are
 /// converted by their multiply-add counts ([`Design::kkt_work`]).
+#[cfg(test)]
 pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) -> Solution {
-    ipm_hinge_from(d, lambda, tol, budget, None)
+    ipm_run(d, lambda, tol, budget, IpmStart::Cold).0
 }
 
 /// How far inside the box [`ipm_hinge_from`] moves a warm start: each dual into
@@ -1576,6 +1684,7 @@ const IPM_WARM_MU: f64 = 1e-2;
 /// [`hinge_warm`] hands it block ascent's duals on the fit's own problem: straight from a
 /// nearby fit's certified duals it took more products than the cold start on the test
 /// problem (`interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner`).
+#[cfg(test)]
 pub(crate) fn ipm_hinge_from<D: Design>(
     d: &D,
     lambda: f64,
@@ -1583,6 +1692,113 @@ pub(crate) fn ipm_hinge_from<D: Design>(
     budget: usize,
     start: Option<&[f64]>,
 ) -> Solution {
+    let start = start.map_or(IpmStart::Cold, IpmStart::Duals);
+    ipm_run(d, lambda, tol, budget, start).0
+}
+
+/// The relative gap at or below which a cold or central-started interior-point run keeps
+/// its iterate as the [`Central`] point of its lambda path (the first such iterate after
+/// at least one step of the run). Chosen on case C's level-1 hinge fits (`train_levels`
+/// with C's paper-size artifacts, each lambda from the point of the one before,
+/// lambda = 1 cold): whole-fit products at lambda = 0.1, 0.01 and 0.001 with 0.8:
+/// 5,616, 5,976 and 6,033; with 0.5: 5,944, 7,402 and 6,724 (against 9,886, 12,361 and
+/// 14,952 cold). Each fit from lambda = 1's point alone, without passing points on, took
+/// 5,950, 7,723 and 10,638 with 1.0, and 8,108, 10,241 and 12,462 with 1.3.
+const IPM_CENTRAL_GAP: f64 = 0.8;
+
+impl Central {
+    /// The duals at `lambda`: this point's scaled by `lambda / self.lambda`, which keeps
+    /// the primal point `w = -A^T a / lambda` and so the scores.
+    pub(crate) fn duals_at(&self, lambda: f64) -> Vec<f64> {
+        let ratio = lambda / self.lambda;
+        self.a.iter().map(|&a| a * ratio).collect()
+    }
+
+    /// The lambda this point was kept at.
+    #[cfg(test)]
+    pub(crate) fn lambda(&self) -> f64 {
+        self.lambda
+    }
+
+    /// This point's pairs for a design on the environments `to` (`l` per row) when its
+    /// own design's rows were `from` (as [`super::levels`]' pair duals map duals): None
+    /// when an environment of `to` is not among `from`.
+    pub(crate) fn on(&self, from: &[usize], to: &[usize], l: usize) -> Option<Central> {
+        let at: std::collections::HashMap<usize, usize> =
+            from.iter().enumerate().map(|(p, &i)| (i, p)).collect();
+        let mut out = Central {
+            lambda: self.lambda,
+            a: vec![0.0; to.len() * l],
+            zl: vec![0.0; to.len() * l],
+            zh: vec![0.0; to.len() * l],
+        };
+        for (q, i) in to.iter().enumerate() {
+            let p = *at.get(i)?;
+            out.a[q * l..(q + 1) * l].copy_from_slice(&self.a[p * l..(p + 1) * l]);
+            out.zl[q * l..(q + 1) * l].copy_from_slice(&self.zl[p * l..(p + 1) * l]);
+            out.zh[q * l..(q + 1) * l].copy_from_slice(&self.zh[p * l..(p + 1) * l]);
+        }
+        Some(out)
+    }
+
+    /// Whether this point can start a fit of `d` at `lambda`: the same pairs (every dual
+    /// inside its box) and a lambda no larger than its own (the scaled duals then stay
+    /// inside the box).
+    fn fits<D: Design>(&self, d: &D, lambda: f64) -> bool {
+        let losses = d.losses();
+        self.a.len() == losses.len()
+            && lambda > 0.0
+            && lambda <= self.lambda
+            && self
+                .a
+                .iter()
+                .zip(losses)
+                .all(|(&a, &l)| if l > 0.0 { a > 0.0 && a < l } else { a == 0.0 })
+    }
+}
+
+/// [`ipm_hinge`] as one fit of `path` (what [`then_ipm`] does for a cold fit): from the
+/// path's central point where it fits this design and lambda, else cold, leaving the run's
+/// own point in `path`.
+#[cfg(test)]
+pub(crate) fn ipm_hinge_on_path<D: Design>(
+    d: &D,
+    lambda: f64,
+    tol: f64,
+    budget: usize,
+    path: &mut LambdaPath,
+) -> Solution {
+    let start = match path.central.as_ref().filter(|c| c.fits(d, lambda)) {
+        Some(c) => IpmStart::Central(c),
+        None => IpmStart::Cold,
+    };
+    let (sol, central) = ipm_run(d, lambda, tol, budget, start);
+    if central.is_some() {
+        path.central = central;
+    }
+    sol
+}
+
+/// Where [`ipm_run`] starts.
+#[derive(Clone, Copy)]
+enum IpmStart<'a> {
+    /// The middle of the box ([`IPM_COLD_SHIFT`]).
+    Cold,
+    /// The feasible duals of a related problem ([`ipm_hinge_from`]).
+    Duals(&'a [f64]),
+    /// A central point of the same design at a larger lambda ([`Central`]), scaled.
+    Central(&'a Central),
+}
+
+/// [`ipm_hinge_from`] from any [`IpmStart`]; a cold or central-started run also returns
+/// its [`Central`] point when it reached one.
+fn ipm_run<D: Design>(
+    d: &D,
+    lambda: f64,
+    tol: f64,
+    budget: usize,
+    start: IpmStart<'_>,
+) -> (Solution, Option<Central>) {
     let (m, p) = (d.rows() * d.l(), d.dim());
     let losses = d.losses();
     let vars: Vec<usize> = (0..m).filter(|&k| losses[k] > 0.0).collect();
@@ -1591,29 +1807,43 @@ pub(crate) fn ipm_hinge_from<D: Design>(
     let mut work = 0.0;
     let (mut ga, mut w, mut s) = (vec![0.0; p], vec![0.0; p], vec![0.0; m]);
     let mut a = vec![0.0; m];
+    let (mut zl, mut zh) = (vec![0.0; m], vec![0.0; m]);
     // A warm start's slacks' distance from complementarity.
     let mut warm_mu = None;
-    if let Some(a0) = start {
-        for &k in &vars {
-            let lo = IPM_WARM_INTERIOR * losses[k];
-            a[k] = a0[k].clamp(lo, losses[k] - lo);
+    // Whether the slacks are set already (a central start).
+    let mut first = true;
+    match start {
+        IpmStart::Duals(a0) => {
+            for &k in &vars {
+                let lo = IPM_WARM_INTERIOR * losses[k];
+                a[k] = a0[k].clamp(lo, losses[k] - lo);
+            }
+            warm_mu = Some(IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv);
         }
-        warm_mu = Some(IPM_WARM_MU * vars.iter().map(|&k| losses[k]).sum::<f64>() / nv);
-    } else {
-        // Cold: the middle of the box (the slacks' shift follows from the first scores).
-        for &k in &vars {
-            a[k] = 0.5 * losses[k];
+        IpmStart::Cold => {
+            // The middle of the box (the slacks' shift follows from the first scores).
+            for &k in &vars {
+                a[k] = 0.5 * losses[k];
+            }
+        }
+        IpmStart::Central(c) => {
+            // Checked by `Central::fits`: inside the box, and scaled by at most 1.
+            a = c.duals_at(lambda);
+            zl.copy_from_slice(&c.zl);
+            zh.copy_from_slice(&c.zh);
+            first = false;
         }
     }
-    let (mut zl, mut zh) = (vec![0.0; m], vec![0.0; m]);
+    // Cold and central runs keep a central point for the next fit of their path.
+    let mut central = None;
+    let keeps_central = !matches!(start, IpmStart::Duals(_));
     let mut best_w = vec![0.0; p];
     let mut best = objective(d, Surrogate::Hinge, lambda, &best_w, &mut s);
     let mut converged = false;
-    let mut first = true;
     let (mut dg, mut rhs) = (vec![0.0; m], vec![0.0; m]);
     let (mut da, mut dzl, mut dzh) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
     let (mut rl, mut rh) = (vec![0.0; m], vec![0.0; m]);
-    for _ in 0..IPM_MAX_ITERS {
+    for it in 0..IPM_MAX_ITERS {
         // w(a), its scores, the primal objective and the certified gap.
         let (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut s);
         work += unit;
@@ -1626,6 +1856,15 @@ pub(crate) fn ipm_hinge_from<D: Design>(
             best_w.copy_from_slice(&w);
             converged = true;
             break;
+        }
+        // After at least one step of this run (every earlier iteration took one).
+        if keeps_central && central.is_none() && it > 0 && gap <= IPM_CENTRAL_GAP * primal {
+            central = Some(Central {
+                lambda,
+                a: a.clone(),
+                zl: zl.clone(),
+                zh: zh.clone(),
+            });
         }
         if products(work + factor_work + 2.0 * solve_work, unit) > budget {
             break;
@@ -1719,13 +1958,14 @@ pub(crate) fn ipm_hinge_from<D: Design>(
             zh[k] = zh[k].max(f64::MIN_POSITIVE);
         }
     }
-    Solution {
+    let sol = Solution {
         w: best_w,
         objective: best,
         iterations: products(work, unit),
         converged,
         dual: a,
-    }
+    };
+    (sol, central)
 }
 
 /// Gondzio's multiple centrality correctors (Gondzio 1996) for [`ipm_hinge`], after the

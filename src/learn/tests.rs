@@ -1895,6 +1895,186 @@ fn interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner() {
     );
 }
 
+/// The interior-point method along a lambda path (`train_level_cv` fits a level's lambdas
+/// largest first, each from the central point the one before left, `solvers::Central`):
+/// every fit certified to the cold optimum, checked against the independent dual bracket,
+/// in fewer products over the path than from the cold start.
+#[test]
+fn interior_point_along_a_lambda_path_reaches_the_cold_optima_sooner() {
+    use super::design::Design;
+    use super::levels::AnyReduced;
+    use super::solvers::{ipm_hinge, ipm_hinge_on_path, LambdaPath};
+    const TOL: f64 = 1e-9;
+    let p = ill_conditioned(41, 40, 5, 60);
+    let phi = p.phi();
+    let rows: Vec<usize> = (0..p.n).collect();
+    let (xr, dp) = design_rows(&phi, p.l, &rows);
+    let lr = row_losses(&p.losses(), p.l, &rows);
+    let AnyReduced::Env(full) = full_design(&p) else {
+        panic!("phi(x) builds the Env design");
+    };
+    let mut path = LambdaPath::default();
+    let (mut path_products, mut cold_products) = (0, 0);
+    for &lambda in &[100.0, 10.0, 1.0, 0.1, 0.01, 0.001] {
+        let f = ipm_hinge_on_path(&full.design, lambda, TOL, usize::MAX, &mut path);
+        let cold = ipm_hinge(&full.design, lambda, TOL, usize::MAX);
+        assert!(f.converged && cold.converged, "lambda {lambda}");
+        assert!(path.has_central(), "lambda {lambda}: no central point kept");
+        // The point, scaled to a smaller lambda, keeps its primal point w = -A^T a / lambda.
+        let c = path.central().expect("kept");
+        let (mut w0, mut w1) = (vec![0.0; full.design.dim()], vec![0.0; full.design.dim()]);
+        full.design.adjoint(&c.duals_at(c.lambda()), &mut w0);
+        full.design.adjoint(&c.duals_at(c.lambda() / 10.0), &mut w1);
+        for (x, y) in w0.iter().zip(&w1) {
+            let (x, y) = (x / c.lambda(), y * 10.0 / c.lambda());
+            assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0), "w {x} vs {y}");
+        }
+        let w = full.full_weights(&f.w);
+        let j = independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &w, f.objective);
+        assert!(
+            (j - cold.objective).abs() <= 2.0 * TOL * j,
+            "lambda {lambda}: path {j} vs cold {}",
+            cold.objective
+        );
+        path_products += f.iterations;
+        cold_products += cold.iterations;
+    }
+    assert!(
+        path_products < cold_products,
+        "the path took {path_products} products, cold starts {cold_products}"
+    );
+}
+
+/// A central point starts only a fit of its own pairs at a lambda no larger than its own
+/// (`Central::fits`; scaled up, its duals could leave the box): at a larger lambda, or on
+/// a fold's design, the fit is the cold one bit for bit. Mapped to the fold's pairs
+/// (`Central::on`, as the fold fits of `train_level_cv` take it), it starts the fold's fit,
+/// which reaches the fold's own optimum.
+#[test]
+fn central_points_start_only_fits_they_fit() {
+    use super::levels::AnyReduced;
+    use super::solvers::{ipm_hinge, ipm_hinge_on_path, LambdaPath};
+    const TOL: f64 = 1e-9;
+    let p = ill_conditioned(43, 40, 5, 60);
+    let c = fold_case(&p, 1);
+    let (AnyReduced::Env(full), AnyReduced::Env(fold)) = (&c.full, &c.fold) else {
+        panic!("phi(x) builds the Env design");
+    };
+    let mut path = LambdaPath::default();
+    let f = ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut path);
+    assert!(f.converged && path.has_central());
+    let same_bits = |a: &super::solvers::Solution, b: &super::solvers::Solution| {
+        a.objective.to_bits() == b.objective.to_bits() && a.iterations == b.iterations
+    };
+    // A larger lambda: cold.
+    let up = ipm_hinge_on_path(
+        &full.design,
+        1.0,
+        TOL,
+        usize::MAX,
+        &mut LambdaPath::default(),
+    );
+    let mut from_smaller = LambdaPath::default();
+    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut from_smaller);
+    let up_path = ipm_hinge_on_path(&full.design, 1.0, TOL, usize::MAX, &mut from_smaller);
+    assert!(
+        same_bits(&up, &up_path),
+        "a larger lambda started from a smaller one's point"
+    );
+    // Another design's pairs: cold.
+    let mut other = LambdaPath::default();
+    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut other);
+    let fold_cold = ipm_hinge(&fold.design, 0.1, TOL, usize::MAX);
+    let fold_other = ipm_hinge_on_path(&fold.design, 0.1, TOL, usize::MAX, &mut other);
+    assert!(
+        same_bits(&fold_cold, &fold_other),
+        "the full design's point started a fold fit"
+    );
+    // Mapped to the fold's pairs: the fold's optimum.
+    let mut mapped = LambdaPath::default();
+    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut mapped);
+    let central = mapped
+        .central()
+        .and_then(|x| x.on(&full.rows, &fold.rows, p.l));
+    assert!(
+        central.is_some(),
+        "the fold's environments are the full fit's"
+    );
+    let mut fold_path = LambdaPath::from_central(central);
+    let g = ipm_hinge_on_path(&fold.design, 0.1, TOL, usize::MAX, &mut fold_path);
+    assert!(
+        g.converged && !same_bits(&g, &fold_cold),
+        "the fold fit ran cold"
+    );
+    let w = fold.full_weights(&g.w);
+    let j = independent_hinge_check(p.kind, &c.xr, &c.lr, p.l, c.dp, 0.1, &w, g.objective);
+    assert!(
+        (j - fold_cold.objective).abs() <= 2.0 * TOL * j,
+        "{j} vs {}",
+        fold_cold.objective
+    );
+    // Environments the point does not have: no mapping.
+    let more: Vec<usize> = (0..p.n + 1).collect();
+    assert!(mapped
+        .central()
+        .and_then(|x| x.on(&full.rows, &more, p.l))
+        .is_none());
+}
+
+/// A level's lambdas fitted as a path (largest first, each interior-point method from the
+/// point the one before left) reach each lambda's own optimum: the objectives of
+/// `train_level` match independent cold fits of every lambda to the certificates' 1e-5.
+#[test]
+fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
+    let opts = SolverOpts {
+        max_iter: 30_000,
+        ..Default::default()
+    };
+    let lambdas: Vec<f64> = (-3..=3).map(|e| 10f64.powi(e)).collect();
+    for p in [
+        ill_conditioned(21, 40, 6, 60),
+        Problem::random(22, FeatureKind::Pair, 40, 5, 8),
+    ] {
+        let phi = p.phi();
+        let losses = p.losses();
+        let train: Vec<usize> = (0..30).collect();
+        let val: Vec<usize> = (30..p.n).collect();
+        let level = train_level(
+            &phi,
+            &p.costs,
+            p.l,
+            &train,
+            &val,
+            &[],
+            Surrogate::Hinge,
+            &lambdas,
+            &opts,
+        )
+        .unwrap();
+        for r in &level.per_lambda {
+            let cold = fit(
+                &phi,
+                &losses,
+                &train,
+                p.l,
+                Surrogate::Hinge,
+                r.lambda,
+                &opts,
+            )
+            .unwrap();
+            assert!(r.converged && cold.converged, "lambda {}", r.lambda);
+            assert!(
+                (r.objective - cold.objective).abs() <= 2e-5 * cold.objective,
+                "{:?} lambda {}: path {} vs cold {}",
+                p.kind,
+                r.lambda,
+                r.objective,
+                cold.objective
+            );
+        }
+    }
+}
+
 /// A cold fit's interior-point method starts from the earlier stages' duals only when their
 /// certificate is within `IPM_WARM_GAP` (`close_duals`). On phi(x, xi), where no block
 /// ascent runs before it: duals near the optimum take the warm path (certified, the cold
