@@ -17,8 +17,9 @@
 //! - `LP_BENCH_SURROGATES=hinge` (or `square`), `LP_BENCH_LEVELS=2`: fewer fits.
 //! - `LP_BENCH_MAX_ITER`: the product cap (default: the pipeline's 2000).
 //! - `LP_BENCH_PER_LAMBDA=1`: also refit every lambda of every level alone, one after the
-//!   other, and print its products, seconds, objective and certificate (a level fits its
-//!   lambdas as a path, largest first, so these cold fits do not take its route).
+//!   other, and print its products, seconds, objective and certificate (on phi(x) with a
+//!   singular Gram matrix a level fits its lambdas as a path, largest first, so these
+//!   cold fits do not take its route).
 //! - `LP_BENCH_FOLDS=5`: train as the pipeline's default does: both marginals as
 //!   candidates, and that many fold fits per level but the last for the out-of-fold
 //!   predictions (without it: in-sample marginals, no folds).

@@ -229,6 +229,14 @@ impl AnyReduced {
         sol
     }
 
+    /// Whether a level fits its lambdas on this design as a path (see `train_level_cv`):
+    /// phi(x) with a singular Gram matrix (the active rows outnumber the feature
+    /// space's rank), where block ascent does not go first and the hinge fits end in the
+    /// interior-point method.
+    fn fits_as_path(&self) -> bool {
+        matches!(self, AnyReduced::Env(r) if r.design.inverse_gram().is_none())
+    }
+
     /// The environment of each design row.
     pub(crate) fn rows(&self) -> &[usize] {
         match self {
@@ -541,31 +549,48 @@ pub fn train_level_cv(
         .par_iter()
         .map(|&(_, losses, bias)| AnyReduced::build_biased(phi, &std, losses, l, train_rows, bias))
         .collect();
-    // Each candidate's lambdas are fitted one after the other, largest first, as a path
-    // (`solvers::LambdaPath`); the candidates in parallel (each fit is parallel inside).
+    // On a phi(x) design with a singular Gram matrix (where the hinge fits end in the
+    // interior-point method, as on case C's level 1), a candidate's lambdas are fitted
+    // one after the other, largest first, as a path (`solvers::LambdaPath`): each
+    // interior-point method starts where the one before left the central path. Elsewhere
+    // (block ascent or the Newton-CG chain certifies most fits: cases A, B and D, where
+    // the path was measured slower) every lambda is its own job. All jobs in one pool,
+    // each fit parallel inside too.
     let mut order: Vec<usize> = (0..lambdas.len()).collect();
     order.sort_by(|&x, &y| lambdas[y].total_cmp(&lambdas[x]));
-    let paths: Vec<Vec<(usize, PathFit)>> = (0..candidates.len())
+    let units: Vec<(usize, Option<usize>)> = (0..candidates.len())
+        .flat_map(|c| {
+            if reds[c].fits_as_path() {
+                vec![(c, None)]
+            } else {
+                (0..lambdas.len()).map(|i| (c, Some(i))).collect()
+            }
+        })
+        .collect();
+    let paths: Vec<Vec<(usize, usize, PathFit)>> = units
         .into_par_iter()
-        .map(|c| {
+        .map(|(c, one)| {
             let bias = candidates[c].2;
             let mut path = LambdaPath::default();
-            order
-                .iter()
-                .map(|&i| {
+            match one {
+                Some(i) => {
                     let fit = (lambdas[i], bias);
                     let sol = reds[c].solve_unbiased(surrogate, fit, opts, None, &mut path);
-                    (i, (sol, path.central().cloned()))
-                })
-                .collect()
+                    vec![(c, i, (sol, None))]
+                }
+                None => order
+                    .iter()
+                    .map(|&i| {
+                        let fit = (lambdas[i], bias);
+                        let sol = reds[c].solve_unbiased(surrogate, fit, opts, None, &mut path);
+                        (c, i, (sol, path.central().cloned()))
+                    })
+                    .collect(),
+            }
         })
         .collect();
     // Back in candidate-major, lambda-minor order.
-    let mut jobs: Vec<(usize, usize, PathFit)> = paths
-        .into_iter()
-        .enumerate()
-        .flat_map(|(c, fits)| fits.into_iter().map(move |(i, sol)| (c, i, sol)))
-        .collect();
+    let mut jobs: Vec<(usize, usize, PathFit)> = paths.into_iter().flatten().collect();
     jobs.sort_by_key(|&(c, i, _)| (c, i));
     let fits: Vec<Result<(Scorer, LambdaResult, FoldStart)>> = jobs
         .into_par_iter()

@@ -33,6 +33,10 @@
 //!   contribute nothing and are skipped throughout; inactive environments never enter the
 //!   design.
 //!
+//! A level fits its lambdas on phi(x) with a singular Gram matrix as a path, largest
+//! first ([`solve_from_path`]): each hinge fit's interior-point method starts from the
+//! [`Central`] point the fit before it left, not cold, and a fold fit from its full fit's.
+//!
 //! The optimum of either objective is unique (strictly convex), so all solvers aim at the
 //! same point and their objectives can be compared directly (see the tests).
 

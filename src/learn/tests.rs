@@ -2022,8 +2022,9 @@ fn central_points_start_only_fits_they_fit() {
 }
 
 /// A level's lambdas fitted as a path (largest first, each interior-point method from the
-/// point the one before left) reach each lambda's own optimum: the objectives of
-/// `train_level` match independent cold fits of every lambda to the certificates' 1e-5.
+/// point the one before left; on phi(x) with a singular Gram matrix) or one by one reach
+/// each lambda's own optimum: the objectives of `train_level` match independent cold fits
+/// of every lambda to the certificates' 1e-5.
 #[test]
 fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
     let opts = SolverOpts {
@@ -2032,6 +2033,9 @@ fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
     };
     let lambdas: Vec<f64> = (-3..=3).map(|e| 10f64.powi(e)).collect();
     for p in [
+        // d < n: a singular Gram matrix, fitted as a path.
+        Problem::random(23, FeatureKind::Env, 40, 5, 8),
+        // d > n and phi(x, xi): each lambda on its own.
         ill_conditioned(21, 40, 6, 60),
         Problem::random(22, FeatureKind::Pair, 40, 5, 8),
     ] {

@@ -95,6 +95,21 @@ fn read_metrics(t: &Table) -> Result<Metrics, StageError> {
         .collect())
 }
 
+/// Whether the report writes its losses in scientific notation: one format for every loss
+/// it prints (costs of any scale are valid), the test and validation splits' and the
+/// chosen lambdas' validation losses, not the training split's, which it does not print
+/// (a level that nearly fits the training set switched all of case D's report).
+fn losses_scientific(metrics: &Metrics, chosen: &[LevelRow]) -> bool {
+    crate::params::table_is_scientific(
+        metrics
+            .iter()
+            .filter(|(k, _)| k.2 != Split::Train)
+            .flat_map(|(_, m)| [m.mean_loss, m.ci_low, m.ci_high])
+            .chain(chosen.iter().map(|r| r.validation_loss)),
+        4,
+    )
+}
+
 fn cell(m: Option<&MetricRow>, f: impl Fn(&MetricRow) -> String) -> String {
     m.map_or("".into(), f)
 }
@@ -231,7 +246,9 @@ impl StageImpl for Report {
         //    take "solved" relative to each environment's cost span (learn::solved_tol).
         // 7: the losses in scientific notation where any would print as 0.0000, or as a
         //    billion or more (costs far from 1 in scale).
-        7
+        // 8: that choice reads only the losses it prints (a near-zero training loss made
+        //    every loss of case D's report scientific).
+        8
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["evaluate", "sample", "library", "costs", "train_level"]
@@ -270,14 +287,7 @@ impl StageImpl for Report {
             .map(LevelRow::from_table)
             .transpose()?
             .unwrap_or_default();
-        // One format for every loss of the report (costs of any scale are valid).
-        let sci = crate::params::table_is_scientific(
-            metrics
-                .values()
-                .flat_map(|m| [m.mean_loss, m.ci_low, m.ci_high])
-                .chain(chosen.iter().map(|r| r.validation_loss)),
-            4,
-        );
+        let sci = losses_scientific(&metrics, &chosen);
         let n_of = |split: Split| {
             metrics
                 .iter()
@@ -852,4 +862,53 @@ fn figures(
         captions.join("; ")
     );
     Ok(Some((plot::encode_png(&grid), caption)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(split: Split, loss: f64) -> MetricRow {
+        MetricRow {
+            method: Method::Conseqopt,
+            surrogate: Some(Surrogate::Square),
+            list_size: 1,
+            split,
+            mean_loss: loss,
+            solved_fraction: 0.5,
+            gap_remaining: 0.5,
+            ci_low: loss / 2.0,
+            ci_high: loss * 2.0,
+            n: 10,
+        }
+    }
+
+    fn metrics(rows: &[(Split, f64)]) -> Metrics {
+        rows.iter()
+            .map(|&(split, loss)| {
+                let r = row(split, loss);
+                ((r.method, r.surrogate, r.split, r.list_size), r)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn only_printed_losses_choose_scientific_notation() {
+        // A training loss of 7e-8 (a level that nearly fits its training set) is not
+        // printed, so the report stays at four decimals.
+        let m = metrics(&[
+            (Split::Train, 7e-8),
+            (Split::Test, 0.12),
+            (Split::Validation, 0.2),
+        ]);
+        assert!(!losses_scientific(&m, &[]));
+        // A printed loss that would read 0.0000 switches it, on either split.
+        for split in [Split::Test, Split::Validation] {
+            let m = metrics(&[(Split::Train, 0.1), (split, 3e-6)]);
+            assert!(losses_scientific(&m, &[]), "{split:?}");
+        }
+        // Exact zeros (the oracle) stay zeros.
+        let m = metrics(&[(Split::Test, 0.0), (Split::Validation, 0.3)]);
+        assert!(!losses_scientific(&m, &[]));
+    }
 }

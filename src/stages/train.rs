@@ -409,9 +409,10 @@ impl StageImpl for TrainLevel {
         //    overflow. Every other design is computed as in 29, bit for bit.
         // 31: loss regression's unsolved rows relative to each environment's cost span
         //    (`learn::solved_tol`).
-        // 32: a level's lambdas are fitted largest first, each hinge fit's interior-point
-        //    method starting where the one before left the central path instead of cold
-        //    (`learn::solvers::Central`; the certified point can differ).
+        // 32: on phi(x) with a singular Gram matrix, a level's lambdas are fitted largest
+        //    first, each hinge fit's interior-point method starting where the one before
+        //    left the central path instead of cold, and the fold fits' from the chosen
+        //    fit's point (`learn::solvers::Central`; the certified point can differ).
         32
     }
     fn inputs(&self) -> &'static [&'static str] {
