@@ -25,7 +25,9 @@ use super::data::{
 };
 use super::design::{centre, scale_bias, Design, EnvDesign, PairDesign, Reduced};
 use super::scorer::Scorer;
-use super::solvers::{solve_from_path, Central, LambdaPath, Solution, SolverOpts, Surrogate};
+use super::solvers::{
+    solve_from_path, Central, LambdaPath, Solution, SolverKind, SolverOpts, Surrogate,
+};
 use super::{LearnError, Result};
 
 /// A fitted scorer and how the solver ended.
@@ -560,7 +562,10 @@ pub fn train_level_cv(
     order.sort_by(|&x, &y| lambdas[y].total_cmp(&lambdas[x]));
     let units: Vec<(usize, Option<usize>)> = (0..candidates.len())
         .flat_map(|c| {
-            if reds[c].fits_as_path() {
+            if surrogate == Surrogate::Hinge
+                && opts.kind == SolverKind::Fast
+                && reds[c].fits_as_path()
+            {
                 vec![(c, None)]
             } else {
                 (0..lambdas.len()).map(|i| (c, Some(i))).collect()
@@ -583,7 +588,9 @@ pub fn train_level_cv(
                     .map(|&i| {
                         let fit = (lambdas[i], bias);
                         let sol = reds[c].solve_unbiased(surrogate, fit, opts, None, &mut path);
-                        (c, i, (sol, path.central().cloned()))
+                        // Kept for the fold fits only.
+                        let central = path.central().filter(|_| cv.folds >= 2).cloned();
+                        (c, i, (sol, central))
                     })
                     .collect(),
             }

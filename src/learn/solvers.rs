@@ -192,8 +192,10 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
 /// [`IPM_CENTRAL_GAP`], and the lambda it was fitted at. On the same design at a smaller
 /// lambda `lambda'`, the duals scaled by `lambda' / lambda` with the same slacks give the
 /// same primal point `w = -A^T a / lambda`, the same scores, so the same dual residual, and
-/// complementarity products scaled by the ratio: a point as well centred as the original,
-/// at a smaller `mu`, where the cold start spends most of its iterations getting there (on
+/// the lower complementarity products `a zl` scaled by the ratio (the upper ones, `(l - a)
+/// zh`, are not: a pair near its upper bound starts off centre): a point nearly as well
+/// centred as the original, at a smaller `mu`, where the cold start spends most of its
+/// iterations getting there (on
 /// case C's level 1, the relative gap stays above 1 for the first 15 of 27 iterations at
 /// lambda = 0.1 and the first 28 of 41 at 0.001).
 #[derive(Clone)]
@@ -1831,8 +1833,12 @@ fn ipm_run<D: Design>(
             }
         }
         IpmStart::Central(c) => {
-            // Checked by `Central::fits`: inside the box, and scaled by at most 1.
+            // Checked by `Central::fits`: inside the box, and scaled by at most 1; held
+            // above the iterates' floor (a ratio of 1e-200 would take tiny duals to 0).
             a = c.duals_at(lambda);
+            for &k in &vars {
+                a[k] = a[k].max(1e-300_f64.max(1e-15 * losses[k]));
+            }
             zl.copy_from_slice(&c.zl);
             zh.copy_from_slice(&c.zh);
             first = false;

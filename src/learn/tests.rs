@@ -2055,6 +2055,10 @@ fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
             &opts,
         )
         .unwrap();
+        // Only the singular-Gram phi(x) design takes the path: elsewhere every fit is the
+        // cold one, product for product; on the path some interior-point method starts
+        // from a central point, so some fit's route differs.
+        let mut same_route = true;
         for r in &level.per_lambda {
             let cold = fit(
                 &phi,
@@ -2066,6 +2070,7 @@ fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
                 &opts,
             )
             .unwrap();
+            same_route &= r.iterations == cold.iterations && r.objective == cold.objective;
             assert!(r.converged && cold.converged, "lambda {}", r.lambda);
             assert!(
                 (r.objective - cold.objective).abs() <= 2e-5 * cold.objective,
@@ -2076,6 +2081,8 @@ fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
                 cold.objective
             );
         }
+        let path = p.kind == FeatureKind::Env && p.d < 30;
+        assert_eq!(!same_route, path, "{:?} d = {}: routes", p.kind, p.d);
     }
 }
 
