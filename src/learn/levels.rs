@@ -4,7 +4,9 @@
 //!
 //! A level is one call so that each level can be its own cached stage; everything a later
 //! level needs from this one is its predictions. The basis of the training features is built
-//! once per level and shared by all lambdas, which are fitted in parallel.
+//! once per level and shared by all lambdas, which are fitted in parallel (or, for the fast
+//! hinge solver on phi(x) with a singular Gram matrix, one after the other as a path, see
+//! [`train_level_cv`]).
 //!
 //! Out-of-fold marginal losses ([`Marginals::OutOfFold`], cross-fitting): with many features
 //! and few environments, level 1 nearly fits the training set, so in-sample predictions solve
@@ -544,15 +546,16 @@ pub fn train_level_cv(
         .zip(&losses_of)
         .flat_map(|(&mode, losses)| biases.iter().map(move |&b| (mode, losses, b)))
         .collect();
-    // Every (candidate, lambda) fit in one parallel pool, so that the slow fits (small
-    // lambda) of one candidate overlap the others' instead of waiting at a barrier per
-    // candidate; results keep the candidate-major, lambda-minor order `choose` expects.
+    // Every (candidate, lambda) fit, or candidate's path of fits (below), in one parallel
+    // pool, so that the slow fits (small lambda) of one candidate overlap the others'
+    // instead of waiting at a barrier per candidate; results keep the candidate-major,
+    // lambda-minor order `choose` expects.
     let reds: Vec<AnyReduced> = candidates
         .par_iter()
         .map(|&(_, losses, bias)| AnyReduced::build_biased(phi, &std, losses, l, train_rows, bias))
         .collect();
-    // On a phi(x) design with a singular Gram matrix (where the hinge fits end in the
-    // interior-point method, as on case C's level 1), a candidate's lambdas are fitted
+    // For the fast hinge solver on a phi(x) design with a singular Gram matrix (where the
+    // fits end in the interior-point method, as on case C's level 1), a candidate's lambdas are fitted
     // one after the other, largest first, as a path (`solvers::LambdaPath`): each
     // interior-point method starts where the one before left the central path. Elsewhere
     // (block ascent or the Newton-CG chain certifies most fits: cases A, B and D, where
