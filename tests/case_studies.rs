@@ -306,20 +306,18 @@ fn solved_is_relative_to_the_costs_scale() {
     // The report writes these losses in scientific notation, every one of them (at 4
     // decimals each read 0.0000); the oracle's zeros stay zeros.
     let md = std::fs::read_to_string(p.dir.join("reports/b/results.md")).unwrap();
-    let paper = md
-        .lines()
-        .skip_while(|l| !l.starts_with("## The paper's table"))
-        .find(|l| l.starts_with("| single element"))
-        .unwrap();
+    let single = |section: &str| {
+        md.lines()
+            .skip_while(|l| !l.starts_with(section))
+            .find(|l| l.starts_with("| single element"))
+            .unwrap()
+    };
+    let paper = single("## The paper's table");
     assert!(
         paper.contains("e-13 [") && paper.contains("e-14"),
         "{paper}"
     );
-    let oracle_col = md
-        .lines()
-        .skip_while(|l| !l.starts_with("## Every method, test split: mean loss"))
-        .find(|l| l.starts_with("| single element"))
-        .unwrap();
+    let oracle_col = single("## Every method, test split: mean loss");
     assert!(
         oracle_col.ends_with("0.0000 [0.0000, 0.0000] |"),
         "{oracle_col}"

@@ -100,15 +100,13 @@ pub struct LevelFit {
 /// earlier lambda's).
 type PathFit = (Solution, Option<Central>);
 
-/// What starts a fold fit at the chosen candidate: the full fit's duals, and its path's
-/// central point with the design rows it is indexed by.
-type FoldStart = (Option<PairDuals>, Option<(Vec<usize>, Central)>);
-
 /// Feasible hinge duals of a fit, keyed by environment: `a[p * l + j]` for the
-/// environment `rows[p]` and element j.
+/// environment `rows[p]` and element j; and the central point its lambda path held after
+/// it, indexed the same way (a fold fit's interior-point start, `train_level_cv`).
 pub(crate) struct PairDuals {
     rows: Vec<usize>,
     a: Vec<f64>,
+    central: Option<Central>,
 }
 
 impl PairDuals {
@@ -118,7 +116,21 @@ impl PairDuals {
         (!a.is_empty()).then(|| PairDuals {
             rows: rows.to_vec(),
             a,
+            central: None,
         })
+    }
+
+    /// These duals with the central point of the same fit (same design rows).
+    pub(crate) fn with_central(self, central: Option<Central>) -> PairDuals {
+        PairDuals { central, ..self }
+    }
+
+    /// For each of the environments `rows`, its row among these duals' (None where they
+    /// do not have it).
+    fn positions(&self, rows: &[usize]) -> Vec<Option<usize>> {
+        let at: std::collections::HashMap<usize, usize> =
+            self.rows.iter().enumerate().map(|(p, &i)| (i, p)).collect();
+        rows.iter().map(|i| at.get(i).copied()).collect()
     }
 
     /// The duals of the environments `rows` (in that order; `l` per row), for a fit on
@@ -128,17 +140,22 @@ impl PairDuals {
         if self.rows.is_empty() || self.a.len() != self.rows.len() * l {
             return None;
         }
-        let mut at = std::collections::HashMap::with_capacity(self.rows.len());
-        for (p, &i) in self.rows.iter().enumerate() {
-            at.insert(i, p);
-        }
         let mut out = vec![0.0; rows.len() * l];
-        for (q, i) in rows.iter().enumerate() {
-            if let Some(&p) = at.get(i) {
+        for (q, p) in self.positions(rows).into_iter().enumerate() {
+            if let Some(p) = p {
                 out[q * l..(q + 1) * l].copy_from_slice(&self.a[p * l..(p + 1) * l]);
             }
         }
         Some(out)
+    }
+
+    /// The central point's pairs of the environments `rows` (`l` per row), for a fit on
+    /// them with the same losses: None without a point, or when an environment of `rows`
+    /// is not among these.
+    pub(crate) fn central_on(&self, rows: &[usize], l: usize) -> Option<Central> {
+        let c = self.central.as_ref()?;
+        let at: Option<Vec<usize>> = self.positions(rows).into_iter().collect();
+        Some(c.rows(&at?, l))
     }
 }
 
@@ -234,11 +251,13 @@ impl AnyReduced {
     }
 
     /// Whether a level fits its lambdas on this design as a path (see `train_level_cv`):
-    /// phi(x) with a singular Gram matrix (the active rows outnumber the feature
-    /// space's rank), where block ascent does not go first and the hinge fits end in the
-    /// interior-point method.
-    fn fits_as_path(&self) -> bool {
-        matches!(self, AnyReduced::Env(r) if r.design.inverse_gram().is_none())
+    /// the fast hinge solver on phi(x) with a singular Gram matrix (the active rows
+    /// outnumber the feature space's rank), where block ascent does not go first and the
+    /// fits end in the interior-point method.
+    fn fits_as_path(&self, sur: Surrogate, opts: &SolverOpts) -> bool {
+        sur == Surrogate::Hinge
+            && opts.kind == SolverKind::Fast
+            && matches!(self, AnyReduced::Env(r) if r.design.inverse_gram().is_none())
     }
 
     /// The environment of each design row.
@@ -558,17 +577,15 @@ pub fn train_level_cv(
     // fits end in the interior-point method, as on case C's level 1), a candidate's lambdas are fitted
     // one after the other, largest first, as a path (`solvers::LambdaPath`): each
     // interior-point method starts where the one before left the central path. Elsewhere
-    // (block ascent or the Newton-CG chain certifies most fits: cases A, B and D, where
-    // the path was measured slower) every lambda is its own job. All jobs in one pool,
+    // (block ascent or the Newton-CG chain certifies most fits and few start an interior
+    // point cold: cases A, B and D, where the lambdas in turn ran longer on B and D in
+    // one unalternated run each) every lambda is its own job. All jobs in one pool,
     // each fit parallel inside too.
     let mut order: Vec<usize> = (0..lambdas.len()).collect();
     order.sort_by(|&x, &y| lambdas[y].total_cmp(&lambdas[x]));
     let units: Vec<(usize, Option<usize>)> = (0..candidates.len())
         .flat_map(|c| {
-            if surrogate == Surrogate::Hinge
-                && opts.kind == SolverKind::Fast
-                && reds[c].fits_as_path()
-            {
+            if reds[c].fits_as_path(surrogate, opts) {
                 vec![(c, None)]
             } else {
                 (0..lambdas.len()).map(|i| (c, Some(i))).collect()
@@ -602,7 +619,7 @@ pub fn train_level_cv(
     // Back in candidate-major, lambda-minor order.
     let mut jobs: Vec<(usize, usize, PathFit)> = paths.into_iter().flatten().collect();
     jobs.sort_by_key(|&(c, i, _)| (c, i));
-    let fits: Vec<Result<(Scorer, LambdaResult, FoldStart)>> = jobs
+    let fits: Vec<Result<(Scorer, LambdaResult, Option<PairDuals>)>> = jobs
         .into_par_iter()
         .map(|(c, i, (sol, central))| {
             let (mode, _, bias) = candidates[c];
@@ -610,12 +627,9 @@ pub fn train_level_cv(
             let (objective, iterations, converged) = (sol.objective, sol.iterations, sol.converged);
             // The duals start the fold fits; kept only when there are folds to fit.
             let duals = if cv.folds >= 2 {
-                (
-                    PairDuals::new(reds[c].rows(), sol.dual),
-                    central.map(|x| (reds[c].rows().to_vec(), x)),
-                )
+                PairDuals::new(reds[c].rows(), sol.dual).map(|d| d.with_central(central))
             } else {
-                (None, None)
+                None
             };
             let scorer = Scorer::new(phi.kind(), l, std.clone(), sol.w)?;
             let pred = scorer.predict(phi, val_rows)?;
@@ -680,11 +694,8 @@ pub fn train_level_cv(
                 // fifth of the environments, so its optimum is near theirs.
                 // The interior-point method from the chosen fit's central point of the
                 // same pairs where it left one, else from those duals.
-                let start = chosen_duals.0.as_ref();
-                let central = chosen_duals
-                    .1
-                    .as_ref()
-                    .and_then(|(rows, c)| c.on(rows, red.rows(), l));
+                let start = chosen_duals.as_ref();
+                let central = start.and_then(|d| d.central_on(red.rows(), l));
                 let mut path = LambdaPath::from_central(central);
                 let fit = (chosen.lambda, chosen.bias);
                 let sol = red.solve_unbiased(surrogate, fit, opts, start, &mut path);

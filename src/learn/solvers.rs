@@ -195,9 +195,8 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
 /// the lower complementarity products `a zl` scaled by the ratio (the upper ones, `(l - a)
 /// zh`, are not: a pair near its upper bound starts off centre): a point nearly as well
 /// centred as the original, at a smaller `mu`, where the cold start spends most of its
-/// iterations getting there (on
-/// case C's level 1, the relative gap stays above 1 for the first 15 of 27 iterations at
-/// lambda = 0.1 and the first 28 of 41 at 0.001).
+/// iterations getting there (on case C's level 1, the relative gap stays above 1 for the
+/// first 15 of 27 iterations at lambda = 0.1 and the first 28 of 41 at 0.001).
 #[derive(Clone)]
 pub(crate) struct Central {
     lambda: f64,
@@ -222,6 +221,18 @@ impl LambdaPath {
     /// A path that starts from `central`.
     pub(crate) fn from_central(central: Option<Central>) -> LambdaPath {
         LambdaPath { central }
+    }
+
+    /// The point that can start a fit of `d` at `lambda` ([`Central::fits`]), if any.
+    fn start_for<D: Design>(&self, d: &D, lambda: f64) -> Option<&Central> {
+        self.central.as_ref().filter(|c| c.fits(d, lambda))
+    }
+
+    /// Keeps a run's point, where it left one, for the next fit.
+    fn keep(&mut self, central: Option<Central>) {
+        if central.is_some() {
+            self.central = central;
+        }
     }
 
     /// Whether a central point is kept (for tests).
@@ -925,10 +936,7 @@ fn then_ipm<D: Design>(
     if best.iterations >= opts.max_iter {
         return best;
     }
-    let central = path
-        .as_ref()
-        .and_then(|p| p.central.as_ref())
-        .filter(|c| c.fits(d, lambda));
+    let central = path.as_ref().and_then(|p| p.start_for(d, lambda));
     // A warm-started fit (a fold's) takes the central point over its start's duals; a
     // cold one takes its stages' duals when they are close, else the central point.
     let start = match central {
@@ -941,8 +949,8 @@ fn then_ipm<D: Design>(
     };
     let budget = opts.max_iter.saturating_sub(best.iterations);
     let (ipm, central) = ipm_run(d, lambda, opts.tol, budget, start);
-    if let (Some(p), Some(c)) = (path, central) {
-        p.central = Some(c);
+    if let Some(p) = path {
+        p.keep(central);
     }
     hand_over(best, ipm)
 }
@@ -1726,25 +1734,21 @@ impl Central {
         self.lambda
     }
 
-    /// This point's pairs for a design on the environments `to` (`l` per row) when its
-    /// own design's rows were `from` (as [`super::levels`]' pair duals map duals): None
-    /// when an environment of `to` is not among `from`.
-    pub(crate) fn on(&self, from: &[usize], to: &[usize], l: usize) -> Option<Central> {
-        let at: std::collections::HashMap<usize, usize> =
-            from.iter().enumerate().map(|(p, &i)| (i, p)).collect();
-        let mut out = Central {
-            lambda: self.lambda,
-            a: vec![0.0; to.len() * l],
-            zl: vec![0.0; to.len() * l],
-            zh: vec![0.0; to.len() * l],
+    /// This point's design rows `at` (`l` pairs each), in that order: the point of a design
+    /// on those rows' environments (`levels::PairDuals::central_on` maps environments
+    /// to rows).
+    pub(crate) fn rows(&self, at: &[usize], l: usize) -> Central {
+        let pick = |v: &[f64]| -> Vec<f64> {
+            at.iter()
+                .flat_map(|&p| v[p * l..(p + 1) * l].iter().copied())
+                .collect()
         };
-        for (q, i) in to.iter().enumerate() {
-            let p = *at.get(i)?;
-            out.a[q * l..(q + 1) * l].copy_from_slice(&self.a[p * l..(p + 1) * l]);
-            out.zl[q * l..(q + 1) * l].copy_from_slice(&self.zl[p * l..(p + 1) * l]);
-            out.zh[q * l..(q + 1) * l].copy_from_slice(&self.zh[p * l..(p + 1) * l]);
+        Central {
+            lambda: self.lambda,
+            a: pick(&self.a),
+            zl: pick(&self.zl),
+            zh: pick(&self.zh),
         }
-        Some(out)
     }
 
     /// Whether this point can start a fit of `d` at `lambda`: the same pairs (every dual
@@ -1774,15 +1778,18 @@ pub(crate) fn ipm_hinge_on_path<D: Design>(
     budget: usize,
     path: &mut LambdaPath,
 ) -> Solution {
-    let start = match path.central.as_ref().filter(|c| c.fits(d, lambda)) {
+    let start = match path.start_for(d, lambda) {
         Some(c) => IpmStart::Central(c),
         None => IpmStart::Cold,
     };
     let (sol, central) = ipm_run(d, lambda, tol, budget, start);
-    if central.is_some() {
-        path.central = central;
-    }
+    path.keep(central);
     sol
+}
+
+/// How close to its bounds `0 <= a <= l` an interior-point dual may come.
+fn dual_floor(l: f64) -> f64 {
+    1e-300_f64.max(1e-15 * l)
 }
 
 /// Where [`ipm_run`] starts.
@@ -1837,7 +1844,7 @@ fn ipm_run<D: Design>(
             // above the iterates' floor (a ratio of 1e-200 would take tiny duals to 0).
             a = c.duals_at(lambda);
             for &k in &vars {
-                a[k] = a[k].max(1e-300_f64.max(1e-15 * losses[k]));
+                a[k] = a[k].max(dual_floor(losses[k]));
             }
             zl.copy_from_slice(&c.zl);
             zh.copy_from_slice(&c.zh);
@@ -1962,7 +1969,7 @@ fn ipm_run<D: Design>(
             zl[k] += step * dzl[k];
             zh[k] += step * dzh[k];
             // Stay strictly inside the box despite rounding.
-            let lo = 1e-300_f64.max(1e-15 * losses[k]);
+            let lo = dual_floor(losses[k]);
             a[k] = a[k].clamp(lo, losses[k] - lo);
             zl[k] = zl[k].max(f64::MIN_POSITIVE);
             zh[k] = zh[k].max(f64::MIN_POSITIVE);

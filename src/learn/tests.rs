@@ -360,6 +360,29 @@ fn independent_hinge_check(
     j
 }
 
+/// An interior-point fit `sol` on the Env design `red` at `cold`'s optimum: its weights
+/// checked by the independent bracket ([`independent_hinge_check`] on the design's rows
+/// `xr`, losses `lr`, width `dp`) and its objective within `2 tol` of the cold fit's.
+#[allow(clippy::too_many_arguments)]
+fn assert_at_cold_optimum(
+    p: &Problem,
+    (xr, lr, dp): (&[Vec<f64>], &[f64], usize),
+    red: &super::design::Reduced<super::design::EnvDesign>,
+    lambda: f64,
+    sol: &super::solvers::Solution,
+    cold: &super::solvers::Solution,
+    tol: f64,
+    what: &str,
+) {
+    let w = red.full_weights(&sol.w);
+    let j = independent_hinge_check(p.kind, xr, lr, p.l, dp, lambda, &w, sol.objective);
+    assert!(
+        (j - cold.objective).abs() <= 2.0 * tol * j,
+        "lambda {lambda}: {what} {j} vs cold {}",
+        cold.objective
+    );
+}
+
 fn cases() -> Vec<Problem> {
     vec![
         Problem::random(1, FeatureKind::Env, 14, 4, 3),
@@ -1878,14 +1901,8 @@ fn interior_point_from_nearby_duals_reaches_the_cold_optimum_sooner() {
             cold.converged && warm.converged,
             "lambda {lambda}: fold fits"
         );
-        let w = fold.full_weights(&warm.w);
-        let j =
-            independent_hinge_check(p.kind, &c.xr, &c.lr, p.l, c.dp, lambda, &w, warm.objective);
-        assert!(
-            (j - cold.objective).abs() <= 2.0 * TOL * j,
-            "lambda {lambda}: warm {j} vs cold {}",
-            cold.objective
-        );
+        let data = (&c.xr[..], &c.lr[..], c.dp);
+        assert_at_cold_optimum(&p, data, fold, lambda, &warm, &cold, TOL, "warm");
         warm_products += warm.iterations;
         cold_products += cold.iterations;
     }
@@ -1929,13 +1946,8 @@ fn interior_point_along_a_lambda_path_reaches_the_cold_optima_sooner() {
             let (x, y) = (x / c.lambda(), y * 10.0 / c.lambda());
             assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0), "w {x} vs {y}");
         }
-        let w = full.full_weights(&f.w);
-        let j = independent_hinge_check(p.kind, &xr, &lr, p.l, dp, lambda, &w, f.objective);
-        assert!(
-            (j - cold.objective).abs() <= 2.0 * TOL * j,
-            "lambda {lambda}: path {j} vs cold {}",
-            cold.objective
-        );
+        let data = (&xr[..], &lr[..], dp);
+        assert_at_cold_optimum(&p, data, &full, lambda, &f, &cold, TOL, "path");
         path_products += f.iterations;
         cold_products += cold.iterations;
     }
@@ -1948,11 +1960,11 @@ fn interior_point_along_a_lambda_path_reaches_the_cold_optima_sooner() {
 /// A central point starts only a fit of its own pairs at a lambda no larger than its own
 /// (`Central::fits`; scaled up, its duals could leave the box): at a larger lambda, or on
 /// a fold's design, the fit is the cold one bit for bit. Mapped to the fold's pairs
-/// (`Central::on`, as the fold fits of `train_level_cv` take it), it starts the fold's fit,
+/// (`PairDuals::central_on`, as the fold fits of `train_level_cv` take it), it starts the fold's fit,
 /// which reaches the fold's own optimum.
 #[test]
 fn central_points_start_only_fits_they_fit() {
-    use super::levels::AnyReduced;
+    use super::levels::{AnyReduced, PairDuals};
     use super::solvers::{ipm_hinge, ipm_hinge_on_path, LambdaPath};
     const TOL: f64 = 1e-9;
     let p = ill_conditioned(43, 40, 5, 60);
@@ -1992,10 +2004,11 @@ fn central_points_start_only_fits_they_fit() {
     );
     // Mapped to the fold's pairs: the fold's optimum.
     let mut mapped = LambdaPath::default();
-    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut mapped);
-    let central = mapped
-        .central()
-        .and_then(|x| x.on(&full.rows, &fold.rows, p.l));
+    let mf = ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut mapped);
+    let kept = PairDuals::new(&full.rows, mf.dual)
+        .expect("interior-point duals")
+        .with_central(mapped.central().cloned());
+    let central = kept.central_on(&fold.rows, p.l);
     assert!(
         central.is_some(),
         "the fold's environments are the full fit's"
@@ -2006,19 +2019,20 @@ fn central_points_start_only_fits_they_fit() {
         g.converged && !same_bits(&g, &fold_cold),
         "the fold fit ran cold"
     );
-    let w = fold.full_weights(&g.w);
-    let j = independent_hinge_check(p.kind, &c.xr, &c.lr, p.l, c.dp, 0.1, &w, g.objective);
-    assert!(
-        (j - fold_cold.objective).abs() <= 2.0 * TOL * j,
-        "{j} vs {}",
-        fold_cold.objective
+    let data = (&c.xr[..], &c.lr[..], c.dp);
+    assert_at_cold_optimum(
+        &p,
+        data,
+        fold,
+        0.1,
+        &g,
+        &fold_cold,
+        TOL,
+        "fold from the point",
     );
     // Environments the point does not have: no mapping.
     let more: Vec<usize> = (0..p.n + 1).collect();
-    assert!(mapped
-        .central()
-        .and_then(|x| x.on(&full.rows, &more, p.l))
-        .is_none());
+    assert!(kept.central_on(&more, p.l).is_none());
 }
 
 /// A level's lambdas fitted as a path (largest first, each interior-point method from the

@@ -1013,39 +1013,34 @@ mod tests {
 
     #[test]
     fn vw_errors_name_file_and_line() {
+        let err = |text: &str| {
+            parse_vw("t.txt", text, "train", None)
+                .unwrap_err()
+                .to_string()
+        };
         let bad_label = VW.replace("0 1 1 8|qf 1:0.1", "x 1 1 8|qf 1:0.1");
-        let e = parse_vw("t.txt", &bad_label, "train", None)
-            .unwrap_err()
-            .to_string();
+        let e = err(&bad_label);
         assert!(e.starts_with("t.txt:4:") && e.contains("label"), "{e}");
         let short = "1 1 1 7|qf 1:0.5 2:1.0\n\n0 1 1 8|qf 1:0.1 2:0.2\n0 1 1 8|qf 1:0.3 2:0.4\n";
-        let e = parse_vw("t.txt", short, "train", None)
-            .unwrap_err()
-            .to_string();
+        let e = err(short);
         assert!(
             e.contains("t.txt:3:") && e.contains("has 2 elements"),
             "{e}"
         );
         let dims = VW.replace("1:0.3 2:0.4", "1:0.3");
-        let e = parse_vw("t.txt", &dims, "train", None)
-            .unwrap_err()
-            .to_string();
+        let e = err(&dims);
         assert!(
             e.contains("t.txt:5:") && e.contains("feature dimensions"),
             "{e}"
         );
-        let e = parse_vw("t.txt", "1 1 1 7|qf 1:zz\n", "train", None)
-            .unwrap_err()
-            .to_string();
+        let e = err("1 1 1 7|qf 1:zz\n");
         assert!(
             e.contains("t.txt:1:") && e.contains("not a finite number"),
             "{e}"
         );
         // An environment whose block comes back later in the file would count twice.
         let again = format!("{VW}\n1 1 1 7|qf 1:0.5 2:1.0\n0 1 1 7|qf 1:0.25 2:0.0\n");
-        let e = parse_vw("t.txt", &again, "train", None)
-            .unwrap_err()
-            .to_string();
+        let e = err(&again);
         assert!(
             e.contains("t.txt:7:")
                 && e.contains("environment 7 appears twice")
@@ -1055,9 +1050,7 @@ mod tests {
         // Example weights are not used, so a weight other than 1 is refused.
         for w in ["0", "5", "x"] {
             let weighted = VW.replace("0 1 1 8|qf 1:0.3", &format!("0 {w} 1 8|qf 1:0.3"));
-            let e = parse_vw("t.txt", &weighted, "train", None)
-                .unwrap_err()
-                .to_string();
+            let e = err(&weighted);
             assert!(
                 e.contains("t.txt:5:") && e.contains("importance"),
                 "{w}: {e}"
