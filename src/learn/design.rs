@@ -30,8 +30,8 @@ use rayon::prelude::*;
 use super::data::{Phi, Standardizer};
 use super::gemm::{gemm_nt_op, Operand, PackedA, PackedB};
 use super::linalg::{
-    axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, mirror_lower, spd_inverse_lower,
-    symv_lower, transpose,
+    axpy, basis, cholesky_blocked, cholesky_solve, dot, gemm_nt, lower_submatrix, mirror_lower,
+    spd_inverse_lower, symv_lower, transpose,
 };
 
 /// What a solver needs from a feature case.
@@ -478,17 +478,17 @@ impl Design for EnvDesign {
             .map(|j| {
                 let v: Vec<usize> = (0..n).filter(|&i| self.losses[i * l + j] > 0.0).collect();
                 let nj = v.len();
-                // The lower triangle only (the factorisation reads nothing else), written
-                // row by row with the zeros above it: no separate zeroing pass.
-                let mut b = Vec::with_capacity(nj * nj);
+                if !v
+                    .iter()
+                    .all(|&i| dg[i * l + j] > 0.0 && dg[i * l + j].is_finite())
+                {
+                    return None;
+                }
+                // The lower triangle only (the factorisation reads nothing else), with
+                // zeros above it.
+                let mut b = lower_submatrix(&self.gram, n, &v, lambda);
                 for (p, &i) in v.iter().enumerate() {
-                    let d = dg[i * l + j];
-                    if !(d > 0.0 && d.is_finite()) {
-                        return None;
-                    }
-                    b.extend(v[..=p].iter().map(|&k| self.gram[i * n + k] / lambda));
-                    b[p * nj + p] += d;
-                    b.resize((p + 1) * nj, 0.0);
+                    b[p * nj + p] += dg[i * l + j];
                 }
                 let inv = spd_inverse_lower(b, nj)?;
                 Some((v, inv))

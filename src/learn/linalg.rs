@@ -385,6 +385,23 @@ fn gram_schmidt(q: &mut [f64], r: usize, dim: usize) {
 /// row-major matrix; the lower triangle of `a` becomes L. Returns false if a pivot is not
 /// positive (the matrix is not numerically SPD).
 pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { cholesky_avx2(a, n) };
+    }
+    cholesky_body(a, n)
+}
+
+/// [`cholesky`] compiled for AVX2 (see [`spd_inverse_lower_avx2`]): the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cholesky_avx2(a: &mut [f64], n: usize) -> bool {
+    cholesky_body(a, n)
+}
+
+#[inline(always)]
+fn cholesky_body(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let (done, rest) = a.split_at_mut(j * n);
         let rowj = &mut rest[..n];
@@ -415,8 +432,25 @@ const PANEL_SUB: usize = 16;
 /// `n^3 / 6` multiply-adds run in the fast product. Same result as
 /// [`cholesky`] up to rounding; false on a non-positive pivot.
 pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { cholesky_blocked_avx2(a, n) };
+    }
+    cholesky_blocked_body(a, n)
+}
+
+/// [`cholesky_blocked`] compiled for AVX2 (see [`spd_inverse_lower_avx2`]): the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cholesky_blocked_avx2(a: &mut [f64], n: usize) -> bool {
+    cholesky_blocked_body(a, n)
+}
+
+#[inline(always)]
+fn cholesky_blocked_body(a: &mut [f64], n: usize) -> bool {
     if n <= 2 * CHOL_BLOCK {
-        return cholesky(a, n);
+        return cholesky_body(a, n);
     }
     let (mut panel, mut upd, mut sub, mut subt) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut k0 = 0;
@@ -545,6 +579,7 @@ pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
 /// for every block row, as before `train_level` version 29, the copies grew as
 /// `n^3 / CHOL_BLOCK`). About `n^3 / 6` multiply-adds. Row c of the result is column c of
 /// `L^-1`.
+#[inline(always)]
 fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
     let mut xt = vec![0.0; n * n];
     let (mut xii, mut mt) = (Vec::new(), Vec::new());
@@ -615,7 +650,8 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
 
 /// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
 /// factor ([`cholesky_blocked`]): `A^-1 = L^-T L^-1 = T T^T` with `T = (L^-1)^T` from
-/// [`lower_inverse_t`], the product `T T^T` by `upper_gram_lower`, then mirrored. Returns
+/// [`lower_inverse_t`], the product `T T^T` by `upper_gram_lower_acc` (into the factor's
+/// buffer), then mirrored. Returns
 /// None when the factorisation
 /// finds a non-positive pivot. About `n^3 / 6` multiply-adds for each of the three (for
 /// `T T^T` a quarter more with its blocks' diagonal parts: 64.3 M at n = 675; the solvers'
@@ -631,12 +667,82 @@ pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
 /// the lower triangle is the inverse's, the strict upper one is not (for callers that read
 /// only the lower triangle, as [`symv_lower`] does). Reads only the lower triangle of `a`,
 /// which it factors in place (no copy).
-pub(crate) fn spd_inverse_lower(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
-    if !cholesky_blocked(&mut a, n) {
+pub(crate) fn spd_inverse_lower(a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { spd_inverse_lower_avx2(a, n) };
+    }
+    spd_inverse_lower_body(a, n)
+}
+
+/// [`spd_inverse_lower`] compiled for AVX2. Its products run in the packed kernel
+/// whatever the build; what this changes is the rest, compiled for the baseline x86-64
+/// (SSE2, two lanes) otherwise: the factorisation's diagonal blocks (dot products), its
+/// panels' substitution and the triangular inverse's diagonal blocks (axpys), and the
+/// divisions. The same multiplications, additions, divisions and square roots in the same
+/// order (Rust does not fuse them, and AVX2 alone has no FMA), four lanes to a register
+/// instead of two, so the same bits (`avx2_factorisations_give_the_portable_bits`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn spd_inverse_lower_avx2(a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
+    spd_inverse_lower_body(a, n)
+}
+
+#[inline(always)]
+fn spd_inverse_lower_body(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
+    if !cholesky_blocked_body(&mut a, n) {
         return None;
     }
     let t = lower_inverse_t(&a, n);
-    Some(upper_gram_lower(&t, n))
+    // The factor is spent: its buffer, just read and so in cache, takes the product.
+    a.fill(0.0);
+    upper_gram_lower_acc(&t, n, &mut a);
+    Some(a)
+}
+
+/// The rows and columns `v` (increasing) of the symmetric row-major `n x n` matrix `g`,
+/// divided by `div`, as an `nj x nj` row-major matrix (`nj = v.len()`): its lower
+/// triangle `g[v_p][v_q] / div` for `q <= p`, zeros above. Copied by runs of consecutive
+/// indices in `v` (one contiguous slice of a row of `g` each), where an index at a time
+/// gathered every value; compiled for AVX2 where the CPU has it (the same bits: one
+/// division per value).
+pub(crate) fn lower_submatrix(g: &[f64], n: usize, v: &[usize], div: f64) -> Vec<f64> {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { lower_submatrix_avx2(g, n, v, div) };
+    }
+    lower_submatrix_body(g, n, v, div)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn lower_submatrix_avx2(g: &[f64], n: usize, v: &[usize], div: f64) -> Vec<f64> {
+    lower_submatrix_body(g, n, v, div)
+}
+
+#[inline(always)]
+fn lower_submatrix_body(g: &[f64], n: usize, v: &[usize], div: f64) -> Vec<f64> {
+    let nj = v.len();
+    // Runs of consecutive indices: (position in v, first index, length).
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    for (p, &i) in v.iter().enumerate() {
+        match runs.last_mut() {
+            Some((_, i0, len)) if *i0 + *len == i => *len += 1,
+            _ => runs.push((p, i, 1)),
+        }
+    }
+    let mut b = Vec::with_capacity(nj * nj);
+    for (p, &i) in v.iter().enumerate() {
+        let row = &g[i * n..(i + 1) * n];
+        for &(p0, i0, len) in runs.iter().take_while(|r| r.0 <= p) {
+            let take = len.min(p + 1 - p0);
+            b.extend(row[i0..i0 + take].iter().map(|&x| x / div));
+        }
+        b.resize((p + 1) * nj, 0.0);
+    }
+    b
 }
 
 /// Copies the lower triangle of a square `n x n` row-major matrix into its upper one.
@@ -659,19 +765,27 @@ fn upper_gram(t: &[f64], n: usize) -> Vec<f64> {
     out
 }
 
-/// Rows per product of [`upper_gram_lower`] (a multiple of the kernel's register tile
+/// Rows per product of [`upper_gram_lower_acc`] (a multiple of the kernel's register tile
 /// height, `gemm::MR_ROWS`, so that a block starts at a micro-panel of the packed slice).
 const GRAM_ROWS: usize = 48;
 const _: () = assert!(GRAM_ROWS.is_multiple_of(super::gemm::MR_ROWS));
 
-/// `upper_gram`'s lower triangle (its strict upper triangle is not the product's). By
+/// [`upper_gram_lower_acc`] into zeros.
+#[cfg(test)]
+fn upper_gram_lower(t: &[f64], n: usize) -> Vec<f64> {
+    let mut out = vec![0.0; n * n];
+    upper_gram_lower_acc(t, n, &mut out);
+    out
+}
+
+/// `upper_gram`'s lower triangle added into `out` (`n x n`; its strict upper triangle
+/// gets values that are not the product's). By
 /// slices `S` of [`CHOL_BLOCK`] columns: each adds `T_iS . T_jS` for the rows with
 /// non-zeros there (those before the slice's end), packed once per slice as both operands,
 /// by blocks of [`GRAM_ROWS`] rows against the columns up to the block's end. (Before
 /// `train_level` version 29 it went by block rows, each packing all the rows above it
 /// again: copies growing as `n^3 / CHOL_BLOCK`, where these grow as `n^2`.)
-fn upper_gram_lower(t: &[f64], n: usize) -> Vec<f64> {
-    let mut out = vec![0.0; n * n];
+fn upper_gram_lower_acc(t: &[f64], n: usize, out: &mut [f64]) {
     let mut pc = 0;
     while pc < n {
         let kc = CHOL_BLOCK.min(n - pc);
@@ -692,7 +806,6 @@ fn upper_gram_lower(t: &[f64], n: usize) -> Vec<f64> {
         }
         pc += kc;
     }
-    out
 }
 
 /// `y = A x` for a row-major `m x n` matrix.
@@ -881,6 +994,46 @@ mod tests {
     }
 
     #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_factorisations_give_the_portable_bits() {
+        if !has_avx2_fma() {
+            return;
+        }
+        let mut s = 5;
+        // The row method (n <= 128) and the blocked one, with a ragged last block.
+        for &n in &[1usize, 7, 100, 129, 301] {
+            let g: Vec<f64> = (0..n * n).map(|_| lcg(&mut s)).collect();
+            let mut a = vec![0.0; n * n];
+            gemm_nt(&g, n, &g, n, n, &mut a);
+            for i in 0..n {
+                a[i * n + i] += 1e-3;
+            }
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+            // SAFETY (each unsafe call): the CPU has AVX2.
+            let wide = unsafe { spd_inverse_lower_avx2(a.clone(), n) }.unwrap();
+            let portable = spd_inverse_lower_body(a.clone(), n).unwrap();
+            assert_eq!(bits(&wide), bits(&portable), "inverse, n = {n}");
+            let (mut x, mut y) = (a.clone(), a.clone());
+            assert!(
+                unsafe { cholesky_blocked_avx2(&mut x, n) } && cholesky_blocked_body(&mut y, n)
+            );
+            assert_eq!(bits(&x), bits(&y), "factor, n = {n}");
+            // Every other index, runs of three, and a lone last one.
+            let v: Vec<usize> = (0..n).filter(|i| i % 2 == 0 || i % 7 < 3).collect();
+            let wide = unsafe { lower_submatrix_avx2(&a, n, &v, 0.3) };
+            assert_eq!(bits(&wide), bits(&lower_submatrix_body(&a, n, &v, 0.3)));
+            // Against the gather, one index at a time.
+            let nj = v.len();
+            for (p, &i) in v.iter().enumerate() {
+                for (q, &k) in v.iter().enumerate() {
+                    let want = if q <= p { a[i * n + k] / 0.3 } else { 0.0 };
+                    assert_eq!(wide[p * nj + q].to_bits(), want.to_bits(), "{p},{q}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn gemm_matches_naive() {
         let mut s = 7;
         for &(m, n, k) in &[(1, 1, 1), (5, 3, 7), (17, 9, 33), (40, 41, 3), (3, 0, 2)] {
@@ -1023,6 +1176,33 @@ mod timing {
         });
         println!("blocked cholesky {blocked:?}");
         println!("spd_inverse {:?}", least(|| drop(spd_inverse(&a, n))));
+        for threads in [1usize, 2] {
+            let t = std::time::Instant::now();
+            std::thread::scope(|sc| {
+                for _ in 0..threads {
+                    sc.spawn(|| {
+                        for _ in 0..50 {
+                            drop(spd_inverse_lower(a.clone(), n));
+                        }
+                    });
+                }
+            });
+            println!(
+                "{threads} threads x 50 inverses: {:?} per inverse per thread",
+                t.elapsed() / 50
+            );
+        }
+        let portable = least(|| drop(spd_inverse_lower_body(a.clone(), n)));
+        println!("spd_inverse_lower, portable build {portable:?}");
+        println!(
+            "spd_inverse_lower {:?}",
+            least(|| drop(spd_inverse_lower(a.clone(), n)))
+        );
+        let portable = least(|| {
+            x.copy_from_slice(&a);
+            cholesky_blocked_body(&mut x, n);
+        });
+        println!("blocked cholesky, portable build {portable:?}");
         let tt = lower_inverse_t(&x, n);
         println!(
             "lower_inverse_t {:?}",
