@@ -579,9 +579,16 @@ pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
 /// for every block row, as before `train_level` version 29, the copies grew as
 /// `n^3 / CHOL_BLOCK`). About `n^3 / 6` multiply-adds. Row c of the result is column c of
 /// `L^-1`.
-#[inline(always)]
+#[cfg(test)]
 fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
     let mut xt = vec![0.0; n * n];
+    lower_inverse_t_into(low, n, &mut xt);
+    xt
+}
+
+/// [`lower_inverse_t`] into `xt` (`n x n`, zero).
+#[inline(always)]
+fn lower_inverse_t_into(low: &[f64], n: usize, xt: &mut [f64]) {
     let (mut xii, mut mt) = (Vec::new(), Vec::new());
     let mut slices: Vec<PackedA> = Vec::new();
     let mut i0 = 0;
@@ -645,7 +652,6 @@ fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
         }
         i0 += nb;
     }
-    xt
 }
 
 /// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
@@ -694,11 +700,23 @@ fn spd_inverse_lower_body(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
     if !cholesky_blocked_body(&mut a, n) {
         return None;
     }
-    let t = lower_inverse_t(&a, n);
+    // The triangular inverse in this thread's buffer, zeroed (the strict lower triangle
+    // must be), where a fresh one took new pages for every inverse.
+    let mut t = INVERSE_T.with(|c| c.take());
+    t.clear();
+    t.resize(n * n, 0.0);
+    lower_inverse_t_into(&a, n, &mut t);
     // The factor is spent: its buffer, just read and so in cache, takes the product.
     a.fill(0.0);
     upper_gram_lower_acc(&t, n, &mut a);
+    INVERSE_T.with(|c| c.set(t));
     Some(a)
+}
+
+thread_local! {
+    /// The triangular inverse of [`spd_inverse_lower`], reused by every inverse this thread
+    /// computes (taken while in use, so a nested call would get a buffer of its own).
+    static INVERSE_T: std::cell::Cell<Vec<f64>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// The rows and columns `v` (increasing) of the symmetric row-major `n x n` matrix `g`,

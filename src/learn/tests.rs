@@ -1958,8 +1958,9 @@ fn interior_point_along_a_lambda_path_reaches_the_cold_optima_sooner() {
 }
 
 /// A central point starts only a fit of its own pairs at a lambda no larger than its own
-/// (`Central::fits`; scaled up, its duals could leave the box): at a larger lambda, or on
-/// a fold's design, the fit is the cold one bit for bit. Mapped to the fold's pairs
+/// (`Central::fits`; scaled up, its duals could leave the box): at a larger lambda, on
+/// a fold's design, or on the same pairs with smaller losses, the fit is the cold one bit
+/// for bit. Mapped to the fold's pairs
 /// (`PairDuals::central_on`, as the fold fits of `train_level_cv` take it), it starts the fold's fit,
 /// which reaches the fold's own optimum.
 #[test]
@@ -2001,6 +2002,24 @@ fn central_points_start_only_fits_they_fit() {
     assert!(
         same_bits(&fold_cold, &fold_other),
         "the full design's point started a fold fit"
+    );
+    // The same pairs with other losses (halved: the point's duals above the new bounds
+    // would leave the box): cold. The pair counts agree, so only the box refuses it.
+    let phi = p.phi();
+    let all: Vec<usize> = (0..p.n).collect();
+    let std = Standardizer::fit(&phi, &all).unwrap();
+    let half: Vec<f64> = p.losses().iter().map(|v| v / 2.0).collect();
+    let AnyReduced::Env(halved) = AnyReduced::build(&phi, &std, &half, p.l, &all) else {
+        panic!("phi(x) builds the Env design");
+    };
+    assert_eq!(halved.rows, full.rows, "the same environments and pairs");
+    let mut boxed = LambdaPath::default();
+    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut boxed);
+    let halved_cold = ipm_hinge(&halved.design, 0.1, TOL, usize::MAX);
+    let halved_path = ipm_hinge_on_path(&halved.design, 0.1, TOL, usize::MAX, &mut boxed);
+    assert!(
+        halved_cold.converged && same_bits(&halved_cold, &halved_path),
+        "a point outside the box started a fit"
     );
     // Mapped to the fold's pairs: the fold's optimum.
     let mut mapped = LambdaPath::default();
