@@ -578,15 +578,7 @@ pub(crate) fn cholesky_solve(lower: &[f64], n: usize, b: &mut [f64]) {
 /// [`CHOL_BLOCK`] of its columns, each packed once when its block row is done (packed again
 /// for every block row, as before `train_level` version 29, the copies grew as
 /// `n^3 / CHOL_BLOCK`). About `n^3 / 6` multiply-adds. Row c of the result is column c of
-/// `L^-1`.
-#[cfg(test)]
-fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
-    let mut xt = vec![0.0; n * n];
-    lower_inverse_t_into(low, n, &mut xt);
-    xt
-}
-
-/// [`lower_inverse_t`] into `xt` (`n x n`, zero).
+/// `L^-1`. Written into `xt` (`n x n`), which must be zero.
 #[inline(always)]
 fn lower_inverse_t_into(low: &[f64], n: usize, xt: &mut [f64]) {
     let (mut xii, mut mt) = (Vec::new(), Vec::new());
@@ -654,10 +646,18 @@ fn lower_inverse_t_into(low: &[f64], n: usize, xt: &mut [f64]) {
     }
 }
 
+/// [`lower_inverse_t_into`] into a fresh buffer.
+#[cfg(test)]
+fn lower_inverse_t(low: &[f64], n: usize) -> Vec<f64> {
+    let mut xt = vec![0.0; n * n];
+    lower_inverse_t_into(low, n, &mut xt);
+    xt
+}
+
 /// The inverse of a symmetric positive definite `n x n` row-major matrix, from its Cholesky
 /// factor ([`cholesky_blocked`]): `A^-1 = L^-T L^-1 = T T^T` with `T = (L^-1)^T` from
-/// [`lower_inverse_t`], the product `T T^T` by `upper_gram_lower_acc` (into the factor's
-/// buffer), then mirrored. Returns
+/// [`lower_inverse_t_into`], the product `T T^T` by [`upper_gram_lower_acc`] (into the
+/// factor's buffer), then mirrored. Returns
 /// None when the factorisation
 /// finds a non-positive pivot. About `n^3 / 6` multiply-adds for each of the three (for
 /// `T T^T` a quarter more with its blocks' diagonal parts: 64.3 M at n = 675; the solvers'
