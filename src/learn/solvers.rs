@@ -25,7 +25,7 @@
 //!   on the same gap (see [`hinge_fast`]: at large lambda most pairs sit on the hinge's kink
 //!   and the smoothed Newton systems become ill-conditioned). On phi(x) (the Env design),
 //!   dual block coordinate ascent per environment ([`bcd_hinge`]) comes next, and the
-//!   interior-point method ([`ipm_hinge`]) last, each on the same certificate; on phi(x)
+//!   interior-point method (`ipm_hinge`) last, each on the same certificate; on phi(x)
 //!   an active-set method (`active_set.rs`) goes before all of them and, when it leaves
 //!   most pairs at the kink, hands its duals straight to block ascent, which jumps to
 //!   active-set face optima as it goes; square falls
@@ -135,7 +135,7 @@ pub(crate) struct Solution {
     pub converged: bool,
     /// The hinge solver's final feasible dual point (`rows x l`, `0 <= a <= l`; for a
     /// certified fit of block ascent, the active-set or the interior-point method, the
-    /// certificate's), a start for a related fit ([`solve_from`]); empty for the square
+    /// certificate's), a start for a related fit (`solve_from`); empty for the square
     /// surrogate, the subgradient method, and Newton-CG and the active-set method when they
     /// did not certify.
     pub dual: Vec<f64>,
@@ -187,7 +187,7 @@ pub(crate) fn solve<D: Design>(d: &D, sur: Surrogate, lambda: f64, opts: &Solver
     solve_from(d, sur, lambda, opts, None)
 }
 
-/// A point near the central path of a cold interior-point run ([`ipm_hinge_from`]): its
+/// A point near the central path of a cold interior-point run (`ipm_hinge_from`): its
 /// duals and both slacks at the first iterate whose certified relative gap was at most
 /// [`IPM_CENTRAL_GAP`], and the lambda it was fitted at. On the same design at a smaller
 /// lambda `lambda'`, the duals scaled by `lambda' / lambda` with the same slacks give the
@@ -259,13 +259,13 @@ pub(crate) fn solve_from<D: Design>(
     solve_from_path(d, sur, lambda, opts, start, None)
 }
 
-/// [`solve_from`] as one fit of a lambda path on one design (`path`; the lambdas fitted
+/// `solve_from` as one fit of a lambda path on one design (`path`; the lambdas fitted
 /// largest first): a hinge fit whose interior-point method would start cold starts from the
 /// path's [`Central`] point instead, scaled to this lambda, and so does a warm-started fit
 /// (a fold's, whose path holds its full fit's point) in place of its start's duals; every
 /// cold or central-started run leaves its own point for the next fit. The optimum is
 /// unique, so the path changes only the route (and the certified point within the
-/// tolerance). Without `path`, [`solve_from`].
+/// tolerance). Without `path`, `solve_from`.
 pub(crate) fn solve_from_path<D: Design>(
     d: &D,
     sur: Surrogate,
@@ -724,7 +724,7 @@ const ADMM_BUDGET: usize = 700;
 /// chain proper is Newton-CG
 /// ([`newton_hinge`], up to [`NEWTON_BUDGET`] products), ADMM ([`admm_hinge`]) from
 /// Newton's best point (up to [`ADMM_BUDGET`]), on phi(x) dual block coordinate ascent
-/// ([`bcd_hinge`], up to [`BCD_BUDGET`]), and the interior-point method ([`ipm_hinge`])
+/// ([`bcd_hinge`], up to [`BCD_BUDGET`]), and the interior-point method (`ipm_hinge`)
 /// with the rest of `opts.max_iter`. Newton is quick when few pairs sit on the hinge's
 /// kink at the optimum; when most do (large lambda), the smoothed Newton systems grow
 /// ill-conditioned as `mu -> 0`, while ADMM's steps stay exact and cheap; block ascent's
@@ -745,11 +745,11 @@ fn hinge_fast<D: Design>(
 }
 
 /// The fast hinge solver on phi(x) from the feasible duals `start` of a related problem
-/// ([`solve_from`]): the active-set method from them first (from a start whose split is
+/// (`solve_from`): the active-set method from them first (from a start whose split is
 /// the optimum's it lands on the optimum in one step; it stops at once where its steps
-/// would cost too much), then the end of the cold chain from its duals ([`bcd_then_ipm`]:
+/// would cost too much), then the end of the cold chain from its duals (`bcd_then_ipm`:
 /// dual block ascent, which gives up early when its rate is hopeless, then the
-/// interior-point method from the best duals so far, [`ipm_hinge_from`]). Newton-CG and
+/// interior-point method from the best duals so far, `ipm_hinge_from`). Newton-CG and
 /// ADMM, which start from primal points, are left out: a good dual start is what they
 /// would lack.
 fn hinge_warm<D: Design>(
@@ -780,7 +780,7 @@ fn hinge_warm<D: Design>(
 /// Otherwise the active-set method runs first ([`active_set_hinge`]). When it does not
 /// certify, what follows depends on the start:
 /// - a warm start, or a cold one that left most pairs at the kink: block ascent from its
-///   duals, then the interior-point method ([`bcd_then_ipm`]; a warm fit's from the best
+///   duals, then the interior-point method (`bcd_then_ipm`; a warm fit's from the best
 ///   duals so far);
 /// - any other cold start (a singular Gram matrix, where only the active set's free-pair
 ///   face solve exists): the chain ([`hinge_chain`]).
@@ -901,7 +901,7 @@ pub(crate) fn bcd_then_ipm<D: Design>(
     bcd_then_ipm_path(d, lambda, opts, best, (start, warm_ipm), None)
 }
 
-/// [`bcd_then_ipm`] in a fit of [`solve_from_path`].
+/// `bcd_then_ipm` in a fit of [`solve_from_path`].
 fn bcd_then_ipm_path<D: Design>(
     d: &D,
     lambda: f64,
@@ -922,7 +922,7 @@ fn bcd_then_ipm_path<D: Design>(
     then_ipm(d, lambda, opts, best, warm_ipm, path)
 }
 
-/// The interior-point end of [`bcd_then_ipm`], after `best`. A start that would be cold
+/// The interior-point end of `bcd_then_ipm`, after `best`. A start that would be cold
 /// is the central point of `path` when it has one from a larger lambda, and a cold or
 /// central-started run leaves its own there.
 fn then_ipm<D: Design>(
@@ -956,7 +956,7 @@ fn then_ipm<D: Design>(
 }
 
 /// The relative duality gap below which a cold fit's interior-point method starts from the
-/// duals of the stages before it ([`ipm_hinge_from`]) instead of its cold start. Chosen on
+/// duals of the stages before it (`ipm_hinge_from`) instead of its cold start. Chosen on
 /// case C's level-1 hinge fits (`train_levels` on C's paper-size artifacts): there the
 /// duals that block ascent hands over have a relative gap of 0.996-1.009 at lambda <= 1,
 /// 0.099 at 10 and 0.002 at 100, and starting from them took 7,519, 3,995 and 4,417
@@ -1575,10 +1575,10 @@ pub(crate) fn admm_hinge<D: Design>(
     }
 }
 
-/// Interior-point iterations [`ipm_hinge`] may take (it needs 20-40 on every problem seen).
+/// Interior-point iterations `ipm_hinge` may take (it needs 20-40 on every problem seen).
 pub(crate) const IPM_MAX_ITERS: usize = 80;
 
-/// The cold interior-point start (see [`ipm_hinge_from`]): every dual in the middle of its
+/// The cold interior-point start (see `ipm_hinge_from`): every dual in the middle of its
 /// box, `a = l / 2`, and both slacks shifted by this fraction of the largest gradient
 /// `|1 + s_k|` there, so that no complementarity product starts near zero. It replaces a
 /// start at `a = theta l` with `theta` scaled so that the largest score of `w(a)` was 100
@@ -1678,7 +1678,7 @@ pub(crate) fn ipm_hinge<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize) 
     ipm_run(d, lambda, tol, budget, IpmStart::Cold).0
 }
 
-/// How far inside the box [`ipm_hinge_from`] moves a warm start: each dual into
+/// How far inside the box `ipm_hinge_from` moves a warm start: each dual into
 /// `[delta l, (1 - delta) l]`.
 const IPM_WARM_INTERIOR: f64 = 1e-3;
 
@@ -1691,7 +1691,7 @@ const IPM_WARM_INTERIOR: f64 = 1e-3;
 /// pairs: 35,044, 33,926 and 29,609).
 const IPM_WARM_MU: f64 = 1e-2;
 
-/// [`ipm_hinge`] from the feasible duals `start` of a related problem, moved into the
+/// `ipm_hinge` from the feasible duals `start` of a related problem, moved into the
 /// box's interior by [`IPM_WARM_INTERIOR`], with slacks near complementarity
 /// ([`IPM_WARM_MU`]) instead of the cold start ([`IPM_COLD_SHIFT`]). The
 /// iterates and the certificate are the cold method's, so only the path changes.
@@ -1767,7 +1767,7 @@ impl Central {
     }
 }
 
-/// [`ipm_hinge`] as one fit of `path` (what [`then_ipm`] does for a cold fit): from the
+/// `ipm_hinge` as one fit of `path` (what [`then_ipm`] does for a cold fit): from the
 /// path's central point where it fits this design and lambda, else cold, leaving the run's
 /// own point in `path`.
 #[cfg(test)]
@@ -1797,13 +1797,13 @@ fn dual_floor(l: f64) -> f64 {
 enum IpmStart<'a> {
     /// The middle of the box ([`IPM_COLD_SHIFT`]).
     Cold,
-    /// The feasible duals of a related problem ([`ipm_hinge_from`]).
+    /// The feasible duals of a related problem (`ipm_hinge_from`).
     Duals(&'a [f64]),
     /// A central point of the same design at a larger lambda ([`Central`]), scaled.
     Central(&'a Central),
 }
 
-/// [`ipm_hinge_from`] from any [`IpmStart`]; a cold or central-started run also returns
+/// `ipm_hinge_from` from any [`IpmStart`]; a cold or central-started run also returns
 /// its [`Central`] point when it reached one.
 fn ipm_run<D: Design>(
     d: &D,
@@ -1985,7 +1985,7 @@ fn ipm_run<D: Design>(
     (sol, central)
 }
 
-/// Gondzio's multiple centrality correctors (Gondzio 1996) for [`ipm_hinge`], after the
+/// Gondzio's multiple centrality correctors (Gondzio 1996) for `ipm_hinge`, after the
 /// Mehrotra direction `(da, dzl, dzh)` with step `step`: aim at the longer step
 /// `step + GONDZIO_DELTA`, move the complementarity products there that fall outside
 /// `[0.1, 10] sigma_mu` back into that box (the cut from above capped at `10 sigma_mu`),
