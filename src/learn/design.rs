@@ -65,9 +65,12 @@ pub(crate) trait Design: Sync {
     /// A factorisation of the dual Newton matrix `N = A A^T / lambda + diag(dg)` on the pairs
     /// with a positive loss (the others are fixed at 0 and never enter), for the interior-point
     /// method and the direct square solve (see `solvers.rs`). `dg` (`rows x l`) must be positive
-    /// on those pairs. None when the matrix is not numerically positive definite.
+    /// on those pairs. None when the matrix is not numerically positive definite. `spent`
+    /// is an earlier factorisation of this design that is no longer needed (the interior-point
+    /// method's previous iteration's): its buffers are reused where they fit, so an iteration
+    /// does not allocate, and fault in, the per-element inverses again.
     type Kkt: Sync;
-    fn kkt(&self, dg: &[f64], lambda: f64) -> Option<Self::Kkt>;
+    fn kkt(&self, dg: &[f64], lambda: f64, spent: Option<Self::Kkt>) -> Option<Self::Kkt>;
     /// `x = N^-1 b` (`rows x l`; entries of zero-loss pairs are ignored in b and 0 in x).
     fn kkt_solve(&self, k: &Self::Kkt, b: &[f64], x: &mut [f64]);
     /// Multiply-adds of one [`Design::kkt`] and of one [`Design::kkt_solve`], and of one
@@ -463,7 +466,7 @@ impl Design for EnvDesign {
         self.colsq.repeat(self.l)
     }
     type Kkt = EnvKkt;
-    fn kkt(&self, dg: &[f64], lambda: f64) -> Option<EnvKkt> {
+    fn kkt(&self, dg: &[f64], lambda: f64, spent: Option<EnvKkt>) -> Option<EnvKkt> {
         // In block form, with x_j the duals of element j on its rows with a positive loss
         // (Z_j those rows of Z) and Y = mean_j Z_j^T x_j (the centring):
         //   B_j x_j - Z_j Y / lambda = b_j,  B_j = diag(dg_j) + Z_j Z_j^T / lambda,
@@ -472,10 +475,17 @@ impl Design for EnvDesign {
         //   R = sum_j (B_j^-1 scattered to the rows of element j),
         // S being positive definite (Z_j^T B_j^-1 Z_j < lambda I).
         let (n, l, r) = (self.n, self.l, self.r);
+        // The spent factorisation's inverses take the new ones (each element's rows, and so
+        // its block's size, are the design's).
+        let buffers = match spent {
+            Some(k) if k.binv.len() == l => k.binv,
+            _ => vec![Vec::new(); l],
+        };
         // The per-element inverses are independent: computed in parallel.
         let blocks: Vec<Option<(Vec<usize>, Vec<f64>)>> = (0..l)
             .into_par_iter()
-            .map(|j| {
+            .zip(buffers)
+            .map(|(j, buffer)| {
                 let v: Vec<usize> = (0..n).filter(|&i| self.losses[i * l + j] > 0.0).collect();
                 let nj = v.len();
                 if !v
@@ -486,7 +496,7 @@ impl Design for EnvDesign {
                 }
                 // The lower triangle only (the factorisation reads nothing else), with
                 // zeros above it.
-                let mut b = lower_submatrix(&self.gram, n, &v, lambda);
+                let mut b = lower_submatrix(&self.gram, n, &v, lambda, buffer);
                 for (p, &i) in v.iter().enumerate() {
                     b[p * nj + p] += dg[i * l + j];
                 }
@@ -707,7 +717,7 @@ impl Design for PairDesign {
         out
     }
     type Kkt = PairKkt;
-    fn kkt(&self, dg: &[f64], lambda: f64) -> Option<PairKkt> {
+    fn kkt(&self, dg: &[f64], lambda: f64, _spent: Option<PairKkt>) -> Option<PairKkt> {
         // Woodbury in weight space: N^-1 = E - E Z (lambda I + Z^T E Z)^-1 Z^T E, E = diag(dg)^-1,
         // over the pairs with a positive loss.
         let r = self.r;

@@ -724,24 +724,30 @@ thread_local! {
 /// triangle `g[v_p][v_q] / div` for `q <= p`, zeros above. Copied by runs of consecutive
 /// indices in `v` (one contiguous slice of a row of `g` each), where an index at a time
 /// gathered every value; compiled for AVX2 where the CPU has it (the same bits: one
-/// division per value).
-pub(crate) fn lower_submatrix(g: &[f64], n: usize, v: &[usize], div: f64) -> Vec<f64> {
+/// division per value). Written into `b`'s allocation (its values are dropped).
+pub(crate) fn lower_submatrix(g: &[f64], n: usize, v: &[usize], div: f64, b: Vec<f64>) -> Vec<f64> {
     #[cfg(target_arch = "x86_64")]
     if has_avx2_fma() {
         // SAFETY: the CPU has AVX2.
-        return unsafe { lower_submatrix_avx2(g, n, v, div) };
+        return unsafe { lower_submatrix_avx2(g, n, v, div, b) };
     }
-    lower_submatrix_body(g, n, v, div)
+    lower_submatrix_body(g, n, v, div, b)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn lower_submatrix_avx2(g: &[f64], n: usize, v: &[usize], div: f64) -> Vec<f64> {
-    lower_submatrix_body(g, n, v, div)
+unsafe fn lower_submatrix_avx2(
+    g: &[f64],
+    n: usize,
+    v: &[usize],
+    div: f64,
+    b: Vec<f64>,
+) -> Vec<f64> {
+    lower_submatrix_body(g, n, v, div, b)
 }
 
 #[inline(always)]
-fn lower_submatrix_body(g: &[f64], n: usize, v: &[usize], div: f64) -> Vec<f64> {
+fn lower_submatrix_body(g: &[f64], n: usize, v: &[usize], div: f64, mut b: Vec<f64>) -> Vec<f64> {
     let nj = v.len();
     // Runs of consecutive indices: (position in v, first index, length).
     let mut runs: Vec<(usize, usize, usize)> = Vec::new();
@@ -751,7 +757,8 @@ fn lower_submatrix_body(g: &[f64], n: usize, v: &[usize], div: f64) -> Vec<f64> 
             _ => runs.push((p, i, 1)),
         }
     }
-    let mut b = Vec::with_capacity(nj * nj);
+    b.clear();
+    b.reserve(nj * nj);
     for (p, &i) in v.iter().enumerate() {
         let row = &g[i * n..(i + 1) * n];
         for &(p0, i0, len) in runs.iter().take_while(|r| r.0 <= p) {
@@ -1038,8 +1045,9 @@ mod tests {
             assert_eq!(bits(&x), bits(&y), "factor, n = {n}");
             // Every other index, runs of three, and a lone last one.
             let v: Vec<usize> = (0..n).filter(|i| i % 2 == 0 || i % 7 < 3).collect();
-            let wide = unsafe { lower_submatrix_avx2(&a, n, &v, 0.3) };
-            assert_eq!(bits(&wide), bits(&lower_submatrix_body(&a, n, &v, 0.3)));
+            let wide = unsafe { lower_submatrix_avx2(&a, n, &v, 0.3, Vec::new()) };
+            let portable = lower_submatrix_body(&a, n, &v, 0.3, vec![f64::NAN; 3 * n * n]);
+            assert_eq!(bits(&wide), bits(&portable));
             // Against the gather, one index at a time.
             let nj = v.len();
             for (p, &i) in v.iter().enumerate() {

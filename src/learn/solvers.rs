@@ -476,7 +476,7 @@ pub(crate) fn kkt_square<D: Design>(d: &D, lambda: f64, tol: f64, budget: usize)
         .collect();
     let mut w = vec![0.0; p];
     let mut s = vec![0.0; m];
-    let Some(kkt) = d.kkt(&dg, lambda) else {
+    let Some(kkt) = d.kkt(&dg, lambda, None) else {
         let objective = objective(d, Surrogate::Square, lambda, &w, &mut s);
         return Solution {
             w,
@@ -1860,6 +1860,7 @@ fn ipm_run<D: Design>(
     let (mut dg, mut rhs) = (vec![0.0; m], vec![0.0; m]);
     let (mut da, mut dzl, mut dzh) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
     let (mut rl, mut rh) = (vec![0.0; m], vec![0.0; m]);
+    let mut spent = None;
     for it in 0..IPM_MAX_ITERS {
         // w(a), its scores, the primal objective and the certified gap.
         let (primal, gap) = dual_certificate(d, lambda, &a, &mut ga, &mut w, &mut s);
@@ -1909,7 +1910,7 @@ fn ipm_run<D: Design>(
             dg[k] = zl[k] / a[k] + zh[k] / ub;
         }
         mu /= 2.0 * nv;
-        let Some(kkt) = d.kkt(&dg, lambda) else {
+        let Some(kkt) = d.kkt(&dg, lambda, spent.take()) else {
             break;
         };
         work += factor_work;
@@ -1974,6 +1975,8 @@ fn ipm_run<D: Design>(
             zl[k] = zl[k].max(f64::MIN_POSITIVE);
             zh[k] = zh[k].max(f64::MIN_POSITIVE);
         }
+        // Its buffers take the next iteration's factorisation.
+        spent = Some(kkt);
     }
     let sol = Solution {
         w: best_w,

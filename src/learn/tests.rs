@@ -2257,7 +2257,8 @@ fn cold_fits_on_an_invertible_gram_matrix_start_with_block_ascent() {
 /// the tolerance the plain solve is returned as it is, for one solve and one residual's
 /// work; where it is not, the refinement step is taken (one more solve) and lowers the
 /// residual. These problems have both kinds (the Pair design's solve at lambda = 0.01
-/// needs its step).
+/// needs its step). A factorisation on the buffers of a spent one solves bit for bit as a
+/// fresh one.
 #[test]
 fn kkt_solves_are_refined_only_when_their_residual_is_large() {
     use super::design::Design;
@@ -2277,6 +2278,7 @@ fn kkt_solves_are_refined_only_when_their_residual_is_large() {
         let losses = d.losses();
         let mut g = rng(seed);
         let (mut plain, mut refined) = (0, 0);
+        let mut spent = None;
         for &lambda in &[0.01, 1.0, 100.0] {
             let dg: Vec<f64> = (0..m)
                 .map(|_| 10f64.powf(10.0 * g.next_f64() - 5.0))
@@ -2290,10 +2292,18 @@ fn kkt_solves_are_refined_only_when_their_residual_is_large() {
                     }
                 })
                 .collect();
-            let kkt = d.kkt(&dg, lambda).expect("positive definite");
+            let kkt = d.kkt(&dg, lambda, None).expect("positive definite");
             let (_, solve_work, unit) = d.kkt_work();
             let mut x0 = vec![0.0; m];
             d.kkt_solve(&kkt, &b, &mut x0);
+            // Factored again in the buffers of the lambda before (as the interior-point
+            // method reuses its previous iteration's): the same solve, bit for bit.
+            let reused = d.kkt(&dg, lambda, spent.take()).expect("positive definite");
+            let mut xr = vec![0.0; m];
+            d.kkt_solve(&reused, &b, &mut xr);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+            assert_eq!(bits(&xr), bits(&x0), "lambda {lambda}: reused buffers");
+            spent = Some(reused);
             let r0 = residual(d, &dg, lambda, &b, &x0);
             let mut x = vec![0.0; m];
             let work = kkt_solve_refined(d, &kkt, (&dg, lambda), &b, &mut x, (solve_work, unit));
