@@ -499,7 +499,12 @@ fn cholesky_blocked_body(a: &mut [f64], n: usize) -> bool {
             // (long axpys, where a row at a time took a dot product of at most 15 terms
             // per entry): col_c = (col_c - sum_{t < c} L_ct col_t) / L_cc.
             subt.clear();
-            subt.extend((0..w).flat_map(|c| sub[c..].iter().step_by(w).take(m).copied()));
+            subt.resize(w * m, 0.0);
+            for (p, row) in sub.chunks_exact(w).enumerate() {
+                for (c, &v) in row.iter().enumerate() {
+                    subt[c * m + p] = v;
+                }
+            }
             for c in 0..w {
                 let kc = k0 + s0 + c;
                 let (done, rest) = subt.split_at_mut(c * m);
@@ -510,9 +515,9 @@ fn cholesky_blocked_body(a: &mut [f64], n: usize) -> bool {
                 let d = a[kc * n + kc];
                 col.iter_mut().for_each(|v| *v /= d);
             }
-            for p in 0..m {
-                for c in 0..w {
-                    panel[p * nb + s0 + c] = subt[c * m + p];
+            for (p, row) in panel.chunks_exact_mut(nb).enumerate() {
+                for (c, v) in row[s0..s1].iter_mut().enumerate() {
+                    *v = subt[c * m + p];
                 }
             }
             s0 = s1;
