@@ -125,17 +125,18 @@ pub(crate) fn gemm_nt_acc_op(
 const PAR_PACK: usize = 16 * 1024;
 
 thread_local! {
-    /// Packing buffers reused by the products run on this thread, one for A panels and
-    /// one for B panels.
-    static SCRATCH: [Cell<Vec<f64>>; 2] = const { [Cell::new(Vec::new()), Cell::new(Vec::new())] };
+    /// Buffers reused by the work run on this thread: one for the products' A panels, one
+    /// for their B panels, and one for `linalg::spd_inverse_lower`'s triangular inverse.
+    static SCRATCH: [Cell<Vec<f64>>; 3] =
+        const { [Cell::new(Vec::new()), Cell::new(Vec::new()), Cell::new(Vec::new())] };
 }
 
-/// A packing buffer from this thread's [`SCRATCH`], given back when dropped: no product
+/// A buffer from this thread's [`SCRATCH`], given back when dropped: no product
 /// allocates and zeroes its panels again. Its values are unspecified; every packing here
 /// writes all the values a product then reads (padding included). It is taken out of the
 /// thread's slot while in use, so a product that this thread runs while it waits inside
 /// another's parallel loop finds the slot empty and gets a buffer of its own.
-struct Scratch {
+pub(crate) struct Scratch {
     slot: usize,
     buf: Vec<f64>,
 }
@@ -145,8 +146,11 @@ impl Scratch {
     const A: usize = 0;
     /// The slot of B panels.
     const B: usize = 1;
+    /// The slot of `linalg::spd_inverse_lower`'s triangular inverse (which runs products
+    /// while it holds it).
+    pub(crate) const INVERSE: usize = 2;
 
-    fn take(slot: usize) -> Scratch {
+    pub(crate) fn take(slot: usize) -> Scratch {
         Scratch {
             slot,
             buf: SCRATCH.with(|s| s[slot].take()),
@@ -154,7 +158,7 @@ impl Scratch {
     }
 
     /// The first `len` values, grown when needed.
-    fn get(&mut self, len: usize) -> &mut [f64] {
+    pub(crate) fn get(&mut self, len: usize) -> &mut [f64] {
         if self.buf.len() < len {
             self.buf.resize(len, 0.0);
         }

@@ -8,7 +8,7 @@
 //! column-major so the Givens updates run along contiguous memory. Sizes are at most a few
 //! thousand, where O(n^3) with a small constant is fine.
 
-use super::gemm::{gemm_nt_acc, gemm_nt_acc_op, gemm_nt_op, Operand, PackedA, PackedB};
+use super::gemm::{gemm_nt_acc, gemm_nt_acc_op, gemm_nt_op, Operand, PackedA, PackedB, Scratch};
 
 /// `sum_k a_k b_k` with four independent accumulators (lets the compiler vectorise).
 #[inline]
@@ -50,6 +50,32 @@ pub(crate) fn has_avx2_fma() -> bool {
     {
         false
     }
+}
+
+/// Defines `$name` as `$body` compiled for AVX2 where the CPU has it, and as built (the
+/// baseline x86-64: SSE2, two lanes) elsewhere. `$body` is `#[inline(always)]`, so that it
+/// and what it inlines (`dot`, `axpy`, the divisions) compile inside the AVX2 function. The
+/// same multiplications, additions, divisions and square roots in the same order (Rust fuses
+/// none, and AVX2 alone has no FMA), four lanes to a register instead of two: the same bits.
+macro_rules! avx2_where_available {
+    (
+        $(#[$doc:meta])*
+        $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? = $body:ident;
+    ) => {
+        $(#[$doc])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if has_avx2_fma() {
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    $body($($arg),*)
+                }
+                // SAFETY: the CPU has AVX2.
+                return unsafe { avx2($($arg),*) };
+            }
+            $body($($arg),*)
+        }
+    };
 }
 
 /// `out = A B^T`: `out[i * n + j] = sum_t a[i * k + t] * b[j * k + t]`, A `m x k`, B `n x k`.
@@ -381,23 +407,11 @@ fn gram_schmidt(q: &mut [f64], r: usize, dim: usize) {
     }
 }
 
-/// In-place Cholesky factorisation `A = L L^T` of a symmetric positive definite `n x n`
-/// row-major matrix; the lower triangle of `a` becomes L. Returns false if a pivot is not
-/// positive (the matrix is not numerically SPD).
-pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU has AVX2.
-        return unsafe { cholesky_avx2(a, n) };
-    }
-    cholesky_body(a, n)
-}
-
-/// [`cholesky`] compiled for AVX2 (see [`spd_inverse_lower_avx2`]): the same bits.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn cholesky_avx2(a: &mut [f64], n: usize) -> bool {
-    cholesky_body(a, n)
+avx2_where_available! {
+    /// In-place Cholesky factorisation `A = L L^T` of a symmetric positive definite `n x n`
+    /// row-major matrix; the lower triangle of `a` becomes L. Returns false if a pivot is
+    /// not positive (the matrix is not numerically SPD).
+    pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool = cholesky_body;
 }
 
 #[inline(always)]
@@ -425,26 +439,14 @@ const CHOL_BLOCK: usize = 64;
 /// Columns per substitution step of [`cholesky_blocked`]'s panels.
 const PANEL_SUB: usize = 16;
 
-/// [`cholesky`] by blocks of [`CHOL_BLOCK`] columns (right-looking): each block column is
-/// factored by the row method, its rows below the diagonal block by forward substitution,
-/// and the trailing lower triangle is updated by the packed product ([`gemm_nt_acc_op`], the
-/// panel packed once for all block rows) one block row at a time, so nearly all of the
-/// `n^3 / 6` multiply-adds run in the fast product. Same result as
-/// [`cholesky`] up to rounding; false on a non-positive pivot.
-pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU has AVX2.
-        return unsafe { cholesky_blocked_avx2(a, n) };
-    }
-    cholesky_blocked_body(a, n)
-}
-
-/// [`cholesky_blocked`] compiled for AVX2 (see [`spd_inverse_lower_avx2`]): the same bits.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn cholesky_blocked_avx2(a: &mut [f64], n: usize) -> bool {
-    cholesky_blocked_body(a, n)
+avx2_where_available! {
+    /// [`cholesky`] by blocks of [`CHOL_BLOCK`] columns (right-looking): each block column
+    /// is factored by the row method, its rows below the diagonal block by forward
+    /// substitution, and the trailing lower triangle is updated by the packed product
+    /// ([`gemm_nt_acc_op`], the panel packed once for all block rows) one block row at a
+    /// time, so nearly all of the `n^3 / 6` multiply-adds run in the fast product. Same
+    /// result as [`cholesky`] up to rounding; false on a non-positive pivot.
+    pub(crate) fn cholesky_blocked(a: &mut [f64], n: usize) -> bool = cholesky_blocked_body;
 }
 
 #[inline(always)]
@@ -674,30 +676,17 @@ pub(crate) fn spd_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
     Some(out)
 }
 
-/// [`spd_inverse`] without its last step, the copy of the lower triangle into the upper:
-/// the lower triangle is the inverse's, the strict upper one is not (for callers that read
-/// only the lower triangle, as [`symv_lower`] does). Reads only the lower triangle of `a`,
-/// which it factors in place (no copy).
-pub(crate) fn spd_inverse_lower(a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU has AVX2.
-        return unsafe { spd_inverse_lower_avx2(a, n) };
-    }
-    spd_inverse_lower_body(a, n)
-}
-
-/// [`spd_inverse_lower`] compiled for AVX2. Its products run in the packed kernel
-/// whatever the build; what this changes is the rest, compiled for the baseline x86-64
-/// (SSE2, two lanes) otherwise: the factorisation's diagonal blocks (dot products), its
-/// panels' substitution and the triangular inverse's diagonal blocks (axpys), and the
-/// divisions. The same multiplications, additions, divisions and square roots in the same
-/// order (Rust does not fuse them, and AVX2 alone has no FMA), four lanes to a register
-/// instead of two, so the same bits (`avx2_factorisations_give_the_portable_bits`).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn spd_inverse_lower_avx2(a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
-    spd_inverse_lower_body(a, n)
+avx2_where_available! {
+    /// [`spd_inverse`] without its last step, the copy of the lower triangle into the
+    /// upper: the lower triangle is the inverse's, the strict upper one is not (for callers
+    /// that read only the lower triangle, as [`symv_lower`] does). Reads only the lower
+    /// triangle of `a`, which it factors in place (no copy). Its products run in the packed
+    /// kernel whatever the build; the AVX2 build speeds up the rest: the factorisation's
+    /// diagonal blocks (dot products), its panels' substitution and the triangular
+    /// inverse's diagonal blocks (axpys), and the divisions
+    /// (`avx2_factorisations_give_the_portable_bits`).
+    pub(crate) fn spd_inverse_lower(a: Vec<f64>, n: usize) -> Option<Vec<f64>> =
+        spd_inverse_lower_body;
 }
 
 #[inline(always)]
@@ -707,48 +696,30 @@ fn spd_inverse_lower_body(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
     }
     // The triangular inverse in this thread's buffer, zeroed (the strict lower triangle
     // must be), where a fresh one took new pages for every inverse.
-    let mut t = INVERSE_T.with(|c| c.take());
-    t.clear();
-    t.resize(n * n, 0.0);
-    lower_inverse_t_into(&a, n, &mut t);
+    let mut scratch = Scratch::take(Scratch::INVERSE);
+    let t = scratch.get(n * n);
+    t.fill(0.0);
+    lower_inverse_t_into(&a, n, t);
     // The factor is spent: its buffer, just read and so in cache, takes the product.
     a.fill(0.0);
-    upper_gram_lower_acc(&t, n, &mut a);
-    INVERSE_T.with(|c| c.set(t));
+    upper_gram_lower_acc(t, n, &mut a);
     Some(a)
 }
 
-thread_local! {
-    /// The triangular inverse of [`spd_inverse_lower`], reused by every inverse this thread
-    /// computes (taken while in use, so a nested call would get a buffer of its own).
-    static INVERSE_T: std::cell::Cell<Vec<f64>> = const { std::cell::Cell::new(Vec::new()) };
-}
-
-/// The rows and columns `v` (increasing) of the symmetric row-major `n x n` matrix `g`,
-/// divided by `div`, as an `nj x nj` row-major matrix (`nj = v.len()`): its lower
-/// triangle `g[v_p][v_q] / div` for `q <= p`, zeros above. Copied by runs of consecutive
-/// indices in `v` (one contiguous slice of a row of `g` each), where an index at a time
-/// gathered every value; compiled for AVX2 where the CPU has it (the same bits: one
-/// division per value). Written into `b`'s allocation (its values are dropped).
-pub(crate) fn lower_submatrix(g: &[f64], n: usize, v: &[usize], div: f64, b: Vec<f64>) -> Vec<f64> {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU has AVX2.
-        return unsafe { lower_submatrix_avx2(g, n, v, div, b) };
-    }
-    lower_submatrix_body(g, n, v, div, b)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn lower_submatrix_avx2(
-    g: &[f64],
-    n: usize,
-    v: &[usize],
-    div: f64,
-    b: Vec<f64>,
-) -> Vec<f64> {
-    lower_submatrix_body(g, n, v, div, b)
+avx2_where_available! {
+    /// The rows and columns `v` (increasing) of the symmetric row-major `n x n` matrix
+    /// `g`, divided by `div`, as an `nj x nj` row-major matrix (`nj = v.len()`): its lower
+    /// triangle `g[v_p][v_q] / div` for `q <= p`, zeros above. Copied by runs of
+    /// consecutive indices in `v` (one contiguous slice of a row of `g` each), where an
+    /// index at a time gathered every value. Written into `b`'s allocation (its values are
+    /// dropped).
+    pub(crate) fn lower_submatrix(
+        g: &[f64],
+        n: usize,
+        v: &[usize],
+        div: f64,
+        b: Vec<f64>,
+    ) -> Vec<f64> = lower_submatrix_body;
 }
 
 #[inline(always)]
@@ -845,28 +816,14 @@ pub(crate) fn matvec(a: &[f64], m: usize, n: usize, x: &[f64], y: &mut [f64]) {
     }
 }
 
-/// `y = A x` for a symmetric row-major `n x n` matrix, reading only its lower triangle:
-/// row i's part left of the diagonal serves both `y_i` (a dot product) and `y_j`, j < i
-/// (an axpy), in one pass. Half the memory traffic of [`matvec`], which is what bounds
-/// the interior-point method's solves with its per-element inverses.
-pub(crate) fn symv_lower(a: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2_fma() {
-        // SAFETY: the CPU has AVX2.
-        unsafe { symv_lower_avx2(a, n, x, y) };
-        return;
-    }
-    symv_lower_body(a, n, x, y);
-}
-
-/// [`symv_lower`] compiled for AVX2: the same multiplications and additions in the same
-/// order (Rust does not fuse them), four lanes to a register instead of two, so the same
-/// bits at about twice the rate where the matrix is in cache (the solves' passes over C's
-/// 100 inverses are then bound by memory instead of by the SSE2 arithmetic).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn symv_lower_avx2(a: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
-    symv_lower_body(a, n, x, y);
+avx2_where_available! {
+    /// `y = A x` for a symmetric row-major `n x n` matrix, reading only its lower triangle:
+    /// row i's part left of the diagonal serves both `y_i` (a dot product) and `y_j`, j < i
+    /// (an axpy), in one pass. Half the memory traffic of [`matvec`], which is what bounds
+    /// the interior-point method's solves with its per-element inverses. The AVX2 build
+    /// runs at about twice the rate where the matrix is in cache (the solves' passes over
+    /// C's 100 inverses are then bound by memory instead of by the SSE2 arithmetic).
+    pub(crate) fn symv_lower(a: &[f64], n: usize, x: &[f64], y: &mut [f64]) = symv_lower_body;
 }
 
 #[inline(always)]
@@ -1024,9 +981,9 @@ mod tests {
     }
 
     #[test]
-    #[cfg(target_arch = "x86_64")]
     fn avx2_factorisations_give_the_portable_bits() {
         if !has_avx2_fma() {
+            eprintln!("SKIPPED avx2_factorisations_give_the_portable_bits: this CPU has no AVX2");
             return;
         }
         let mut s = 5;
@@ -1039,18 +996,16 @@ mod tests {
                 a[i * n + i] += 1e-3;
             }
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
-            // SAFETY (each unsafe call): the CPU has AVX2.
-            let wide = unsafe { spd_inverse_lower_avx2(a.clone(), n) }.unwrap();
+            // The AVX2 builds (this CPU has it) against the portable bodies.
+            let wide = spd_inverse_lower(a.clone(), n).unwrap();
             let portable = spd_inverse_lower_body(a.clone(), n).unwrap();
             assert_eq!(bits(&wide), bits(&portable), "inverse, n = {n}");
             let (mut x, mut y) = (a.clone(), a.clone());
-            assert!(
-                unsafe { cholesky_blocked_avx2(&mut x, n) } && cholesky_blocked_body(&mut y, n)
-            );
+            assert!(cholesky_blocked(&mut x, n) && cholesky_blocked_body(&mut y, n));
             assert_eq!(bits(&x), bits(&y), "factor, n = {n}");
             // Every other index, runs of three, and a lone last one.
             let v: Vec<usize> = (0..n).filter(|i| i % 2 == 0 || i % 7 < 3).collect();
-            let wide = unsafe { lower_submatrix_avx2(&a, n, &v, 0.3, Vec::new()) };
+            let wide = lower_submatrix(&a, n, &v, 0.3, Vec::new());
             let portable = lower_submatrix_body(&a, n, &v, 0.3, vec![f64::NAN; 3 * n * n]);
             assert_eq!(bits(&wide), bits(&portable));
             // Against the gather, one index at a time.
