@@ -1731,10 +1731,15 @@ struct FoldCase {
 
 /// The reduced design of every environment of `p`, standardised on all of them.
 fn full_design(p: &Problem) -> super::levels::AnyReduced {
+    full_design_with(p, &p.losses())
+}
+
+/// [`full_design`] with other losses (`n x l`).
+fn full_design_with(p: &Problem, losses: &[f64]) -> super::levels::AnyReduced {
     let phi = p.phi();
     let rows: Vec<usize> = (0..p.n).collect();
     let std = Standardizer::fit(&phi, &rows).unwrap();
-    super::levels::AnyReduced::build(&phi, &std, &p.losses(), p.l, &rows)
+    super::levels::AnyReduced::build(&phi, &std, losses, p.l, &rows)
 }
 
 fn fold_case(p: &Problem, held: usize) -> FoldCase {
@@ -1979,6 +1984,9 @@ fn central_points_start_only_fits_they_fit() {
     let same_bits = |a: &super::solvers::Solution, b: &super::solvers::Solution| {
         a.objective.to_bits() == b.objective.to_bits() && a.iterations == b.iterations
     };
+    // A path holding f's point (each check starts from its own copy: a refused start runs
+    // cold and leaves that run's point in the path).
+    let after_f = || LambdaPath::from_central(path.central().cloned());
     // A larger lambda: cold.
     let up = ipm_hinge_on_path(
         &full.design,
@@ -1987,46 +1995,35 @@ fn central_points_start_only_fits_they_fit() {
         usize::MAX,
         &mut LambdaPath::default(),
     );
-    let mut from_smaller = LambdaPath::default();
-    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut from_smaller);
-    let up_path = ipm_hinge_on_path(&full.design, 1.0, TOL, usize::MAX, &mut from_smaller);
+    let up_path = ipm_hinge_on_path(&full.design, 1.0, TOL, usize::MAX, &mut after_f());
     assert!(
         same_bits(&up, &up_path),
         "a larger lambda started from a smaller one's point"
     );
     // Another design's pairs: cold.
-    let mut other = LambdaPath::default();
-    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut other);
     let fold_cold = ipm_hinge(&fold.design, 0.1, TOL, usize::MAX);
-    let fold_other = ipm_hinge_on_path(&fold.design, 0.1, TOL, usize::MAX, &mut other);
+    let fold_other = ipm_hinge_on_path(&fold.design, 0.1, TOL, usize::MAX, &mut after_f());
     assert!(
         same_bits(&fold_cold, &fold_other),
         "the full design's point started a fold fit"
     );
     // The same pairs with other losses (halved: the point's duals above the new bounds
     // would leave the box): cold. The pair counts agree, so only the box refuses it.
-    let phi = p.phi();
-    let all: Vec<usize> = (0..p.n).collect();
-    let std = Standardizer::fit(&phi, &all).unwrap();
     let half: Vec<f64> = p.losses().iter().map(|v| v / 2.0).collect();
-    let AnyReduced::Env(halved) = AnyReduced::build(&phi, &std, &half, p.l, &all) else {
+    let AnyReduced::Env(halved) = full_design_with(&p, &half) else {
         panic!("phi(x) builds the Env design");
     };
     assert_eq!(halved.rows, full.rows, "the same environments and pairs");
-    let mut boxed = LambdaPath::default();
-    ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut boxed);
     let halved_cold = ipm_hinge(&halved.design, 0.1, TOL, usize::MAX);
-    let halved_path = ipm_hinge_on_path(&halved.design, 0.1, TOL, usize::MAX, &mut boxed);
+    let halved_path = ipm_hinge_on_path(&halved.design, 0.1, TOL, usize::MAX, &mut after_f());
     assert!(
         halved_cold.converged && same_bits(&halved_cold, &halved_path),
         "a point outside the box started a fit"
     );
     // Mapped to the fold's pairs: the fold's optimum.
-    let mut mapped = LambdaPath::default();
-    let mf = ipm_hinge_on_path(&full.design, 0.1, TOL, usize::MAX, &mut mapped);
-    let kept = PairDuals::new(&full.rows, mf.dual)
+    let kept = PairDuals::new(&full.rows, f.dual.clone())
         .expect("interior-point duals")
-        .with_central(mapped.central().cloned());
+        .with_central(path.central().cloned());
     let central = kept.central_on(&fold.rows, p.l);
     assert!(
         central.is_some(),
