@@ -246,7 +246,7 @@ fn append(dst: &mut Column, src: Column) -> Result<(), IoError> {
 }
 
 /// Decodes Parquet bytes into a table and its key-value metadata. A panic of the Parquet
-/// decoder (see [`quiet_catch`]) becomes an error: the store checks an artifact's bytes
+/// decoder (see `quiet_catch`) becomes an error: the store checks an artifact's bytes
 /// against its manifest's hash first, but a file replaced together with its hash is
 /// still the user's data. Only the decoder's calls are guarded, so that a bug in lp's own
 /// conversion stays an internal error instead of marking a good artifact corrupt.

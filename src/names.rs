@@ -2,7 +2,7 @@
 //! one string form each.
 //!
 //! Why: the same names appear in configs, in artifacts' string columns, in
-//! reports and in code. Spelling each once, in [`named_enum!`], means a typo is a
+//! reports and in code. Spelling each once, in [`named_enum!`](crate::named_enum), means a typo is a
 //! compile error in code and a clear message in a config or a table
 //! ("unknown split `tset` (expected one of: train, validation, test)"), and the
 //! string a table stores is the string a config accepts.

@@ -124,7 +124,7 @@ fn needs_scientific(v: f64, decimals: usize) -> bool {
 }
 
 /// Whether a table of these values is written in scientific notation: where any of them
-/// needs it ([`needs_scientific`]), all of them, so that the table's cells share one
+/// needs it (`needs_scientific`), all of them, so that the table's cells share one
 /// format and none shows fewer significant digits than its neighbours.
 pub fn table_is_scientific(values: impl IntoIterator<Item = f64>, decimals: usize) -> bool {
     values.into_iter().any(|v| needs_scientific(v, decimals))

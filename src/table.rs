@@ -361,7 +361,7 @@ impl Table {
     }
 }
 
-/// A type that can be one column's values: what [`table_row!`] builds on.
+/// A type that can be one column's values: what [`table_row!`](crate::table_row) builds on.
 pub trait Cell: Sized + Clone {
     fn column(values: Vec<Self>) -> Column;
     fn read(t: &Table, name: &str) -> Result<Vec<Self>, TableError>;

@@ -103,7 +103,7 @@ pub struct Manifest {
     /// The stage's provenance notes (see `StageImpl::notes`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub notes: Vec<(String, String)>,
-    /// blake3 of this manifest's own JSON with the digest left out ([`digest_of`]),
+    /// blake3 of this manifest's own JSON with the digest left out (`digest_of`),
     /// checked by [`Store::manifest`] on the JSON as read (so fields a later lp adds are
     /// covered too): a manifest changed by hand (a table or file entry removed, a param
     /// edited) no longer matches, and its object counts as corrupt. Manifests written

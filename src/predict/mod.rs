@@ -5,7 +5,7 @@
 //! for the same environment, so nothing here re-implements a stage. The environments
 //! become rows of the domain's own `sample` table ([`crate::domains::Domain::env_table`]),
 //! their features come from the domain's `features` code with the config's resolved
-//! `features` params and the trained library, and the scores from the [`learn::Scorer`]s
+//! `features` params and the trained library, and the scores from the [`Scorer`](crate::learn::Scorer)s
 //! rebuilt from the `train_level@k` weights ([`TrainedList`]). Loading reads the cache
 //! only (through the [`Store`], which re-hashes what it reads); a missing level is an
 //! error naming it, never a reason to compute.

@@ -5,7 +5,7 @@
 //! knows nothing of the pipeline: `planning::arm2d` (kinematics, collision, the
 //! lattice graph), `planning::mha_star` (the search), `features::raster` and
 //! `features::hog` (phi). The submodules hold the case-study specifics:
-//! [`env`] (environments and elements as structs, from their tables), [`cost`]
+//! [`env`](mod@env) (environments and elements as structs, from their tables), [`cost`]
 //! (h_0, equation 26, the cost formula, [`plan`] for figures) and
 //! [`features`] (render and HoG).
 //!

@@ -5,14 +5,14 @@
 //! nothing of the pipeline: `planning::discs2d` (the world, its collision checks and
 //! its exact shortest path), `planning::sbp` (the ten planner families after OMPL, and
 //! Table 11), `features::raster` and `features::hog` (phi). The submodules hold the
-//! case-study specifics: [`env`] (p(x)), [`calibration`] (the default work budget),
+//! case-study specifics: [`env`](mod@env) (p(x)), [`calibration`] (the default work budget),
 //! the rendering of phi, and the report's figure.
 //!
 //! Stages and tables:
 //! - sample: `env_id u32, split str, radius f64, n_discs u32, discs list<f64>` (the
 //!   discs as `x, y, r` triples, the radius-7 disc at the centre last), enough for the
 //!   costs and features stages to rebuild each world. Randomness:
-//!   `Rng::derive(seed, "sample", [env_id])` (see [`env`]).
+//!   `Rng::derive(seed, "sample", [env_id])` (see [`env`](mod@env)).
 //! - library: `element_id u32, name str, family str, config u32, calibrated_checks i64`,
 //!   then one `f64` column per planner parameter under OMPL's name (NaN where the family
 //!   has no such parameter). `library.planners` absent: the 100 planners of Table 11
