@@ -31,6 +31,7 @@ use lp::learn::{
     train_level, train_level_cv, CrossFit, Marginals, Phi, SolverOpts, Split, SplitMix64,
     Surrogate,
 };
+use lp::progress::NoProgress;
 
 const N_TRAIN: usize = 675;
 const N_VAL: usize = 193;
@@ -271,6 +272,7 @@ fn run(bench: &Bench) {
                         // The last level's out-of-fold predictions are read by no level.
                         folds: if k < levels { folds } else { 0 },
                         previous_oof: &previous_oof,
+                        progress: &NoProgress,
                     };
                     train_level_cv(
                         &phi, costs, l, train, val, &previous, &cv, sur, &lambdas, &opts,

@@ -31,6 +31,7 @@ use super::solvers::{
     solve_from_path, Central, LambdaPath, Solution, SolverKind, SolverOpts, Surrogate,
 };
 use super::{LearnError, Result};
+use crate::progress::{NoProgress, Progress};
 
 /// A fitted scorer and how the solver ended.
 #[derive(Clone, Debug)]
@@ -449,6 +450,7 @@ pub fn train_level(
         bias: &[1.0],
         folds: 0,
         previous_oof: previous,
+        progress: &NoProgress,
     };
     train_level_cv(
         phi, costs, l, train_rows, val_rows, previous, &cv, surrogate, lambdas, opts,
@@ -456,7 +458,7 @@ pub fn train_level(
 }
 
 /// How a level cross-fits (see the module docs).
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct CrossFit<'a> {
     /// The candidate marginals, chosen between on validation.
     pub marginals: &'a [Marginals],
@@ -469,6 +471,50 @@ pub struct CrossFit<'a> {
     /// Levels 1..k-1's out-of-fold predictions (`LevelFit::oof_predictions`), used for the
     /// training rows by [`Marginals::OutOfFold`].
     pub previous_oof: &'a [Vec<u32>],
+    /// Counts the level's fits as they end, one each ([`CrossFit::fits`] in all): a level
+    /// at case C's size runs for a minute, its fits from a tenth of a second to several.
+    pub progress: &'a dyn Progress,
+}
+
+impl std::fmt::Debug for CrossFit<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CrossFit")
+            .field("marginals", &self.marginals)
+            .field("bias", &self.bias)
+            .field("folds", &self.folds)
+            .field("previous_oof", &self.previous_oof.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl CrossFit<'_> {
+    /// The candidate marginals of level `previous + 1`: level 1 has no earlier levels, so
+    /// both marginals are the losses themselves and it fits in-sample only.
+    fn modes(&self, previous: usize) -> Vec<Marginals> {
+        if previous == 0 {
+            vec![Marginals::InSample]
+        } else {
+            self.marginals.to_vec()
+        }
+    }
+
+    /// The candidate bias values on features of `kind` (phi(x, xi) has no bias feature:
+    /// one candidate).
+    fn biases(&self, kind: FeatureKind) -> Vec<f64> {
+        match kind {
+            FeatureKind::Env => self.bias.to_vec(),
+            FeatureKind::Pair => vec![1.0],
+        }
+    }
+
+    /// The fits [`train_level_cv`] makes at level `previous + 1` on features of `kind`
+    /// with `lambdas` candidate lambdas, each counted once on [`CrossFit::progress`]:
+    /// every candidate (marginals, bias) at every lambda, and the fold fits.
+    pub fn fits(&self, kind: FeatureKind, previous: usize, lambdas: usize) -> u64 {
+        let candidates = self.modes(previous).len() * self.biases(kind).len();
+        let folds = if self.folds >= 2 { self.folds } else { 0 };
+        (candidates * lambdas + folds) as u64
+    }
 }
 
 /// The fold of each training row: its position in `train_rows` modulo `folds`.
@@ -513,11 +559,7 @@ pub fn train_level_cv(
             why: "must be a positive number",
         });
     }
-    // phi(x, xi) has no bias feature: one candidate.
-    let biases: Vec<f64> = match phi.kind() {
-        FeatureKind::Env => cv.bias.to_vec(),
-        FeatureKind::Pair => vec![1.0],
-    };
+    let biases = cv.biases(phi.kind());
     if cv.folds == 1 || cv.folds > train_rows.len() {
         return Err(LearnError::Parameter {
             name: "folds",
@@ -536,11 +578,7 @@ pub fn train_level_cv(
         check_predictions("out-of-fold predictions", p, n, l)?;
     }
     let m_full = best_so_far(costs, l, previous)?;
-    // Level 1 has no earlier levels: both marginals are the losses themselves.
-    let mut modes: Vec<Marginals> = cv.marginals.to_vec();
-    if previous.is_empty() {
-        modes = vec![Marginals::InSample];
-    }
+    let modes = cv.modes(previous.len());
     let std = Standardizer::fit(phi, train_rows)?;
     let mut losses_of = Vec::with_capacity(modes.len());
     for &mode in &modes {
@@ -601,6 +639,7 @@ pub fn train_level_cv(
                 Some(i) => {
                     let fit = (lambdas[i], bias);
                     let sol = reds[c].solve_unbiased(surrogate, fit, opts, None, &mut path);
+                    cv.progress.inc(1);
                     vec![(c, i, (sol, None))]
                 }
                 None => order
@@ -608,6 +647,7 @@ pub fn train_level_cv(
                     .map(|&i| {
                         let fit = (lambdas[i], bias);
                         let sol = reds[c].solve_unbiased(surrogate, fit, opts, None, &mut path);
+                        cv.progress.inc(1);
                         // Kept for the fold fits only.
                         let central = path.central().filter(|_| cv.folds >= 2).cloned();
                         (c, i, (sol, central))
@@ -699,6 +739,7 @@ pub fn train_level_cv(
                 let mut path = LambdaPath::from_central(central);
                 let fit = (chosen.lambda, chosen.bias);
                 let sol = red.solve_unbiased(surrogate, fit, opts, start, &mut path);
+                cv.progress.inc(1);
                 let s = Scorer::new(phi.kind(), l, std_f, sol.w)?;
                 let pred = s.predict(phi, &held)?;
                 Ok(held.into_iter().zip(pred).collect())

@@ -4,6 +4,7 @@
 //! lists), and planted problems for greedy list training.
 
 use super::*;
+use crate::progress::NoProgress;
 
 fn rng(seed: u64) -> SplitMix64 {
     SplitMix64::new(seed)
@@ -1229,6 +1230,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
         bias: &[1.0],
         folds: 4,
         previous_oof: &[],
+        progress: &NoProgress,
     };
     let l1 = train_level_cv(
         &phi,
@@ -1303,6 +1305,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
         bias: &[1.0],
         folds: 4,
         previous_oof: &prev_oof,
+        progress: &NoProgress,
     };
     let l2 = train_level_cv(
         &phi,
@@ -1363,6 +1366,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
             bias: &[1.0],
             folds: 0,
             previous_oof: &prev_oof,
+            progress: &NoProgress,
         },
         Surrogate::Square,
         &lambdas,
@@ -1378,6 +1382,7 @@ fn out_of_fold_predictions_come_from_scorers_that_never_saw_the_row() {
             bias: &[1.0],
             folds,
             previous_oof: &prev_oof,
+            progress: &NoProgress,
         };
         assert!(train_level_cv(
             &phi,
@@ -1427,6 +1432,7 @@ fn a_bias_feature_of_b_matches_the_dense_optimum_with_b_in_the_rows() {
             bias: &[bias],
             folds: 0,
             previous_oof: &[],
+            progress: &NoProgress,
         };
         let f = train_level_cv(
             &phi,
@@ -1469,6 +1475,7 @@ fn bias_candidates_are_chosen_on_validation_and_ignored_for_pair_features() {
         bias: &[1.0, 30.0],
         folds: 0,
         previous_oof: &[],
+        progress: &NoProgress,
     };
     let lambdas = [0.1, 10.0];
     let f = train_level_cv(
@@ -2113,6 +2120,77 @@ fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
         }
         let path = p.kind == FeatureKind::Env && p.d < 30;
         assert_eq!(!same_route, path, "{:?} d = {}: routes", p.kind, p.d);
+    }
+}
+
+/// A progress sink that counts what it is told.
+#[derive(Default)]
+struct Counter {
+    total: std::sync::atomic::AtomicU64,
+    done: std::sync::atomic::AtomicU64,
+}
+
+impl crate::progress::Progress for Counter {
+    fn set_total(&self, total: u64) {
+        self.total
+            .store(total, std::sync::atomic::Ordering::Relaxed);
+    }
+    fn inc(&self, n: u64) {
+        self.done.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// A level reports each fit once as it ends, as many as `CrossFit::fits` announces: on a
+/// lambda path (the singular-Gram phi(x) design), with bias candidates, with both
+/// marginals at level 2, with fold fits, and on phi(x, xi), where the bias candidates
+/// collapse to one.
+#[test]
+fn a_level_counts_each_fit_once_on_its_progress() {
+    let lambdas = [0.1, 1.0, 10.0];
+    let train: Vec<usize> = (0..30).collect();
+    let val: Vec<usize> = (30..40).collect();
+    for (p, expected) in [
+        (Problem::random(23, FeatureKind::Env, 40, 5, 8), [9, 15]),
+        (Problem::random(22, FeatureKind::Pair, 40, 5, 8), [6, 9]),
+    ] {
+        let phi = p.phi();
+        let mut previous = Vec::new();
+        let mut previous_oof = Vec::new();
+        for want in expected {
+            let counter = Counter::default();
+            let cv = CrossFit {
+                marginals: &[Marginals::InSample, Marginals::OutOfFold],
+                bias: &[1.0, 3.0],
+                folds: 3,
+                previous_oof: &previous_oof,
+                progress: &counter,
+            };
+            let announced = cv.fits(p.kind, previous.len(), lambdas.len());
+            let level = train_level_cv(
+                &phi,
+                &p.costs,
+                p.l,
+                &train,
+                &val,
+                &previous,
+                &cv,
+                Surrogate::Hinge,
+                &lambdas,
+                &SolverOpts::default(),
+            )
+            .unwrap();
+            let done = counter.done.load(std::sync::atomic::Ordering::Relaxed);
+            assert_eq!(
+                (announced, done),
+                (want, want),
+                "{:?} level {}",
+                p.kind,
+                previous.len() + 1
+            );
+            assert_eq!(level.per_lambda.len() as u64 + 3, want);
+            previous.push(level.predictions);
+            previous_oof.push(level.oof_predictions);
+        }
     }
 }
 

@@ -546,19 +546,33 @@ impl StageImpl for TrainLevel {
         let opts = params.solver_opts();
         let l = problem.l;
         let mut trained = Vec::new();
+        // Progress counts fits: each CONSEQOPT level's (every candidate at every lambda, and
+        // the fold fits), and one for the loss-regression level.
+        let template = CrossFit {
+            marginals: &params.marginals,
+            bias: &params.bias,
+            folds,
+            previous_oof: &[],
+            progress: job.progress,
+        };
+        let lambdas = params.lambdas.len();
+        let conseqopt = template.fits(phi.kind(), level - 1, lambdas);
+        let appended_fits = if params.appended && features.pair {
+            template.fits(learn::FeatureKind::Pair, level - 1, lambdas)
+        } else {
+            0
+        };
         job.progress.set_total(
-            (params.surrogates.len() * (1 + (params.appended && features.pair) as usize)
-                + params.loss_regression as usize) as u64,
+            params.surrogates.len() as u64 * (conseqopt + appended_fits)
+                + params.loss_regression as u64,
         );
         // One CONSEQOPT level of `method` for surrogate `s` on `phi`, cross-fitted with the
         // earlier levels' out-of-fold predictions of the same method.
         let level_cv = |phi: &Phi, method: Method, s: Surrogate, before: &[Vec<u32>]| {
             let previous_oof = oof(method, Some(s));
             let cv = CrossFit {
-                marginals: &params.marginals,
-                bias: &params.bias,
-                folds,
                 previous_oof: &previous_oof,
+                ..template
             };
             let fit = learn::train_level_cv(
                 phi,
@@ -573,7 +587,6 @@ impl StageImpl for TrainLevel {
                 &opts,
             )
             .map_err(err(method))?;
-            job.progress.inc(1);
             Ok::<_, StageError>(fit)
         };
         // The surrogates' levels are independent: fitted side by side (each fits its
