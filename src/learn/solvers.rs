@@ -692,7 +692,7 @@ fn newton_hinge<D: Design>(d: &D, lambda: f64, opts: &SolverOpts) -> (Solution, 
 /// Products [`active_set_then`] gives the active-set method ([`active_set_hinge`], phi(x):
 /// warm-started fits, and cold ones on a singular Gram matrix) before block ascent takes
 /// over from its duals or the rest of the chain from scratch.
-const ACTIVE_SET_BUDGET: usize = 250;
+pub(crate) const ACTIVE_SET_BUDGET: usize = 250;
 
 /// Hessian-vector products Newton-CG gets before [`hinge_fast`] hands over to ADMM.
 const NEWTON_BUDGET: usize = 300;
@@ -797,6 +797,16 @@ fn hinge_warm<D: Design>(
 /// On C, levels 2 and 3 (level 1, with a singular Gram matrix, unchanged) took 26,321 /
 /// 16,413 with version 25, 28,003 / 17,973 with version 26 and 27,538 / 19,944 with
 /// version 27; they are cheap products there (levels 2 and 3 took 17-19 and 6-7 s).
+///
+/// A fit whose `path` holds a [`Central`] point it can start from (a larger lambda's on a
+/// level's path, or a fold's full fit's) goes from the active set straight to the
+/// interior-point method from that point: the point is there only because an earlier fit
+/// of the path ended in the interior-point method from its cold or central start, after
+/// the first-order stages had failed, and at a smaller lambda (or on a fifth fewer
+/// environments) they fail again. On C's level 1 (`train_level` version 33) they did at
+/// every such fit, in 0.6-1.0 s each along the path (Newton-CG, ADMM and block ascent,
+/// about 260 products) and 0.43-0.51 s in each fold fit (block ascent, about 210), and
+/// the interior-point method then started from the same point.
 fn active_set_then<D: Design>(
     d: &D,
     env: &EnvDesign,
@@ -805,7 +815,10 @@ fn active_set_then<D: Design>(
     start: Option<&[f64]>,
     path: Option<&mut LambdaPath>,
 ) -> Solution {
-    if start.is_none() && env.inverse_gram().is_some() {
+    let to_ipm = path
+        .as_ref()
+        .is_some_and(|p| p.start_for(d, lambda).is_some());
+    if !to_ipm && start.is_none() && env.inverse_gram().is_some() {
         let budget = opts.max_iter.min(BCD_FIRST_BUDGET);
         let bcd = bcd_hinge(env, lambda, opts.tol, budget, None);
         if bcd.converged || bcd.iterations >= opts.max_iter {
@@ -824,6 +837,9 @@ fn active_set_then<D: Design>(
         return act;
     }
     let warm = start.is_some();
+    if to_ipm {
+        return then_ipm(d, lambda, opts, act, warm, path);
+    }
     if warm || run.free_fraction >= ACTIVE_SET_INTERPOLATING {
         // Most pairs at the kink (cold): block ascent with jumps from the active set's duals.
         return bcd_then_ipm_path(d, lambda, opts, act, (Some(&run.a), warm), path);

@@ -2058,6 +2058,62 @@ fn central_points_start_only_fits_they_fit() {
     assert!(kept.central_on(&more, p.l).is_none());
 }
 
+/// A fit whose path holds a central point it can start from goes from the active set
+/// straight to the interior-point method from that point (`active_set_then`): the same
+/// run as `ipm_hinge_on_path` from the point, bit for bit, and the active set's products
+/// besides. Without a point the chain takes its other stages first, another route.
+#[test]
+fn a_fit_whose_path_holds_a_point_goes_straight_to_the_interior_point() {
+    use super::active_set::active_set_hinge;
+    use super::levels::AnyReduced;
+    use super::solvers::{ipm_hinge_on_path, solve_from_path, LambdaPath, ACTIVE_SET_BUDGET};
+    let p = ill_conditioned(43, 40, 5, 60);
+    let AnyReduced::Env(full) = full_design(&p) else {
+        panic!("phi(x) builds the Env design");
+    };
+    let opts = SolverOpts::default();
+    let mut path = LambdaPath::default();
+    let first = ipm_hinge_on_path(&full.design, 1.0, opts.tol, usize::MAX, &mut path);
+    assert!(first.converged && path.has_central());
+    let after = || LambdaPath::from_central(path.central().cloned());
+    let lambda = 0.1;
+    let act = active_set_hinge(
+        &full.design,
+        lambda,
+        opts.tol,
+        opts.max_iter.min(ACTIVE_SET_BUDGET),
+        None,
+    )
+    .solution;
+    assert!(
+        !act.converged,
+        "the active set alone certifies: nothing to test"
+    );
+    let ipm = ipm_hinge_on_path(&full.design, lambda, opts.tol, usize::MAX, &mut after());
+    let fit = |path: &mut LambdaPath| {
+        solve_from_path(
+            &full.design,
+            Surrogate::Hinge,
+            lambda,
+            &opts,
+            None,
+            Some(path),
+        )
+    };
+    let straight = fit(&mut after());
+    assert!(ipm.converged && straight.converged);
+    assert_eq!(straight.objective.to_bits(), ipm.objective.to_bits());
+    assert_eq!(straight.w, ipm.w);
+    assert_eq!(straight.iterations, act.iterations + ipm.iterations);
+    // Without the point: the chain's other stages, another route.
+    let chain = fit(&mut LambdaPath::default());
+    assert!(chain.converged);
+    assert_ne!(
+        (chain.objective.to_bits(), chain.iterations),
+        (straight.objective.to_bits(), straight.iterations)
+    );
+}
+
 /// A level's lambdas fitted as a path (largest first, each interior-point method from the
 /// point the one before left; on phi(x) with a singular Gram matrix) or one by one reach
 /// each lambda's own optimum: the objectives of `train_level` match independent cold fits

@@ -413,7 +413,10 @@ impl StageImpl for TrainLevel {
         //    first, each hinge fit's interior-point method starting where the one before
         //    left the central path instead of cold, and the fold fits' from the chosen
         //    fit's point (`learn::solvers::Central`; the certified point can differ).
-        32
+        // 33: a hinge fit whose path holds such a point goes from the active set straight
+        //    to the interior-point method from it, without Newton-CG, ADMM and block
+        //    ascent (on C the same optima, fewer products in the lambdas tables).
+        33
     }
     fn inputs(&self) -> &'static [&'static str] {
         &["costs", "features", "split"]
