@@ -227,11 +227,11 @@ impl Reduced<EnvDesign> {
         Self::env_biased(phi, std, losses, l, rows, 1.0)
     }
 
-    /// `Reduced::env` (a test helper) with the bias feature set to `bias` instead of 1 (LIBLINEAR's `-B`):
-    /// the larger it is, the less the regulariser holds back each element's bias, since
-    /// the bias weight `b` costs `lambda b^2 / 2` for a score of `b * bias`. A weight
-    /// vector of this design scores like one of the plain design whose bias weight is
-    /// multiplied by `bias` ([`scale_bias`]).
+    /// `Reduced::env` (a test helper) with the bias feature set to `bias` instead of 1
+    /// (LIBLINEAR's `-B`): the larger it is, the less the regulariser holds back each
+    /// element's bias, since the bias weight `b` costs `lambda b^2 / 2` for a score of
+    /// `b * bias`. A weight vector of this design scores like one of the plain design whose
+    /// bias weight is multiplied by `bias` ([`scale_bias`]).
     pub fn env_biased(
         phi: &Phi,
         std: &Standardizer,

@@ -482,7 +482,7 @@ impl std::fmt::Debug for CrossFit<'_> {
             .field("marginals", &self.marginals)
             .field("bias", &self.bias)
             .field("folds", &self.folds)
-            .field("previous_oof", &self.previous_oof.len())
+            .field("previous_oof_levels", &self.previous_oof.len())
             .finish_non_exhaustive()
     }
 }

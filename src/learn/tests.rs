@@ -2179,18 +2179,14 @@ fn a_levels_lambda_path_reaches_each_lambdas_optimum() {
     }
 }
 
-/// A progress sink that counts what it is told.
+/// A progress sink that counts the items done (a level announces no total itself).
 #[derive(Default)]
 struct Counter {
-    total: std::sync::atomic::AtomicU64,
     done: std::sync::atomic::AtomicU64,
 }
 
 impl crate::progress::Progress for Counter {
-    fn set_total(&self, total: u64) {
-        self.total
-            .store(total, std::sync::atomic::Ordering::Relaxed);
-    }
+    fn set_total(&self, _: u64) {}
     fn inc(&self, n: u64) {
         self.done.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
     }
@@ -2198,26 +2194,27 @@ impl crate::progress::Progress for Counter {
 
 /// A level reports each fit once as it ends, as many as `CrossFit::fits` announces: on a
 /// lambda path (the singular-Gram phi(x) design), with bias candidates, with both
-/// marginals at level 2, with fold fits, and on phi(x, xi), where the bias candidates
-/// collapse to one.
+/// marginals from level 2 on, with fold fits and without (level 3, as the last level
+/// fits none), and on phi(x, xi), where the bias candidates collapse to one.
 #[test]
 fn a_level_counts_each_fit_once_on_its_progress() {
     let lambdas = [0.1, 1.0, 10.0];
     let train: Vec<usize> = (0..30).collect();
     let val: Vec<usize> = (30..40).collect();
     for (p, expected) in [
-        (Problem::random(23, FeatureKind::Env, 40, 5, 8), [9, 15]),
-        (Problem::random(22, FeatureKind::Pair, 40, 5, 8), [6, 9]),
+        (Problem::random(23, FeatureKind::Env, 40, 5, 8), [9, 15, 12]),
+        (Problem::random(22, FeatureKind::Pair, 40, 5, 8), [6, 9, 6]),
     ] {
         let phi = p.phi();
         let mut previous = Vec::new();
         let mut previous_oof = Vec::new();
         for want in expected {
             let counter = Counter::default();
+            let folds = if previous.len() < 2 { 3 } else { 0 };
             let cv = CrossFit {
                 marginals: &[Marginals::InSample, Marginals::OutOfFold],
                 bias: &[1.0, 3.0],
-                folds: 3,
+                folds,
                 previous_oof: &previous_oof,
                 progress: &counter,
             };
@@ -2243,7 +2240,7 @@ fn a_level_counts_each_fit_once_on_its_progress() {
                 p.kind,
                 previous.len() + 1
             );
-            assert_eq!(level.per_lambda.len() as u64 + 3, want);
+            assert_eq!((level.per_lambda.len() + folds) as u64, want);
             previous.push(level.predictions);
             previous_oof.push(level.oof_predictions);
         }

@@ -549,8 +549,8 @@ impl StageImpl for TrainLevel {
         let opts = params.solver_opts();
         let l = problem.l;
         let mut trained = Vec::new();
-        // Progress counts fits: each CONSEQOPT level's (every candidate at every lambda, and
-        // the fold fits), and one for the loss-regression level.
+        // Progress counts fits: each CONSEQOPT and appended level's (every candidate at every
+        // lambda, and the fold fits), and one item for the loss-regression level.
         let template = CrossFit {
             marginals: &params.marginals,
             bias: &params.bias,
