@@ -2061,57 +2061,82 @@ fn central_points_start_only_fits_they_fit() {
 /// A fit whose path holds a central point it can start from goes from the active set
 /// straight to the interior-point method from that point (`active_set_then`): the same
 /// run as `ipm_hinge_on_path` from the point, bit for bit, and the active set's products
-/// besides. Without a point the chain takes its other stages first, another route.
+/// besides. Both routes that hold a point in `train_level_cv`: a cold fit after a larger
+/// lambda's, and a fold fit warm-started from its full fit's duals with the full fit's
+/// point mapped to its pairs. Without a point the chain takes its other stages first,
+/// another route.
 #[test]
 fn a_fit_whose_path_holds_a_point_goes_straight_to_the_interior_point() {
     use super::active_set::active_set_hinge;
-    use super::levels::AnyReduced;
-    use super::solvers::{ipm_hinge_on_path, solve_from_path, LambdaPath, ACTIVE_SET_BUDGET};
+    use super::design::EnvDesign;
+    use super::levels::{AnyReduced, PairDuals};
+    use super::solvers::{
+        ipm_hinge_on_path, solve_from_path, Central, LambdaPath, ACTIVE_SET_BUDGET,
+    };
     let p = ill_conditioned(43, 40, 5, 60);
-    let AnyReduced::Env(full) = full_design(&p) else {
+    let c = fold_case(&p, 1);
+    let (AnyReduced::Env(full), AnyReduced::Env(fold)) = (&c.full, &c.fold) else {
         panic!("phi(x) builds the Env design");
     };
     let opts = SolverOpts::default();
+    let lambda = 0.1;
+    // The fit of `d` from `start` with a path holding `point` against the interior point
+    // alone from that point.
+    let check = |d: &EnvDesign, start: Option<&[f64]>, point: Option<Central>, what: &str| {
+        let budget = opts.max_iter.min(ACTIVE_SET_BUDGET);
+        let act = active_set_hinge(d, lambda, opts.tol, budget, start).solution;
+        assert!(!act.converged, "{what}: the active set alone certifies");
+        let from = || LambdaPath::from_central(point.clone());
+        let ipm = ipm_hinge_on_path(d, lambda, opts.tol, usize::MAX, &mut from());
+        let fit = |path: &mut LambdaPath| {
+            solve_from_path(d, Surrogate::Hinge, lambda, &opts, start, Some(path))
+        };
+        let straight = fit(&mut from());
+        assert!(ipm.converged && straight.converged, "{what}");
+        assert_eq!(
+            straight.objective.to_bits(),
+            ipm.objective.to_bits(),
+            "{what}"
+        );
+        assert_eq!(straight.w, ipm.w, "{what}");
+        assert_eq!(
+            straight.iterations,
+            act.iterations + ipm.iterations,
+            "{what}"
+        );
+        // Without the point: the chain's other stages, another route.
+        let chain = fit(&mut LambdaPath::default());
+        assert!(chain.converged, "{what}");
+        assert_ne!(
+            (chain.objective.to_bits(), chain.iterations),
+            (straight.objective.to_bits(), straight.iterations),
+            "{what}"
+        );
+    };
+    // A cold fit after lambda = 1's.
     let mut path = LambdaPath::default();
     let first = ipm_hinge_on_path(&full.design, 1.0, opts.tol, usize::MAX, &mut path);
     assert!(first.converged && path.has_central());
-    let after = || LambdaPath::from_central(path.central().cloned());
-    let lambda = 0.1;
-    let act = active_set_hinge(
+    check(
         &full.design,
-        lambda,
-        opts.tol,
-        opts.max_iter.min(ACTIVE_SET_BUDGET),
         None,
-    )
-    .solution;
+        path.central().cloned(),
+        "cold, on the path",
+    );
+    // A fold fit: from the full fit's duals at lambda, and its point on the fold's pairs.
+    let mut full_path = LambdaPath::default();
+    let f = ipm_hinge_on_path(&full.design, lambda, opts.tol, usize::MAX, &mut full_path);
+    assert!(f.converged && full_path.has_central());
+    let kept = PairDuals::new(&full.rows, f.dual.clone())
+        .expect("interior-point duals")
+        .with_central(full_path.central().cloned());
+    let start = kept.on(&fold.rows, p.l).expect("the fold's pairs");
+    let point = kept.central_on(&fold.rows, p.l);
     assert!(
-        !act.converged,
-        "the active set alone certifies: nothing to test"
+        point.is_some(),
+        "the fold's environments are the full fit's"
     );
-    let ipm = ipm_hinge_on_path(&full.design, lambda, opts.tol, usize::MAX, &mut after());
-    let fit = |path: &mut LambdaPath| {
-        solve_from_path(
-            &full.design,
-            Surrogate::Hinge,
-            lambda,
-            &opts,
-            None,
-            Some(path),
-        )
-    };
-    let straight = fit(&mut after());
-    assert!(ipm.converged && straight.converged);
-    assert_eq!(straight.objective.to_bits(), ipm.objective.to_bits());
-    assert_eq!(straight.w, ipm.w);
-    assert_eq!(straight.iterations, act.iterations + ipm.iterations);
-    // Without the point: the chain's other stages, another route.
-    let chain = fit(&mut LambdaPath::default());
-    assert!(chain.converged);
-    assert_ne!(
-        (chain.objective.to_bits(), chain.iterations),
-        (straight.objective.to_bits(), straight.iterations)
-    );
+    check(&fold.design, Some(&start), point, "fold, warm");
 }
 
 /// A level's lambdas fitted as a path (largest first, each interior-point method from the
