@@ -804,9 +804,10 @@ fn hinge_warm<D: Design>(
 /// of the path ended in the interior-point method from its cold or central start, after
 /// the first-order stages had failed, and at a smaller lambda (or on a fifth fewer
 /// environments) they fail again. On C's level 1 (traced with `train_level` version 32,
-/// before this rule) they did at every such fit, in 0.64-0.75 s each along the path (Newton-CG, ADMM and block ascent,
-/// about 260 products) and 0.43-0.51 s in each fold fit (block ascent, about 210), and
-/// the interior-point method then started from the same point.
+/// before this rule) they did at every such fit, in 0.64-0.75 s each along the path
+/// (Newton-CG, ADMM and block ascent, about 260 products) and 0.43-0.51 s in each fold
+/// fit (block ascent, about 210), and the interior-point method then started from the
+/// same point.
 fn active_set_then<D: Design>(
     d: &D,
     env: &EnvDesign,

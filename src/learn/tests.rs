@@ -1765,6 +1765,25 @@ fn fold_case(p: &Problem, held: usize) -> FoldCase {
     }
 }
 
+/// The full fit `f`'s duals on `full_rows` with its path's central point, kept as
+/// `train_level_cv` keeps them for the fold fits, and that point mapped to the fold's
+/// `fold_rows` (which must be among `full_rows`).
+fn kept_for_fold(
+    full_rows: &[usize],
+    fold_rows: &[usize],
+    l: usize,
+    f: &super::solvers::Solution,
+    path: &super::solvers::LambdaPath,
+) -> (super::levels::PairDuals, super::solvers::Central) {
+    let kept = super::levels::PairDuals::new(full_rows, f.dual.clone())
+        .expect("interior-point duals")
+        .with_central(path.central().cloned());
+    let central = kept
+        .central_on(fold_rows, l)
+        .expect("the fold's environments are the full fit's");
+    (kept, central)
+}
+
 /// A fold's fit (a fifth of the environments left out) warm-started from the full fit's
 /// duals of the same pairs (`train_level_cv`'s fold fits): the same certified optimum as
 /// from scratch, checked against the independent dual bracket, in fewer products over the
@@ -1977,7 +1996,7 @@ fn interior_point_along_a_lambda_path_reaches_the_cold_optima_sooner() {
 /// which reaches the fold's own optimum.
 #[test]
 fn central_points_start_only_fits_they_fit() {
-    use super::levels::{AnyReduced, PairDuals};
+    use super::levels::AnyReduced;
     use super::solvers::{ipm_hinge, ipm_hinge_on_path, LambdaPath};
     const TOL: f64 = 1e-9;
     let p = ill_conditioned(43, 40, 5, 60);
@@ -2028,15 +2047,8 @@ fn central_points_start_only_fits_they_fit() {
         "a point outside the box started a fit"
     );
     // Mapped to the fold's pairs: the fold's optimum.
-    let kept = PairDuals::new(&full.rows, f.dual.clone())
-        .expect("interior-point duals")
-        .with_central(path.central().cloned());
-    let central = kept.central_on(&fold.rows, p.l);
-    assert!(
-        central.is_some(),
-        "the fold's environments are the full fit's"
-    );
-    let mut fold_path = LambdaPath::from_central(central);
+    let (kept, central) = kept_for_fold(&full.rows, &fold.rows, p.l, &f, &path);
+    let mut fold_path = LambdaPath::from_central(Some(central));
     let g = ipm_hinge_on_path(&fold.design, 0.1, TOL, usize::MAX, &mut fold_path);
     assert!(
         g.converged && !same_bits(&g, &fold_cold),
@@ -2069,7 +2081,7 @@ fn central_points_start_only_fits_they_fit() {
 fn a_fit_whose_path_holds_a_point_goes_straight_to_the_interior_point() {
     use super::active_set::active_set_hinge;
     use super::design::EnvDesign;
-    use super::levels::{AnyReduced, PairDuals};
+    use super::levels::AnyReduced;
     use super::solvers::{
         ipm_hinge_on_path, solve_from_path, Central, LambdaPath, ACTIVE_SET_BUDGET,
     };
@@ -2127,16 +2139,9 @@ fn a_fit_whose_path_holds_a_point_goes_straight_to_the_interior_point() {
     let mut full_path = LambdaPath::default();
     let f = ipm_hinge_on_path(&full.design, lambda, opts.tol, usize::MAX, &mut full_path);
     assert!(f.converged && full_path.has_central());
-    let kept = PairDuals::new(&full.rows, f.dual.clone())
-        .expect("interior-point duals")
-        .with_central(full_path.central().cloned());
+    let (kept, point) = kept_for_fold(&full.rows, &fold.rows, p.l, &f, &full_path);
     let start = kept.on(&fold.rows, p.l).expect("the fold's pairs");
-    let point = kept.central_on(&fold.rows, p.l);
-    assert!(
-        point.is_some(),
-        "the fold's environments are the full fit's"
-    );
-    check(&fold.design, Some(&start), point, "fold, warm");
+    check(&fold.design, Some(&start), Some(point), "fold, warm");
 }
 
 /// A level's lambdas fitted as a path (largest first, each interior-point method from the
